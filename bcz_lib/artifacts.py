@@ -1,0 +1,56 @@
+"""Files the book ships under ``data/``, resolved without ever downloading.
+
+Every artifact the chapters load (checkpoints, result tables, fixtures) lives in
+the repository's ``data/`` folder and is regenerable by the pipeline. When a file
+is missing, :func:`data_path` raises :class:`MissingArtifactError` naming the
+command that regenerates it, instead of fetching anything from the network.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+#: Which command regenerates which part of ``data/`` (longest prefix wins).
+REGENERATE: dict[str, str] = {
+    "": "bcz reproduce",
+}
+
+
+class MissingArtifactError(FileNotFoundError):
+    """A file under ``data/`` is missing; the message names how to regenerate it."""
+
+
+def repo_root() -> Path:
+    """The repository root (the folder holding ``bcz_lib/`` and ``data/``)."""
+    return Path(__file__).resolve().parent.parent
+
+
+def data_dir() -> Path:
+    """The ``data/`` folder; ``BCZ_DATA`` overrides it (tests use a temp dir)."""
+    override = os.environ.get("BCZ_DATA")
+    return Path(override) if override else repo_root() / "data"
+
+
+def regenerate_command(relative: str) -> str:
+    """The command that writes ``data/<relative>``."""
+    best = max((p for p in REGENERATE if relative.startswith(p)), key=len)
+    return REGENERATE[best]
+
+
+def data_path(relative: str, *, must_exist: bool = True) -> Path:
+    """Absolute path of ``data/<relative>``; never downloads.
+
+    Raises :class:`MissingArtifactError` when ``must_exist`` and the file is not
+    there, naming the command that regenerates it.
+    """
+    rel = Path(relative)
+    if rel.is_absolute() or ".." in rel.parts:
+        raise ValueError(f"{relative!r} must be a path inside data/, like 'results/table.json'.")
+    path = data_dir() / rel
+    if must_exist and not path.exists():
+        raise MissingArtifactError(
+            f"data/{rel.as_posix()} is missing. It is not downloaded: regenerate it with "
+            f"`{regenerate_command(rel.as_posix())}` (see README, 'Where results come from')."
+        )
+    return path

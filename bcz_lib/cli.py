@@ -1,0 +1,47 @@
+"""The ``bcz`` command line (every chapter's CLI lives behind this one entry).
+
+Each subcommand is a module of ``bcz_lib`` that defines two functions,
+``cli_arguments(parser)`` and ``cli_main(args) -> int``; the module is imported
+only when its subcommand runs, so ``bcz --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+#: (subcommand, module, one-line help), in chapter order.
+COMMANDS: list[tuple[str, str, str]] = [
+    ("info", "bcz_lib.info", "version, mode, and a check that offscreen rendering works (ch 0)"),
+    ("tasks", "bcz_lib.tasks", "list the 100 training and 28 held-out task sentences (ch 1)"),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand (modules imported lazily)."""
+    parser = argparse.ArgumentParser(
+        prog="bcz",
+        description="BC-Z in simulation: the book's command line. "
+        "Run `bcz <command> --help` for a command's options.",
+    )
+    subparsers = parser.add_subparsers(dest="command", metavar="<command>")
+    for name, module, help_text in COMMANDS:
+        sub = subparsers.add_parser(name, help=help_text, description=help_text)
+        sub.set_defaults(_module=module)
+        importlib.import_module(module).cli_arguments(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``bcz`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "_module", None):
+        parser.print_help()
+        return 0
+    return int(importlib.import_module(args._module).cli_main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,73 @@
+"""Success rates with the standard deviation of the mean (chapters 0 and 7; paper §6).
+
+The paper reports every success rate as ``mean (std)``, where the number in
+parentheses is one standard deviation of the estimated mean over N evaluation
+episodes: for a rate p from N Bernoulli trials, ``sqrt(p (1 - p) / N)``. For
+example 83% (6.8) is what 25 successes out of 30 episodes give.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+
+def success_rate(outcomes: Sequence[bool] | np.ndarray) -> tuple[float, float]:
+    """Mean success and the standard deviation of that mean, both in [0, 1].
+
+    ``outcomes`` holds one boolean per episode. Raises ``ValueError`` on an empty
+    sequence (a rate of nothing is undefined, not zero).
+    """
+    values = np.asarray(outcomes, dtype=float).ravel()
+    if values.size == 0:
+        raise ValueError("success_rate needs at least one episode outcome; got none.")
+    if not np.all((values == 0) | (values == 1)):
+        raise ValueError("success_rate expects booleans (one per episode), got other values.")
+    p = float(values.mean())
+    return p, float(np.sqrt(p * (1.0 - p) / values.size))
+
+
+def format_rate(mean: float, std: float) -> str:
+    """The paper's way of writing a rate: ``'83% (6.8)'``."""
+    return f"{100 * mean:.0f}% ({100 * std:.1f})"
+
+
+def episodes_behind(mean: float, std: float) -> int:
+    """How many episodes a reported ``mean (std)`` implies: ``N = p (1 - p) / std**2``.
+
+    Undefined at p = 0 or 1 (the std is then 0 whatever N is): raises ``ValueError``.
+    """
+    if not (0.0 < mean < 1.0) or std <= 0.0:
+        raise ValueError("episodes_behind needs 0 < mean < 1 and std > 0 (at 0% or 100% the std says nothing about N).")
+    return int(round(mean * (1.0 - mean) / std**2))
+
+
+_RATE_CASES = [
+    ([True, False, True, True],),
+    ([False] * 5,),
+    ([True] * 3,),
+    ([True] * 25 + [False] * 5,),
+    ([True, False] * 10,),
+]
+_EPISODE_CASES = [(0.83, 0.068), (0.45, 0.053), (0.5, 0.158), (0.3, 0.145)]
+
+
+def check_success_rate(answer) -> "Grade":  # noqa: ANN001 - any callable
+    """Grade a reader's ``success_rate(outcomes) -> (mean, std_of_mean)`` (ch 0 exercise 1)."""
+    from bcz_lib.exercises import grade
+
+    return grade(
+        "success rate with std of the mean", answer, success_rate, _RATE_CASES, atol=1e-9,
+        hint="the std of a mean of N Bernoulli trials is sqrt(p (1 - p) / N), not the std of the outcomes.",
+    )
+
+
+def check_episodes_behind(answer) -> "Grade":  # noqa: ANN001 - any callable
+    """Grade a reader's ``episodes_behind(mean, std) -> int`` (ch 0 exercise 2)."""
+    from bcz_lib.exercises import grade
+
+    return grade(
+        "episodes behind a reported rate", answer, episodes_behind, _EPISODE_CASES,
+        hint="solve std = sqrt(p (1 - p) / N) for N and round to the nearest integer.",
+    )
