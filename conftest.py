@@ -34,9 +34,21 @@ def pytest_configure(config: pytest.Config) -> None:
         config.option.nbval_cell_timeout = 600
 
 
+def _is_chapter(path: Path) -> bool:
+    return path.parent.name == "book" and bool(CHAPTER.match(path.name))
+
+
 def pytest_collect_file(file_path: Path, parent: pytest.Collector):
-    if file_path.parent.name == "book" and CHAPTER.match(file_path.name):
+    # A chapter named on the command line reaches pytest_pycollect_makemodule instead.
+    if _is_chapter(file_path) and not parent.session.isinitpath(file_path):
         return JupytextChapter.from_parent(parent, path=file_path)
+    return None
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pycollect_makemodule(module_path: Path, parent: pytest.Collector):
+    if _is_chapter(module_path):
+        return JupytextChapter.from_parent(parent, path=module_path)
     return None
 
 
@@ -71,6 +83,22 @@ def _chapter_class():
 
 
 JupytextChapter = _chapter_class()
+
+
+def _book_files() -> set[str]:
+    book = Path(__file__).resolve().parent / "book"
+    return {str(p.relative_to(book)) for p in book.rglob("*") if "__pycache__" not in p.parts}
+
+
+_BOOK_BEFORE = _book_files()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    # Chapters must not write into book/ (outputs go to build/ or a temp folder).
+    written = sorted(_book_files() - _BOOK_BEFORE)
+    if written and _durations:
+        print(f"\nchapters wrote into book/: {written}; write outputs under build/ instead.")
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def pytest_terminal_summary(terminalreporter) -> None:
