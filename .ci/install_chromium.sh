@@ -9,7 +9,13 @@ if command -v chromium >/dev/null 2>&1; then
     exit 0
 fi
 SUDO=""
-if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+if [ "$(id -u)" -ne 0 ]; then
+    if ! command -v sudo >/dev/null 2>&1; then
+        echo "chromium is missing and this is not root: install Debian's chromium (apt-get install -y chromium) for the viewer test." >&2
+        exit 0
+    fi
+    SUDO="sudo"
+fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends \

@@ -14,6 +14,7 @@ import sys
 #: (subcommand, module, one-line help), in chapter order.
 COMMANDS: list[tuple[str, str, str]] = [
     ("info", "bcz_lib.info", "version, mode, and a check that offscreen rendering works (ch 0)"),
+    ("bench", "bcz_lib.bench", "simulator benchmarks: `bench env` speed, `bench stability` (ch 1)"),
     ("tasks", "bcz_lib.tasks", "list the 100 training and 28 held-out task sentences (ch 1)"),
 ]
 
@@ -40,7 +41,11 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_module", None):
         parser.print_help()
         return 0
-    return int(importlib.import_module(args._module).cli_main(args) or 0)
+    try:
+        return int(importlib.import_module(args._module).cli_main(args) or 0)
+    except BrokenPipeError:  # `bcz tasks | head`: the reader has seen enough
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
