@@ -56,18 +56,23 @@ def grade(
     *,
     atol: float = 1e-6,
     hint: str = "",
+    describe: Callable[..., str] | None = None,
 ) -> Grade:
-    """Compare ``answer(*case)`` with ``reference(*case)`` on every case."""
+    """Compare ``answer(*case)`` with ``reference(*case)`` on every case.
+
+    ``describe(*case)`` words a case for the message (default: its ``repr``).
+    """
     for case in cases:
         args = tuple(case)
+        shown = describe(*args) if describe else repr(args)
         expected = reference(*args)
         try:
             got = answer(*args)
         except NotImplementedError:
             return Grade(exercise, False, "not attempted yet: replace the `raise NotImplementedError` in the stub.")
         except Exception as error:  # a reader's bug is reported, never raised
-            return Grade(exercise, False, f"your function raised {type(error).__name__}: {error} on input {args!r}.")
+            return Grade(exercise, False, f"your function raised {type(error).__name__}: {error} on input {shown}.")
         if not _same(got, expected, atol):
-            message = f"on input {args!r} you returned {got!r}, expected {expected!r}."
+            message = f"on input {shown} you returned {got!r}, expected {expected!r}."
             return Grade(exercise, False, message + (f" Hint: {hint}" if hint else ""))
     return Grade(exercise, True, "all cases agree with the reference.")

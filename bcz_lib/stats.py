@@ -9,8 +9,12 @@ example 83% (6.8) is what 25 successes out of 30 episodes give.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from bcz_lib.exercises import Grade
 
 
 def success_rate(outcomes: Sequence[bool] | np.ndarray) -> tuple[float, float]:

@@ -31,7 +31,6 @@ everything else is a random yaw and position on the table within reach.
 
 from __future__ import annotations
 
-import warnings
 from typing import Any, Sequence
 
 import gymnasium as gym
@@ -46,6 +45,8 @@ from bcz_lib.sim.render import Camera
 from bcz_lib.sim.scene import TABLE_HEIGHT, TIMESTEP, Scene
 from bcz_lib.sim.state import WorldState
 from bcz_lib.sim.variation import sample_layout
+from bcz_lib.success import detector_for
+from bcz_lib.tasks import Task, distractor_pool, get_task, scene_objects
 
 SUBSTEPS = int(round(CONTROL_DT / TIMESTEP))  # 50 physics steps per control step
 SETTLE_STEPS = 150  # physics steps (0.3 s) that let spawned objects come to rest
@@ -59,51 +60,8 @@ DEFAULT_STEP_LIMIT = 150
 UNSTABLE_SPEED = 20.0  # m/s or rad/s of any dof: the simulation has blown up
 
 
-def _resolve_task(task: Any) -> Any:
-    if isinstance(task, str):
-        from bcz_lib.tasks import get_task
-
-        return get_task(task)
-    return task
-
-
-def _scene_objects(task: Any) -> tuple[str, ...]:
-    try:
-        from bcz_lib.tasks import scene_objects
-
-        return tuple(scene_objects(task))
-    except (ImportError, KeyError):  # a hand-made Task not in the registry
-        names = list(task.objects) + ([task.target] if task.target in ALL_OBJECTS else [])
-        return tuple(dict.fromkeys(names))
-
-
-def _distractor_pool(task: Any, present: Sequence[str]) -> tuple[str, ...]:
-    try:
-        from bcz_lib.tasks import distractor_pool
-
-        pool = tuple(distractor_pool(task))
-    except (ImportError, KeyError):
-        pool = ALL_OBJECTS
-    return tuple(n for n in pool if n not in present)
-
-
-def _detector(task: Any) -> Any:
-    try:
-        from bcz_lib.success import detector_for
-    except ImportError:
-        detector_for = None
-    if detector_for is None:
-        warnings.warn("bcz_lib.success.detector_for is unavailable: info['success'] is always False", stacklevel=3)
-
-        class _Never:
-            def reset(self, state: WorldState) -> None:
-                pass
-
-            def update(self, state: WorldState) -> bool:
-                return False
-
-        return _Never()
-    return detector_for(task)
+def _resolve_task(task: Task | str) -> Task:
+    return task if isinstance(task, Task) else get_task(task)
 
 
 def parse_distractors(distractors: int | str) -> tuple[int, int]:
@@ -129,8 +87,10 @@ class BCZEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
 
     def __init__(self, task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
-                 image_size: int = 96, max_steps: int | None = None, render_mode: str | None = "rgb_array") -> None:
+                 image_size: int = 96, max_steps: int | None = None, render_mode: str | None = "rgb_array",
+                 render_images: bool = True) -> None:
         self.task = _resolve_task(task)
+        self.render_images = bool(render_images)
         if not 16 <= int(image_size) <= 480:
             raise ValueError(f"image_size must be in 16..480 (the book uses 64-128), got {image_size}")
         self.image_size = int(image_size)
@@ -138,11 +98,11 @@ class BCZEnv(gym.Env):
         self.robot = int(robot)
         self.render_mode = render_mode
         self.max_steps = int(max_steps) if max_steps is not None else STEP_LIMITS.get(self.task.skill, DEFAULT_STEP_LIMIT)
-        self.task_objects = _scene_objects(self.task)
-        self.pool = _distractor_pool(self.task, self.task_objects)
+        self.task_objects = tuple(scene_objects(self.task))
+        self.pool = tuple(n for n in distractor_pool(self.task) if n not in self.task_objects)
         self._seed = seed
         self._camera = Camera()
-        self._detector = _detector(self.task)
+        self._detector = detector_for(self.task)
         self.scene: Scene | None = None
         self.model: mujoco.MjModel | None = None
         self.data: mujoco.MjData | None = None
@@ -175,7 +135,11 @@ class BCZEnv(gym.Env):
             seed, self._seed = self._seed, None
         super().reset(seed=seed)
         rng = self.np_random
-        objects = self._sample_objects(rng)
+        wanted = self._sample_objects(rng)
+        lying = frozenset(self.task.objects[:1]) if self.task.skill == "stand-upright" else frozenset()
+        layout = sample_layout({n: object_spec(n).half_size for n in wanted}, rng, lying=lying,
+                               optional=frozenset(wanted) - set(self.task_objects), table_height=TABLE_HEIGHT)
+        objects = tuple(o for o in wanted if o in layout)  # distractors that did not fit are left out
         scene = _scene.build_scene(objects, self.robot)
         if scene is not self.scene:
             self.scene, self.model = scene, scene.model
@@ -185,9 +149,6 @@ class BCZEnv(gym.Env):
             mujoco.mj_resetData(self.model, self.data)
         d = self.data
         _scene.reset_robot(scene, d)
-        lying = frozenset(self.task.objects[:1]) if self.task.skill == "stand-upright" else frozenset()
-        layout = sample_layout({n: object_spec(n).half_size for n in objects}, rng, lying=lying,
-                               table_height=TABLE_HEIGHT)
         for name, (pos, quat) in layout.items():
             _scene.set_object_pose(scene, d, name, pos, quat)
         mujoco.mj_forward(self.model, d)
@@ -221,7 +182,8 @@ class BCZEnv(gym.Env):
         mujoco.mju_mat2Quat(quat, d.site_xmat[sc.grip_site])
         closure = 1.0 - _scene.gripper_opening(sc, d) / MAX_OPENING
         return {
-            "image": self.render_frame(self.image_size, self.image_size),
+            "image": (self.render_frame(self.image_size, self.image_size) if self.render_images
+                      else np.zeros((self.image_size, self.image_size, 3), np.uint8)),
             "ee_pos": d.site_xpos[sc.grip_site].astype(np.float32),
             "ee_quat": quat.astype(np.float32),
             "gripper": np.array([np.clip(closure, 0.0, 1.0)], np.float32),
@@ -254,7 +216,7 @@ class BCZEnv(gym.Env):
 
 
 def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
-             image_size: int = 96, max_steps: int | None = None) -> BCZEnv:
+             image_size: int = 96, max_steps: int | None = None, render_images: bool = True) -> BCZEnv:
     """The environment of ``task`` (a sentence of the paper or a :class:`~bcz_lib.tasks.Task`; chapter 1).
 
     ``distractors``: 1, ``"4-5"`` or an int 0-5 (the paper's 1 vs 4-5 setting).
@@ -262,5 +224,8 @@ def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int
     ``seed``: seeds the first ``reset()`` (same seed, same world: identical first
     image and states). ``image_size``: side of the square head-camera image
     (64-128 in the book). ``max_steps``: override the per-skill limit.
+    ``render_images=False`` skips the camera (the observation's image is black):
+    for scripted experts measured without a policy, about 3x faster.
     """
-    return BCZEnv(task, distractors=distractors, robot=robot, seed=seed, image_size=image_size, max_steps=max_steps)
+    return BCZEnv(task, distractors=distractors, robot=robot, seed=seed, image_size=image_size,
+                  max_steps=max_steps, render_images=render_images)

@@ -108,3 +108,18 @@ class Camera:
             self.close()
         except Exception:  # noqa: BLE001
             pass
+
+
+def overview_camera(lookat: tuple[float, float, float] = (0.45, 0.0, 0.1), distance: float = 1.5,
+                    azimuth: float = 200.0, elevation: float = -30.0) -> mujoco.MjvCamera:
+    """A free camera for wide shots of the scene (for the book's figures, not the policy's input).
+
+    ``lookat`` is the point looked at (world, metres), ``distance`` the camera's
+    distance from it, ``azimuth`` and ``elevation`` its direction in degrees
+    (MuJoCo's free-camera convention).
+    """
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = lookat
+    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+    return cam

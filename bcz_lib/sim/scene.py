@@ -329,3 +329,27 @@ def world_state(scene: Scene, data: mujoco.MjData) -> WorldState:
     return WorldState(objects=objects, ee_pos=data.site_xpos[scene.grip_site].copy(), ee_quat=quat,
                       gripper_opening=gripper_opening(scene, data), contacts=frozenset(pairs),
                       table_height=TABLE_HEIGHT)
+
+
+def lineup(objects: Sequence[str], robot: int = 0, *, spacing: float = 0.04,
+           row_width: float = 0.62) -> tuple[Scene, mujoco.MjData]:
+    """A scene with ``objects`` standing in rows in front of the arm (chapter 1's object gallery).
+
+    Objects are placed left to right, ``spacing`` apart, wrapping to a new row
+    after ``row_width`` metres; the arm is at home. Physics is settled briefly.
+    """
+    scene = build_scene(tuple(objects), robot)
+    data = mujoco.MjData(scene.model)
+    reset_robot(scene, data)
+    x, y, row_depth = 0.34, -row_width / 2, 0.0
+    for name in objects:
+        half = object_spec(name).half_size
+        if y + 2 * half[1] > row_width / 2:
+            x, y, row_depth = x + row_depth + spacing, -row_width / 2, 0.0
+        set_object_pose(scene, data, name, (x + half[0], y + half[1], TABLE_HEIGHT + half[2] + 0.002))
+        y += 2 * half[1] + spacing
+        row_depth = max(row_depth, 2 * half[0])
+    mujoco.mj_forward(scene.model, data)
+    for _ in range(100):
+        mujoco.mj_step(scene.model, data)
+    return scene, data

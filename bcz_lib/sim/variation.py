@@ -89,16 +89,36 @@ ON_SIDE = np.array([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0])
 
 
 def sample_layout(half_sizes: dict[str, np.ndarray], rng: np.random.Generator, *,
-                  lying: frozenset[str] = frozenset(), table_height: float = 0.0,
-                  clearance: float = 0.015, tries: int = 200) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+                  lying: frozenset[str] = frozenset(), optional: frozenset[str] = frozenset(),
+                  table_height: float = 0.0, clearance: float = 0.015,
+                  tries: int = 200) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Non-overlapping resting poses ``{name: (pos, quat)}`` on the table, random yaw.
 
-    Footprints are discs of the bounding box's xy half-diagonal plus ``clearance``;
-    big objects are placed first. Objects in ``lying`` rest on their side (the
-    "stand upright" tasks). Positions start 2 mm above the table; the env lets
-    them settle.
+    Footprints are discs of the bounding box's xy half-diagonal plus ``clearance``.
+    The required objects (those not in ``optional``: the task's own) are placed
+    first, big ones first, then the ``optional`` ones (distractors); an optional
+    object that finds no free spot is left out of the result (a crowded table of
+    a tray, two bowls and five distractors has fewer distractors), a required
+    one that finds none raises ``RuntimeError``. Objects in ``lying`` rest on
+    their side (the "stand upright" tasks). Positions start 2 mm above the
+    table; the env lets them settle.
     """
-    order = sorted(half_sizes, key=lambda n: -float(np.linalg.norm(half_sizes[n][:2])))
+    for attempt in range(LAYOUT_ATTEMPTS):  # an unlucky first placement can block a big object
+        try:
+            return _sample_layout_once(half_sizes, rng, lying, optional, table_height, clearance, tries)
+        except RuntimeError:
+            if attempt == LAYOUT_ATTEMPTS - 1:
+                raise
+    raise AssertionError("unreachable")
+
+
+LAYOUT_ATTEMPTS = 20
+
+
+def _sample_layout_once(half_sizes: dict[str, np.ndarray], rng: np.random.Generator, lying: frozenset[str],
+                        optional: frozenset[str], table_height: float, clearance: float,
+                        tries: int) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    order = sorted(half_sizes, key=lambda n: (n in optional, -float(np.linalg.norm(half_sizes[n][:2]))))
     placed: list[tuple[np.ndarray, float]] = []
     out: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     for name in order:
@@ -120,6 +140,8 @@ def sample_layout(half_sizes: dict[str, np.ndarray], rng: np.random.Generator, *
                 if all(np.linalg.norm(xy - p) >= radius + r + clearance for p, r in placed):
                     break
             else:
+                if name in optional:
+                    continue
                 raise RuntimeError(f"could not place {name!r} without overlap; too many objects")
         placed.append((xy, radius))
         out[name] = (np.array([xy[0], xy[1], table_height + z + 0.002]), quat)

@@ -1,0 +1,522 @@
+"""Actions as state differences: adaptive horizons and action targets (chapter 3; paper §5.2, App. C).
+
+BC-Z does not clone the commands an operator sent at 10 Hz: those are tiny and
+noisy, and a policy trained on them learns to move too slowly and to dither
+(paper §5.2, "State Differences as Actions"; the N = 1 ablation of
+``table:ablation-results``: 3% against 45%). Instead the label of state ``t``
+is the *difference* between the end-effector pose at ``t`` and the pose a
+horizon of ``N`` states ahead, with ``N`` chosen per state (App. C):
+
+    start at N = 1 and increase N until the gripper of state t+N differs from
+    that of state t by more than 0.01, or the L2 norm of the arm-joint
+    difference exceeds 0.05; discard the label when nothing moves any more.
+
+``N`` therefore grows in free space (the arm covers ground quickly, the label
+is large) and shrinks near contact and around gripper changes, where a long
+horizon would cut corners.
+
+This module is read top to bottom in chapter 3:
+
+1. :func:`adaptive_horizons` (App. C) and :func:`fixed_horizons` (the ablation);
+2. :func:`delta_axis_angle` and :func:`state_difference`: the 7-D action that
+   takes the robot from one recorded state to another;
+3. :func:`action_targets`: the label of every state, plus the 10-step
+   open-loop trajectory the policy also predicts (§5.3), with masks;
+   :func:`labels_for_episode` does 1 and 3 for a recorded episode;
+4. ``check_*``: the automatic checks of chapter 3's exercises, which grade a
+   reader's function against the references above
+   (:func:`bcz_lib.exercises.grade`).
+
+Conventions (the same as the action space, :mod:`bcz_lib.sim.controller`)
+---------------------------------------------------------------------------
+An action is ``[dx, dy, dz, dax, day, daz, gripper]``:
+
+* ``dx, dy, dz``: the change of the grip point's position, **world frame**,
+  metres: ``ee_pos[t+N] - ee_pos[t]``.
+* ``dax, day, daz``: the rotation vector (axis times angle, radians, angle in
+  [0, pi]) of the **world-frame** delta ``R_delta = R[t+N] @ R[t].T``, so that
+  ``R[t+N] = R_delta @ R[t]`` -- exactly how the controller composes an action
+  with the current target (``target_rot = rotvec_to_mat(daa) @ base_rot``).
+* ``gripper``: the *absolute* closure target in [0, 1] (1 = closed), the
+  measured closure of state ``t+N`` -- not a difference.
+
+Quaternions are ``(w, x, y, z)`` as MuJoCo and the environment record them;
+they need not be unit (they are normalised) and ``q`` and ``-q`` give the same
+label. Labels are not clipped: the controller clips an executed action to
+``MAX_DXYZ`` / ``MAX_DAA``, the labels keep the recorded motion.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+
+from bcz_lib.exercises import Grade, grade
+
+JOINT_THRESHOLD = 0.05  # radians, L2 norm over the 7 arm joints (App. C)
+GRIPPER_THRESHOLD = 0.01  # closure units, [0, 1] scale (App. C)
+TRAJECTORY_LENGTH = 10  # steps of the open-loop trajectory the policy predicts (§5.3)
+
+
+# --------------------------------------------------------------------------- 1. horizons
+def _as_gripper(gripper: Any, length: int | None = None) -> np.ndarray:
+    """``gripper`` as a float64 (T,) array; a recorded (T, 1) column is accepted too."""
+    g = np.asarray(gripper, dtype=np.float64)
+    if g.ndim == 2 and g.shape[1] == 1:
+        g = g[:, 0]
+    if g.ndim != 1:
+        raise ValueError(f"gripper must have shape (T,) (or (T, 1)), got shape {g.shape}")
+    if length is not None and g.shape[0] != length:
+        raise ValueError(f"gripper has {g.shape[0]} states but the episode has {length}")
+    if not np.all(np.isfinite(g)):
+        raise ValueError("gripper has non-finite values")
+    return g
+
+
+def adaptive_horizons(
+    joint_positions: np.ndarray,
+    gripper: np.ndarray,
+    joint_threshold: float = JOINT_THRESHOLD,
+    gripper_threshold: float = GRIPPER_THRESHOLD,
+) -> np.ndarray:
+    """The adaptive state-difference horizon N of every state (chapter 3; paper App. C).
+
+    Parameters
+    ----------
+    joint_positions
+        (T, J) arm joint positions of one episode, radians (J = 7 for the Panda).
+    gripper
+        (T,) measured gripper closure in [0, 1] (a (T, 1) column is accepted).
+    joint_threshold, gripper_threshold
+        App. C's 0.05 (L2 norm over the joints) and 0.01; must be >= 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        (T,) int64. Entry ``t`` is the smallest ``N >= 1`` such that
+        ``abs(gripper[t+N] - gripper[t]) > gripper_threshold`` or
+        ``norm(joint_positions[t+N] - joint_positions[t]) > joint_threshold``
+        (both inequalities strict), and 0 where no later state of the episode
+        satisfies either: the label is discarded, nothing moves any more. So
+        ``0 <= N[t] <= T - 1 - t``, and the last state is always 0.
+
+    Each state compares its future with *itself* (not with the previous state),
+    so a slow drift is caught once it has added up. O(T^2 J) numpy work, about
+    a millisecond per 100 states.
+    """
+    q = np.asarray(joint_positions, dtype=np.float64)
+    if q.ndim != 2:
+        raise ValueError(f"joint_positions must have shape (T, J), got shape {q.shape}")
+    if not np.all(np.isfinite(q)):
+        raise ValueError("joint_positions has non-finite values")
+    g = _as_gripper(gripper, q.shape[0])
+    for name, value in (("joint_threshold", joint_threshold), ("gripper_threshold", gripper_threshold)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+    horizons = np.zeros(q.shape[0], dtype=np.int64)
+    for t in range(q.shape[0] - 1):
+        joint_moved = np.linalg.norm(q[t + 1:] - q[t], axis=1) > joint_threshold
+        gripper_moved = np.abs(g[t + 1:] - g[t]) > gripper_threshold
+        moved = joint_moved | gripper_moved  # moved[k] is about state t + 1 + k
+        first = int(np.argmax(moved))
+        if moved[first]:
+            horizons[t] = first + 1
+    return horizons
+
+
+def fixed_horizons(T: int, n: int) -> np.ndarray:
+    """Horizon ``n`` for every state it fits: the fixed-N ablation (chapter 3; paper §6, ``table:ablation-results``).
+
+    Returns (T,) int64 with ``n`` where ``t + n <= T - 1`` and 0 (label
+    discarded) for the last ``n`` states, whose target would lie past the end
+    of the episode. In particular N = 1 -- the paper's "no adaptive state-diff"
+    ablation -- labels every state with the difference to the next one, and
+    the last state has no label (there is no next state; it is *not* labelled
+    with a zero action).
+
+    Unlike :func:`adaptive_horizons` this does not discard states where nothing
+    moves: their labels are (near) zero actions, which is part of what the
+    ablation shows.
+    """
+    if int(T) != T or T < 0:
+        raise ValueError(f"T must be an integer >= 0, got {T!r}")
+    if int(n) != n or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    T, n = int(T), int(n)
+    return np.where(np.arange(T) + n <= T - 1, n, 0).astype(np.int64)
+
+
+# --------------------------------------------------------------------------- 2. one state difference
+def _unit_quats(quats: Any, length: int | None = None) -> np.ndarray:
+    q = np.asarray(quats, dtype=np.float64)
+    if q.ndim != 2 or q.shape[1] != 4:
+        raise ValueError(f"ee_quat must have shape (T, 4) (w, x, y, z), got shape {q.shape}")
+    if length is not None and q.shape[0] != length:
+        raise ValueError(f"ee_quat has {q.shape[0]} states but ee_pos has {length}")
+    norms = np.linalg.norm(q, axis=1, keepdims=True)
+    if not np.all(np.isfinite(q)) or np.any(norms < 1e-6):
+        raise ValueError("ee_quat must be finite, non-zero quaternions")
+    return q / norms
+
+
+def delta_axis_angle(quat_from: np.ndarray, quat_to: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking orientation ``quat_from`` to ``quat_to`` (chapter 3; paper §5.2).
+
+    ``quat_from`` and ``quat_to`` are (..., 4) quaternions (w, x, y, z) of
+    rotations ``R_a`` and ``R_b``. Returns (..., 3): axis times angle (radians,
+    angle in [0, pi], the shorter way round) of ``R_b @ R_a.T``, i.e. of the
+    quaternion ``q_b * conj(q_a)``. Executing it as an action rotates ``R_a``
+    onto ``R_b`` (``R_b = R_delta @ R_a``, see :mod:`bcz_lib.sim.controller`).
+    """
+    a = np.asarray(quat_from, dtype=np.float64)
+    b = np.asarray(quat_to, dtype=np.float64)
+    if a.shape[-1:] != (4,) or b.shape[-1:] != (4,):
+        raise ValueError(f"quaternions must have shape (..., 4) (w, x, y, z), got {a.shape} and {b.shape}")
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    aw, av = a[..., :1], -a[..., 1:]  # conj(q_a)
+    bw, bv = b[..., :1], b[..., 1:]
+    w = bw * aw - np.sum(bv * av, axis=-1, keepdims=True)  # Hamilton product q_b * conj(q_a)
+    v = bw * av + aw * bv + np.cross(bv, av)
+    sign = np.where(w < 0, -1.0, 1.0)  # q and -q are the same rotation: take w >= 0
+    w, v = w * sign, v * sign
+    s = np.linalg.norm(v, axis=-1, keepdims=True)  # sin(angle / 2)
+    angle = 2.0 * np.arctan2(s, w)
+    # axis * angle = v * angle / sin(angle / 2); for a tiny angle that ratio tends to 2 (and w to 1)
+    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-12), 2.0)
+    return v * scale
+
+
+def _differences(pos: np.ndarray, quat: np.ndarray, grip: np.ndarray,
+                 src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """(K, 7) actions from states ``src`` to states ``dst`` (index arrays of length K)."""
+    return np.concatenate([pos[dst] - pos[src], delta_axis_angle(quat[src], quat[dst]), grip[dst, None]], axis=1)
+
+
+def _check_poses(ee_pos: Any, ee_quat: Any, gripper: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    pos = np.asarray(ee_pos, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] != 3:
+        raise ValueError(f"ee_pos must have shape (T, 3), got shape {pos.shape}")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("ee_pos has non-finite values")
+    return pos, _unit_quats(ee_quat, pos.shape[0]), _as_gripper(gripper, pos.shape[0])
+
+
+def state_difference(ee_pos: np.ndarray, ee_quat: np.ndarray, gripper: np.ndarray,
+                     t: int, t_next: int) -> np.ndarray:
+    """The 7-D action from state ``t`` to state ``t_next`` of an episode (chapter 3; paper §5.2).
+
+    ``ee_pos`` (T, 3) world-frame metres, ``ee_quat`` (T, 4) (w, x, y, z),
+    ``gripper`` (T,) closure. Returns float64 ``[dx, dy, dz, dax, day, daz,
+    gripper]`` = ``ee_pos[t_next] - ee_pos[t]``, :func:`delta_axis_angle` of
+    the two orientations (world frame), ``gripper[t_next]``.
+    """
+    pos, quat, grip = _check_poses(ee_pos, ee_quat, gripper)
+    T = pos.shape[0]
+    if not (0 <= t < T and 0 <= t_next < T):
+        raise ValueError(f"t = {t} and t_next = {t_next} must both lie in [0, {T - 1}]")
+    return _differences(pos, quat, grip, np.array([t]), np.array([t_next]))[0]
+
+
+# --------------------------------------------------------------------------- 3. every state's targets
+@dataclass(frozen=True)
+class ActionTargets:
+    """The labels of one episode (chapter 3; paper §5.2, §5.3, App. C). T states, L = trajectory length.
+
+    Attributes
+    ----------
+    horizons
+        (T,) int64, the N of every state (0 = no label).
+    keep
+        (T,) bool, states that have a label (``horizons > 0``); train on these only.
+    action
+        (T, 7) float32 ``[dx, dy, dz, dax, day, daz, gripper]`` from state t to
+        state ``t + horizons[t]`` (see the module docstring for frames); zeros
+        where not ``keep``.
+    trajectory
+        (T, L, 7) float32, the open-loop trajectory: step k is the action from
+        ``s_k`` to ``s_{k+1}``, with ``s_0 = t`` and ``s_{k+1} = s_k +
+        horizons[s_k]``. Each step is *relative to its own state* ``s_k``:
+        applied one after the other to the pose of state t they reproduce the
+        poses of ``s_1, s_2, ...``. Step 0 is ``action``. Zeros where masked.
+    trajectory_mask
+        (T, L) bool, False once the chain has run out (a state with horizon 0);
+        ``trajectory_mask[:, 0] == keep``, and a False is never followed by a True.
+    trajectory_index
+        (T, L) int64, the state ``s_{k+1}`` each step reaches, -1 where masked
+        (``ee_pos[trajectory_index]`` gives the waypoints to draw).
+    """
+
+    horizons: np.ndarray
+    keep: np.ndarray
+    action: np.ndarray
+    trajectory: np.ndarray
+    trajectory_mask: np.ndarray
+    trajectory_index: np.ndarray
+
+    @property
+    def xyz(self) -> np.ndarray:
+        """(T, 3) delta position, world frame, metres."""
+        return self.action[:, 0:3]
+
+    @property
+    def axis_angle(self) -> np.ndarray:
+        """(T, 3) delta rotation vector, world frame, radians."""
+        return self.action[:, 3:6]
+
+    @property
+    def gripper(self) -> np.ndarray:
+        """(T,) gripper closure target."""
+        return self.action[:, 6]
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """The fields as a plain dict (what the exercise checks compare)."""
+        return {"keep": self.keep, "action": self.action, "trajectory": self.trajectory,
+                "trajectory_mask": self.trajectory_mask}
+
+
+def _check_horizons(horizons: Any, T: int) -> np.ndarray:
+    h = np.asarray(horizons)
+    if h.shape != (T,):
+        raise ValueError(f"horizons must have shape ({T},) like the episode, got shape {h.shape}")
+    whole_floats = h.dtype.kind == "f" and np.all(np.isfinite(h)) and np.all(h == np.round(h))
+    if h.dtype.kind not in "iu" and not whole_floats:
+        raise ValueError(f"horizons must be integers, got dtype {h.dtype}")
+    h = h.astype(np.int64)
+    bad = np.flatnonzero((h < 0) | (np.arange(T) + h > T - 1))
+    if bad.size:
+        t = int(bad[0])
+        raise ValueError(f"horizons[{t}] = {h[t]} must lie in [0, {T - 1 - t}] (0 = no label; "
+                         f"the target state t + N must exist)")
+    return h
+
+
+def action_targets(ee_pos: np.ndarray, ee_quat: np.ndarray, gripper: np.ndarray, horizons: np.ndarray,
+                   trajectory_length: int = TRAJECTORY_LENGTH) -> ActionTargets:
+    """Action labels and open-loop trajectories of one episode (chapter 3; paper §5.2, App. C).
+
+    Parameters
+    ----------
+    ee_pos
+        (T, 3) grip-point positions, world frame, metres.
+    ee_quat
+        (T, 4) grip-site orientations, quaternions (w, x, y, z), world frame.
+    gripper
+        (T,) measured closure in [0, 1] (a (T, 1) column is accepted).
+    horizons
+        (T,) integers from :func:`adaptive_horizons` or :func:`fixed_horizons`:
+        ``0 <= horizons[t] <= T - 1 - t``, 0 = no label.
+    trajectory_length
+        L, the number of chained steps (10 in the paper).
+
+    Returns
+    -------
+    ActionTargets
+        For every state ``t`` with ``horizons[t] = N > 0``: ``ee_pos[t+N] -
+        ee_pos[t]`` (world frame), the world-frame axis-angle of ``R[t+N] @
+        R[t].T``, ``gripper[t+N]``; and the L-step trajectory chained by the
+        same rule, masked where it runs out. See :class:`ActionTargets`.
+    """
+    pos, quat, grip = _check_poses(ee_pos, ee_quat, gripper)
+    T = pos.shape[0]
+    h = _check_horizons(horizons, T)
+    if int(trajectory_length) != trajectory_length or trajectory_length < 1:
+        raise ValueError(f"trajectory_length must be an integer >= 1, got {trajectory_length!r}")
+    L = int(trajectory_length)
+
+    trajectory = np.zeros((T, L, 7), dtype=np.float32)
+    mask = np.zeros((T, L), dtype=bool)
+    index = np.full((T, L), -1, dtype=np.int64)
+    state = np.arange(T)  # s_k of every start state t
+    alive = np.ones(T, dtype=bool)  # the chain of t has not run out yet
+    for k in range(L):
+        alive &= h[state] > 0
+        src = state[alive]
+        dst = src + h[src]
+        trajectory[alive, k] = _differences(pos, quat, grip, src, dst)
+        mask[alive, k] = True
+        index[alive, k] = dst
+        state = np.where(alive, state + h[state], state)
+    return ActionTargets(horizons=h, keep=h > 0, action=trajectory[:, 0].copy(), trajectory=trajectory,
+                         trajectory_mask=mask, trajectory_index=index)
+
+
+def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["adaptive", "fixed"] = "adaptive",
+                       n: int = 1, *, trajectory_length: int = TRAJECTORY_LENGTH,
+                       joint_threshold: float = JOINT_THRESHOLD,
+                       gripper_threshold: float = GRIPPER_THRESHOLD) -> ActionTargets:
+    """Horizons and targets of one recorded episode (chapter 3; paper §5.2, App. C).
+
+    ``episode`` is a mapping (a dict, an opened ``.npz``) or an object with
+    attributes (:class:`bcz_lib.episodes.Episode`) holding the environment's
+    per-state arrays: ``ee_pos`` (S, 3), ``ee_quat`` (S, 4), ``gripper`` (S,)
+    or (S, 1), ``joints`` (S, 7) (needed for ``mode="adaptive"`` only). A
+    recorded episode of T steps has S = T + 1 states; every state gets a row,
+    and the final one (no future) is never kept. ``mode="adaptive"`` uses
+    :func:`adaptive_horizons` with the given thresholds; ``mode="fixed"`` uses
+    :func:`fixed_horizons` with ``n`` (the ablation; N = 1 is the paper's "no
+    adaptive state-diff").
+    """
+    def get(name: str) -> Any:
+        return episode.get(name) if isinstance(episode, Mapping) else getattr(episode, name, None)
+
+    needed = ("ee_pos", "ee_quat", "gripper") + (("joints",) if mode == "adaptive" else ())
+    missing = [name for name in needed if get(name) is None]
+    if missing:
+        raise KeyError(f"episode lacks {', '.join(missing)}")
+    if mode == "adaptive":
+        horizons = adaptive_horizons(get("joints"), get("gripper"), joint_threshold, gripper_threshold)
+    elif mode == "fixed":
+        horizons = fixed_horizons(np.asarray(get("ee_pos")).shape[0], n)
+    else:
+        raise ValueError(f"mode must be 'adaptive' or 'fixed', got {mode!r}")
+    return action_targets(get("ee_pos"), get("ee_quat"), get("gripper"), horizons, trajectory_length)
+
+
+# --------------------------------------------------------------------------- 4. exercise checks
+def _random_quat(rng: np.random.Generator) -> np.ndarray:
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
+
+
+def _axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    return np.r_[np.cos(angle / 2), np.sin(angle / 2) * axis]
+
+
+def _synthetic_episode(rng: np.random.Generator, T: int, J: int = 7) -> dict[str, np.ndarray]:
+    """A random episode with moves, pauses (exactly repeated states), slow drifts and gripper changes."""
+    kinds = rng.choice(["move", "pause", "drift", "grip"], size=T - 1, p=[0.45, 0.25, 0.15, 0.15])
+    joints, grip = [np.round(rng.uniform(-1, 1, J), 3)], [0.0]
+    pos, quat = [rng.uniform([0.3, -0.2, 0.05], [0.7, 0.2, 0.4])], [_random_quat(rng)]
+    for kind in kinds:
+        scale = {"move": 0.04, "pause": 0.0, "drift": 0.004, "grip": 0.002}[kind]
+        joints.append(np.round(joints[-1] + rng.normal(0, scale, J), 4))
+        grip.append(float(np.clip(grip[-1] + (rng.choice([-0.6, 0.6]) if kind == "grip" else 0.0)
+                                  + rng.normal(0, 0.003 if kind != "pause" else 0.0), 0, 1)))
+        pos.append(pos[-1] + rng.normal(0, scale / 2, 3))
+        turn = _axis_angle_quat(rng.normal(size=3), rng.normal(0, 5 * scale))
+        w1, v1, w2, v2 = turn[0], turn[1:], quat[-1][0], quat[-1][1:]
+        quat.append(np.r_[w1 * w2 - v1 @ v2, w1 * v2 + w2 * v1 + np.cross(v1, v2)])  # world-frame turn
+    return {"joints": np.array(joints), "gripper": np.array(grip), "ee_pos": np.array(pos),
+            "ee_quat": np.array(quat)}
+
+
+def _horizon_cases() -> list[tuple[Any, ...]]:
+    """Small hand-made cases first (short messages), then ties, ends of episodes, random episodes."""
+    still = np.zeros((4, 2))
+    cases: list[tuple[Any, ...]] = [
+        (np.array([[0.0], [0.1], [0.2], [0.3]]), np.zeros(4), 0.05, 0.01),  # always moving: N = 1, last 0
+        (still, np.zeros(4), 0.05, 0.01),  # nothing moves: every label discarded
+        (np.array([[0.0], [0.03], [0.06], [0.09], [0.12]]), np.zeros(5), 0.05, 0.01),  # slow: N = 2
+        (np.zeros((5, 1)), np.array([0.0, 0.0, 0.0, 1.0, 1.0]), 0.05, 0.01),  # the gripper closes
+        (np.array([[0.0], [0.05], [0.1]]), np.array([0.0, 0.25, 0.5]), 0.05, 0.25),  # exact ties: not a move
+        (np.array([[0.0, 0.0], [0.03, 0.04], [0.03, 0.04], [0.06, 0.08]]), np.zeros(4), 0.05, 0.01),  # L2 tie
+        (np.array([[0.0], [0.0], [0.001], [0.001]]), np.array([0.0, 0.0, 0.0, 0.002]), 0.0, 0.0),  # zero thresholds
+        (np.zeros((1, 7)), np.zeros(1), 0.05, 0.01),  # a single state
+    ]
+    rng = np.random.default_rng(3)
+    for T in (8, 12, 20, 40):
+        ep = _synthetic_episode(rng, T)
+        cases.append((ep["joints"], ep["gripper"], 0.05, 0.01))
+    ep = _synthetic_episode(rng, 30)
+    cases.append((ep["joints"], ep["gripper"], 0.1, 0.3))
+    return cases
+
+
+def check_adaptive_horizons(fn: Callable[..., Any]) -> Grade:
+    """Chapter 3's exercise: grade a reader's ``adaptive_horizons(joint_positions, gripper, joint_threshold, gripper_threshold)``.
+
+    Compared with :func:`adaptive_horizons` on tiny hand-made episodes (constant
+    motion, no motion, a slow drift, a gripper change, values exactly at the
+    thresholds, zero thresholds, a single state) and on random episodes with
+    pauses and gripper changes (paper App. C).
+    """
+    return grade("adaptive_horizons", fn, adaptive_horizons, _horizon_cases(),
+                 hint="start at N = 1 for every state, compare state t+N with state t itself (not with t+N-1), "
+                      "use strict '>' for both thresholds, and return 0 when no later state moves enough.")
+
+
+def _comparable(result: Any) -> dict[str, np.ndarray]:
+    """A result of ``action_targets`` (an :class:`ActionTargets` or a dict with its keys), masked entries zeroed."""
+    get = result.get if isinstance(result, Mapping) else lambda k: getattr(result, k)
+    keep = np.asarray(get("keep"), dtype=bool)
+    mask = np.asarray(get("trajectory_mask"), dtype=bool)
+    action = np.asarray(get("action"), dtype=np.float64)
+    trajectory = np.asarray(get("trajectory"), dtype=np.float64)
+    return {"keep": keep, "action": np.where(keep[:, None], action, 0.0), "trajectory_mask": mask,
+            "trajectory": np.where(mask[..., None], trajectory, 0.0)}
+
+
+def _target_cases() -> list[tuple[Any, ...]]:
+    """(ee_pos, ee_quat, gripper, horizons, trajectory_length) cases, simplest first."""
+    yaw = np.array([0.0, 0.2, 0.5, 0.5])
+    down = np.stack([np.zeros(4), np.cos(yaw / 2), np.sin(yaw / 2), np.zeros(4)], axis=1)  # Rz(yaw) @ Rx(pi)
+    cases: list[tuple[Any, ...]] = [
+        (np.array([[0.5, 0.0, 0.2], [0.52, 0.0, 0.2], [0.55, 0.01, 0.2], [0.55, 0.01, 0.2]]),
+         down, np.array([0.0, 0.0, 1.0, 1.0]), np.array([1, 1, 0, 0]), 3),
+        (np.array([[0.5, 0.0, 0.2], [0.52, 0.0, 0.2], [0.55, 0.01, 0.2], [0.55, 0.01, 0.2]]),
+         down, np.array([0.0, 0.0, 1.0, 1.0]), np.array([2, 1, 1, 0]), 3),
+    ]
+    rng = np.random.default_rng(5)
+    for T, length in ((10, 10), (16, 4), (30, 10)):
+        ep = _synthetic_episode(rng, T)
+        horizons = adaptive_horizons(ep["joints"], ep["gripper"])
+        cases.append((ep["ee_pos"], ep["ee_quat"], ep["gripper"], horizons, length))
+    ep = _synthetic_episode(rng, 12)
+    ep["ee_quat"][::2] *= -1  # the same orientations, written with the other sign
+    cases.append((ep["ee_pos"], ep["ee_quat"], ep["gripper"], fixed_horizons(12, 3), 10))
+    return cases
+
+
+def check_action_targets(fn: Callable[..., Any]) -> Grade:
+    """Chapter 3's exercise: grade a reader's ``action_targets(ee_pos, ee_quat, gripper, horizons, trajectory_length)``.
+
+    The answer may return an :class:`ActionTargets` or a dict with at least
+    ``keep``, ``action`` (T, 7), ``trajectory`` (T, L, 7) and
+    ``trajectory_mask`` (T, L); values under a False mask are ignored. Cases: a
+    4-state episode turning about the world z axis while pointing down (a
+    body-frame axis-angle gets the sign wrong), random episodes with adaptive
+    horizons, and quaternions written with either sign (paper §5.2, App. C).
+    """
+    hints = {
+        "keep": "keep[t] is horizons[t] > 0.",
+        "action": "XYZ is ee_pos[t+N] - ee_pos[t]; the rotation is the axis-angle of R[t+N] @ R[t].T (world frame), "
+                  "the shorter way round (angle in [0, pi]); the gripper target is gripper[t+N].",
+        "trajectory_mask": "the chain s_0 = t, s_(k+1) = s_k + horizons[s_k] runs out at the first s_k whose "
+                           "horizon is 0; every later step is masked too.",
+        "trajectory": "step k is the action from s_k to s_(k+1), relative to s_k (not to t), by the same rule as "
+                      "`action`.",
+    }
+    cases = _target_cases()
+    for field, hint in hints.items():  # one field at a time, so a message shows only the part that is wrong
+        result = grade("action_targets", lambda *a, f=field: _comparable(fn(*a))[f],
+                       lambda *a, f=field: _comparable(action_targets(*a))[f], cases, atol=1e-5, hint=hint)
+        if not result.passed:
+            if result.message.startswith("not attempted"):
+                return result
+            return Grade(result.exercise, False, f"`{field}` differs: {result.message}")
+    return result
+
+
+def _state_cases() -> list[tuple[Any, ...]]:
+    pos, quat, grip, _, _ = _target_cases()[0]
+    cases: list[tuple[Any, ...]] = [(pos, quat, grip, t, t_next) for t, t_next in ((0, 1), (1, 2), (0, 2), (2, 3))]
+    ep = _synthetic_episode(np.random.default_rng(7), 20)
+    cases += [(ep["ee_pos"], ep["ee_quat"], ep["gripper"], t, t + n) for t, n in ((0, 5), (4, 1), (7, 12), (19, 0))]
+    return cases
+
+
+def check_state_difference(fn: Callable[..., Any]) -> Grade:
+    """Chapter 3's exercise: grade a reader's ``state_difference(ee_pos, ee_quat, gripper, t, t_next)`` (one state's target).
+
+    Compared with :func:`state_difference`: the 7-D action from state ``t`` to
+    state ``t_next`` (paper §5.2).
+    """
+    return grade("state_difference", fn, state_difference, _state_cases(), atol=1e-5,
+                 hint="[ee_pos[t_next] - ee_pos[t], axis-angle of R[t_next] @ R[t].T (world frame, angle in "
+                      "[0, pi]), gripper[t_next]].")
