@@ -59,10 +59,12 @@ def _place_inside(env, name: str, container: str) -> None:
         z = base[2] + c.floor_z + spec.half_size[2] + 0.01
         env.set_object_pose(name, [base[0], base[1], z])
         return
-    # Longer than the opening: its foot against the inside of one wall, leaning on the far rim.
+    # Longer than the opening: its foot against the inside of one wall, leaning on the far
+    # rim of a bowl; standing almost upright in a tall cup (leaning on a cup's rim tips it).
     rim = c.wall_height + 0.01
-    pitch = math.atan2(rim, 2 * opening)
-    offset = -opening + half_length * math.cos(pitch) + 0.005
+    tall = c.wall_height > opening
+    pitch = math.radians(80) if tall else math.atan2(rim, 2 * opening)
+    offset = 0.0 if tall else -opening + half_length * math.cos(pitch) + 0.005
     z = base[2] + c.floor_z + half_length * math.sin(pitch) + spec.half_size[2] + 0.005
     quat = (math.cos(pitch / 2), 0.0, -math.sin(pitch / 2), 0.0)  # tilt the +x end up
     env.set_object_pose(name, [base[0] + offset, base[1], z], quat)

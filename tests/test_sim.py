@@ -72,10 +72,10 @@ def test_containers_hold_what_is_teleported_inside():
     sc, d = _scene(["apple", "ceramic bowl", "tray", "sponge", "paper cup", "grapes"])
     S.set_object_pose(sc, d, "ceramic bowl", [0.5, -0.2, 0.03])
     S.set_object_pose(sc, d, "tray", [0.5, 0.15, 0.016])
-    S.set_object_pose(sc, d, "paper cup", [0.65, 0.0, 0.053])
+    S.set_object_pose(sc, d, "paper cup", [0.65, -0.05, 0.053])  # clear of the tray (y >= 0.04)
     S.set_object_pose(sc, d, "apple", [0.5, -0.2, 0.12])
     S.set_object_pose(sc, d, "sponge", [0.52, 0.17, 0.08])
-    S.set_object_pose(sc, d, "grapes", [0.65, 0.0, 0.16])
+    S.set_object_pose(sc, d, "grapes", [0.65, -0.05, 0.16])
     _steps(sc, d, 1000)
     ws = S.world_state(sc, d)
     for item, cont in (("apple", "ceramic bowl"), ("sponge", "tray"), ("grapes", "paper cup")):

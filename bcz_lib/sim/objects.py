@@ -111,12 +111,15 @@ def _ring(radius: float, height: float, rgba, n: int, z0: float = 0.0, floor: bo
     """A hollow round container: ``n`` box walls on a circle plus a floor (outer radius ``radius``)."""
     r_mid = radius - WALL / 2
     half_chord = r_mid * math.tan(math.pi / n) + 0.0015  # slight overlap: no gaps between walls
-    # Floor: two boxes at 0 and 45 degrees (an octagon). Boxes, not a cylinder: MuJoCo's
-    # dedicated box-box/box-sphere collisions hold flat things reliably, while a flat
-    # cylinder-on-cylinder contact is degenerate and let an apple sink through.
-    apothem = (radius - 0.001) * math.cos(math.pi / 8)
-    geoms = [Geom("box", (apothem, apothem, WALL / 2), (0, 0, z0 + WALL / 2), (0, 0, yaw), rgba)
-             for yaw in (0.0, math.pi / 4)] if floor else []
+    # Floor: three squares turned by 30 degrees, their corners on the outer radius, so
+    # nothing sticks out of the walls and the floor reaches within ~0.82 of the radius
+    # (under the walls' inner face for cups, a centimetre short of it for the bowls).
+    # Boxes, not a cylinder: MuJoCo's dedicated box-box/box-sphere collisions hold flat
+    # things reliably, while a flat cylinder-on-cylinder contact is degenerate and let an
+    # apple sink through.
+    half_side = (radius - 0.001) / math.sqrt(2.0)
+    geoms = [Geom("box", (half_side, half_side, WALL / 2), (0, 0, z0 + WALL / 2), (0, 0, yaw), rgba)
+             for yaw in (0.0, math.pi / 6, math.pi / 3)] if floor else []
     base = z0 + 0.001  # walls end 1 mm above the table: only the floor touches it (fewer contacts)
     for k in range(n):
         a = 2 * math.pi * k / n
