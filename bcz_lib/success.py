@@ -26,6 +26,10 @@ Thresholds (metres, seconds, radians), each with its justification:
   rocking bowl but not a carry.
 * ``HELD_DEBOUNCE_STEPS = 3`` -- "grasped" means held (gripper contact, no table
   contact) for 0.3 s in a row, so one flickering contact does not count.
+* ``PUSH_HELD_MIN_LIFT = 0.005`` -- for push, a held step also needs the object
+  5 mm above its start: a *sliding* object's table contact flickers for many
+  physics steps in a row (MuJoCo's soft contacts chatter while sliding; the
+  object stays within 1-2 mm of the table), which is not a grasp.
 * ``DRAG_MIN_DISPLACEMENT = 0.15`` -- as for push; the xy path while touching the
   gripper must also reach it (the hand moved the object).
 * ``DRAG_MAX_LIFT = 0.05`` -- a dragged object stays low: below the lift height.
@@ -99,6 +103,7 @@ TABLE_PLACE_MIN_DISPLACEMENT = 0.10
 PUSH_MIN_DISPLACEMENT = 0.15
 PUSH_MAX_LIFT = 0.03
 HELD_DEBOUNCE_STEPS = 3
+PUSH_HELD_MIN_LIFT = 0.005
 DRAG_MIN_DISPLACEMENT = 0.15
 DRAG_MAX_LIFT = 0.05
 KNOCK_OVER_TILT = math.radians(60.0)
@@ -369,7 +374,8 @@ class PlaceOverDetector(_SingleObject):
 class PushDetector(_SingleObject):
     """push ("push X across the table"): moved > :data:`PUSH_MIN_DISPLACEMENT` in xy, never lifted > :data:`PUSH_MAX_LIFT`, never grasped.
 
-    "Grasped" = held for :data:`HELD_DEBOUNCE_STEPS` consecutive steps.
+    "Grasped" = held, and lifted more than :data:`PUSH_HELD_MIN_LIFT`, for
+    :data:`HELD_DEBOUNCE_STEPS` consecutive steps.
     """
 
     def _reset(self, state: WorldState) -> None:
@@ -378,8 +384,9 @@ class PushDetector(_SingleObject):
         self.grasped = False
 
     def _update(self, state: WorldState) -> bool:
-        _, _, displacement = self._track(state)
-        self.held_run = self.held_run + 1 if state.held(self.name) else 0
+        _, lift, displacement = self._track(state)
+        held = state.held(self.name) and lift > PUSH_HELD_MIN_LIFT
+        self.held_run = self.held_run + 1 if held else 0
         self.grasped = self.grasped or self.held_run >= HELD_DEBOUNCE_STEPS
         self.diagnostics["grasped"] = float(self.grasped)
         return displacement > PUSH_MIN_DISPLACEMENT and self.max_lift <= PUSH_MAX_LIFT and not self.grasped

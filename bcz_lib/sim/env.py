@@ -57,6 +57,7 @@ STEP_LIMITS: dict[str, int] = {
     "pick-place": 150, "wipe": 200, "circle": 200, "stack": 250,
 }
 DEFAULT_STEP_LIMIT = 150
+CONTACT_SAMPLE_EVERY = 5  # physics steps between contact samples: 10 per control step
 UNSTABLE_SPEED = 20.0  # m/s or rad/s of any dof: the simulation has blown up
 
 
@@ -108,6 +109,7 @@ class BCZEnv(gym.Env):
         self.data: mujoco.MjData | None = None
         self.controller: DiffIKController | None = None
         self.steps = 0
+        self._touched: set[frozenset[str]] | None = None
 
         s = self.image_size
         self.observation_space = spaces.Dict({
@@ -155,6 +157,7 @@ class BCZEnv(gym.Env):
         for _ in range(SETTLE_STEPS):
             mujoco.mj_step(self.model, d)
         self.controller.reset(d)
+        self._touched = None
         self.steps = 0
         state = self.world_state()
         self._detector.reset(state)
@@ -165,8 +168,12 @@ class BCZEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         executed = self.controller.apply(self.data, action)
         m, d = self.model, self.data
-        for _ in range(SUBSTEPS):
+        touched: set[frozenset[str]] = set()
+        for k in range(1, SUBSTEPS + 1):
             mujoco.mj_step(m, d)
+            if k % CONTACT_SAMPLE_EVERY == 0:
+                touched |= _scene.contact_pairs(self.scene, d)
+        self._touched = touched
         self.steps += 1
         unstable = not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
                         and float(np.abs(d.qvel).max(initial=0.0)) < UNSTABLE_SPEED)
@@ -191,13 +198,19 @@ class BCZEnv(gym.Env):
         }
 
     def world_state(self) -> WorldState:
-        """The :class:`WorldState` of the current step (what success detectors read)."""
-        return _scene.world_state(self.scene, self.data)
+        """The :class:`WorldState` of the current step (what success detectors read).
+
+        Its contacts are every pair that touched at any of the step's sampled
+        substeps (:data:`CONTACT_SAMPLE_EVERY`), since soft contacts of sliding or
+        pressed objects chatter; after ``reset`` or a teleport, the contacts of now.
+        """
+        return _scene.world_state(self.scene, self.data, self._touched)
 
     def set_object_pose(self, name: str, pos: Sequence[float], quat: Sequence[float] = (1, 0, 0, 0)) -> None:
         """Teleport object ``name`` (zero velocity) and recompute derived quantities."""
         _scene.set_object_pose(self.scene, self.data, name, pos, quat)
         mujoco.mj_forward(self.model, self.data)
+        self._touched = None
 
     def render_frame(self, width: int, height: int | None = None,
                      camera: int | str | mujoco.MjvCamera = _scene.CAMERA) -> np.ndarray:

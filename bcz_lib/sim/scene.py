@@ -306,8 +306,37 @@ def gripper_opening(scene: Scene, data: mujoco.MjData) -> float:
     return float(data.qpos[scene.finger_qpos].sum())
 
 
-def world_state(scene: Scene, data: mujoco.MjData) -> WorldState:
-    """Snapshot of ``data`` as a :class:`WorldState` (call after ``mj_forward``/``mj_step``)."""
+CONTACT_DIST = 1e-3  # metres: a contact counts as touching up to 1 mm apart
+
+
+@functools.lru_cache(maxsize=64)
+def _label_ids(labels: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
+    names = tuple(sorted({lab for lab in labels if lab}))
+    index = {name: i + 1 for i, name in enumerate(names)}  # 0 = no label
+    return np.array([index.get(lab, 0) for lab in labels], np.int32), ("",) + names
+
+
+def contact_pairs(scene: Scene, data: mujoco.MjData) -> set[frozenset[str]]:
+    """The labelled things touching now: pairs of object names, ``"gripper"``, ``"table"``, ``"arm"``."""
+    if data.ncon == 0:
+        return set()
+    ids, names = _label_ids(tuple(scene.geom_label))
+    geoms = data.contact.geom[: data.ncon]
+    close = data.contact.dist[: data.ncon] <= CONTACT_DIST
+    a, b = ids[geoms[close, 0]], ids[geoms[close, 1]]
+    keep = (a > 0) & (b > 0) & (a != b)
+    lo, hi = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
+    return {frozenset((names[i], names[j])) for i, j in set(zip(lo.tolist(), hi.tolist()))}
+
+
+def world_state(scene: Scene, data: mujoco.MjData, contacts: set[frozenset[str]] | None = None) -> WorldState:
+    """Snapshot of ``data`` as a :class:`WorldState` (call after ``mj_forward``/``mj_step``).
+
+    ``contacts`` overrides the instantaneous :func:`contact_pairs`: the env passes
+    every pair that touched at any sampled substep of the control step, because
+    a sliding or pressed object's soft contact chatters (touches on some
+    physics steps, not others) and one instant per 0.1 s would miss it.
+    """
     objects = {}
     for name in scene.objects:
         spec = object_spec(name)
@@ -317,15 +346,7 @@ def world_state(scene: Scene, data: mujoco.MjData) -> WorldState:
                                     container=spec.container)
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, data.site_xmat[scene.grip_site])
-    labels = scene.geom_label
-    pairs = set()
-    for k in range(data.ncon):
-        c = data.contact[k]
-        if c.dist > 1e-3:
-            continue
-        a, b = labels[c.geom[0]], labels[c.geom[1]]
-        if a and b and a != b:
-            pairs.add(frozenset((a, b)))
+    pairs = contact_pairs(scene, data) if contacts is None else contacts
     return WorldState(objects=objects, ee_pos=data.site_xpos[scene.grip_site].copy(), ee_quat=quat,
                       gripper_opening=gripper_opening(scene, data), contacts=frozenset(pairs),
                       table_height=TABLE_HEIGHT)
