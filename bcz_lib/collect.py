@@ -1,0 +1,504 @@
+"""``bcz collect``: resumable, parallel collection of expert demonstrations (chapter 2; paper §4, App. B).
+
+BC-Z began with an expert-only phase: operators demonstrated each task from
+start to finish (§4), with the task drawn at random at the start of every
+episode -- letting operators choose biased the data towards easy scenes (App. B,
+"Robotic Teleoperation"). :func:`collect` does the same in simulation:
+
+* **Schedule** (:func:`schedule`): from ``--seed``, a random permutation of
+  ``episodes_per_task`` copies of every task (uniform, not operator-chosen),
+  and per episode an operator (one of 7), a robot (one of 12) and an env seed.
+  Episode ``i`` is a pure function of the arguments and ``i``; it is written to
+  ``<out>/episodes/<i:06d>.npz``.
+* **Workers**: ``--workers W`` processes (``spawn``) each run whole episodes
+  (a scripted operator driving a :class:`~bcz_lib.teleop.TeleopSession`) and
+  write the episode file atomically (:func:`bcz_lib.episodes.write_episode`);
+  the parent alone writes the catalog (``<out>/catalog.sqlite``), one
+  transaction per episode, after the file is complete. ``W = 1`` runs in-process.
+* **Resumable**: killed at any moment (even ``SIGKILL``), the same command
+  again skips catalogued episodes, catalogues complete files the parent had
+  not yet recorded, deletes stray temp files and unreadable files, and
+  collects the rest (and re-collects a catalogued episode whose file was
+  deleted); ``bcz db check`` is then clean. The arguments that define
+  the dataset are stored in ``<out>/collect.json``; a rerun with different
+  ones is refused (use another ``--out``).
+* **Splits**: training tasks go to ``train`` (or ``--split val``); held-out
+  tasks may be collected only as ``heldout-eval`` (evaluation scenes, human
+  videos) -- never for training.
+* Unknown task sentences fail before any work starts
+  (:class:`~bcz_lib.tasks.UnknownTaskError` naming the closest tasks).
+
+``--expert scripted`` (default) uses :func:`bcz_lib.experts.expert_for`;
+``--expert stand-in`` uses :class:`StandInExpert`, a trivial "move above the
+first object and close the gripper" operator for tests and benchmarks that
+must not depend on expert quality (its episodes are mostly failures).
+``--max-steps`` caps episode length (tests); ``--mislabel-rate p`` makes the
+scripted operator press the wrong label button with probability ``p``, as the
+paper's operators occasionally did (App. G; the file's ``detector_success``
+keeps the truth, chapter 2's re-annotation exercise uses it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from bcz_lib.episodes import CorruptEpisodeError, is_temp_file, read_metadata
+from bcz_lib.operators import OPERATORS
+from bcz_lib.sim.variation import N_ROBOTS
+from bcz_lib.tasks import Task, get_task, train_tasks
+
+EXPERTS: tuple[str, ...] = ("scripted", "stand-in")
+MANIFEST = "collect.json"
+EPISODE_DIR = "episodes"
+
+
+class CollectArgumentsError(ValueError):
+    """Arguments that cannot start (or resume) a collection; raised before any work."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """Everything that determines one scheduled episode."""
+
+    index: int
+    task: str
+    operator: str
+    robot: int
+    seed: int
+    split: str
+    mislabel: bool = False
+
+    @property
+    def relpath(self) -> str:
+        """The episode file, relative to the output directory."""
+        return f"{EPISODE_DIR}/{self.index:06d}.npz"
+
+
+def default_split(task: Task, split: str = "train") -> str:
+    """``heldout-eval`` for a held-out task, else ``split`` (``train`` / ``val``)."""
+    return "heldout-eval" if task.family == "heldout" else split
+
+
+def schedule(tasks: Sequence[str | Task], episodes_per_task: int, seed: int = 0, *, split: str = "train",
+             mislabel_rate: float = 0.0) -> list[EpisodeSpec]:
+    """The seeded episode sequence: ``episodes_per_task`` of each task in uniformly random order (App. B).
+
+    Operators, robots, env seeds and mislabels are drawn per episode from the
+    same generator, so the whole dataset is a function of the arguments.
+    """
+    resolved = [get_task(t) for t in tasks]
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(np.repeat(np.arange(len(resolved)), int(episodes_per_task)))
+    n = len(order)
+    operators = rng.integers(len(OPERATORS), size=n)
+    robots = rng.integers(N_ROBOTS, size=n)
+    seeds = rng.integers(2**31 - 1, size=n)
+    mislabels = rng.random(n) < float(mislabel_rate)
+    return [EpisodeSpec(i, resolved[k].sentence, OPERATORS[operators[i]].name, int(robots[i]), int(seeds[i]),
+                        default_split(resolved[k], split), bool(mislabels[i])) for i, k in enumerate(order)]
+
+
+class StandInExpert:
+    """A trivial operator for tests and benchmarks: go above the first object, descend, close the gripper."""
+
+    def __init__(self, task: Task | str, operator: Any = None, seed: int = 0) -> None:
+        self.task = get_task(task)
+        self.seed = seed
+        self._t = 0
+
+    def reset(self, env: Any) -> None:
+        self._t = 0
+
+    def act(self, env: Any) -> np.ndarray:
+        from bcz_lib.sim.controller import MAX_DXYZ
+
+        self._t += 1
+        grip = env.data.site_xpos[env.scene.grip_site]
+        objects = env.world_state().objects
+        name = self.task.objects[0] if self.task.objects and self.task.objects[0] in objects else next(iter(objects))
+        goal = np.asarray(objects[name].pos, float) + np.array([0.0, 0.0, 0.12 if self._t < 8 else 0.02])
+        delta = goal - grip
+        norm = float(np.linalg.norm(delta))
+        if norm > MAX_DXYZ:
+            delta *= MAX_DXYZ / norm
+        return np.r_[delta, 0.0, 0.0, 0.0, 1.0 if norm < 0.02 else 0.0].astype(np.float32)
+
+
+def make_expert(kind: str, task: str, operator: str, seed: int) -> Any:
+    """The operator that drives one episode: a scripted expert or the stand-in."""
+    if kind == "stand-in":
+        return StandInExpert(task, operator, seed)
+    if kind == "scripted":
+        from bcz_lib.experts import expert_for
+
+        return expert_for(task, operator, seed)
+    raise ValueError(f"expert must be one of {EXPERTS}, got {kind!r}")
+
+
+# --------------------------------------------------------------------------- worker side
+def _init_worker() -> None:
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    if sys.platform.startswith("linux"):  # die with the parent, even when it is SIGKILLed
+        try:
+            import ctypes
+            import signal
+
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+            if os.getppid() == 1:  # the parent is already gone
+                os._exit(1)
+        except OSError:
+            pass
+
+
+_CAMERA: Any = None
+
+
+def _shared_camera() -> Any:
+    """One offscreen camera (one GL context) per process, reused by every episode it runs.
+
+    A fresh GL context per episode costs about 0.2 s of context and scene
+    upload on Mesa's software GL; sharing one makes episode start-up ~0.05 s.
+    """
+    global _CAMERA
+    if _CAMERA is None:
+        from bcz_lib.sim.render import Camera
+
+        _CAMERA = Camera(cache_size=8)
+    return _CAMERA
+
+
+def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
+    """Run and write one episode (in a worker); return ``(index, relpath, cpu seconds)``. Never touches the catalog."""
+    from bcz_lib.sim.env import make_env
+    from bcz_lib.teleop import TeleopSession, record_scripted
+
+    spec, cfg, out = job
+    cpu0 = time.process_time()
+    env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.seed,
+                   image_size=cfg["image_size"], max_steps=cfg["max_steps"])
+    own, env._camera = env._camera, _shared_camera()  # the env's renderer, swapped for the process-wide one
+    own.close()
+    try:
+        expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed)
+        session = TeleopSession(env, operator=spec.operator, kind="expert", split=spec.split)
+        record_scripted(session, expert, seed=spec.seed, path=Path(out) / spec.relpath, mislabel=spec.mislabel)
+    except Exception as e:  # noqa: BLE001 - name the episode; the finished ones stay catalogued
+        raise RuntimeError(f"episode {spec.index} ({spec.task!r}, operator {spec.operator}, robot {spec.robot}, "
+                           f"seed {spec.seed}) failed: {type(e).__name__}: {e}. Episodes finished so far are "
+                           f"kept; rerun the same command to resume.") from None
+    finally:
+        env._camera = None  # the shared camera outlives the env
+        env.close()
+    return spec.index, spec.relpath, time.process_time() - cpu0
+
+
+# --------------------------------------------------------------------------- parent side
+@dataclass
+class CollectResult:
+    """Summary of one :func:`collect` call."""
+
+    out: str
+    catalog: str
+    total: int  # episodes in the schedule
+    already: int  # catalogued (with their file) before this call
+    recovered: int  # complete files of a killed run, catalogued now
+    repaired: int  # catalogued episodes whose file was missing, collected again
+    collected: int  # episodes run by this call
+    steps: int  # control steps of the episodes run by this call
+    workers: int
+    startup_s: float  # spawning and warming the workers
+    elapsed_s: float  # from workers ready to the last episode catalogued
+    worker_cpu_s: float = 0.0  # CPU seconds spent running episodes (all workers)
+    parent_cpu_s: float = 0.0  # CPU seconds of the parent besides that (catalog, checks)
+
+    @property
+    def episodes_per_s(self) -> float:
+        return self.collected / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.steps / self.elapsed_s if self.elapsed_s > 0 else 0.0
+
+
+def _manifest(specs_args: dict, out: Path) -> None:
+    path = out / MANIFEST
+    if path.exists():
+        old = json.loads(path.read_text())
+        if old != specs_args:
+            diff = {k: (old.get(k), specs_args.get(k)) for k in sorted(set(old) | set(specs_args))
+                    if old.get(k) != specs_args.get(k)}
+            raise CollectArgumentsError(
+                f"{str(out)!r} holds a collection made with other arguments ({diff}, as (stored, given)); "
+                f"resume with the same arguments or choose another --out")
+        return
+    tmp = out / f".{MANIFEST}.tmp"
+    tmp.write_text(json.dumps(specs_args, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
+            distractors: int | str = "4-5", image_size: int = 64, seed: int = 0, expert: str = "scripted",
+            max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
+            progress: bool = True) -> CollectResult:
+    """Collect (or resume collecting) ``episodes_per_task`` demonstrations of each task into ``out``.
+
+    See the module docstring. Raises :class:`~bcz_lib.tasks.UnknownTaskError`
+    or :class:`CollectArgumentsError` before any episode is run.
+    """
+    from tqdm import tqdm
+
+    from bcz_lib.catalog import Catalog
+    from bcz_lib.sim.env import parse_distractors
+
+    resolved = [get_task(t) for t in tasks]  # unknown sentences fail here, before any work
+    if not resolved:
+        raise CollectArgumentsError("no tasks given (use --tasks SENTENCE ... or --all-train)")
+    if episodes_per_task < 1 or workers < 1:
+        raise CollectArgumentsError("--episodes-per-task and --workers must be at least 1")
+    if split not in ("train", "val"):
+        raise CollectArgumentsError(f"--split is 'train' or 'val' for training tasks (held-out tasks always go "
+                                    f"to 'heldout-eval'), got {split!r}")
+    if expert not in EXPERTS:
+        raise CollectArgumentsError(f"--expert must be one of {EXPERTS}, got {expert!r}")
+    lo, hi = parse_distractors(distractors)
+    distractors = str(lo) if lo == hi else f"{lo}-{hi}"
+    for t in resolved:  # an expert that cannot be built fails now too
+        try:
+            make_expert(expert, t.sentence, OPERATORS[0].name, 0)
+        except Exception as e:  # noqa: BLE001 - reported as bad arguments, before any work
+            raise CollectArgumentsError(f"no {expert} expert for {t.sentence!r} ({type(e).__name__}: {e}); "
+                                        f"`--expert stand-in` runs without the scripted experts") from e
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    cfg = {"tasks": [t.sentence for t in resolved], "episodes_per_task": int(episodes_per_task), "seed": int(seed),
+           "distractors": distractors, "image_size": int(image_size), "expert": expert,
+           "max_steps": None if max_steps is None else int(max_steps), "split": split,
+           "mislabel_rate": float(mislabel_rate)}
+    _manifest(cfg, out)
+    specs = schedule(resolved, episodes_per_task, seed, split=split, mislabel_rate=mislabel_rate)
+
+    (out / EPISODE_DIR).mkdir(exist_ok=True)
+    for p in (out / EPISODE_DIR).iterdir():  # debris of a killed writer
+        if is_temp_file(p):
+            p.unlink(missing_ok=True)
+
+    cat = Catalog(out)
+    try:
+        catalogued = cat.paths()
+        already = recovered = repaired = 0
+        pending: list[EpisodeSpec] = []
+        for s in specs:
+            if s.relpath in catalogued:
+                if (out / s.relpath).exists():
+                    already += 1
+                else:  # catalogued, but its file was deleted: collect it again (same seed, same episode)
+                    repaired += 1
+                    pending.append(s)
+                continue
+            path = out / s.relpath
+            if path.exists():
+                try:
+                    if read_metadata(path).get("task") != s.task:
+                        raise CorruptEpisodeError(path, "it holds another task than the schedule's")
+                    cat.add(path, split=s.split)
+                    recovered += 1
+                    continue
+                except CorruptEpisodeError:
+                    path.unlink()
+            pending.append(s)
+
+        bar = tqdm(total=len(specs), initial=len(specs) - len(pending), desc="collect", unit="ep",
+                   disable=not progress, dynamic_ncols=True)
+        jobs = [(s, cfg, str(out)) for s in pending]
+        by_index = {s.index: s for s in pending}
+        steps = 0
+        t_start = time.perf_counter()
+
+        worker_cpu = 0.0
+
+        def record(index: int, rel: str, cpu_s: float) -> None:
+            nonlocal steps, worker_cpu
+            worker_cpu += cpu_s
+            if rel not in catalogued:  # (a repaired file keeps its catalog row, labels and edits)
+                cat.add(out / rel, split=by_index[index].split)  # one transaction, after the file is complete
+            steps += int(read_metadata(out / rel)["length"])
+            bar.update(1)
+
+        n_workers = max(1, min(int(workers), len(jobs)))
+        if n_workers == 1:
+            startup = 0.0
+            t0 = time.perf_counter()
+            parent_cpu0 = time.process_time()
+            for job in jobs:
+                record(*_collect_one(job))
+        else:
+            import multiprocessing as mp
+
+            ctx = mp.get_context("spawn")
+            with ctx.Pool(n_workers, initializer=_init_worker) as pool:
+                pool.map(_warm, range(n_workers), chunksize=1)  # imports done, EGL ready
+                startup = time.perf_counter() - t_start
+                t0 = time.perf_counter()
+                parent_cpu0 = time.process_time()
+                for index, rel, cpu_s in pool.imap_unordered(_collect_one, jobs, chunksize=1):
+                    record(index, rel, cpu_s)
+        elapsed = time.perf_counter() - t0
+        parent_cpu = time.process_time() - parent_cpu0 - (worker_cpu if n_workers == 1 else 0.0)
+        bar.close()
+        return CollectResult(str(out), str(cat.path), len(specs), already, recovered, repaired, len(jobs), steps,
+                             n_workers, round(startup, 3), round(elapsed, 3), round(worker_cpu, 3),
+                             round(parent_cpu, 3))
+    finally:
+        cat.close()
+
+
+def _warm(_: int) -> int:
+    """Import the simulator in a fresh worker (timed as start-up, not as collection)."""
+    import time as _t
+
+    import bcz_lib.sim.env  # noqa: F401
+    import bcz_lib.teleop  # noqa: F401
+
+    _t.sleep(0.05)  # so that every worker receives one warm-up call
+    return os.getpid()
+
+
+# --------------------------------------------------------------------------- CLI
+def cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bcz collect``."""
+    which = parser.add_mutually_exclusive_group(required=True)
+    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", help="task sentences (quote each one)")
+    which.add_argument("--all-train", action="store_true", help="all 100 training tasks")
+    parser.add_argument("--episodes-per-task", type=int, default=5, help="episodes of each task (default 5)")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in-process)")
+    parser.add_argument("--out", default="data/demos", help="dataset directory: episodes/ and catalog.sqlite")
+    parser.add_argument("--distractors", default="4-5", help="'1' or '4-5' (default 4-5)")
+    parser.add_argument("--image-size", type=int, default=64, help="head-camera image side in pixels (default 64)")
+    parser.add_argument("--seed", type=int, default=0, help="seeds the schedule, operators, robots and scenes")
+    parser.add_argument("--split", default="train", choices=("train", "val"),
+                        help="split of training tasks' episodes (held-out tasks always go to heldout-eval)")
+    parser.add_argument("--expert", default="scripted", choices=EXPERTS,
+                        help="scripted: bcz_lib.experts; stand-in: a trivial operator for tests and benchmarks")
+    parser.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode (default: per skill)")
+    parser.add_argument("--mislabel-rate", type=float, default=0.0,
+                        help="probability that the operator presses the wrong label button (App. G exercise)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the summary as one JSON object (last line)")
+
+
+def cli_main(args: argparse.Namespace) -> int:
+    """``bcz collect``: run (or resume) a collection; exit 2 on bad arguments, before any work."""
+    from bcz_lib.tasks import UnknownTaskError
+
+    tasks = [t.sentence for t in train_tasks()] if args.all_train else args.tasks
+    try:
+        res = collect(tasks, args.episodes_per_task, args.out, workers=args.workers, distractors=args.distractors,
+                      image_size=args.image_size, seed=args.seed, expert=args.expert, max_steps=args.max_steps,
+                      split=args.split, mislabel_rate=args.mislabel_rate, progress=not args.no_progress)
+    except (UnknownTaskError, CollectArgumentsError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except RuntimeError as e:  # an episode failed; the finished ones are catalogued
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    print(f"{res.total} episodes scheduled in {res.out}: {res.already} already catalogued, {res.recovered} "
+          f"recovered from a previous run, {res.repaired} missing files redone, {res.collected} collected now "
+          f"({res.steps} steps, "
+          f"{res.episodes_per_s:.2f} episodes/s, {res.steps_per_s:.1f} steps/s with {res.workers} worker(s)).")
+    print(f"catalog: {res.catalog}  (try: bcz db --catalog {res.out} query \"SELECT task, COUNT(*), "
+          f"AVG(success) FROM episodes GROUP BY task\")")
+    if args.json:
+        print(json.dumps({**asdict(res), "episodes_per_s": res.episodes_per_s, "steps_per_s": res.steps_per_s}))
+    return 0
+
+
+# --------------------------------------------------------------------------- benchmark
+BENCH_TASKS: tuple[str, ...] = ("pick up the ceramic cup", "place the bottle in the ceramic bowl",
+                                "knock the eraser over", "push the ceramic bowl across the table")
+
+
+def scripted_experts_available() -> bool:
+    """True when :mod:`bcz_lib.experts` builds an expert for every benchmark task."""
+    try:
+        for t in BENCH_TASKS:
+            make_expert("scripted", t, OPERATORS[0].name, 0)
+    except Exception:  # noqa: BLE001 - any failure means: fall back to the stand-in
+        return False
+    return True
+
+
+def bench_collect(episodes: int = 16, workers: Sequence[int] = (1, 2), *, expert: str = "auto", image_size: int = 64,
+                  max_steps: int | None = None, seed: int = 0, tasks: Sequence[str] = BENCH_TASKS) -> dict:
+    """Episodes/s and steps/s of :func:`collect` for each worker count, and the speed-up of the last over the first.
+
+    The same seeded schedule is run from scratch in a temp directory per
+    worker count; rates exclude the workers' start-up (reported apart).
+    ``expert="auto"``: the scripted experts if they import, else the stand-in.
+    """
+    import tempfile
+
+    if expert == "auto":
+        expert = "scripted" if scripted_experts_available() else "stand-in"
+    per_task = max(1, int(round(episodes / len(tasks))))
+    out: dict = {"expert": expert, "episodes": per_task * len(tasks), "image_size": image_size, "max_steps": max_steps,
+                 "tasks": list(tasks), "cpu_count": os.cpu_count(), "episodes_per_s": {}, "steps_per_s": {},
+                 "startup_s": {}, "steps": {}, "cpu_s_per_episode": {}, "parent_cpu_s": {},
+                 "load_avg_1min_before": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None}
+    for w in workers:
+        with tempfile.TemporaryDirectory(prefix="bcz-bench-collect-") as d:
+            res = collect(tasks, per_task, d, workers=w, image_size=image_size, seed=seed, expert=expert,
+                          max_steps=max_steps, progress=False)
+        out["episodes_per_s"][str(w)] = round(res.episodes_per_s, 3)
+        out["steps_per_s"][str(w)] = round(res.steps_per_s, 1)
+        out["startup_s"][str(w)] = res.startup_s
+        out["steps"][str(w)] = res.steps
+        out["cpu_s_per_episode"][str(w)] = round(res.worker_cpu_s / max(res.collected, 1), 4)
+        out["parent_cpu_s"][str(w)] = res.parent_cpu_s
+    out["load_avg_1min_after"] = round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
+    first, last = str(workers[0]), str(workers[-1])
+    rates = out["episodes_per_s"]
+    out["ratio"] = round(rates[last] / rates[first], 3) if rates[first] else None
+    out["target_ratio"] = 1.8
+    return out
+
+
+def bench_arguments(p: argparse.ArgumentParser) -> None:
+    """Options of ``bcz bench collect``."""
+    p.add_argument("--episodes", type=int, default=16, help="episodes per worker count (default 16)")
+    p.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts (default 1 2)")
+    p.add_argument("--expert", default="auto", choices=("auto", *EXPERTS),
+                   help="auto: scripted experts if they import, else the stand-in")
+    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
+
+
+def bench_main(args: argparse.Namespace) -> dict:
+    """``bcz bench collect``: print the table; return the JSON-able result."""
+    res = bench_collect(args.episodes, tuple(args.workers), expert=args.expert, image_size=args.image_size,
+                        max_steps=args.max_steps)
+    print(f"collect: {res['episodes']} episodes, expert={res['expert']}, {res['image_size']} px, "
+          f"{res['cpu_count']} CPUs")
+    print(f"{'workers':>8} {'episodes/s':>11} {'steps/s':>9} {'start-up s':>11} {'CPU s/episode':>14} "
+          f"{'parent CPU s':>13}")
+    for w in res["episodes_per_s"]:
+        print(f"{w:>8} {res['episodes_per_s'][w]:>11.3f} {res['steps_per_s'][w]:>9.1f} {res['startup_s'][w]:>11.2f} "
+              f"{res['cpu_s_per_episode'][w]:>14.3f} {res['parent_cpu_s'][w]:>13.2f}")
+    print(f"speed-up {args.workers[-1]} vs {args.workers[0]} workers: {res['ratio']} "
+          f"(target >= {res['target_ratio']}); "
+          f"1-min load average {res['load_avg_1min_before']} before, {res['load_avg_1min_after']} after "
+          f"(other processes on the machine lower the speed-up)")
+    return res
