@@ -1,0 +1,61 @@
+"""Every chapter's exercises: the reference solution passes its check, the empty stub fails it
+with a helpful message, and a plausible wrong answer fails too (book convention, DESIGN §7)."""
+
+from __future__ import annotations
+
+import pytest
+
+from bcz_lib import catalog as catalogs
+from bcz_lib import labels, stats, success
+from bcz_lib.collect import collect
+from bcz_lib.sim import motion
+
+
+def stub(*_args, **_kwargs):
+    raise NotImplementedError
+
+
+@pytest.mark.parametrize(
+    "check, reference",
+    [
+        (stats.check_success_rate, stats.success_rate),
+        (stats.check_episodes_behind, stats.episodes_behind),
+        (success.check_knocked_over, success.knocked_over),
+        (motion.check_reach, lambda env, target: motion.move_to(env, target, 0.0)),
+        (labels.check_adaptive_horizons, labels.adaptive_horizons),
+        (labels.check_action_targets, labels.action_targets),
+    ],
+    ids=["0.1 success rate", "0.2 episodes", "1.1 knock over", "1.2 reach", "3.1 horizons", "3.2 targets"],
+)
+def test_reference_passes_and_stub_fails(check, reference):
+    assert check(reference).passed
+    grade = check(stub)
+    assert not grade.passed and "not attempted" in grade.message
+
+
+def test_wrong_knock_over_is_caught():
+    grade = success.check_knocked_over(lambda start, now: now.tilt > 1.0)
+    assert not grade.passed and "start tilt" in grade.message
+
+
+@pytest.fixture(scope="module")
+def small_catalog(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demos")
+    collect(["knock the bottle over", "pick up the ceramic cup"], 4, out, workers=1, expert="stand-in",
+            image_size=32, seed=3, mislabel_rate=0.5, max_steps=6, progress=False)
+    return catalogs.Catalog(out / "catalog.sqlite")
+
+
+def test_sql_exercise(small_catalog):
+    assert catalogs.check_success_by_operator(small_catalog, catalogs.SUCCESS_BY_OPERATOR_SQL).passed
+    assert not catalogs.check_success_by_operator(small_catalog, "\n-- your query here\n").passed
+    assert "failed" in catalogs.check_success_by_operator(small_catalog, "SELEC nonsense").message
+    unordered = "SELECT operator, COUNT(*), AVG(success) FROM episodes WHERE kind='expert' GROUP BY operator ORDER BY operator DESC"
+    assert not catalogs.check_success_by_operator(small_catalog, unordered).passed
+
+
+def test_mislabel_exercise(small_catalog):
+    assert catalogs.mislabelled_episodes(small_catalog), "the fixture should contain mislabels"
+    assert catalogs.check_mislabelled(small_catalog, catalogs.mislabelled_episodes).passed
+    assert "not attempted" in catalogs.check_mislabelled(small_catalog, stub).message
+    assert not catalogs.check_mislabelled(small_catalog, lambda c: []).passed
