@@ -1,0 +1,662 @@
+"""The training dataset and its loader: catalog query -> labelled states in memory -> batches (chapter 3; paper §5.2, App. C).
+
+BC-Z trains on every state of the selected demonstrations, each labelled with
+its adaptive state difference and the 10-step open-loop trajectory that follows
+(paper §5.2, App. C; :mod:`bcz_lib.labels`). This module turns a catalog query
+into exactly that, held in memory, and feeds it to the policy fast enough that
+the training step, not the data, sets the pace.
+
+Read top to bottom:
+
+1. :meth:`TrainingSet.from_catalog` -- select episodes with a catalog query
+   (tasks, kind, success label, split), read them, label every state
+   (``labels="adaptive"`` or the ``"fixed"`` N ablation) and keep the states
+   that have a label. **Held-out tasks are refused**: naming one raises
+   :class:`HeldoutTaskError`, and a selection that would contain one raises
+   too, so zero-shot evaluation (§6) never sees a trained-on sentence.
+2. The arrays of a :class:`TrainingSet`, one row per kept state::
+
+       images          (F, H, W, 3) uint8   every kept frame, once (compact)
+       image_index     (N,)  int64          row of `images` of each state
+       task_slot       (N,)  int64          position in `sentences` (dataset-local)
+       task_id         (N,)  int64          bcz_lib.tasks.task_index (0..99, one-hot id)
+       trajectory      (N, 10, 7) float32   targets; step 0 = the current action
+       mask            (N, 10) bool         False where the episode ran out
+       episode, step   (N,)  int64          where the state came from
+
+   :attr:`TrainingSet.sentences` lists the dataset's task sentences;
+   ``sentences[task_slot[i]]`` is the sentence of state ``i``.
+3. :meth:`TrainingSet.split` -- train / validation **by episode** (seeded,
+   per task), so no validation state has a near-identical neighbour in
+   training. Subsets share the image array (no copy).
+4. :func:`embedding_table` -- one embedding per task, precomputed: the frozen
+   sentence encoder (language conditioning) or one-hot task ids.
+5. :class:`Loader` -- batches as torch tensors: indices drawn uniformly over
+   states, or **task-balanced** (a task uniformly, then one of its states);
+   uint8 images gathered by one fancy index and augmented on the whole batch
+   (:func:`bcz_lib.augment.augment_batch`); embeddings looked up in the table,
+   plus N(0, 0.1) noise during training (App. D). Batch ``k`` is a pure
+   function of ``(seed, k)``, so a resumed run sees exactly the batches an
+   uninterrupted one would, and a background thread can prefetch safely.
+6. :func:`bench_loader` -- ``bcz bench loader``: samples/s of this pipeline,
+   and training steps/s fed by it against the same model on in-memory
+   synthetic tensors (:func:`bcz_lib.policy.synthetic_train_throughput`).
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Iterator, Literal, Sequence
+
+import numpy as np
+import torch
+
+from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode
+from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
+
+Conditioning = Literal["language", "onehot"]
+#: How to make demonstrations when a query finds none (said in every "no data" error).
+COLLECT_HINT = ("make demonstrations with `bcz collect --tasks SENTENCE ... --episodes-per-task N --out DIR` "
+                "(or `bcz collect --all-train ...`) and pass that DIR / its catalog.sqlite")
+
+
+class DatasetError(ValueError):
+    """A training set that cannot be built: no catalog, nothing matches the query, bad arguments."""
+
+
+class HeldoutTaskError(DatasetError):
+    """A held-out task asked for, or found in, a training set (never allowed: §6 is zero-shot)."""
+
+
+# --------------------------------------------------------------------------- 1. selecting episodes
+def resolve_tasks(tasks: str | Sequence[str] | None) -> list[str] | None:
+    """Task sentences from ``None`` (all training tasks in the catalog), a family name or sentences.
+
+    ``"21-task"`` / ``"79-task"`` expand to the family; sentences are
+    normalised by :func:`bcz_lib.tasks.get_task`. Held-out tasks raise
+    :class:`HeldoutTaskError` naming every one of them.
+    """
+    if tasks is None:
+        return None
+    if isinstance(tasks, str):
+        tasks = [t.sentence for t in train_tasks(tasks)] if tasks in ("21-task", "79-task") else [tasks]
+    sentences = [get_task(t).sentence for t in tasks]
+    heldout = [s for s in sentences if is_heldout(s)]
+    if heldout:
+        raise HeldoutTaskError(
+            f"refusing to train on held-out task(s) {', '.join(repr(s) for s in heldout)}: the 28 held-out "
+            f"tasks are for zero-shot evaluation only (paper §6); pick training tasks (`bcz tasks`)")
+    return list(dict.fromkeys(sentences))
+
+
+def _open_catalog(catalog: Any) -> tuple[Any, bool]:
+    """A :class:`~bcz_lib.catalog.Catalog` from a path or an open catalog; (catalog, opened_here)."""
+    from bcz_lib.catalog import Catalog
+
+    if isinstance(catalog, Catalog):
+        return catalog, False
+    try:
+        return Catalog(catalog, create=False), True
+    except FileNotFoundError as e:
+        raise DatasetError(f"{e.args[0] if e.args else e}; {COLLECT_HINT}") from None
+
+
+def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
+                    kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
+                    split: str | None = "train") -> list[dict[str, Any]]:
+    """Catalog rows (``id``, ``task``, ``path``, ...) of the episodes a training set uses, by id.
+
+    ``success=None`` takes successes and failures; ``split=None`` any split.
+    Raises :class:`HeldoutTaskError` if a held-out task is named or selected.
+    """
+    sentences = resolve_tasks(tasks)
+    kinds = [kind] if isinstance(kind, str) else list(kind)
+    where, params = [f"kind IN ({', '.join('?' * len(kinds))})"], list(kinds)
+    if success is not None:
+        where.append("success = ?")
+        params.append(int(bool(success)))
+    if split is not None:
+        where.append("split = ?")
+        params.append(split)
+    if sentences is not None:
+        where.append(f"task IN ({', '.join('?' * len(sentences))})")
+        params += sentences
+    cat, opened = _open_catalog(catalog)
+    try:
+        rows = cat.query("SELECT id, task, family, kind, success, split, length, path FROM episodes WHERE "
+                         + " AND ".join(where) + " ORDER BY id", params).dicts()
+        for r in rows:
+            r["abspath"] = str(cat.abspath(r["path"]))
+        source = str(cat.path)
+    finally:
+        if opened:
+            cat.close()
+    heldout = sorted({r["task"] for r in rows if r["family"] == "heldout" or is_heldout(r["task"])})
+    if heldout:
+        raise HeldoutTaskError(
+            f"the query selects episodes of held-out task(s) {', '.join(repr(s) for s in heldout)} "
+            f"(split={split!r}); held-out tasks are never trained on (paper §6): use split='train'")
+    if not rows:
+        raise DatasetError(
+            f"no episodes in {source} match tasks={sentences if sentences is not None else 'any'}, kind={kinds}, "
+            f"success={success}, split={split!r}"
+            + (" (only successful episodes are kept: success=None, or `--include-failures`, takes failures too)"
+               if success else "")
+            + f"; {COLLECT_HINT}")
+    return rows
+
+
+# --------------------------------------------------------------------------- 2. the training set
+def _resize_frames(images: np.ndarray, size: int) -> np.ndarray:
+    """uint8 ``(F, H, W, 3)`` -> uint8 ``(F, size, size, 3)``, antialiased bilinear (no-op at the same size)."""
+    if images.shape[1:3] == (size, size):
+        return images
+    from bcz_lib.augment import resize, to_float_chw
+
+    x = resize(to_float_chw(torch.from_numpy(np.ascontiguousarray(images))), size)
+    return (x.mul_(255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous().numpy())
+
+
+@dataclass
+class TrainingSet:
+    """Labelled states of selected demonstrations, in memory (chapter 3; paper §5.2, App. C).
+
+    Build one with :meth:`from_catalog`; the arrays are described in the
+    module docstring. ``episode_ids[e]`` is the catalog id of episode ``e``.
+    """
+
+    images: np.ndarray
+    image_index: np.ndarray
+    task_slot: np.ndarray
+    task_id: np.ndarray
+    trajectory: np.ndarray
+    mask: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    sentences: tuple[str, ...]
+    episode_ids: np.ndarray
+    episode_task_slot: np.ndarray
+    info: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        # The zero-shot guarantee, checked on every training set however it was made.
+        heldout = [s for s in self.sentences if is_heldout(s)]
+        assert not heldout, f"held-out task(s) in a training set: {heldout}"
+        n = len(self.image_index)
+        for name in ("task_slot", "task_id", "trajectory", "mask", "episode", "step"):
+            assert len(getattr(self, name)) == n, f"{name} has {len(getattr(self, name))} rows, expected {n}"
+
+    # -- building
+    @classmethod
+    def from_catalog(cls, catalog: Any, *, tasks: str | Sequence[str] | None = None,
+                     kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
+                     split: str | None = "train", labels: Literal["adaptive", "fixed"] = "adaptive", n: int = 1,
+                     image_size: int | None = None, trajectory_length: int = TRAJECTORY_LENGTH,
+                     progress: bool = False) -> "TrainingSet":
+        """Query the catalog, read the episodes, label and keep their states (chapter 3; §5.2, App. C).
+
+        Parameters
+        ----------
+        catalog
+            A :class:`~bcz_lib.catalog.Catalog`, its ``.sqlite`` file or its directory.
+        tasks
+            Sentences, a family (``"21-task"``, ``"79-task"``), or ``None`` for
+            every training task the query finds. Held-out tasks raise
+            :class:`HeldoutTaskError`.
+        kind, success, split
+            Catalog filters; ``success=None`` / ``split=None`` take everything.
+            The catalog's (re-annotated) success label is the one used.
+        labels, n
+            ``"adaptive"`` horizons (App. C) or ``"fixed"`` with ``N = n`` (the ablation).
+        image_size
+            Store frames resized to this side (compact; e.g. the augmentation's
+            :attr:`~bcz_lib.augment.AugmentConfig.resize_to`); ``None`` keeps the
+            recorded size (episodes of different sizes then need one).
+        """
+        from tqdm import tqdm
+
+        from bcz_lib.episodes import read_episode
+
+        rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split)
+        sentences = tuple(dict.fromkeys(r["task"] for r in rows))
+        slot_of = {s: i for i, s in enumerate(sentences)}
+        # Frames go straight into one preallocated uint8 array (the catalog knows every episode's length,
+        # an upper bound on its kept states), so loading never holds two copies of the images.
+        capacity = sum(int(r["length"]) for r in rows)
+        images_all: np.ndarray | None = None
+        filled = 0
+        traj, masks, eps, steps, ep_ids, ep_slots = [], [], [], [], [], []
+        for e, row in enumerate(tqdm(rows, desc="load episodes", unit="ep", disable=not progress)):
+            episode = read_episode(row["abspath"])
+            targets = labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
+            kept = np.flatnonzero(targets.keep)  # the final state (no future) is never kept
+            images = episode.images[kept]
+            if image_size is not None:
+                images = _resize_frames(images, int(image_size))
+            if images_all is None:
+                images_all = np.empty((capacity, *images.shape[1:]), np.uint8)
+            elif images.shape[1:] != images_all.shape[1:]:
+                raise DatasetError(f"episode {row['id']} has {images.shape[1]} px images, earlier ones "
+                                   f"{images_all.shape[1]} px; pass image_size=S to store them at one size")
+            if filled + len(kept) > capacity:
+                raise DatasetError(f"episode {row['id']} holds more steps than the catalog says; run `bcz db check`")
+            images_all[filled:filled + len(kept)] = images
+            filled += len(kept)
+            traj.append(targets.trajectory[kept])
+            masks.append(targets.trajectory_mask[kept])
+            eps.append(np.full(len(kept), e, np.int64))
+            steps.append(kept.astype(np.int64))
+            ep_ids.append(int(row["id"]))
+            ep_slots.append(slot_of[row["task"]])
+        n_states = filled
+        if n_states == 0 or images_all is None:
+            raise DatasetError(f"the {len(rows)} selected episode(s) have no labelled state (nothing moves in "
+                               f"them); {COLLECT_HINT}")
+        episode = np.concatenate(eps)
+        task_slot = np.asarray(ep_slots, np.int64)[episode]
+        task_ids = np.asarray([task_index(s) for s in sentences], np.int64)
+        info = {"catalog_query": {"tasks": None if tasks is None else list(sentences), "kind": kind,
+                                  "success": success, "split": split},
+                "labels": labels, "n": n, "episodes": len(rows), "states": n_states}
+        return cls(images=images_all[:n_states], image_index=np.arange(n_states, dtype=np.int64),
+                   task_slot=task_slot, task_id=task_ids[task_slot], trajectory=np.concatenate(traj),
+                   mask=np.concatenate(masks), episode=episode, step=np.concatenate(steps), sentences=sentences,
+                   episode_ids=np.asarray(ep_ids, np.int64), episode_task_slot=np.asarray(ep_slots, np.int64),
+                   info=info)
+
+    # -- size and access
+    def __len__(self) -> int:
+        return len(self.image_index)
+
+    @property
+    def num_episodes(self) -> int:
+        """Episodes with at least one state in this set."""
+        return len(np.unique(self.episode))
+
+    @property
+    def image_shape(self) -> tuple[int, int, int]:
+        return tuple(self.images.shape[1:])  # type: ignore[return-value]
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the arrays (images dominate)."""
+        return sum(int(getattr(self, k).nbytes) for k in ("images", "image_index", "task_slot", "task_id",
+                                                           "trajectory", "mask", "episode", "step"))
+
+    def sentence(self, i: int) -> str:
+        """The task sentence of state ``i``."""
+        return self.sentences[int(self.task_slot[i])]
+
+    def sample(self, i: int) -> dict[str, Any]:
+        """State ``i`` as a dict (for looking at; batches come from :class:`Loader`)."""
+        return {"image": self.images[self.image_index[i]], "task_id": int(self.task_id[i]),
+                "sentence": self.sentence(i), "trajectory": self.trajectory[i], "mask": self.mask[i],
+                "action": self.trajectory[i, 0], "episode_id": int(self.episode_ids[self.episode[i]]),
+                "step": int(self.step[i])}
+
+    def states_per_task(self) -> dict[str, int]:
+        counts = np.bincount(self.task_slot, minlength=len(self.sentences))
+        return {s: int(c) for s, c in zip(self.sentences, counts)}
+
+    # -- subsets and the split
+    def subset(self, rows: np.ndarray) -> "TrainingSet":
+        """The states ``rows`` (indices or a boolean mask); images are shared, not copied."""
+        rows = np.flatnonzero(rows) if np.asarray(rows).dtype == bool else np.asarray(rows, np.int64)
+        return replace(self, image_index=self.image_index[rows], task_slot=self.task_slot[rows],
+                       task_id=self.task_id[rows], trajectory=self.trajectory[rows], mask=self.mask[rows],
+                       episode=self.episode[rows], step=self.step[rows], info={**self.info, "states": len(rows)})
+
+    def split(self, val_fraction: float = 0.1, seed: int = 0) -> tuple["TrainingSet", "TrainingSet"]:
+        """(train, validation) **by episode**, seeded, per task (chapter 3).
+
+        Each task with at least two episodes gives ``max(1, round(val_fraction
+        * episodes))`` of them to validation (always leaving one for
+        training); a task with one episode stays in training. ``val_fraction=0``
+        gives an empty validation set.
+        """
+        if not 0.0 <= val_fraction < 1.0:
+            raise DatasetError(f"val_fraction must be in [0, 1), got {val_fraction}")
+        rng = np.random.default_rng(seed)
+        present = np.unique(self.episode)
+        val_episodes: list[int] = []
+        if val_fraction > 0:
+            for slot in range(len(self.sentences)):
+                eps = present[self.episode_task_slot[present] == slot]
+                if len(eps) >= 2:
+                    k = min(len(eps) - 1, max(1, round(val_fraction * len(eps))))
+                    val_episodes += rng.choice(eps, size=k, replace=False).tolist()
+        is_val = np.isin(self.episode, np.asarray(val_episodes, np.int64))
+        return self.subset(~is_val), self.subset(is_val)
+
+
+# --------------------------------------------------------------------------- 4. task embeddings
+def embedding_table(sentences: Sequence[str], conditioning: Conditioning = "language",
+                    encoder: Any = None) -> np.ndarray:
+    """One task embedding per sentence, ``(K, D)`` float32 (chapter 4; paper §5.2, §6).
+
+    ``"language"``: the frozen sentence encoder (384-d;
+    :class:`bcz_lib.language.SentenceEncoder`, cached per sentence; pass
+    ``encoder`` to reuse one). ``"onehot"``: ``one_hot(task_index)`` over the
+    100 training tasks. Held-out sentences are refused for one-hot (they have
+    no id) and asserted absent here for both (this table is for training).
+    """
+    heldout = [s for s in sentences if is_heldout(s)]
+    assert not heldout, f"held-out task(s) in a training embedding table: {heldout}"
+    if conditioning == "onehot":
+        from bcz_lib.language import one_hot
+
+        return one_hot(np.asarray([task_index(s) for s in sentences], np.int64))
+    if conditioning == "language":
+        if encoder is None:
+            from bcz_lib.language import SentenceEncoder
+
+            encoder = SentenceEncoder()
+        return np.asarray(encoder.embed(list(sentences)), np.float32)
+    raise DatasetError(f"conditioning must be 'language' or 'onehot', got {conditioning!r}")
+
+
+# --------------------------------------------------------------------------- 5. batches
+@dataclass
+class Batch:
+    """One training batch, all torch tensors (``B`` states).
+
+    ``images`` float ``(B, 3, S, S)`` in [0, 1], augmented; ``embedding``
+    ``(B, D)`` (noisy in training); ``targets`` ``(B, L, 7)``; ``mask``
+    ``(B, L)`` bool; ``task_id`` ``(B,)`` long (one-hot id); ``index`` ``(B,)``
+    the states' rows in the dataset; ``step`` the batch number.
+    """
+
+    images: torch.Tensor
+    embedding: torch.Tensor
+    targets: torch.Tensor
+    mask: torch.Tensor
+    task_id: torch.Tensor
+    index: torch.Tensor
+    step: int = 0
+
+
+def _batch_seed(seed: int, step: int) -> int:
+    """A 63-bit seed for batch ``step`` of a run seeded ``seed`` (independent streams per batch)."""
+    return int(np.random.SeedSequence([int(seed), int(step)]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+class Loader:
+    """Batches of a :class:`TrainingSet` for training or evaluation (chapter 3/4; paper App. D).
+
+    Parameters
+    ----------
+    dataset, embeddings
+        The states and the ``(K, D)`` table of :func:`embedding_table` (row = ``task_slot``).
+    batch_size
+        States per batch.
+    augment
+        :class:`~bcz_lib.augment.AugmentConfig` (its ``out_size`` is the policy's image size).
+    seed, start
+        Batch ``k`` (``k = start, start + 1, ...``) draws every random number
+        from ``(seed, k)`` alone: indices, crop offsets, photometric jitter and
+        embedding noise. Resuming at ``start = k`` reproduces the run.
+    balanced
+        Task-balanced sampling: a task uniformly, then one of its states
+        uniformly; otherwise states uniformly (both with replacement).
+    train
+        False: no random crop/jitter (centre crop) and no embedding noise.
+    noise_std
+        Std of the Gaussian noise on the embedding in training (App. D: 0.1).
+    prefetch
+        Batches assembled ahead in a background thread (0: in the caller's thread).
+
+    Iterating yields :class:`Batch` forever (training draws with replacement);
+    :meth:`batch` makes any one batch directly; :meth:`close` stops the thread.
+    """
+
+    def __init__(self, dataset: TrainingSet, embeddings: np.ndarray, batch_size: int = 32, *,
+                 augment: Any = None, seed: int = 0, start: int = 0, balanced: bool = False, train: bool = True,
+                 noise_std: float = 0.1, prefetch: int = 2) -> None:
+        from bcz_lib.augment import AugmentConfig
+
+        if len(dataset) == 0:
+            raise DatasetError(f"cannot draw batches from an empty dataset; {COLLECT_HINT}")
+        if len(embeddings) != len(dataset.sentences):
+            raise DatasetError(f"embedding table has {len(embeddings)} rows for {len(dataset.sentences)} tasks")
+        self.dataset = dataset
+        self.images = torch.from_numpy(dataset.images)  # shared memory, uint8 (F, H, W, 3)
+        self.image_index = torch.from_numpy(dataset.image_index)
+        self.targets = torch.from_numpy(dataset.trajectory)
+        self.masks = torch.from_numpy(dataset.mask)
+        self.task_slot = torch.from_numpy(dataset.task_slot)
+        self.task_id = torch.from_numpy(dataset.task_id)
+        self.table = torch.as_tensor(np.asarray(embeddings, np.float32))
+        self.batch_size = int(batch_size)
+        self.augment = augment if augment is not None else AugmentConfig(out_size=dataset.images.shape[1])
+        self.seed, self.next_step = int(seed), int(start)
+        self.balanced, self.train, self.noise_std = bool(balanced), bool(train), float(noise_std)
+        # Task-balanced sampling: states grouped by task (stable), with each task's start and count.
+        self._by_task = np.argsort(dataset.task_slot, kind="stable")
+        counts = np.bincount(dataset.task_slot, minlength=len(dataset.sentences))
+        self._present = np.flatnonzero(counts)
+        self._task_count = counts[self._present]
+        self._task_start = np.concatenate([[0], np.cumsum(counts)])[self._present]
+        self.prefetch = int(prefetch)
+        self._queue: queue.Queue | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    # -- one batch
+    def indices(self, step: int) -> np.ndarray:
+        """The state rows of batch ``step`` (a pure function of the seed and ``step``)."""
+        rng = np.random.default_rng(_batch_seed(self.seed, step))
+        b = self.batch_size
+        if not self.balanced:
+            return rng.integers(0, len(self.dataset), size=b)
+        task = rng.integers(0, len(self._present), size=b)  # a task uniformly ...
+        offset = (rng.random(b) * self._task_count[task]).astype(np.int64)  # ... then one of its states
+        return self._by_task[self._task_start[task] + offset]
+
+    def make(self, rows: np.ndarray, *, step: int = 0, generator: torch.Generator | None = None) -> Batch:
+        """Assemble the batch of dataset rows ``rows`` (augmentation and noise from ``generator``)."""
+        from bcz_lib.augment import augment_batch
+        from bcz_lib.language import noisy
+
+        idx = torch.as_tensor(rows, dtype=torch.long)
+        raw = self.images.index_select(0, self.image_index.index_select(0, idx))  # (B, H, W, 3) uint8
+        images = augment_batch(raw, self.augment, train=self.train, generator=generator)
+        slot = self.task_slot.index_select(0, idx)
+        z = self.table.index_select(0, slot)
+        if self.train and self.noise_std > 0:
+            z = noisy(z, self.noise_std, generator=generator)
+        return Batch(images=images, embedding=z, targets=self.targets.index_select(0, idx),
+                     mask=self.masks.index_select(0, idx), task_id=self.task_id.index_select(0, idx), index=idx,
+                     step=int(step))
+
+    def batch(self, step: int) -> Batch:
+        """Batch number ``step`` of this loader's seed (identical whenever it is made)."""
+        generator = torch.Generator().manual_seed(_batch_seed(self.seed, step) ^ 0x5EED)
+        return self.make(self.indices(step), step=step, generator=generator)
+
+    def sequential(self, limit: int | None = None) -> Iterator[Batch]:
+        """Each state once (at most ``limit`` of them, evenly spaced), in order: validation batches.
+
+        No prefetch; random only if the loader was made with ``train=True``.
+        """
+        n = len(self.dataset)
+        rows = np.arange(n) if limit is None or limit >= n else np.unique(np.linspace(0, n - 1, int(limit)).round())
+        rows = rows.astype(np.int64)
+        for k, lo in enumerate(range(0, len(rows), self.batch_size)):
+            generator = torch.Generator().manual_seed(_batch_seed(self.seed, k))
+            yield self.make(rows[lo:lo + self.batch_size], step=k, generator=generator)
+
+    # -- the stream, optionally prefetched
+    def _work(self) -> None:
+        step = self.next_step
+        try:
+            while not self._stop.is_set():
+                item: Any = self.batch(step)
+                step += 1
+                while not self._stop.is_set():
+                    try:
+                        self._queue.put(item, timeout=0.1)  # type: ignore[union-attr]
+                        break
+                    except queue.Full:
+                        continue
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer
+            self._queue.put(e)  # type: ignore[union-attr]
+
+    def __iter__(self) -> "Loader":
+        return self
+
+    def __next__(self) -> Batch:
+        if self.prefetch <= 0:
+            b = self.batch(self.next_step)
+        else:
+            if self._thread is None:
+                self._queue = queue.Queue(maxsize=self.prefetch)
+                self._thread = threading.Thread(target=self._work, name="bcz-loader", daemon=True)
+                self._thread.start()
+            b = self._queue.get()  # type: ignore[union-attr]
+            if isinstance(b, BaseException):
+                raise b
+        self.next_step += 1
+        return b
+
+    def close(self) -> None:
+        """Stop the prefetch thread (if any)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5)
+            self._thread = None
+
+    def __enter__(self) -> "Loader":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+# --------------------------------------------------------------------------- 6. `bcz bench loader`
+BENCH_TASKS = ("pick up the ceramic cup", "knock the bottle over", "place the pepper in the ceramic bowl")
+
+
+def _bench_catalog(directory: str, image_size: int, episodes_per_task: int, max_steps: int) -> str:
+    from bcz_lib.collect import collect
+
+    collect(list(BENCH_TASKS), episodes_per_task, directory, expert="stand-in", image_size=image_size,
+            max_steps=max_steps, progress=False, seed=0)
+    return directory
+
+
+def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int = 64, batch: int = 32,
+                 steps: int = 10, rounds: int = 3, render_size: int = 96, prefetch: int = 2,
+                 threads: int | None = None, conditioning: Conditioning = "onehot",
+                 include_failures: bool = False) -> dict[str, Any]:
+    """Samples/s of the full input pipeline and of training fed by it, against synthetic tensors (chapter 3).
+
+    (a) train steps on :class:`Loader` batches (gather + augmentation +
+    embedding noise, prefetched in a thread) vs (b)
+    :func:`bcz_lib.policy.synthetic_train_throughput` for the same model and
+    batch; ``ratio_to_synthetic = a / b`` (target >= 0.9). (a) and (b) are
+    alternated ``rounds`` times and the best of each kept, so a neighbour's load
+    on a shared machine distorts the ratio less. Without ``catalog`` a small
+    stand-in-expert dataset is collected in a temp dir (3 tasks x 4 episodes,
+    40 steps each). Frames are stored at the augmentation's
+    :attr:`~bcz_lib.augment.AugmentConfig.resize_to`, as ``bcz train`` stores them.
+    """
+    import tempfile
+
+    from bcz_lib.augment import AugmentConfig
+    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, set_threads, synthetic_train_throughput
+
+    n_threads = set_threads(threads)
+    with tempfile.TemporaryDirectory(prefix="bcz-bench-loader-") as tmp:
+        t0 = time.perf_counter()
+        source = catalog or _bench_catalog(tmp, render_size, 4, 40)
+        collect_s = time.perf_counter() - t0
+        augment = PolicyConfig(width=width, image_size=image_size).augment_config()
+        # as `bcz train` does: frames stored at the size the augmentation crops from
+        data = TrainingSet.from_catalog(source, success=None if catalog is None or include_failures else True,
+                                        image_size=augment.resize_to)
+    table = embedding_table(data.sentences, conditioning)
+    config = PolicyConfig(width=width, image_size=image_size, embedding_dim=table.shape[1])
+
+    def pipeline_rate(n: int) -> float:  # the loader alone, no model
+        with Loader(data, table, batch, augment=augment, prefetch=0) as loader:
+            next(loader)
+            t = time.perf_counter()
+            for _ in range(n):
+                next(loader)
+            return batch * n / (time.perf_counter() - t)
+
+    def fed_rate() -> float:  # train steps fed by the loader
+        torch.manual_seed(0)
+        model = Policy(config).train()
+        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+        with Loader(data, table, batch, augment=augment, prefetch=prefetch) as loader:
+            def step() -> None:
+                b = next(loader)
+                opt.zero_grad(set_to_none=True)
+                bc_loss(model(b.images, b.embedding), b.targets, b.mask)["loss"].backward()
+                opt.step()
+            for _ in range(2):
+                step()
+            t = time.perf_counter()
+            for _ in range(steps):
+                step()
+            return batch * steps / (time.perf_counter() - t)
+
+    pipeline = pipeline_rate(max(steps, 10))
+    fed, synthetic = [], []
+    for _ in range(max(1, rounds)):
+        synthetic.append(synthetic_train_throughput(config, batch, steps))
+        fed.append(fed_rate())
+    ratio = max(fed) / max(synthetic)
+    return {"width": width, "image_size": image_size, "batch": batch, "steps": steps, "rounds": rounds,
+            "threads": n_threads, "prefetch": prefetch, "stored_image_size": int(data.images.shape[1]),
+            "states": len(data), "episodes": data.num_episodes, "dataset_mb": round(data.nbytes / 2**20, 2),
+            "catalog": catalog or f"(temp: {len(BENCH_TASKS)} tasks x 4 stand-in episodes, {render_size} px, "
+                                  f"collected in {collect_s:.1f} s)",
+            "pipeline_samples_per_s": round(pipeline, 1), "train_fed_samples_per_s": round(max(fed), 1),
+            "synthetic_samples_per_s": round(max(synthetic), 1), "fed_rounds": [round(x, 1) for x in fed],
+            "synthetic_rounds": [round(x, 1) for x in synthetic], "ratio_to_synthetic": round(ratio, 3),
+            "target": 0.9, "meets_target": ratio >= 0.9}
+
+
+def bench_arguments(p: Any) -> None:
+    """Arguments of ``bcz bench loader``."""
+    p.add_argument("--catalog", default=None, help="catalog (.sqlite or its dir) to load; default: a small temp "
+                                                   "stand-in-expert dataset")
+    p.add_argument("--include-failures", action="store_true", help="with --catalog: failed episodes too")
+    p.add_argument("--width", type=int, default=32, help="policy base channels (default 32)")
+    p.add_argument("--image-size", type=int, default=64, help="policy input pixels (default 64)")
+    p.add_argument("--render-size", type=int, default=96, help="camera pixels of the temp dataset (default 96)")
+    p.add_argument("--batch", type=int, default=32, help="batch size (default 32)")
+    p.add_argument("--steps", type=int, default=10, help="timed train steps per measurement (default 10)")
+    p.add_argument("--rounds", type=int, default=3, help="alternations of fed / synthetic (default 3)")
+    p.add_argument("--prefetch", type=int, default=2, help="batches prefetched in a thread (0 = none)")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default $BCZ_TORCH_THREADS or 2)")
+
+
+def bench_main(args: Any) -> dict[str, Any]:
+    """Run ``bcz bench loader`` and print a summary (the caller prints the JSON line)."""
+    res = bench_loader(args.catalog, width=args.width, image_size=args.image_size, batch=args.batch,
+                       steps=args.steps, rounds=args.rounds, render_size=args.render_size, prefetch=args.prefetch,
+                       threads=args.threads, include_failures=args.include_failures)
+    print(f"dataset: {res['states']} states of {res['episodes']} episodes at {res['stored_image_size']} px "
+          f"({res['dataset_mb']} MiB); {res['catalog']}")
+    print(f"input pipeline alone (gather + augment + noise): {res['pipeline_samples_per_s']:.0f} samples/s")
+    print(f"train step fed by the loader: {res['train_fed_samples_per_s']:.1f} samples/s; on synthetic tensors: "
+          f"{res['synthetic_samples_per_s']:.1f} samples/s (width {res['width']}, {res['image_size']} px, batch "
+          f"{res['batch']}, {res['threads']} threads)")
+    print(f"ratio to synthetic: {res['ratio_to_synthetic']:.3f} (target >= 0.9)")
+    return res
+
+
+__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "bench_loader",
+           "embedding_table", "resolve_tasks", "select_episodes"]

@@ -1,0 +1,573 @@
+"""``bcz train``: behaviour cloning of the FiLM ResNet-18 policy, resumable bit for bit (chapter 4; paper §5.3, App. D).
+
+The recipe of App. D: states of successful demonstrations labelled with
+adaptive state differences (:mod:`bcz_lib.dataset`), random crop, downsample
+and photometric augmentation on the batch, N(0, 0.1) noise on the task
+embedding, the weighted Huber / log loss over the masked 10-step trajectory
+(:func:`bcz_lib.policy.bc_loss`), Adam.
+
+Read top to bottom:
+
+1. :class:`TrainConfig` -- everything a run depends on (stored as
+   ``config.json``); ``bcz train --config FILE`` and flags fill it.
+2. :func:`train` -- the Python API the chapters use: build the dataset, split
+   it by episode, train with a tqdm bar, validate every ``val_every`` steps,
+   checkpoint every ``checkpoint_every``; returns a :class:`RunResult`.
+   :func:`resume` continues an interrupted (or finished) run.
+3. Checkpoints: ``checkpoints/step_NNNNNN.safetensors`` is a policy
+   (:func:`bcz_lib.policy.save_policy`, loadable by
+   :func:`~bcz_lib.policy.load_policy` and ``bcz eval``);
+   ``step_NNNNNN.trainer.safetensors`` beside it holds the Adam state and the
+   torch RNG state; ``checkpoint.json`` names the latest pair and is written
+   last, so an interruption at any moment leaves a consistent checkpoint.
+
+Why a resumed run reproduces the uninterrupted one exactly: the weights,
+batch-norm statistics and Adam moments are restored bit for bit, and batch
+``k`` (its states, crops, jitter and embedding noise) is a pure function of
+``(seed, k)`` (:class:`bcz_lib.dataset.Loader`), so there is no data-order
+state to lose. Validation runs in eval mode without randomness and changes
+nothing. Ctrl-C saves a checkpoint of the last finished step before stopping.
+
+The run folder::
+
+    config.json        the TrainConfig and the PolicyConfig
+    metrics.jsonl      one JSON object per step ({"step", "loss", "xyz", ...})
+                       and per validation ({"step", "val_loss", ...})
+    run.json           commit (``git rev-parse HEAD`` or "unknown"), dirty flag,
+                       dataset summary, wall time (summed over sessions), status
+    checkpoint.json    the latest checkpoint
+    checkpoints/       step_NNNNNN.safetensors + step_NNNNNN.trainer.safetensors
+    policy.safetensors the final policy
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass, field, fields
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet, embedding_table
+
+TRAINER_FORMAT = "bcz-trainer/1"
+#: Fields that may change when a run is resumed (they do not change the numbers it computes).
+RESUMABLE_OVERRIDES: tuple[str, ...] = ("steps", "val_every", "checkpoint_every", "keep_checkpoints", "progress",
+                                        "threads", "prefetch")
+
+
+class TrainError(RuntimeError):
+    """A run that cannot start or resume; the message says what to do."""
+
+
+# --------------------------------------------------------------------------- 1. the config
+@dataclass
+class TrainConfig:
+    """One training run (chapter 4; paper §5.3, App. D). Stored as the run's ``config.json``.
+
+    Data: ``catalog`` (a ``.sqlite`` or its directory, made by ``bcz
+    collect``), ``tasks`` (sentences) or ``family`` (``"21-task"``,
+    ``"79-task"``; neither = every training task in the catalog), ``kind``,
+    ``success`` (``None``: failures too), ``split``, ``labels`` / ``n``
+    (adaptive, or the fixed-N ablation), ``val_fraction`` (episodes held out
+    for the validation loss, per task), ``balanced`` (task-balanced sampling).
+
+    Model and optimisation: ``conditioning`` (``"language"``: the frozen
+    sentence encoder; ``"onehot"``: task ids), ``width``, ``image_size``,
+    ``batch_size``, ``steps``, ``lr`` (Adam), ``embedding_noise`` (std of the
+    Gaussian noise on the embedding, App. D: 0.1), ``seed``.
+
+    Bookkeeping: ``val_every`` / ``val_samples`` (validation loss every so many
+    steps, on at most so many states; 0 = never), ``checkpoint_every`` (0 =
+    only at the end), ``keep_checkpoints``, ``out`` (the run folder; default
+    ``runs/train-<time>``), ``threads``, ``prefetch``, ``progress``.
+    """
+
+    catalog: str = "data/demos"
+    tasks: list[str] | None = None
+    family: str | None = None
+    kind: list[str] = field(default_factory=lambda: ["expert", "hgdagger"])
+    success: bool | None = True
+    split: str = "train"
+    labels: str = "adaptive"
+    n: int = 1
+    val_fraction: float = 0.1
+    balanced: bool = False
+    conditioning: str = "language"
+    width: int = 32
+    image_size: int = 64
+    batch_size: int = 32
+    steps: int = 1000
+    lr: float = 1e-3
+    embedding_noise: float = 0.1
+    seed: int = 0
+    val_every: int = 100
+    val_samples: int = 512
+    checkpoint_every: int = 500
+    keep_checkpoints: int = 2
+    out: str | None = None
+    threads: int | None = None
+    prefetch: int = 2
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.conditioning not in ("language", "onehot"):
+            raise TrainError(f"conditioning must be 'language' or 'onehot', got {self.conditioning!r}")
+        if self.tasks is not None and self.family is not None:
+            raise TrainError("give tasks or family, not both")
+        for name in ("batch_size", "steps"):
+            if int(getattr(self, name)) < 1:
+                raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if isinstance(self.kind, str):
+            self.kind = [self.kind]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise TrainError(f"unknown training config keys {unknown}; known: {sorted(known)}")
+        return cls(**d)
+
+    @classmethod
+    def from_file(cls, path: str | os.PathLike, **overrides: Any) -> "TrainConfig":
+        """A JSON config file (any subset of the fields), then ``overrides`` (``None`` values ignored)."""
+        try:
+            d = json.loads(Path(path).read_text())
+        except FileNotFoundError:
+            raise TrainError(f"no training config file {str(path)!r}") from None
+        except json.JSONDecodeError as e:
+            raise TrainError(f"training config {str(path)!r} is not valid JSON: {e}") from None
+        d = d.get("train", d)  # a run's config.json holds {"train": ..., "policy": ...}
+        return cls.from_dict({**d, **{k: v for k, v in overrides.items() if v is not None}})
+
+    def policy_config(self, embedding_dim: int) -> Any:
+        from bcz_lib.policy import PolicyConfig
+
+        return PolicyConfig(width=self.width, image_size=self.image_size, embedding_dim=int(embedding_dim))
+
+
+@dataclass
+class RunResult:
+    """What :func:`train` returns: the run folder, per-step losses of this session, the last validation."""
+
+    run_dir: Path
+    step: int
+    steps: int
+    losses: list[float]
+    val_loss: float | None
+    checkpoint: Path | None
+    wall_s: float
+    samples_per_s: float
+    interrupted: bool = False
+    dataset: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def policy_path(self) -> Path:
+        """The final policy (or, if interrupted, the latest checkpoint)."""
+        final = self.run_dir / "policy.safetensors"
+        return final if final.exists() and not self.interrupted else (self.checkpoint or final)
+
+    def metrics(self) -> list[dict[str, Any]]:
+        return read_metrics(self.run_dir)
+
+
+def read_metrics(run_dir: str | os.PathLike, kind: str | None = None) -> list[dict[str, Any]]:
+    """The rows of ``metrics.jsonl``; ``kind="train"`` (rows with ``loss``) or ``"val"`` (rows with ``val_loss``)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()] if path.exists() else []
+    if kind == "train":
+        return [r for r in rows if "loss" in r]
+    if kind == "val":
+        return [r for r in rows if "val_loss" in r]
+    return rows
+
+
+# --------------------------------------------------------------------------- helpers: the run folder
+def git_commit() -> tuple[str, bool]:
+    """``(git rev-parse HEAD, working tree dirty)`` of the source checkout, or ``("unknown", False)``."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+        return commit or "unknown", dirty
+    except (OSError, subprocess.SubprocessError):
+        return "unknown", False
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+
+
+def _now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _truncate_metrics(run_dir: Path, step: int) -> None:
+    """Drop metric rows after ``step`` (written after the checkpoint a resumed run starts from)."""
+    path = run_dir / "metrics.jsonl"
+    if path.exists():
+        keep = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+        tmp = path.with_name("metrics.jsonl.tmp")
+        tmp.write_text("".join(line + "\n" for line in keep))
+        os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- 3. checkpoints
+def save_checkpoint(run_dir: Path, step: int, model: Any, optimizer: torch.optim.Optimizer,
+                    extra: dict[str, Any], keep: int = 2) -> Path:
+    """Write the policy and trainer state of ``step``, then point ``checkpoint.json`` at them; return the policy file."""
+    from safetensors.torch import save_file
+
+    from bcz_lib.policy import save_policy
+
+    ckpt_dir = run_dir / "checkpoints"
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    name = f"step_{step:06d}"
+    policy_path = save_policy(ckpt_dir / f"{name}.safetensors", model, extra={**extra, "step": step})
+    state = optimizer.state_dict()
+    tensors: dict[str, torch.Tensor] = {"rng.torch": torch.get_rng_state()}
+    scalars: dict[str, dict[str, Any]] = {}
+    for pid, entries in state["state"].items():
+        for key, value in entries.items():
+            if torch.is_tensor(value):
+                tensors[f"optimizer.{pid}.{key}"] = value.detach().cpu().contiguous()
+            else:
+                scalars.setdefault(str(pid), {})[key] = value
+    trainer_path = ckpt_dir / f"{name}.trainer.safetensors"
+    tmp = trainer_path.with_name(trainer_path.name + f".tmp{os.getpid()}")
+    save_file(tensors, str(tmp), metadata={"format": TRAINER_FORMAT, "step": str(step),
+                                           "param_groups": json.dumps(state["param_groups"]),
+                                           "scalars": json.dumps(scalars)})
+    os.replace(tmp, trainer_path)
+    _write_json(run_dir / "checkpoint.json", {"step": step, "policy": f"checkpoints/{name}.safetensors",
+                                              "trainer": f"checkpoints/{name}.trainer.safetensors"})
+    older = sorted(p for p in ckpt_dir.glob("step_*.safetensors") if not p.name.endswith(".trainer.safetensors"))
+    for p in older[:-max(1, keep)]:  # the newest `keep` checkpoints stay
+        p.unlink(missing_ok=True)
+        p.with_name(p.name.replace(".safetensors", ".trainer.safetensors")).unlink(missing_ok=True)
+    return policy_path
+
+
+def load_checkpoint(run_dir: Path, model: Any, optimizer: torch.optim.Optimizer) -> int:
+    """Restore weights, Adam state and the torch RNG from the run's latest checkpoint; return its step."""
+    from safetensors import safe_open
+
+    from bcz_lib.policy import load_policy
+
+    pointer = run_dir / "checkpoint.json"
+    if not pointer.exists():
+        return 0
+    info = json.loads(pointer.read_text())
+    loaded = load_policy(run_dir / info["policy"])
+    model.load_state_dict(loaded.policy.state_dict())
+    with safe_open(str(run_dir / info["trainer"]), framework="pt", device="cpu") as f:
+        meta = f.metadata() or {}
+        if meta.get("format") != TRAINER_FORMAT:
+            raise TrainError(f"{run_dir / info['trainer']} is not a trainer checkpoint ({meta.get('format')!r})")
+        tensors = {k: f.get_tensor(k) for k in f.keys()}
+    state: dict[Any, dict[str, Any]] = {}
+    for key, value in tensors.items():
+        if key.startswith("optimizer."):
+            _, pid, name = key.split(".", 2)
+            state.setdefault(int(pid), {})[name] = value
+    for pid, entries in json.loads(meta.get("scalars", "{}")).items():
+        state.setdefault(int(pid), {}).update(entries)
+    optimizer.load_state_dict({"state": state, "param_groups": json.loads(meta["param_groups"])})
+    torch.set_rng_state(tensors["rng.torch"])
+    return int(info["step"])
+
+
+# --------------------------------------------------------------------------- 2. training
+class _DeferredInterrupt:
+    """Ctrl-C (SIGINT, also a Jupyter "interrupt kernel") during training: finish the step, then stop.
+
+    So an update is never cut in half and the checkpoint written on the way out
+    is consistent. A second Ctrl-C stops at once, without a checkpoint.
+    """
+
+    def __init__(self) -> None:
+        self.requested = self.forced = False
+        self._old: Any = None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.requested:
+            self.forced = True
+            raise KeyboardInterrupt
+        self.requested = True
+        print("\ninterrupt: finishing this step, then saving a checkpoint (Ctrl-C again to stop at once)",
+              file=sys.stderr)
+
+    def __enter__(self) -> "_DeferredInterrupt":
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def _dataset(config: TrainConfig, augment_size: int) -> tuple[TrainingSet, TrainingSet]:
+    """The training and validation states of ``config`` (split by episode), frames stored at ``augment_size``."""
+    tasks = config.tasks if config.tasks is not None else config.family
+    data = TrainingSet.from_catalog(config.catalog, tasks=tasks, kind=tuple(config.kind), success=config.success,
+                                    split=config.split, labels=config.labels, n=config.n,  # type: ignore[arg-type]
+                                    image_size=augment_size, progress=config.progress)
+    return data.split(config.val_fraction, seed=config.seed)
+
+
+@torch.no_grad()
+def validation_loss(model: Any, loader: Loader, limit: int | None = None) -> dict[str, float]:
+    """Mean :func:`~bcz_lib.policy.bc_loss` parts over the validation states, eval mode, weighted by valid steps."""
+    from bcz_lib.policy import bc_loss
+
+    was_training = model.training
+    model.eval()
+    sums: dict[str, float] = {}
+    total = 0.0
+    for b in loader.sequential(limit):
+        count = float(b.mask.sum())
+        for k, v in bc_loss(model(b.images, b.embedding), b.targets, b.mask).items():
+            sums[k] = sums.get(k, 0.0) + float(v) * count
+        total += count
+    model.train(was_training)
+    return {f"val_{k}": v / max(total, 1.0) for k, v in sums.items()}
+
+
+def train(config: TrainConfig | dict[str, Any], *, encoder: Any = None,
+          on_step: Callable[[int, dict[str, float]], None] | None = None) -> RunResult:
+    """Train a policy with ``config`` in a new run folder (chapter 4; paper §5.3, App. D).
+
+    ``encoder`` replaces the default :class:`~bcz_lib.language.SentenceEncoder`
+    for language conditioning (anything with ``embed(sentences) -> (K, D)``).
+    ``on_step(step, losses)`` is called after every step (a notebook's live
+    plot; raising ``KeyboardInterrupt`` there stops the run like Ctrl-C, with a
+    checkpoint). Raises :class:`~bcz_lib.dataset.DatasetError` when the catalog
+    is missing or the query finds nothing (the message names ``bcz collect``).
+    """
+    config = TrainConfig.from_dict(config) if isinstance(config, dict) else config
+    run_dir = Path(config.out or f"runs/train-{datetime.now().strftime('%Y%m%d-%H%M%S')}")
+    if (run_dir / "config.json").exists():
+        raise TrainError(f"{run_dir} already holds a run: continue it with `bcz train --resume {run_dir}` "
+                         f"(train.resume) or choose another --out")
+    return _run(config, run_dir, encoder=encoder, on_step=on_step, resuming=False)
+
+
+def resume(run_dir: str | os.PathLike, *, encoder: Any = None,
+           on_step: Callable[[int, dict[str, float]], None] | None = None, **overrides: Any) -> RunResult:
+    """Continue the run in ``run_dir`` from its latest checkpoint (``bcz train --resume RUN_DIR``).
+
+    ``overrides`` may change only :data:`RESUMABLE_OVERRIDES` (e.g. ``steps=``
+    to train further); the losses then match an uninterrupted run with the
+    same config.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").exists():
+        raise TrainError(f"{run_dir} is not a training run folder (no config.json); start one with `bcz train`")
+    bad = sorted(k for k, v in overrides.items() if v is not None and k not in RESUMABLE_OVERRIDES)
+    if bad:
+        raise TrainError(f"cannot change {bad} when resuming (only {list(RESUMABLE_OVERRIDES)}); start a new run")
+    config = TrainConfig.from_file(run_dir / "config.json", **overrides)
+    config.out = str(run_dir)
+    return _run(config, run_dir, encoder=encoder, on_step=on_step, resuming=True)
+
+
+def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable | None,
+         resuming: bool) -> RunResult:
+    from tqdm import tqdm
+
+    from bcz_lib.policy import Policy, bc_loss, set_threads
+
+    set_threads(config.threads)
+    torch.manual_seed(config.seed)
+    augment_size = config.policy_config(1).augment_config().resize_to
+    train_set, val_set = _dataset(config, augment_size)
+    table = embedding_table(train_set.sentences, config.conditioning, encoder)  # type: ignore[arg-type]
+    policy_config = config.policy_config(table.shape[1])
+    augment = policy_config.augment_config()
+    model = Policy(policy_config).train()
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    start = load_checkpoint(run_dir, model, optimizer) if resuming else 0
+    commit, dirty = git_commit()
+    run_info_path = run_dir / "run.json"
+    previous = json.loads(run_info_path.read_text()) if resuming and run_info_path.exists() else {}
+    dataset_info = {"train_states": len(train_set), "train_episodes": train_set.num_episodes,
+                    "val_states": len(val_set), "val_episodes": val_set.num_episodes,
+                    "tasks": list(train_set.sentences), "stored_image_size": augment_size,
+                    "episode_ids_val": sorted(int(train_set.episode_ids[e]) for e in np.unique(val_set.episode))}
+    if resuming:
+        _truncate_metrics(run_dir, start)
+    else:
+        _write_json(run_dir / "config.json", {"train": config.to_dict(), "policy": policy_config.to_dict()})
+    run_info = {"commit": commit, "dirty": dirty, "started_at": previous.get("started_at", _now()),
+                "sessions": previous.get("sessions", 0) + 1, "dataset": dataset_info, "status": "running",
+                "step": start, "wall_s": previous.get("wall_s", 0.0)}
+    _write_json(run_info_path, run_info)
+
+    loader = Loader(train_set, table, config.batch_size, augment=augment, seed=config.seed, start=start,
+                    balanced=config.balanced, train=True, noise_std=config.embedding_noise, prefetch=config.prefetch)
+    val_loader = (Loader(val_set, table, config.batch_size, augment=augment, seed=config.seed, train=False,
+                         prefetch=0) if len(val_set) else None)
+    extra = {"seed": config.seed, "conditioning": config.conditioning, "tasks": list(train_set.sentences),
+             "commit": commit}
+    losses: list[float] = []
+    val_loss: float | None = None
+    checkpoint: Path | None = None
+    step, interrupted = start, False
+    t0 = time.perf_counter()
+    bar = tqdm(total=config.steps, initial=start, desc="train", unit="step", disable=not config.progress,
+               dynamic_ncols=True)
+    metrics = open(run_dir / "metrics.jsonl", "a")
+    guard = _DeferredInterrupt()
+    try:
+        with guard:
+            while step < config.steps and not guard.requested:
+                try:
+                    batch = next(loader)
+                    optimizer.zero_grad(set_to_none=True)
+                    parts = bc_loss(model(batch.images, batch.embedding), batch.targets, batch.mask)
+                    parts["loss"].backward()
+                    optimizer.step()
+                    step += 1
+                    row = {"step": step, **{k: float(v.detach()) for k, v in parts.items()},
+                           "time_s": round(run_info["wall_s"] + time.perf_counter() - t0, 3)}
+                    losses.append(row["loss"])
+                    metrics.write(json.dumps(row) + "\n")
+                    bar.update(1)
+                    bar.set_postfix(loss=f"{row['loss']:.4f}",
+                                    **({} if val_loss is None else {"val": f"{val_loss:.4f}"}))
+                    if val_loader is not None and config.val_every and (step % config.val_every == 0
+                                                                        or step == config.steps):
+                        v = validation_loss(model, val_loader, config.val_samples)
+                        val_loss = v["val_loss"]
+                        metrics.write(json.dumps({"step": step, **v}) + "\n")
+                    metrics.flush()
+                    if config.checkpoint_every and step % config.checkpoint_every == 0 and step < config.steps:
+                        checkpoint = save_checkpoint(run_dir, step, model, optimizer, extra, config.keep_checkpoints)
+                    if on_step is not None:
+                        on_step(step, row)
+                except KeyboardInterrupt:  # from on_step, or a second Ctrl-C (then no checkpoint: re-raised)
+                    if guard.forced:
+                        raise
+                    guard.requested = True
+        interrupted = guard.requested and step < config.steps
+        metrics.flush()
+        if step > start or not (run_dir / "checkpoint.json").exists() or interrupted:
+            checkpoint = save_checkpoint(run_dir, step, model, optimizer, extra, config.keep_checkpoints)
+        if not interrupted:
+            from bcz_lib.policy import save_policy
+
+            save_policy(run_dir / "policy.safetensors", model, extra={**extra, "step": step,
+                                                                       "val_loss": val_loss})
+    finally:
+        metrics.close()
+        bar.close()
+        loader.close()
+        elapsed = time.perf_counter() - t0
+        run_info.update(status="interrupted" if interrupted else ("finished" if step >= config.steps else "failed"),
+                        step=step, wall_s=round(run_info["wall_s"] + elapsed, 3), updated_at=_now())
+        _write_json(run_info_path, run_info)
+    if interrupted:
+        print(f"interrupted at step {step}; checkpoint saved. Continue with: bcz train --resume {run_dir}",
+              file=sys.stderr)
+    done = step - start
+    return RunResult(run_dir=run_dir, step=step, steps=config.steps, losses=losses, val_loss=val_loss,
+                     checkpoint=checkpoint, wall_s=run_info["wall_s"],
+                     samples_per_s=done * config.batch_size / elapsed if elapsed > 0 else 0.0,
+                     interrupted=interrupted, dataset=dataset_info)
+
+
+# --------------------------------------------------------------------------- CLI
+def cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bcz train`` (flags override ``--config``; ``--resume`` continues a run)."""
+    d = TrainConfig()
+    parser.add_argument("--config", default=None, help="JSON file with any TrainConfig fields (flags override it)")
+    parser.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR")
+    parser.add_argument("--catalog", default=None, help=f"catalog .sqlite or its dir (default {d.catalog})")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="task sentences")
+    which.add_argument("--family", choices=("21-task", "79-task"), default=None, help="a task family")
+    parser.add_argument("--conditioning", choices=("language", "onehot"), default=None,
+                        help=f"task embedding (default {d.conditioning})")
+    parser.add_argument("--labels", choices=("adaptive", "fixed"), default=None, help="adaptive (App. C) or fixed N")
+    parser.add_argument("--n", type=int, default=None, help="N of --labels fixed (default 1)")
+    parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
+    parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
+    for name, typ, help_text in (("width", int, "policy base channels"), ("image-size", int, "policy input pixels"),
+                                 ("batch-size", int, "states per batch"), ("steps", int, "training steps"),
+                                 ("lr", float, "Adam learning rate"), ("seed", int, "seed of everything"),
+                                 ("val-every", int, "validation loss every N steps (0 = never)"),
+                                 ("val-fraction", float, "fraction of episodes per task for validation"),
+                                 ("checkpoint-every", int, "checkpoint every N steps (0 = at the end)"),
+                                 ("embedding-noise", float, "std of the noise on the task embedding"),
+                                 ("threads", int, "torch threads"), ("prefetch", int, "batches prefetched")):
+        default = getattr(d, name.replace("-", "_"))
+        parser.add_argument(f"--{name}", type=typ, default=None, help=f"{help_text} (default {default})")
+    parser.add_argument("--out", default=None, help="run folder (default runs/train-<time>)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
+
+
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "balanced", "width", "image_size",
+             "batch_size", "steps", "lr", "seed", "val_every", "val_fraction", "checkpoint_every", "embedding_noise",
+             "threads", "prefetch", "out")
+    out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
+    if args.include_failures:
+        out["success"] = None
+    if args.no_progress:
+        out["progress"] = False
+    return out
+
+
+def cli_main(args: argparse.Namespace) -> int:
+    """``bcz train``: exit 2 on bad arguments or missing data (the message says which command makes it)."""
+    over = _overrides(args)
+    try:
+        if args.resume:
+            res = resume(args.resume, **{k: v for k, v in over.items() if k in RESUMABLE_OVERRIDES})
+            ignored = sorted(k for k in over if k not in RESUMABLE_OVERRIDES)
+            if ignored:
+                print(f"note: {ignored} are taken from the run's config.json when resuming", file=sys.stderr)
+        else:
+            config = (TrainConfig.from_file(args.config, **over) if args.config else TrainConfig(**over))
+            res = train(config)
+    except (DatasetError, TrainError, ValueError) as e:
+        print(f"bcz train: error: {e}", file=sys.stderr)
+        return 2
+    if res.interrupted:
+        return 130
+    val = "n/a" if res.val_loss is None else f"{res.val_loss:.4f}"
+    print(f"trained {res.step}/{res.steps} steps in {res.run_dir} ({res.samples_per_s:.1f} samples/s this "
+          f"session): last loss {res.losses[-1] if res.losses else float('nan'):.4f}, validation loss {val}")
+    print(f"policy: {res.policy_path}")
+    if args.json:
+        print(json.dumps({"run_dir": str(res.run_dir), "step": res.step, "loss": res.losses[-1] if res.losses else None,
+                          "val_loss": res.val_loss, "policy": str(res.policy_path), "wall_s": res.wall_s,
+                          "samples_per_s": round(res.samples_per_s, 2)}))
+    return 0
+
+
+__all__ = ["COLLECT_HINT", "RunResult", "TrainConfig", "TrainError", "git_commit", "load_checkpoint",
+           "read_metrics", "resume", "save_checkpoint", "train", "validation_loss"]
