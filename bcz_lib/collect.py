@@ -282,7 +282,7 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("LP_NUM_THREADS", "1")
 
-    out = Path(out)
+    out = Path(out).resolve()  # the catalog reads relative paths as relative to itself, not to the cwd
     out.mkdir(parents=True, exist_ok=True)
     cfg = {"tasks": [t.sentence for t in resolved], "episodes_per_task": int(episodes_per_task), "seed": int(seed),
            "distractors": distractors, "image_size": int(image_size), "expert": expert,

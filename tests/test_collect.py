@@ -145,3 +145,13 @@ def test_bench_collect_json(capsys):
     res = json.loads(out.strip().splitlines()[-1])
     assert set(res["episodes_per_s"]) == {"1", "2"} and res["ratio"] > 0 and res["expert"] == "stand-in"
     assert res["steps"] == {"1": 12, "2": 12} and "speed-up" in out
+
+
+def test_relative_out_directory(tmp_path, monkeypatch):
+    """A relative --out (the usual CLI case) is resolved against the working directory once."""
+    monkeypatch.chdir(tmp_path)
+    collect(["knock the bottle over"], 2, "rel/demos", expert="stand-in", image_size=32, max_steps=4, progress=False)
+    from bcz_lib.catalog import Catalog
+
+    cat = Catalog(tmp_path / "rel" / "demos" / "catalog.sqlite")
+    assert len(cat.query("SELECT id FROM episodes")) == 2 and cat.check().ok
