@@ -15,6 +15,24 @@ yours there):
 * ``bcz bench stability --steps 10000`` -- random actions across all 128
   tasks (1 and 4-5 distractors alternating); counts non-finite states,
   unstable (exploding) states and objects that left the table.
+* ``bcz bench collect`` -- episodes/s and steps/s of ``bcz collect`` with 1
+  and 2 workers and their ratio (target >= 1.8; chapter 2, see
+  :func:`bcz_lib.collect.bench_collect`).
+* ``bcz bench infer`` -- batch-1 latency (ms) of :meth:`bcz_lib.policy.Policy.act`
+  for the default policy (``--json`` keys ``latency_ms``, ``p90_ms``, ...);
+  target <= 10 ms (chapter 4; 10x headroom over the 10 Hz control loop).
+* ``bcz bench train`` -- train-step samples/s at batch 32 on in-memory tensors
+  (:func:`bcz_lib.policy.synthetic_train_throughput`, the ceiling the data
+  loader is compared with) and the cost of augmenting one batch; ``--sweep``
+  measures widths 32 and 64 at 64 and 96 px (chapter 4).
+* ``bcz bench loader`` -- samples/s of the training-set input pipeline
+  (gather + augmentation + embedding noise) and train-step samples/s fed by
+  it, against the same model on synthetic tensors; ``--json`` key
+  ``ratio_to_synthetic``, target >= 0.9 (chapter 3, see
+  :func:`bcz_lib.dataset.bench_loader`).
+
+Torch benchmarks run on ``--threads`` intra-op threads (default
+``$BCZ_TORCH_THREADS``, else 2; :func:`bcz_lib.policy.set_threads`).
 """
 
 from __future__ import annotations
@@ -122,6 +140,98 @@ def bench_stability(steps: int = 10_000, episode_steps: int = 40, seed: int = 0,
             "steps_per_s": round(done / (time.perf_counter() - t0), 1), "seed": seed}
 
 
+def expert_episode(sentence: str, seed: int, distractors: int | str = "4-5") -> tuple[bool, int, str]:
+    """One seeded expert episode (operator ``seed % 7``, robot ``seed % 12``): (success, length, error)."""
+    _setup_gl()
+    from bcz_lib.experts import expert_for
+    from bcz_lib.operators import OPERATORS
+    from bcz_lib.sim.env import make_env
+
+    try:
+        env = make_env(sentence, distractors=distractors, robot=seed % 12, seed=seed, render_images=False)
+        expert = expert_for(sentence, OPERATORS[seed % len(OPERATORS)], seed)
+        env.reset(seed=seed)
+        expert.reset(env)
+        steps, success = 0, False
+        while True:
+            _, _, terminated, truncated, info = env.step(expert.act(env))
+            steps += 1
+            success = bool(info["success"])
+            if terminated or truncated:
+                break
+        env.close()
+        return success, steps, ""
+    except Exception as e:  # noqa: BLE001 - reported per task
+        return False, 0, f"{type(e).__name__}: {e}"
+
+
+def _expert_job(job: tuple[str, int, int | str]) -> tuple[str, int, bool, int, str]:
+    sentence, seed, distractors = job
+    return (sentence, seed, *expert_episode(sentence, seed, distractors))
+
+
+def bench_experts(tasks: list[str] | None = None, episodes: int = 20, distractors: int | str = "4-5",
+                  workers: int = 2, progress: bool = True) -> dict:
+    """Success rate and mean length of the scripted expert of every task (see the module docstring)."""
+    _setup_gl()
+    from multiprocessing import get_context
+
+    from tqdm import tqdm
+
+    from bcz_lib.tasks import all_tasks, get_task
+
+    sentences = [get_task(t).sentence for t in tasks] if tasks else [t.sentence for t in all_tasks()]
+    jobs = [(s, k, distractors) for s in sentences for k in range(episodes)]
+    t0 = time.perf_counter()
+    results: list[tuple[str, int, bool, int, str]] = []
+    bar = tqdm(total=len(jobs), disable=not progress, desc="experts")
+    if workers > 1:
+        with get_context("spawn").Pool(workers) as pool:
+            for r in pool.imap_unordered(_expert_job, jobs, chunksize=2):
+                results.append(r)
+                bar.update(1)
+    else:
+        for job in jobs:
+            results.append(_expert_job(job))
+            bar.update(1)
+    bar.close()
+    per: dict = {}
+    for s in sentences:
+        rows = sorted((r for r in results if r[0] == s), key=lambda r: r[1])
+        ok = [r[2] for r in rows]
+        errors = sorted({r[4] for r in rows if r[4]})
+        per[s] = {"skill": get_task(s).skill, "success_rate": float(np.mean(ok)), "episodes": len(rows),
+                  "std_of_mean": float(np.std(ok) / np.sqrt(len(rows))),
+                  "mean_length": float(np.mean([r[3] for r in rows])),
+                  "failed_seeds": [r[1] for r in rows if not r[2]], "errors": errors}
+    return {"episodes": episodes, "distractors": str(distractors), "tasks": per,
+            "seconds": round(time.perf_counter() - t0, 1)}
+
+
+def _experts_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tasks", nargs="+", default=None, help="task sentences (default: all 128)")
+    p.add_argument("--episodes", type=int, default=20, help="seeded episodes per task (default 20)")
+    p.add_argument("--distractors", default="4-5", help="1, 4-5 or an int 0-5 (default 4-5)")
+    p.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+
+
+def _experts_main(args: argparse.Namespace) -> dict:
+    distractors = int(args.distractors) if str(args.distractors).isdigit() else args.distractors
+    res = bench_experts(args.tasks, args.episodes, distractors, args.workers, progress=not args.json)
+    width = max(len(s) for s in res["tasks"])
+    print(f"{'task':<{width}}  {'skill':<13} {'success':>7} {'mean len':>8}  failed seeds")
+    for s, r in res["tasks"].items():
+        mark = "" if r["success_rate"] >= 0.9 else "  <-- below 0.9"
+        err = f"  {r['errors'][0]}" if r["errors"] else ""
+        print(f"{s:<{width}}  {r['skill']:<13} {r['success_rate']:>7.2f} {r['mean_length']:>8.1f}  "
+              f"{r['failed_seeds']}{mark}{err}")
+    rates = [r["success_rate"] for r in res["tasks"].values()]
+    below = sum(r < 0.9 for r in rates)
+    print(f"{len(rates)} tasks x {res['episodes']} episodes, distractors {res['distractors']}: mean success "
+          f"{np.mean(rates):.3f}, {below} below 0.9 ({res['seconds']} s)")
+    return {s: r["success_rate"] for s, r in res["tasks"].items()}
+
+
 def _env_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=200, help="control steps timed per size (default 200)")
     p.add_argument("--sizes", type=int, nargs="+", default=[64, 96, 128], help="image sizes (default 64 96 128)")
@@ -152,10 +262,106 @@ def _stability_main(args: argparse.Namespace) -> dict:
     return res
 
 
+def _collect_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.collect import bench_arguments  # chapter 2's benchmark lives with `bcz collect`
+
+    bench_arguments(p)
+
+
+def _collect_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.collect import bench_main
+
+    return bench_main(args)
+
+
+def _policy_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.policy import PolicyConfig
+
+    d = PolicyConfig()
+    p.add_argument("--width", type=int, default=d.width, help=f"base channels (default {d.width}; 64 = paper)")
+    p.add_argument("--image-size", type=int, default=d.image_size, help=f"model input pixels (default {d.image_size})")
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default $BCZ_TORCH_THREADS or 2)")
+
+
+def _infer_args(p: argparse.ArgumentParser) -> None:
+    _policy_args(p)
+    p.add_argument("--iters", type=int, default=100, help="timed act() calls (default 100)")
+    p.add_argument("--render-size", type=int, default=None, help="camera image side fed to act() (default: model size)")
+
+
+def _infer_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.policy import PolicyConfig, inference_latency_ms, set_threads
+
+    threads = set_threads(args.threads)
+    config = PolicyConfig(width=args.width, image_size=args.image_size)
+    res = {"width": config.width, "image_size": config.image_size, "threads": threads,
+           **{k: round(v, 3) for k, v in inference_latency_ms(config, args.iters, render_size=args.render_size).items()},
+           "target_ms": 10.0}
+    res["meets_target"] = res["latency_ms"] <= res["target_ms"]
+    print(f"policy width {config.width} at {config.image_size} px, {threads} threads: batch-1 act() "
+          f"median {res['latency_ms']:.2f} ms, p90 {res['p90_ms']:.2f} ms (target <= 10 ms)")
+    return res
+
+
+def _train_args(p: argparse.ArgumentParser) -> None:
+    _policy_args(p)
+    p.add_argument("--batch", type=int, default=32, help="batch size (default 32)")
+    p.add_argument("--steps", type=int, default=10, help="timed train steps per configuration (default 10)")
+    p.add_argument("--sweep", action="store_true", help="also measure widths 32, 64 at 64, 96 px")
+
+
+def _train_main(args: argparse.Namespace) -> dict:
+    import torch
+
+    from bcz_lib.augment import augment_batch
+    from bcz_lib.policy import PolicyConfig, synthetic_train_throughput, set_threads
+
+    threads = set_threads(args.threads)
+    config = PolicyConfig(width=args.width, image_size=args.image_size)
+    rate = synthetic_train_throughput(config, args.batch, args.steps)
+    raw = torch.randint(0, 256, (args.batch, 96, 96, 3), dtype=torch.uint8)
+    g = torch.Generator().manual_seed(0)
+    augment_batch(raw, config.augment_config(), generator=g)
+    t0 = time.perf_counter()
+    for _ in range(5):
+        augment_batch(raw, config.augment_config(), generator=g)
+    augment_ms = (time.perf_counter() - t0) / 5 * 1e3
+    res: dict = {"width": config.width, "image_size": config.image_size, "batch": args.batch, "threads": threads,
+                 "samples_per_s": round(rate, 1), "augment_ms_per_batch_from_96px": round(augment_ms, 2)}
+    print(f"policy width {config.width} at {config.image_size} px, batch {args.batch}, {threads} threads: "
+          f"{rate:.1f} samples/s (synthetic in-memory ceiling); augmenting a batch from 96 px: {augment_ms:.1f} ms")
+    if args.sweep:
+        res["sweep"] = {}
+        print(f"{'width':>6} {'px':>4} {'samples/s':>10}")
+        for width in (32, 64):
+            for size in (64, 96):
+                r = synthetic_train_throughput(PolicyConfig(width=width, image_size=size), args.batch, args.steps)
+                res["sweep"][f"w{width}_{size}px"] = round(r, 1)
+                print(f"{width:>6} {size:>4} {r:>10.1f}")
+    return res
+
+
+def _loader_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.dataset import bench_arguments  # chapter 3's benchmark lives with the dataset
+
+    bench_arguments(p)
+
+
+def _loader_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.dataset import bench_main
+
+    return bench_main(args)
+
+
 #: name -> (add arguments, run and return a JSON-able dict, help)
 BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "env": (_env_args, _env_main, "env control steps/s with rendering vs the physics+render ceiling"),
     "stability": (_stability_args, _stability_main, "random actions across all tasks: NaN / unstable counts"),
+    "collect": (_collect_args, _collect_main, "episodes/s and steps/s of `bcz collect` with 1 and 2 workers (ch 2)"),
+    "infer": (_infer_args, _infer_main, "batch-1 latency (ms) of the policy's act() (ch 4; target <= 10 ms)"),
+    "train": (_train_args, _train_main, "policy train-step samples/s on in-memory tensors, batch 32 (ch 4)"),
+    "experts": (_experts_args, _experts_main, "scripted experts: success rate and length per task (ch 2)"),
+    "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
 }
 
 

@@ -15,7 +15,12 @@ import sys
 COMMANDS: list[tuple[str, str, str]] = [
     ("info", "bcz_lib.info", "version, mode, and a check that offscreen rendering works (ch 0)"),
     ("bench", "bcz_lib.bench", "simulator benchmarks: `bench env` speed, `bench stability` (ch 1)"),
+    ("view", "bcz_lib.view", "write a task's camera views and a meshcat page (ch 1)"),
     ("tasks", "bcz_lib.tasks", "list the 100 training and 28 held-out task sentences (ch 1)"),
+    ("collect", "bcz_lib.collect", "collect expert demonstrations, resumable and parallel (ch 2)"),
+    ("db", "bcz_lib.catalog", "query, relabel, undo and check the episode catalog (ch 2)"),
+    ("train", "bcz_lib.train", "train the FiLM ResNet-18 policy; resumable (`--resume RUN_DIR`) (ch 4)"),
+    ("eval", "bcz_lib.evaluate", "closed-loop evaluation: success per task with std and Wilson interval (ch 4, 7)"),
 ]
 
 
@@ -41,11 +46,17 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "_module", None):
         parser.print_help()
         return 0
+    from bcz_lib.artifacts import MissingArtifactError
+    from bcz_lib.tasks import UnknownTaskError
+
     try:
         return int(importlib.import_module(args._module).cli_main(args) or 0)
     except BrokenPipeError:  # `bcz tasks | head`: the reader has seen enough
         sys.stderr.close()
         return 0
+    except (UnknownTaskError, MissingArtifactError) as error:  # bad input: say what and how to fix it
+        print(f"bcz {args.command}: error: {error.args[0] if error.args else error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -1,0 +1,645 @@
+"""Closed-loop evaluation of a policy: success per task over seeded episodes (chapters 4 and 7; paper §6).
+
+The paper scores a policy by running it on the robot and counting successes:
+for each task, N episodes; the rate is reported as ``mean (std)``, the std
+being one standard deviation of the estimated mean (:mod:`bcz_lib.stats`);
+with 1 or 4-5 distractor objects on the table; conditioned on a one-hot task
+id, a sentence embedding or a human-video embedding (``table:traintasks``,
+``table:holdouttasks``). Here the robot is the MuJoCo tabletop and the judge is
+the task's success detector (:mod:`bcz_lib.success`).
+
+Read top to bottom:
+
+1. :func:`wilson_interval` -- a 95% interval for a rate that, unlike
+   ``mean ± 2 std``, never leaves [0, 1] and is not empty at 0/N or N/N.
+2. :func:`episode_schedule` -- which episodes to run. Episode ``k`` of task
+   ``t`` gets its env seed, robot variant (one of 12) and distractor count from
+   ``SeedSequence([seed, t, k])``, with ``t`` the task's stable index in the
+   registry: the same episode whatever else is evaluated, in whatever order.
+3. :func:`evaluate_policy` -- the closed loop at 10 Hz. ``n_envs``
+   environments step in lockstep in one process; their head-camera images are
+   stacked into one forward pass, and only the *first* predicted action of
+   each 10-step trajectory is executed (§5.3). An environment whose episode
+   ends is reset to the next episode of the schedule. Because every episode
+   is seeded on its own and the network is in eval mode (no batch
+   statistics), outcomes do not depend on ``n_envs``: the same run twice is
+   identical bit for bit; ``n_envs=4`` vs ``1`` differ only by the float
+   rounding of batched convolutions (about 1e-7 on an action).
+4. :class:`EvalResult` -- per-task rates (:class:`TaskResult`), per-episode
+   records for failure analysis (:class:`EpisodeRecord`: seed, robot, length,
+   final distances, ...), and a few :class:`Recording` s (qpos + camera frames)
+   that become a filmstrip PNG and a meshcat animation (:meth:`Recording.write`).
+5. ``bcz eval`` -- the command line (:func:`cli_main`).
+
+Heavy imports (torch, mujoco) happen inside the functions, so ``bcz --help``
+stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from bcz_lib.artifacts import MissingArtifactError, data_path, repo_root
+from bcz_lib.sim.objects import TABLE_SURFACE
+from bcz_lib.sim.variation import N_ROBOTS
+from bcz_lib.stats import format_rate, success_rate
+from bcz_lib.tasks import Task, all_tasks, get_task, heldout_tasks, task_index, train_tasks
+
+Conditioning = Literal["language", "onehot", "video"]
+#: Something that turns task sentences into embeddings ``(N, D)``, or a table sentence -> ``(D,)``.
+EmbeddingProvider = Callable[[Sequence[str]], np.ndarray] | Mapping[str, np.ndarray]
+
+#: The shipped language-conditioned policy (``bcz eval`` without ``--checkpoint``).
+DEFAULT_CHECKPOINT = "checkpoints/policy_language.safetensors"
+#: One-hot ids cover the 100 training tasks (:func:`bcz_lib.tasks.task_index`).
+N_ONEHOT = 100
+
+_TASK_UID: dict[str, int] = {t.sentence: i for i, t in enumerate(all_tasks())}
+
+
+# --------------------------------------------------------------------------- 1. intervals
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95% for ``z = 1.96``), as ``(low, high)`` in [0, 1].
+
+    ``(p + z²/2n ± z sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n)`` with ``p = successes / n``.
+    At 0/10 it is (0, 0.278), not the degenerate (0, 0) that ``p ± z·std``
+    gives: ten failures do not prove a rate of zero. Raises ``ValueError`` for
+    ``n < 1`` or ``successes`` outside ``0..n``.
+    """
+    if int(n) != n or n < 1:
+        raise ValueError(f"wilson_interval needs n >= 1 episodes, got {n!r}")
+    if int(successes) != successes or not 0 <= successes <= n:
+        raise ValueError(f"successes must be an integer in 0..{n}, got {successes!r}")
+    p = successes / n
+    z2 = z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    # at p = 0 or 1 the bound is exactly 0 or 1 (avoid -1e-17 from rounding)
+    return (0.0 if successes == 0 else max(0.0, centre - half), 1.0 if successes == n else min(1.0, centre + half))
+
+
+# --------------------------------------------------------------------------- 2. the schedule
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """One evaluation episode: episode ``episode`` of ``task``, in world ``seed`` with ``robot``, ``distractors``."""
+
+    index: int  # position in the schedule
+    task: str
+    episode: int
+    seed: int
+    robot: int
+    distractors: int
+
+
+def episode_schedule(tasks: Sequence[str | Task], episodes: int, seed: int = 0,
+                     distractors: int | str = 1) -> list[EpisodeSpec]:
+    """The seeded episodes of an evaluation, task by task (chapter 7; paper §6).
+
+    Episode ``k`` of task ``t`` draws its env seed, its robot variant (one of
+    :data:`~bcz_lib.sim.variation.N_ROBOTS`) and its number of distractors
+    (within ``distractors``: 1, ``"4-5"``, an int 0-5) from
+    ``SeedSequence([seed, uid(t), k])``, ``uid`` being the task's index among
+    all 128: evaluating a subset of tasks, or in another order, runs the same
+    episodes.
+    """
+    from bcz_lib.sim.env import parse_distractors
+
+    if int(episodes) < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes!r}")
+    lo, hi = parse_distractors(distractors)
+    specs: list[EpisodeSpec] = []
+    for task in dict.fromkeys(get_task(t).sentence for t in tasks):
+        for k in range(int(episodes)):
+            rng = np.random.default_rng(np.random.SeedSequence([int(seed), _TASK_UID[task], k]))
+            env_seed, robot, n = int(rng.integers(2**31 - 1)), int(rng.integers(N_ROBOTS)), int(rng.integers(lo, hi + 1))
+            specs.append(EpisodeSpec(len(specs), task, k, env_seed, robot, n))
+    return specs
+
+
+# --------------------------------------------------------------------------- 3. results
+@dataclass
+class EpisodeRecord:
+    """What happened in one episode (for failure analysis: ``last-centimetre`` errors, §6.2).
+
+    Distances are in metres, at the last step; ``None`` where the task has no
+    such object (the arm-only circle task has no object; only tasks with an
+    object target have ``object_to_target``). ``object`` is the task's first
+    object (the grasped one, or the wiping tool).
+    """
+
+    index: int
+    task: str
+    episode: int
+    seed: int
+    robot: int
+    distractors: int
+    objects: list[str]
+    success: bool
+    length: int  # control steps taken (10 Hz)
+    unstable: bool
+    ee_to_object: float | None
+    object_to_target: float | None  # xy distance, object to target object
+    initial_object_to_target: float | None
+    object_displacement: float | None  # how far the object moved from its start
+    final_gripper: float  # measured closure, 1 = closed
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class Recording:
+    """One recorded episode: qpos and head-camera frames, for meshcat and filmstrips (chapters 4, 7).
+
+    ``qpos[0]`` and ``images[0]`` are the state after reset; frame ``i`` is
+    after control step ``i`` (10 Hz). ``model`` is the episode's ``MjModel``
+    (shared and cached: do not mutate it).
+    """
+
+    task: str
+    episode: int
+    seed: int
+    success: bool
+    qpos: np.ndarray  # (T + 1, nq)
+    images: np.ndarray  # (T + 1, H, W, 3) uint8: what the policy saw
+    model: Any = field(repr=False)
+
+    def filmstrip(self, frames: int = 8, gap: int = 2) -> np.ndarray:
+        """``frames`` evenly spaced camera frames side by side (first and last included), uint8."""
+        idx = np.unique(np.linspace(0, len(self.images) - 1, min(frames, len(self.images))).round().astype(int))
+        h = self.images.shape[1]
+        sep = np.full((h, gap, 3), 255, np.uint8)
+        parts: list[np.ndarray] = []
+        for i in idx:
+            parts += [self.images[i], sep]
+        return np.concatenate(parts[:-1], axis=1)
+
+    def write_filmstrip(self, path: str | Path, frames: int = 8, scale: int = 2) -> Path:
+        """Write :meth:`filmstrip` as a PNG (``scale``-times enlarged, nearest neighbour)."""
+        from PIL import Image
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        strip = self.filmstrip(frames)
+        if scale > 1:
+            strip = strip.repeat(scale, axis=0).repeat(scale, axis=1)
+        Image.fromarray(strip).save(path)
+        return path
+
+    def meshcat_html(self, fps: float = 10) -> str:
+        """The episode as a self-contained meshcat animation page (no server needed to view it)."""
+        from bcz_lib.viewer import MeshcatScene
+
+        with MeshcatScene(self.model) as scene:
+            scene.set_camera([1.6, -0.9, 0.9])
+            scene.record(self.qpos, fps=fps)
+            return scene.static_html()
+
+    def write(self, out_dir: str | Path, html: bool = True) -> list[Path]:
+        """Write ``<slug>_ep<k>.png`` (filmstrip) and, with ``html``, ``<slug>_ep<k>.html`` (meshcat)."""
+        from bcz_lib.view import slug
+
+        out_dir = Path(out_dir)
+        stem = f"{slug(self.task)}_ep{self.episode}"
+        written = [self.write_filmstrip(out_dir / f"{stem}.png")]
+        if html:
+            written.append(out_dir / f"{stem}.html")
+            written[-1].write_text(self.meshcat_html())
+        return written
+
+
+@dataclass
+class TaskResult:
+    """One task's success rate: mean, std of the mean (paper's parentheses), Wilson 95% interval."""
+
+    task: str
+    successes: int
+    episodes: int
+    success: float
+    std: float
+    wilson: tuple[float, float]
+    mean_length: float
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["wilson"] = list(self.wilson)
+        return d
+
+
+@dataclass
+class EvalResult:
+    """The outcome of :func:`evaluate_policy`: per-task rates, per-episode records, recordings, timing."""
+
+    tasks: dict[str, TaskResult]
+    episodes: list[EpisodeRecord]
+    recordings: list[Recording]
+    config: dict[str, Any]
+    wall_time_s: float
+    env_steps: int
+
+    @property
+    def mean_success(self) -> float:
+        """The average of the per-task rates (how the paper averages a table)."""
+        return float(np.mean([r.success for r in self.tasks.values()]))
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.env_steps / self.wall_time_s if self.wall_time_s > 0 else float("nan")
+
+    def summary(self) -> dict[str, dict[str, float | int]]:
+        """``{sentence: {"success", "std", "episodes"}}`` -- what ``bcz eval --json`` prints."""
+        return {s: {"success": r.success, "std": r.std, "episodes": r.episodes} for s, r in self.tasks.items()}
+
+    def table(self) -> str:
+        """A plain-text table: task, success (std) as the paper writes it, Wilson 95% interval, episodes."""
+        width = max([len(s) for s in self.tasks] + [4])
+        head = f"{'task':<{width}}  {'success (std)':>13}  {'Wilson 95%':>11}  {'episodes':>8}"
+        lines = [head, "-" * len(head)]
+        for s, r in self.tasks.items():
+            lo, hi = r.wilson
+            lines.append(f"{s:<{width}}  {format_rate(r.success, r.std):>13}  "
+                         f"{f'{100 * lo:.0f}-{100 * hi:.0f}%':>11}  {r.episodes:>8}")
+        lines.append("-" * len(head))
+        lines.append(f"{'mean over tasks':<{width}}  {100 * self.mean_success:>12.0f}%")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: config, per-task results, per-episode records and timing (recordings left out)."""
+        return {"config": self.config, "mean_success": self.mean_success,
+                "tasks": {s: r.to_dict() for s, r in self.tasks.items()},
+                "episodes": [e.to_dict() for e in self.episodes],
+                "wall_time_s": self.wall_time_s, "env_steps": self.env_steps, "steps_per_s": self.steps_per_s}
+
+
+# --------------------------------------------------------------------------- 4. the closed loop
+def language_embeddings(encoder: Any = None) -> Callable[[Sequence[str]], np.ndarray]:
+    """The sentence-embedding provider (frozen MiniLM, cached per sentence; :mod:`bcz_lib.language`)."""
+    if encoder is None:
+        from bcz_lib.language import SentenceEncoder
+
+        encoder = SentenceEncoder()
+    return lambda sentences: np.asarray(encoder.embed(list(sentences)), np.float32)
+
+
+def onehot_embeddings(n: int = N_ONEHOT) -> Callable[[Sequence[str]], np.ndarray]:
+    """The one-hot provider: task id (:func:`bcz_lib.tasks.task_index`) -> ``(n,)``. Held-out tasks have none."""
+    from bcz_lib.language import one_hot
+
+    def provide(sentences: Sequence[str]) -> np.ndarray:
+        return one_hot(np.array([task_index(s) for s in sentences], dtype=int), n)
+
+    return provide
+
+
+def _embedding_table(sentences: Sequence[str], conditioning: Conditioning,
+                     embeddings: EmbeddingProvider | None, dim: int | None) -> dict[str, np.ndarray]:
+    if conditioning not in ("language", "onehot", "video"):
+        raise ValueError(f"conditioning must be 'language', 'onehot' or 'video', got {conditioning!r}")
+    if conditioning == "onehot":
+        held = [s for s in sentences if get_task(s).family == "heldout"]
+        if held:
+            raise ValueError(f"one-hot conditioning has no id for held-out tasks ({held[0]!r}, ...): "
+                             "evaluate held-out tasks with language or video conditioning")
+    if isinstance(embeddings, Mapping):
+        missing = [s for s in sentences if s not in embeddings]
+        if missing:
+            raise KeyError(f"no {conditioning} embedding for {missing[0]!r}")
+        table = {s: np.asarray(embeddings[s], np.float32).ravel() for s in sentences}
+    else:
+        if embeddings is None:
+            if conditioning == "video":
+                raise ValueError("video conditioning needs embeddings=: the averaged human-video embedding of each "
+                                 "task (chapter 6), as a mapping sentence -> vector or a callable")
+            embeddings = language_embeddings() if conditioning == "language" else onehot_embeddings(dim or N_ONEHOT)
+        vectors = np.asarray(embeddings(list(sentences)), np.float32)
+        table = {s: v.ravel() for s, v in zip(sentences, vectors)}
+    if dim is not None:
+        bad = [s for s, v in table.items() if v.shape != (dim,)]
+        if bad:
+            raise ValueError(f"the policy expects {dim}-d task embeddings but the {conditioning} embedding of "
+                             f"{bad[0]!r} has shape {table[bad[0]].shape}: wrong conditioning for this checkpoint?")
+    return table
+
+
+def _first_actions(policy: Any) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Any]:
+    """``(images (B,H,W,3), z (B,D)) -> (B, 7)`` first actions, and the config (if any), for any policy object.
+
+    Uses ``predict`` (one batched forward pass, ``(B, L, 7)`` trajectories) when
+    the policy has it, else calls ``act`` per image.
+    """
+    policy = getattr(policy, "policy", policy)  # a LoadedPolicy (policy, config, extra)
+    config = getattr(policy, "config", None)
+    if hasattr(policy, "predict"):
+        def batched(images: np.ndarray, z: np.ndarray) -> np.ndarray:
+            out = np.asarray(policy.predict(images, z), np.float32)
+            return out[:, 0] if out.ndim == 3 else out  # execute only the first action of the trajectory
+        return batched, config
+    if hasattr(policy, "act"):
+        return (lambda images, z: np.stack([np.asarray(policy.act(i, e), np.float32) for i, e in zip(images, z)]),
+                config)
+    raise TypeError(f"{type(policy).__name__} has neither predict(images, embeddings) nor act(image, embedding)")
+
+
+def _pos(state: Any, name: str | None) -> np.ndarray | None:
+    if name is None or name not in state.objects:
+        return None
+    return np.asarray(state.objects[name].pos, float)
+
+
+def _dist(a: np.ndarray | None, b: np.ndarray | None, dims: slice = slice(None)) -> float | None:
+    return None if a is None or b is None else float(np.linalg.norm(a[dims] - b[dims]))
+
+
+class _Running:
+    """One environment slot's current episode."""
+
+    def __init__(self, spec: EpisodeSpec, task: Task, image_size: int, max_steps: int | None, record: bool) -> None:
+        from bcz_lib.sim.env import make_env
+
+        self.spec, self.task = spec, task
+        self.env = make_env(task, distractors=spec.distractors, robot=spec.robot, seed=spec.seed,
+                            image_size=image_size, max_steps=max_steps)
+        self.obs, info = self.env.reset(seed=spec.seed)
+        self.objects = list(info["objects"])
+        self.initial = self.env.world_state()
+        self.length, self.unstable, self.success = 0, False, False
+        self.qpos = [self.env.data.qpos.copy()] if record else None
+        self.images = [self.obs["image"]] if record else None
+
+    def step(self, action: np.ndarray) -> bool:
+        """Execute one action; True when the episode is over."""
+        self.obs, _, terminated, truncated, info = self.env.step(action)
+        self.length += 1
+        self.success = self.success or bool(info["success"])
+        self.unstable = self.unstable or bool(info["unstable"])
+        if self.qpos is not None:
+            self.qpos.append(self.env.data.qpos.copy())
+            self.images.append(self.obs["image"])
+        return bool(terminated or truncated)
+
+    def finish(self) -> tuple[EpisodeRecord, Recording | None]:
+        state, t = self.env.world_state(), self.task
+        obj = t.objects[0] if t.objects else None
+        target = t.target if t.target not in (None, TABLE_SURFACE) else None
+        start = _pos(self.initial, obj)
+        record = EpisodeRecord(
+            index=self.spec.index, task=t.sentence, episode=self.spec.episode, seed=self.spec.seed,
+            robot=self.spec.robot, distractors=self.spec.distractors, objects=self.objects, success=self.success,
+            length=self.length, unstable=self.unstable,
+            ee_to_object=_dist(np.asarray(state.ee_pos, float), _pos(state, obj)),
+            object_to_target=_dist(_pos(state, obj), _pos(state, target), slice(0, 2)),
+            initial_object_to_target=_dist(start, _pos(self.initial, target), slice(0, 2)),
+            object_displacement=_dist(_pos(state, obj), start),
+            final_gripper=float(self.obs["gripper"][0]))
+        recording = None
+        if self.qpos is not None:
+            recording = Recording(t.sentence, self.spec.episode, self.spec.seed, self.success,
+                                  np.stack(self.qpos), np.stack(self.images), self.env.model)
+        self.env.close()
+        return record, recording
+
+
+def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int = 10, distractors: int | str = 1,
+                    seed: int = 0, conditioning: Conditioning = "language",
+                    embeddings: EmbeddingProvider | None = None, image_size: int | None = None, n_envs: int = 4,
+                    record: int = 0, max_steps: int | Mapping[str, int] | None = None,
+                    progress: bool = False) -> EvalResult:
+    """Run ``policy`` closed loop on each task for ``episodes`` seeded episodes (chapters 4, 7; paper §6).
+
+    Parameters
+    ----------
+    policy
+        A :class:`bcz_lib.policy.Policy` (or ``load_policy``'s result), or any
+        object with ``predict(images (B,H,W,3) uint8, embeddings (B,D)) -> (B, L, 7)``
+        or ``act(image, embedding) -> (7,)``. Only the first action of each
+        predicted trajectory is executed, every 10 Hz step.
+    tasks
+        Task sentences (or :class:`~bcz_lib.tasks.Task` s); duplicates are dropped.
+    episodes, distractors, seed
+        N episodes per task; 1, ``"4-5"`` or an int 0-5 distractor objects; the
+        seed of :func:`episode_schedule`.
+    conditioning, embeddings
+        ``"language"`` (default provider: the frozen sentence encoder),
+        ``"onehot"`` (task ids; training tasks only) or ``"video"`` (needs
+        ``embeddings``). ``embeddings`` overrides the provider: a callable
+        ``sentences -> (N, D)`` or a mapping ``sentence -> (D,)``.
+    image_size
+        Side of the rendered camera image; default the policy's
+        ``config.image_size`` (the policy resizes and centre-crops it as in training).
+    n_envs
+        Environments stepped in lockstep, their images batched into one forward pass.
+    record
+        Record the first ``record`` episodes of each task (qpos + camera frames).
+    max_steps
+        Override the per-skill step limit (an int, or per sentence): for quick runs.
+    progress
+        Show a tqdm bar over episodes (on stderr).
+
+    Deterministic for a seed: the same arguments give identical results; a
+    different ``n_envs`` gives the same episodes and outcomes, with distances
+    equal up to float rounding (batched convolutions round differently).
+    The episode schedule does not depend on ``tasks``' order or on which other
+    tasks are evaluated (:func:`episode_schedule`).
+    """
+    from bcz_lib.info import ensure_headless_gl
+
+    ensure_headless_gl()
+    resolved = [get_task(t) for t in dict.fromkeys(get_task(t).sentence for t in tasks)]
+    if not resolved:
+        raise ValueError("evaluate_policy needs at least one task")
+    if int(n_envs) < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs!r}")
+    act, config = _first_actions(policy)
+    uses_film = getattr(getattr(policy, "policy", policy), "film_generators", True) is not None
+    dim = getattr(config, "embedding_dim", None) if uses_film else None
+    sentences = [t.sentence for t in resolved]
+    table = _embedding_table(sentences, conditioning, embeddings, dim)
+    size = int(image_size or getattr(config, "image_size", 64))
+    schedule = episode_schedule(resolved, episodes, seed, distractors)
+    by_sentence = {t.sentence: t for t in resolved}
+
+    def limit(task: str) -> int | None:
+        return max_steps.get(task) if isinstance(max_steps, Mapping) else max_steps
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(schedule), desc="eval", unit="ep", file=sys.stderr)
+    t0 = time.perf_counter()
+    queue = iter(schedule)
+    records: list[EpisodeRecord] = []
+    recordings: list[Recording] = []
+    env_steps = 0
+
+    def start() -> _Running | None:
+        spec = next(queue, None)
+        if spec is None:
+            return None
+        return _Running(spec, by_sentence[spec.task], size, limit(spec.task), spec.episode < int(record))
+
+    slots: list[_Running | None] = [start() for _ in range(int(n_envs))]
+    try:
+        while any(s is not None for s in slots):
+            live = [i for i, s in enumerate(slots) if s is not None]
+            images = np.stack([slots[i].obs["image"] for i in live])
+            z = np.stack([table[slots[i].spec.task] for i in live])
+            actions = act(images, z)  # one forward pass for every live environment
+            for i, action in zip(live, actions):
+                env_steps += 1
+                if slots[i].step(action):
+                    rec, recording = slots[i].finish()
+                    records.append(rec)
+                    if recording is not None:
+                        recordings.append(recording)
+                    if bar is not None:
+                        bar.update(1)
+                    slots[i] = start()
+    finally:
+        for s in slots:
+            if s is not None:
+                s.env.close()
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+
+    records.sort(key=lambda r: r.index)
+    recordings.sort(key=lambda r: (sentences.index(r.task), r.episode))
+    results: dict[str, TaskResult] = {}
+    for s in sentences:
+        mine = [r for r in records if r.task == s]
+        mean, std = success_rate([r.success for r in mine])
+        wins = sum(r.success for r in mine)
+        results[s] = TaskResult(s, wins, len(mine), mean, std, wilson_interval(wins, len(mine)),
+                                float(np.mean([r.length for r in mine])))
+    cfg = {"tasks": sentences, "episodes": int(episodes), "distractors": distractors, "seed": int(seed),
+           "conditioning": conditioning, "image_size": size, "n_envs": int(n_envs),
+           "max_steps": dict(max_steps) if isinstance(max_steps, Mapping) else max_steps,
+           "policy": config.to_dict() if hasattr(config, "to_dict") else None}
+    return EvalResult(results, records, recordings, cfg, wall, env_steps)
+
+
+# --------------------------------------------------------------------------- 5. provenance and checkpoints
+def git_commit() -> str:
+    """``git rev-parse HEAD`` of the checkout, or ``"unknown"`` (not a git checkout, no git)."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo_root(), capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+
+
+def default_checkpoint() -> Path:
+    """The shipped language-conditioned policy, ``data/checkpoints/policy_language.safetensors``.
+
+    Raises :class:`~bcz_lib.artifacts.MissingArtifactError` naming the commands
+    that make it when it is not there.
+    """
+    try:
+        return data_path(DEFAULT_CHECKPOINT)
+    except MissingArtifactError as err:
+        raise MissingArtifactError(
+            f"data/{DEFAULT_CHECKPOINT} (the shipped language-conditioned policy) is missing. It is not "
+            "downloaded: regenerate it with `bcz reproduce`, or train one with `bcz train` and pass "
+            "`--checkpoint <run>/...safetensors`.") from err
+
+
+def infer_conditioning(config: Any, extra: Mapping[str, Any]) -> Conditioning:
+    """The conditioning a checkpoint was trained with: ``extra["conditioning"]``, else from its embedding size."""
+    stated = extra.get("conditioning") if isinstance(extra, Mapping) else None
+    if stated in ("language", "onehot", "video"):
+        return stated
+    return "onehot" if getattr(config, "embedding_dim", None) == N_ONEHOT else "language"
+
+
+# --------------------------------------------------------------------------- 6. CLI: `bcz eval`
+def cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bcz eval``."""
+    parser.add_argument("--checkpoint", type=Path, default=None,
+                        help=f"policy .safetensors (default: the shipped data/{DEFAULT_CHECKPOINT})")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", help="task sentences (see `bcz tasks`)")
+    which.add_argument("--family", choices=("21-task", "79-task"), help="every task of a training family (the default: 21-task)")
+    which.add_argument("--heldout", action="store_true", help="the 28 held-out tasks (table:holdouttasks)")
+    parser.add_argument("--episodes", type=int, default=10, help="episodes per task (default 10)")
+    parser.add_argument("--distractors", default="1", help="1, 4-5, or an int 0-5 (default 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--conditioning", choices=("language", "onehot"), default=None,
+                        help="default: what the checkpoint was trained with")
+    parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
+    parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: the policy's)")
+    parser.add_argument("--max-steps", type=int, default=None, help="override the per-skill step limit")
+    parser.add_argument("--record", type=int, default=0, help="episodes per task to record (filmstrip + meshcat)")
+    parser.add_argument("--record-dir", type=Path, default=Path("build/eval"), help="where recordings go")
+    parser.add_argument("--out", type=Path, default=None, help="write the full result (JSON) here")
+    parser.add_argument("--json", action="store_true",
+                        help='last line: one JSON object {sentence: {"success", "std", "episodes"}}')
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _selected_tasks(args: argparse.Namespace) -> list[Task]:
+    if getattr(args, "tasks", None):
+        return [get_task(s) for s in args.tasks]  # UnknownTaskError before any work
+    if getattr(args, "heldout", False):
+        return list(heldout_tasks())
+    return list(train_tasks(getattr(args, "family", None) or "21-task"))
+
+
+def cli_main(args: argparse.Namespace) -> int:
+    """``bcz eval``: evaluate a checkpoint, print the table (and JSON), write the result file."""
+    from bcz_lib.sim.env import parse_distractors
+
+    tasks = _selected_tasks(args)
+    distractors: int | str = int(args.distractors) if str(args.distractors).isdigit() else args.distractors
+    try:
+        parse_distractors(distractors)
+    except ValueError as err:
+        print(f"bcz eval: error: {err}", file=sys.stderr)
+        return 2
+    checkpoint = args.checkpoint if args.checkpoint is not None else default_checkpoint()
+
+    from bcz_lib.policy import CheckpointError, load_policy, set_threads
+
+    try:
+        loaded = load_policy(checkpoint)
+    except CheckpointError as err:
+        print(f"bcz eval: error: {err}", file=sys.stderr)
+        return 2
+    set_threads()
+    conditioning = args.conditioning or infer_conditioning(loaded.config, loaded.extra)
+    try:
+        result = evaluate_policy(loaded.policy, tasks, episodes=args.episodes, distractors=distractors,
+                                 seed=args.seed, conditioning=conditioning, image_size=args.image_size,
+                                 n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
+                                 progress=not args.no_progress)
+    except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
+        print(f"bcz eval: error: {err}", file=sys.stderr)
+        return 2
+    print(result.table())
+    print(f"\n{result.env_steps} env steps in {result.wall_time_s:.1f} s ({result.steps_per_s:.0f} steps/s, "
+          f"{args.n_envs} envs); checkpoint {checkpoint}")
+    for rec in result.recordings:
+        for path in rec.write(args.record_dir):
+            print(path)
+    if args.out is not None:
+        doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
+               "command": "bcz eval " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["eval"] else None}
+        doc["config"]["checkpoint_extra"] = loaded.extra
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(doc, indent=1))
+        print(f"wrote {args.out}")
+    if args.json:
+        print(json.dumps(result.summary()))
+    return 0

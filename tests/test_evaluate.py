@@ -1,0 +1,203 @@
+"""Closed-loop evaluation and `bcz eval` (chapters 4 and 7; paper §6).
+
+A tiny untrained policy (width 4, 32 px) keeps every rollout cheap; episodes
+are capped at a few steps. The checks: structure of the result, determinism
+for a seed, batched (n_envs=3) vs one-at-a-time (n_envs=1) outcomes, the
+Wilson interval, recordings, and the CLI's JSON line and error messages.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from bcz_lib import cli
+from bcz_lib.evaluate import (EvalResult, episode_schedule, evaluate_policy, git_commit, onehot_embeddings,
+                              wilson_interval)
+from bcz_lib.policy import Policy, PolicyConfig, save_policy
+
+TINY = PolicyConfig(width=4, image_size=32, embedding_dim=100)  # one-hot conditioned
+TASKS = ["pick up the ceramic cup", "knock the eraser over"]
+# unequal lengths, so environments finish at different steps and are refilled mid-batch
+STEPS = {TASKS[0]: 4, TASKS[1]: 7}
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def tiny_policy() -> Policy:
+    torch.manual_seed(0)
+    return Policy(TINY).eval()
+
+
+def _run(policy, n_envs: int, **kw) -> EvalResult:
+    args = dict(episodes=2, distractors=1, seed=3, conditioning="onehot", image_size=32, max_steps=STEPS)
+    args.update(kw)
+    return evaluate_policy(policy, TASKS, n_envs=n_envs, **args)
+
+
+@pytest.fixture(scope="module")
+def batched(tiny_policy) -> EvalResult:
+    return _run(tiny_policy, 3, record=1)
+
+
+# --------------------------------------------------------------------------- Wilson interval
+@pytest.mark.parametrize("k, n, expected", [
+    (0, 10, (0.0, 0.2775)),
+    (5, 10, (0.2366, 0.7634)),
+    (10, 10, (0.7225, 1.0)),
+    (25, 30, (0.6644, 0.9266)),
+])
+def test_wilson_interval_known_values(k, n, expected):
+    assert wilson_interval(k, n) == pytest.approx(expected, abs=1e-4)
+
+
+def test_wilson_interval_rejects_nonsense():
+    for k, n in [(0, 0), (11, 10), (-1, 10), (0.5, 10)]:
+        with pytest.raises(ValueError):
+            wilson_interval(k, n)
+
+
+# --------------------------------------------------------------------------- schedule
+def test_schedule_is_seeded_per_task_and_episode():
+    a = episode_schedule(TASKS, 3, seed=7, distractors="4-5")
+    assert [(s.task, s.episode) for s in a] == [(t, k) for t in TASKS for k in range(3)]
+    assert all(4 <= s.distractors <= 5 and 0 <= s.robot < 12 for s in a)
+    assert len({s.seed for s in a}) == len(a)
+    # the same episode whatever else is evaluated, in whatever order
+    b = episode_schedule(TASKS[::-1], 3, seed=7, distractors="4-5")
+    key = lambda s: (s.task, s.episode, s.seed, s.robot, s.distractors)  # noqa: E731
+    assert sorted(map(key, a)) == sorted(map(key, b))
+    assert key(episode_schedule(TASKS[:1], 1, seed=8)[0]) != key(episode_schedule(TASKS[:1], 1, seed=7)[0])
+
+
+# --------------------------------------------------------------------------- the closed loop
+def test_result_structure(batched):
+    r = batched
+    assert list(r.tasks) == TASKS
+    for s, t in r.tasks.items():
+        assert t.episodes == 2 and 0 <= t.successes <= 2
+        assert t.success == t.successes / 2 and t.std >= 0
+        assert 0 <= t.wilson[0] <= t.success <= t.wilson[1] <= 1
+        assert t.mean_length <= STEPS[s]
+    assert [e.index for e in r.episodes] == list(range(4))
+    e = r.episodes[0]
+    assert e.task == TASKS[0] and e.length == STEPS[TASKS[0]] and not e.unstable
+    assert "ceramic cup" in e.objects and e.ee_to_object > 0 and e.object_to_target is None
+    assert r.env_steps == sum(ep.length for ep in r.episodes) and r.steps_per_s > 0
+    assert r.config["seed"] == 3 and r.config["conditioning"] == "onehot" and r.config["policy"]["width"] == 4
+    json.dumps(r.to_dict())  # JSON-able
+    assert set(r.summary()[TASKS[1]]) == {"success", "std", "episodes"}
+    assert "Wilson 95%" in r.table() and TASKS[1] in r.table()
+
+
+def test_deterministic_for_a_seed(tiny_policy, batched):
+    again = _run(tiny_policy, 3, record=1)
+    assert [e.to_dict() for e in again.episodes] == [e.to_dict() for e in batched.episodes]
+    np.testing.assert_array_equal(again.recordings[0].qpos, batched.recordings[0].qpos)
+    other = _run(tiny_policy, 3, seed=4)
+    assert [e.seed for e in other.episodes] != [e.seed for e in batched.episodes]
+
+
+def test_batched_equals_unbatched(tiny_policy, batched):
+    """Same schedule, same outcomes with 3 environments per forward pass as with 1.
+
+    Batched convolutions round differently (~1e-7 on an action), so distances
+    agree to a tolerance, not bit for bit.
+    """
+    single = _run(tiny_policy, 1)
+    for a, b in zip(single.episodes, batched.episodes):
+        assert (a.task, a.episode, a.seed, a.robot, a.objects, a.success, a.length) == \
+               (b.task, b.episode, b.seed, b.robot, b.objects, b.success, b.length)
+        assert a.ee_to_object == pytest.approx(b.ee_to_object, abs=1e-5)
+        assert a.final_gripper == pytest.approx(b.final_gripper, abs=1e-5)
+
+
+def test_recordings(batched, tmp_path):
+    assert [(r.task, r.episode) for r in batched.recordings] == [(t, 0) for t in TASKS]
+    rec = batched.recordings[0]
+    T = STEPS[rec.task]
+    assert rec.qpos.shape == (T + 1, rec.model.nq) and rec.images.shape == (T + 1, 32, 32, 3)
+    assert rec.images.dtype == np.uint8 and rec.images.std() > 0
+    strip = rec.filmstrip(frames=3)
+    assert strip.shape == (32, 3 * 32 + 2 * 2, 3)
+    paths = rec.write(tmp_path, html=False)
+    assert paths[0].suffix == ".png" and paths[0].stat().st_size > 0
+
+
+def test_conditioning_errors(tiny_policy):
+    with pytest.raises(ValueError, match="held-out"):
+        evaluate_policy(tiny_policy, ["place sponge in tray"], episodes=1, conditioning="onehot")
+    with pytest.raises(ValueError, match="video conditioning needs embeddings"):
+        evaluate_policy(tiny_policy, TASKS, episodes=1, conditioning="video")
+    with pytest.raises(ValueError, match="100-d"):
+        evaluate_policy(tiny_policy, TASKS, episodes=1, conditioning="video",
+                        embeddings={t: np.zeros(7) for t in TASKS})
+
+
+def test_video_provider_and_act_only_policy(tiny_policy):
+    """A mapping of embeddings works, and so does a policy exposing only ``act``."""
+
+    class ActOnly:
+        config = TINY
+
+        def act(self, image, embedding):
+            return tiny_policy.act(image, embedding)
+
+    table = dict(zip(TASKS, onehot_embeddings()(TASKS)))
+    a = evaluate_policy(ActOnly(), TASKS[:1], episodes=1, conditioning="video", embeddings=table,
+                        image_size=32, max_steps=3, n_envs=1)
+    b = evaluate_policy(tiny_policy, TASKS[:1], episodes=1, conditioning="onehot", image_size=32, max_steps=3,
+                        n_envs=1)
+    assert a.episodes[0].to_dict() == b.episodes[0].to_dict()
+
+
+# --------------------------------------------------------------------------- CLI
+@pytest.fixture
+def checkpoint(tiny_policy, tmp_path):
+    return save_policy(tmp_path / "tiny.safetensors", tiny_policy, extra={"conditioning": "onehot"})
+
+
+def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
+    out = tmp_path / "results.json"
+    rc = cli.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "2",
+                   "--max-steps", "3", "--n-envs", "2", "--seed", "5", "--json", "--out", str(out),
+                   "--no-progress"])
+    assert rc == 0
+    lines = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(lines[-1])
+    assert set(summary) == {TASKS[0]} and set(summary[TASKS[0]]) == {"success", "std", "episodes"}
+    assert summary[TASKS[0]]["episodes"] == 2
+    assert any("success (std)" in line for line in lines)
+    doc = json.loads(out.read_text())
+    assert doc["seed"] == 5 and doc["commit"] == git_commit() and doc["wall_time_s"] > 0
+    assert doc["config"]["conditioning"] == "onehot" and doc["config"]["episodes"] == 2
+    assert len(doc["episodes"]) == 2
+
+
+def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("BCZ_DATA", str(tmp_path))
+    assert cli.main(["eval", "--tasks", TASKS[0], "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "policy_language.safetensors" in err and "bcz reproduce" in err and "bcz train" in err
+
+
+def test_cli_missing_explicit_checkpoint(tmp_path, capsys):
+    assert cli.main(["eval", "--checkpoint", str(tmp_path / "nope.safetensors"), "--tasks", TASKS[0]]) == 2
+    assert "bcz train" in capsys.readouterr().err
+
+
+def test_cli_unknown_sentence_before_any_work(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("BCZ_DATA", str(tmp_path))  # no checkpoint either: the task is checked first
+    assert cli.main(["eval", "--tasks", "pick up the unicorn", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown task" in err and "bcz tasks" in err
