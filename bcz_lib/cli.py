@@ -14,9 +14,9 @@ import sys
 #: (subcommand, module, one-line help), in chapter order.
 COMMANDS: list[tuple[str, str, str]] = [
     ("info", "bcz_lib.info", "version, mode, and a check that offscreen rendering works (ch 0)"),
-    ("bench", "bcz_lib.bench", "simulator benchmarks: `bench env` speed, `bench stability` (ch 1)"),
-    ("view", "bcz_lib.view", "write a task's camera views and a meshcat page (ch 1)"),
     ("tasks", "bcz_lib.tasks", "list the 100 training and 28 held-out task sentences (ch 1)"),
+    ("view", "bcz_lib.view", "write a task's camera views and a meshcat page (ch 1)"),
+    ("bench", "bcz_lib.bench", "benchmarks that print figures: env, stability, experts, collect, loader, train, infer"),
     ("collect", "bcz_lib.collect", "collect expert demonstrations, resumable and parallel (ch 2)"),
     ("db", "bcz_lib.catalog", "query, relabel, undo and check the episode catalog (ch 2)"),
     ("train", "bcz_lib.train", "train the FiLM ResNet-18 policy; resumable (`--resume RUN_DIR`) (ch 4)"),
@@ -24,8 +24,9 @@ COMMANDS: list[tuple[str, str, str]] = [
 ]
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser with every subcommand (modules imported lazily)."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser; only ``command``'s module is imported (for its options), so
+    ``bcz --help`` does not pay for torch."""
     parser = argparse.ArgumentParser(
         prog="bcz",
         description="BC-Z in simulation: the book's command line. "
@@ -35,13 +36,16 @@ def build_parser() -> argparse.ArgumentParser:
     for name, module, help_text in COMMANDS:
         sub = subparsers.add_parser(name, help=help_text, description=help_text)
         sub.set_defaults(_module=module)
-        importlib.import_module(module).cli_arguments(sub)
+        if name == command:
+            importlib.import_module(module).cli_arguments(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bcz`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    command = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(command)
     args = parser.parse_args(argv)
     if not getattr(args, "_module", None):
         parser.print_help()
