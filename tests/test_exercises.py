@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from bcz_lib import catalog as catalogs
-from bcz_lib import labels, stats, success
+from bcz_lib import labels, policy, stats, success
 from bcz_lib.collect import collect
 from bcz_lib.sim import motion
 
@@ -24,8 +24,11 @@ def stub(*_args, **_kwargs):
         (motion.check_reach, lambda env, target: motion.move_to(env, target, 0.0)),
         (labels.check_adaptive_horizons, labels.adaptive_horizons),
         (labels.check_action_targets, labels.action_targets),
+        (policy.check_film, policy.film),
+        (policy.check_bc_loss, lambda o, t, m: policy.bc_loss(o, t, m)["loss"]),
     ],
-    ids=["0.1 success rate", "0.2 episodes", "1.1 knock over", "1.2 reach", "3.1 horizons", "3.2 targets"],
+    ids=["0.1 success rate", "0.2 episodes", "1.1 knock over", "1.2 reach", "3.1 horizons", "3.2 targets",
+         "4.1 film", "4.2 bc loss"],
 )
 def test_reference_passes_and_stub_fails(check, reference):
     assert check(reference).passed
@@ -59,3 +62,13 @@ def test_mislabel_exercise(small_catalog):
     assert catalogs.check_mislabelled(small_catalog, catalogs.mislabelled_episodes).passed
     assert "not attempted" in catalogs.check_mislabelled(small_catalog, stub).message
     assert not catalogs.check_mislabelled(small_catalog, lambda c: []).passed
+
+
+def test_wrong_film_and_loss_are_caught():
+    import torch
+
+    assert not policy.check_film(lambda h, gb: gb[:, : h.shape[1], None, None] * h).passed  # forgot the 1 + and beta
+    unweighted = lambda o, t, m: sum(v for k, v in policy.bc_loss(o, t, m).items() if k != "loss")  # noqa: E731
+    grade = policy.check_bc_loss(unweighted)
+    assert not grade.passed and "100 / 10 / 0.5" in grade.message
+    assert torch.is_tensor(policy.bc_loss(*policy._loss_cases()[0])["loss"])
