@@ -1,0 +1,19 @@
+"""The transcribed paper tables cover exactly the registry's tasks (chapters 4 and 7)."""
+
+from bcz_lib import paper
+from bcz_lib.tasks import heldout_tasks, train_tasks
+
+
+def test_tables_match_the_task_registry():
+    assert list(paper.TRAIN_21) == [t.sentence for t in train_tasks("21-task")]
+    assert list(paper.HELDOUT) == [t.sentence for t in heldout_tasks()]
+
+
+def test_rates_are_fractions_and_overall_rows_agree_roughly():
+    for table in (paper.TRAIN_21, paper.HELDOUT):
+        for cells in table.values():
+            for mean, std in cells.values():
+                assert 0 <= mean <= 1 and (std is None or 0 <= std < 0.4)
+    for key, overall in paper.TRAIN_21_OVERALL.items():
+        mean = sum(c[key][0] for c in paper.TRAIN_21.values()) / len(paper.TRAIN_21)
+        assert abs(mean - overall) < 0.02, key
