@@ -1,0 +1,490 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (bcz)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Chapter 3 — Adaptive state differences and the training dataset
+#
+# *Paper: §5.2 ("State Differences as Actions"), Appendix C (featurization details),
+# §5.3 (the 10-step open-loop trajectory), §6 and `table:ablation-results` (the N = 1
+# ablation).*
+#
+# **After this chapter you can**
+#
+# 1. explain why labels taken one 10 Hz step apart are tiny and noisy;
+# 2. state and compute App. C's adaptive horizon $N_t$, and see where it grows and shrinks;
+# 3. turn a recorded episode into action targets: delta XYZ, delta axis-angle, gripper, and
+#    the 10-step open-loop trajectory with its mask;
+# 4. draw that trajectory in the head-camera image and in meshcat;
+# 5. build the training set from the catalog, split it by episode, draw a batch, and know
+#    why it refuses held-out tasks.
+
+# %% [markdown]
+# ## Why not clone the commands?
+#
+# The obvious way to do behaviour cloning is to pair each camera image with the command
+# the operator sent at that moment and regress one onto the other. BC-Z tried that and it
+# went badly (§5.2): at 10 Hz one command moves the arm only a little, a good part of that
+# little is noise, and a policy trained on such labels "learned very small actions, as
+# well as dithering behavior" — it "fits the noise and moves too slowly" (§6). The fix has two parts. First, the label is not
+# the command but a **state difference**: where the end effector actually went. Second,
+# the difference is taken not to the next state but to a state **N steps ahead**, with N
+# chosen per state by a small rule (App. C), so that every label describes a motion big
+# enough to learn. Without it the paper's multi-task policy fell from 45% to 3% success on
+# "place the bottle in the ceramic bowl" (`table:ablation-results`).
+#
+# This chapter collects a few demonstrations of its own, labels them both ways, looks at
+# the difference, and then builds the in-memory dataset that chapter 4 trains on.
+
+# %%
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
+
+import shutil
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+import bcz_lib
+from bcz_lib import catalog as catalogs
+from bcz_lib import collect, dataset, labels, modes, operators, tasks
+from bcz_lib.camera_projection import project_points
+
+SIZES = modes.sizes()
+WORK = Path(tempfile.mkdtemp(prefix="bcz_ch03_"))  # this chapter's demonstrations; nothing is written into book/
+print("mode:", modes.mode(), "| dataset folder:", WORK)
+
+# %% [markdown]
+# ## Demonstrations to label
+#
+# Four tasks of the 21-task family, among them the paper's ablation task, each
+# demonstrated `episodes_per_task` times by the scripted operators of chapter 2 (their
+# speed, noise and hesitations differ), with 4-5 distractors. This is the same
+# `collect` as `bcz collect`: tasks, operators, robots and scenes are drawn from one seed.
+
+# %%
+TASKS = [
+    "place the bottle in the ceramic bowl",
+    "pick up the ceramic cup",
+    "push the ceramic bowl across the table",
+    "knock the bottle over",
+]
+result = collect.collect(TASKS, SIZES.episodes_per_task, WORK / "demos", workers=2, distractors="4-5",
+                         image_size=SIZES.image_size, seed=3, progress=False)
+demos = catalogs.Catalog(WORK / "demos" / "catalog.sqlite")
+print(f"{result.collected} episodes, {result.steps} control steps in {result.elapsed_s:.1f} s")
+print(demos.query("SELECT id, task, operator, robot, success, length FROM episodes ORDER BY id"))
+
+# %% [markdown]
+# ## Labels from states: the adaptive rule (App. C)
+#
+# An episode records, for every state $t = 0, \dots, T$, the grip point's position
+# $p_t$ and orientation $R_t$ (world frame), the measured gripper closure $g_t \in [0, 1]$
+# and the seven arm joint angles $q_t$. The label of state $t$ is the motion to the state
+# $N_t$ steps later:
+#
+# $$
+# a_t \;=\; \big(\; p_{t+N_t} - p_t,\;\; \operatorname{axis\text{-}angle}\!\big(R_{t+N_t} R_t^{\top}\big),\;\; g_{t+N_t} \;\big),
+# $$
+#
+# world-frame delta XYZ in metres, world-frame rotation vector in radians, and the
+# *absolute* gripper target. The horizon is App. C's rule — start at $N = 1$ and increase
+# it until the gripper or the arm has moved enough:
+#
+# $$
+# N_t \;=\; \min\Big\{\, N \ge 1 \;:\; \lvert g_{t+N} - g_t \rvert > 0.01 \;\;\text{or}\;\; \lVert q_{t+N} - q_t \rVert_2 > 0.05 \,\Big\},
+# $$
+#
+# and when no later state of the episode qualifies, nothing moves any more and the label is
+# discarded ($N_t = 0$ in `bcz_lib.labels`). The ablation replaces $N_t$ by the constant 1.
+# `labels.labels_for_episode` computes either for a recorded episode.
+
+# %%
+episode_ids = [row["id"] for row in demos.query("SELECT id FROM episodes ORDER BY id").dicts()]
+recorded = {i: demos.load(i) for i in episode_ids}
+adaptive = {i: labels.labels_for_episode(ep, "adaptive") for i, ep in recorded.items()}
+one_step = {i: labels.labels_for_episode(ep, "fixed", n=1) for i, ep in recorded.items()}
+
+first = episode_ids[0]
+print("horizons of episode", first, ":", adaptive[first].horizons)
+print("its first label [dx, dy, dz, dax, day, daz, gripper]:", adaptive[first].action[0].round(4))
+
+# %% [markdown]
+# What must hold, on our data: every kept state has $N \ge 1$ and its target state exists;
+# each kept label really did move the arm by more than 0.05 rad or the gripper by more than
+# 0.01, and no shorter horizon would have.
+
+# %%
+for i, ep in recorded.items():
+    h, keep = adaptive[i].horizons, adaptive[i].keep
+    t = np.flatnonzero(keep)
+    assert np.all(h[t] >= 1) and np.all(t + h[t] <= ep.length)
+    q, g = ep.joints.astype(np.float64), ep.gripper[:, 0].astype(np.float64)
+    moved = (np.linalg.norm(q[t + h[t]] - q[t], axis=1) > labels.JOINT_THRESHOLD) | \
+            (np.abs(g[t + h[t]] - g[t]) > labels.GRIPPER_THRESHOLD)
+    assert moved.all()
+    shorter = t[h[t] > 1]  # one step less was not enough
+    assert np.all(np.linalg.norm(q[shorter + h[shorter] - 1] - q[shorter], axis=1) <= labels.JOINT_THRESHOLD)
+print("adaptive horizons hold on", len(recorded), "episodes")
+
+# %% [markdown]
+# ## Tiny labels at N = 1
+#
+# Here are the labels of every state of every episode, N = 1 against adaptive. Left: the
+# size of the delta XYZ (log scale); right: how far the arm joints moved over the label,
+# the quantity App. C's rule thresholds.
+
+# %%
+def joint_motion(ep, targets):
+    """||q[t+N] - q[t]|| of every kept label."""
+    t = np.flatnonzero(targets.keep)
+    return np.linalg.norm(ep.joints[t + targets.horizons[t]] - ep.joints[t], axis=1)
+
+
+stats = {}
+for name, labelled in (("N = 1", one_step), ("adaptive", adaptive)):
+    xyz = np.concatenate([np.linalg.norm(lab.xyz[lab.keep], axis=1) for lab in labelled.values()])
+    dq = np.concatenate([joint_motion(recorded[i], lab) for i, lab in labelled.items()])
+    stats[name] = (xyz, dq)
+
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 3.6))
+bins = np.logspace(-4, -0.7, 40)
+for (name, (xyz, dq)), colour in zip(stats.items(), ("tab:red", "tab:blue")):
+    ax1.hist(np.maximum(xyz, 1e-4), bins=bins, alpha=0.55, color=colour, label=f"{name} ({len(xyz)} labels)")
+    ax2.hist(dq, bins=np.linspace(0, 0.35, 36), alpha=0.55, color=colour, label=name)
+ax1.set_xscale("log")
+ax1.set_xlabel("|delta XYZ| of the label (m)")
+ax1.set_ylabel("labels")
+ax1.legend(fontsize=8)
+ax2.axvline(labels.JOINT_THRESHOLD, color="k", ls="--", lw=1)
+ax2.text(labels.JOINT_THRESHOLD + 0.005, ax2.get_ylim()[1] * 0.9, "0.05 rad", fontsize=8)
+ax2.set_xlabel("||q[t+N] - q[t]|| over the label (rad)")
+ax2.legend(fontsize=8)
+fig.suptitle(f"labels of {len(recorded)} demonstrations, N = 1 vs adaptive")
+plt.tight_layout()
+plt.show()
+
+for name, (xyz, dq) in stats.items():
+    print(f"{name:>8}: {len(xyz)} labels, median |dXYZ| {1000 * np.median(xyz):.1f} mm, "
+          f"{100 * np.mean(xyz < 0.005):.0f}% under 5 mm, "
+          f"{100 * np.mean(dq <= labels.JOINT_THRESHOLD):.0f}% with joint motion <= 0.05 rad")
+kept_horizons = np.concatenate([lab.horizons[lab.keep] for lab in adaptive.values()])
+print(f"adaptive horizons: {100 * np.mean(kept_horizons == 1):.0f}% are N = 1, the longest is N = {kept_horizons.max()}; "
+      f"the operators' path noise is up to {1000 * max(op.path_noise for op in operators.OPERATORS):.0f} mm per step")
+
+# %% [markdown]
+# Read the right panel first. At N = 1 a share of the labels sit left of the dashed line:
+# steps in which the arm barely moved — the operator slowing down before a grasp, hovering
+# over the bowl, hesitating. Those are the tiny labels (the tail on the left of the first
+# panel), and at a few millimetres the operators' path noise (printed above) is a large
+# part of them. The adaptive
+# rule stretches exactly those states' horizons until the motion passes 0.05 rad, so the
+# adaptive labels pile up to the right of the line. What remains below it are the labels
+# cut short by the gripper: while the gripper closes or opens, the arm hardly moves and the
+# label is mostly its gripper target. The numbers under the figure are computed from this
+# run's demonstrations; with more episodes (default mode) the histograms fill in.
+#
+# Our scripted operators move at a steady pace in free space, at or above 0.05 rad per
+# step, so most adaptive horizons are N = 1 too (the share is printed above) and the two
+# histograms agree on their right side. People teleoperating at 10 Hz are slower and less
+# even, so on the paper's data the rule changed more labels; what it changes for a policy
+# trained in our simulation is the ablation's question, in a later chapter.
+
+# %% [markdown]
+# ## Where N grows and where it shrinks
+#
+# One pick-and-place demonstration, state by state: the horizon $N_t$, the gripper
+# closure, and the arm's motion per step with the 0.05 rad threshold. We take the
+# demonstration whose horizons stretch the most.
+
+# %%
+pick_place = [i for i in episode_ids if recorded[i].metadata["task"] == TASKS[0]]
+shown = max(pick_place, key=lambda i: (int(adaptive[i].horizons.max()), -i))
+ep, lab = recorded[shown], adaptive[shown]
+time_s = np.arange(ep.length + 1) / 10
+step_motion = np.r_[np.linalg.norm(np.diff(ep.joints, axis=0), axis=1), np.nan]
+
+fig, axes = plt.subplots(3, 1, figsize=(10, 6), sharex=True)
+axes[0].step(time_s, lab.horizons, where="post", color="tab:blue")
+axes[0].set_ylabel("N (steps)")
+axes[1].plot(time_s, ep.gripper[:, 0], color="tab:green")
+axes[1].set_ylabel("gripper closure")
+axes[2].plot(time_s, step_motion, color="tab:gray")
+axes[2].axhline(labels.JOINT_THRESHOLD, color="k", ls="--", lw=1)
+axes[2].set_ylabel("||q[t+1] - q[t]|| (rad)")
+axes[2].set_xlabel("time (s)")
+grip_changes = np.flatnonzero(np.abs(np.diff(ep.gripper[:, 0])) > labels.GRIPPER_THRESHOLD)
+for ax in axes:
+    for k in grip_changes:
+        ax.axvspan(time_s[k], time_s[k + 1], color="tab:green", alpha=0.12, lw=0)
+axes[0].set_title(f"episode {shown}: '{ep.metadata['task']}' by {ep.metadata['operator']} "
+                  f"(green bands: the gripper is moving)")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# Where the arm moves briskly (the lower panel above the dashed line) $N = 1$: one step is
+# already a big enough motion. Where it slows — settling over the bottle, waiting for the
+# fingers to close before lifting, hovering above the bowl before letting go, a
+# hesitation — $N$ climbs and counts down to the moment the arm picks up speed again or
+# the gripper starts to move. Inside the green
+# bands it is back to 1: as soon as the gripper changes by more than 0.01 the horizon
+# stops there. That is App. C's point: a long horizon cuts corners, and the corner that
+# matters most is the grasp; there the labels stay short and precise. (In the paper's
+# human data the arm was slow in free space too, so N grew there; ours move fast in free
+# space and N grows only where they slow down.)
+
+# %%
+next_grip = np.abs(np.diff(ep.gripper[:, 0])) > labels.GRIPPER_THRESHOLD
+assert np.all(lab.horizons[:-1][next_grip] == 1), "a gripper change in the next step must give N = 1"
+print(f"N ranges over {sorted(set(lab.horizons.tolist()))}; {int(lab.keep.sum())} of {ep.length + 1} states kept")
+
+# %% [markdown]
+# ## The 10-step open-loop trajectory
+#
+# Besides the current action the policy predicts the next ten, chained by the same rule
+# (§5.3): from $s_0 = t$, step $k$ is the action from $s_k$ to $s_{k+1} = s_k + N_{s_k}$.
+# Each step is relative to its own state, and a mask marks the steps past the end of the
+# episode. `ActionTargets.trajectory_index` holds the states $s_1, \dots, s_{10}$, so
+# `ep.ee_pos[trajectory_index[t]]` are the waypoints. Let us draw them into the head camera,
+# for the state whose ten adaptive steps reach furthest ahead, next to the ten steps of
+# N = 1 from the same state.
+#
+# The camera image of an episode file is the policy's small input. For a readable figure
+# we rebuild the scene (same task, robot and seed), replay the recorded actions up to
+# state $t$ — the replay is exact — and render it larger. `bcz_lib.camera_projection`
+# projects world points into that camera (MuJoCo's `cam_xpos`, `cam_xmat`, `cam_fovy`;
+# image rows go down).
+
+# %%
+reach = np.where(lab.trajectory_mask, lab.trajectory_index, -1).max(axis=1) - np.arange(ep.length + 1)
+t_show = int(np.argmax(np.where(lab.keep, reach, -1)))
+waypoints = ep.ee_pos[lab.trajectory_index[t_show][lab.trajectory_mask[t_show]]]
+short = one_step[shown]
+waypoints_n1 = ep.ee_pos[short.trajectory_index[t_show][short.trajectory_mask[t_show]]]
+print(f"state {t_show}: the adaptive steps reach state {t_show + reach[t_show]} "
+      f"({reach[t_show] / 10:.1f} s ahead), N = 1 reaches {len(waypoints_n1) / 10:.1f} s ahead")
+
+meta = ep.metadata
+replay = bcz_lib.make_env(meta["task"], distractors=meta["distractors"], robot=meta["robot"], seed=meta["seed"],
+                          image_size=meta["image_size"])
+obs, _ = replay.reset(seed=meta["seed"])
+qpos = [replay.data.qpos.copy()]
+for k, action in enumerate(ep.actions):
+    if k == t_show:
+        big = replay.render_frame(480)  # the head camera at state t_show, larger
+    obs, *_ = replay.step(action)
+    qpos.append(replay.data.qpos.copy())
+assert np.allclose(np.array(obs["ee_pos"]), ep.ee_pos[-1], atol=1e-4), "the replay must reproduce the episode"
+
+# %%
+fig, axes = plt.subplots(1, 2, figsize=(11, 5.4))
+for ax, image, zoom in zip(axes, (ep.images[t_show], big), (False, True)):
+    size = image.shape[0]
+    ax.imshow(image)
+    path = project_points(replay.model, replay.data, ep.ee_pos, size)
+    ax.plot(path.u, path.v, ":", color="cyan", lw=1.2, label="the whole demonstration")
+    drawn = []
+    for points, colour, marker, name in ((waypoints, "yellow", 7, "10 adaptive steps"),
+                                         (waypoints_n1, "tab:red", 4, "10 steps of N = 1")):
+        p = project_points(replay.model, replay.data, np.vstack([ep.ee_pos[t_show], points]), size)
+        ax.plot(p.u, p.v, "-o", color=colour, ms=marker * size / 480 + 2, lw=1.5, label=name)
+        drawn.append(p.uv)
+    start = drawn[0][0]
+    ax.plot(*start, "*", color="white", mec="k", ms=12, label=f"the grip point at state {t_show}")
+    if zoom:  # frame the trajectories
+        box = np.vstack(drawn)
+        centre, half = box.mean(axis=0), max(60.0, 0.5 * np.ptp(box, axis=0).max() + 30)
+        ax.set_xlim(centre[0] - half, centre[0] + half)
+        ax.set_ylim(centre[1] + half, centre[1] - half)  # rows go down
+    ax.axis("off")
+axes[0].set_title(f"the policy's input ({ep.images.shape[1]} px)")
+axes[1].set_title(f"state {t_show}, rendered at 480 px (zoomed)")
+axes[1].legend(loc="lower left", fontsize=8, framealpha=0.9)
+plt.suptitle(f"{meta['task']}: the next ten targets, projected into the head camera")
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# The head camera is fixed in the world, so one projection serves every state of the
+# episode (it is the replay's camera, which the robot variant sets). The red N = 1
+# trajectory covers one second; the yellow one reaches further in the same ten
+# predictions, because where the arm is slow its steps are longer.
+#
+# The same trajectory in 3-D: meshcat shows the replayed demonstration with the ten
+# adaptive waypoints of state $t$ as yellow spheres and the whole grip-point path as a
+# line. Drag to orbit; the animation plays the episode.
+
+# %%
+import meshcat.geometry as mg
+import meshcat.transformations as mt
+
+from bcz_lib.viewer import MeshcatScene
+
+viewer = MeshcatScene(replay.model, replay.data)
+viewer.set_camera([1.6, -0.9, 0.9])
+viewer.vis["path"].set_object(mg.Line(mg.PointsGeometry(ep.ee_pos.T.astype(np.float32)),
+                                      mg.LineBasicMaterial(color=0xFFFFFF)))
+for k, point in enumerate(waypoints):
+    viewer.vis["waypoints"][f"w{k}"].set_object(mg.Sphere(0.008), mg.MeshLambertMaterial(color=0xFFD700))
+    viewer.vis["waypoints"][f"w{k}"].set_transform(mt.translation_matrix(point))
+viewer.record(qpos, fps=10)
+viewer.display_inline(height=420)
+
+# %% [markdown]
+# In JupyterLab the live viewer is at `viewer.live_url()` too; the chapter's last cell
+# shuts its server down.
+
+# %% [markdown]
+# ## The training dataset
+#
+# `dataset.TrainingSet.from_catalog` turns a catalog query (tasks, kind, success label,
+# split) into what chapter 4 trains on: every kept state of the selected episodes with
+# its image (uint8, in memory), task, sentence, 10-step targets and mask. The labels come
+# from exactly the functions above; `labels="fixed", n=1` builds the ablation's dataset.
+
+# %%
+train_set = dataset.TrainingSet.from_catalog(demos, labels="adaptive")
+ablation_set = dataset.TrainingSet.from_catalog(demos, labels="fixed", n=1)
+print(f"adaptive: {len(train_set)} states of {train_set.num_episodes} episodes, images {train_set.image_shape}, "
+      f"{train_set.nbytes / 1e6:.1f} MB in memory")
+print(f"N = 1:    {len(ablation_set)} states (every state but the last of each episode); the adaptive rule "
+      f"dropped {len(ablation_set) - len(train_set)} more where nothing moves any more")
+for sentence, count in train_set.states_per_task().items():
+    print(f"  {count:4d} states  {sentence}")
+state = train_set.sample(0)
+print("one sample:", {k: (v.shape if hasattr(v, "shape") else v) for k, v in state.items()})
+
+# %% [markdown]
+# The split into training and validation is **by episode** (seeded, per task), so a
+# validation state never has its neighbour, one tenth of a second away, in training. A
+# `Loader` draws batches — uniformly over states or task-balanced — with the augmentation
+# of chapter 4 and the task embedding (here one-hot) looked up per state. (A task with a
+# single episode keeps it for training, so in quick mode, one episode per task, the
+# validation set is empty.)
+
+# %%
+train, val = train_set.split(val_fraction=0.2, seed=0)
+assert not set(train.episode.tolist()) & set(val.episode.tolist())
+print(f"train {len(train)} states / {train.num_episodes} episodes, validation {len(val)} states / "
+      f"{val.num_episodes} episodes")
+
+loader = dataset.Loader(train, dataset.embedding_table(train.sentences, "onehot"), batch_size=16, seed=0,
+                        balanced=True, prefetch=0)
+batch = loader.batch(0)
+print({k: tuple(getattr(batch, k).shape) for k in ("images", "embedding", "targets", "mask", "task_id")})
+assert bool(train_set.mask[:, 0].all()), "every state in the dataset has its current action"
+
+# %% [markdown]
+# And the rule that protects §6's zero-shot evaluation: the 28 held-out tasks are never
+# trained on. Asking for one — or a query that would select one — is refused.
+
+# %%
+heldout_sentence = tasks.heldout_tasks()[0].sentence
+try:
+    dataset.TrainingSet.from_catalog(demos, tasks=[TASKS[0], heldout_sentence])
+    refused = False
+except dataset.HeldoutTaskError as error:
+    refused = True
+    print("refused:", error)
+assert refused
+
+# %% [markdown]
+# ## Paper vs ours
+#
+# | | paper (§5.2, App. C, `table:ablation-results`) | this book |
+# |---|---|---|
+# | label | state difference to N steps ahead: delta XYZ, delta axis-angle, gripper | the same, world frame (`bcz_lib.labels`) |
+# | rule for N | start at 1, grow until the gripper changes by > 0.01 or the arm joints by > 0.05 (L2); drop labels where nothing moves | the same, strict inequalities, 0 = dropped |
+# | trajectory | current action + 10-step open-loop trajectory | the same, chained by the rule, with a mask |
+# | demonstrations | people in VR, slow and uneven at 10 Hz | scripted operators, steady in free space, slowing near contact and when hesitating |
+# | N = 1 ablation | 3% success, against 45% with adaptive (multi-task, one-hot, "place the bottle in the ceramic bowl") | labels only in this chapter; the trained comparison is the ablation experiment of a later chapter, and its measured numbers appear there |
+#
+# Our operators move faster and more evenly than people, so in our data most labels are
+# N = 1 either way and the adaptive rule mainly lifts the slow stretches and hesitations;
+# how much that matters for a trained policy in this simulation is for the ablation to
+# measure, not for this chapter to guess.
+
+# %% [markdown]
+# ## Summary
+#
+# * BC-Z's labels are state differences, not commands: delta XYZ and delta axis-angle of
+#   the grip point (world frame) and the absolute gripper target.
+# * The horizon $N_t$ is the first $N$ at which the gripper moved by more than 0.01 or the
+#   arm joints by more than 0.05 rad; labels where nothing moves any more are dropped.
+# * $N$ grows where the arm is slow, so arm motions in the labels are not tiny; it is 1
+#   while the gripper changes, so grasps and releases keep short, precise labels (the only
+#   labels with little arm motion).
+# * The policy also predicts the ten next labels chained by the same rule; the waypoints
+#   project into the head camera (`bcz_lib.camera_projection`) and show in meshcat.
+# * `TrainingSet.from_catalog` builds the in-memory dataset from a catalog query, splits by
+#   episode, feeds batches through `Loader`, and refuses held-out tasks.
+
+# %% [markdown]
+# ## Exercises
+#
+# **Exercise 3.1 — the adaptive horizon.** Write
+# `my_adaptive_horizons(joint_positions, gripper, joint_threshold=0.05, gripper_threshold=0.01)`:
+# `joint_positions` is (T, J), `gripper` is (T,); return integers of shape (T,) where entry
+# `t` is the smallest `N >= 1` with `abs(gripper[t+N] - gripper[t]) > gripper_threshold` or
+# `norm(joint_positions[t+N] - joint_positions[t]) > joint_threshold`, and 0 when no later
+# state qualifies.
+
+# %%
+def my_adaptive_horizons(joint_positions, gripper, joint_threshold=0.05, gripper_threshold=0.01):
+    # Your code here: return a (T,) integer array.
+    raise NotImplementedError
+
+
+labels.check_adaptive_horizons(my_adaptive_horizons)
+
+# %% [markdown]
+# **Exercise 3.2 — the targets of one state.** Write
+# `my_state_difference(ee_pos, ee_quat, gripper, t, t_next)` returning the 7-D label from
+# state `t` to state `t_next`: `ee_pos[t_next] - ee_pos[t]`, the world-frame rotation
+# vector (axis times angle, angle in $[0, \pi]$) of $R_{t_{next}} R_t^\top$, and
+# `gripper[t_next]`. Quaternions are `(w, x, y, z)`; `q` and `-q` are the same rotation.
+# (`scipy.spatial.transform.Rotation.from_quat(..., scalar_first=True)` may help.)
+
+# %%
+def my_state_difference(ee_pos, ee_quat, gripper, t, t_next):
+    # Your code here: return a length-7 array.
+    raise NotImplementedError
+
+
+labels.check_state_difference(my_state_difference)
+
+# %% [markdown]
+# **Exercise 3.3 — the open-loop trajectory (optional).** Write
+# `my_action_targets(ee_pos, ee_quat, gripper, horizons, trajectory_length)` returning a
+# dict with `keep` (T,), `action` (T, 7), `trajectory` (T, L, 7) and `trajectory_mask`
+# (T, L): step k of state t is the label from $s_k$ to $s_{k+1} = s_k + N_{s_k}$, with
+# $s_0 = t$, masked from the first $s_k$ whose horizon is 0. Your `my_state_difference`
+# is a good building block.
+
+# %%
+def my_action_targets(ee_pos, ee_quat, gripper, horizons, trajectory_length=10):
+    # Your code here: return a dict with keep, action, trajectory, trajectory_mask.
+    raise NotImplementedError
+
+
+labels.check_action_targets(my_action_targets)
+
+# %%
+viewer.close()
+replay.close()
+loader.close()
+demos.close()
+assert viewer.closed
+shutil.rmtree(WORK, ignore_errors=True)
