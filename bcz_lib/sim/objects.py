@@ -197,7 +197,7 @@ Geom("box", (0.004, 0.008, 0.026), (0.059, 0, 0.068), rgba=white),
             Geom("box", (0.012, 0.013, 0.005), (0.025, 0, 0.005), rgba=steel)]
     fork += [Geom("box", (0.02, 0.0025, 0.005), (0.057, y, 0.005), rgba=steel) for y in (-0.0105, -0.0035, 0.0035, 0.0105)]
     out["fork"] = (fork, 0.04, None)
-    out["purple bowl"] = _round(0.085, 0.05, purple, 16, 0.3)
+    out["purple bowl"] = _round(0.085, 0.05, purple, 16, 0.18)  # a plastic bowl; 0.3 kg slipped out of a rim grasp
     red = (0.85, 0.12, 0.1, 1)
     out["red bowl"] = _round(0.07, 0.045, red, 16, 0.25)
     tray_rgba, hx, hy, h = (0.3, 0.45, 0.4, 1), 0.15, 0.11, 0.03

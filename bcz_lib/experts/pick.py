@@ -1,0 +1,626 @@
+"""Scripted pick experts: grasp, pick-place and stack (chapter 2; paper §4, App. B).
+
+These experts stand in for the paper's VR teleoperators on the 96 tasks that
+pick an object up: "pick up X" (skill ``grasp``), "place X in / on / over Y"
+and "place X in table surface" (``pick-place``), and the four stacking tasks
+(``stack``). Each is one closed-loop state machine, run at 10 Hz from
+privileged simulator state (object poses, contacts)::
+
+    approach -> descend -> close -> lift -> carry -> lower -> release -> retreat
+
+Every step re-reads the world: the grasp point follows the object if it moves,
+and a grasp that slips (the object no longer sits where it sat in the hand when
+the fingers closed) sends the machine back to ``approach``.
+
+How an object is grasped depends on its shape (:func:`grasp_plan`):
+
+* small objects (eraser, sponges, towel, pepper, apple, grapes, bottle): top
+  down at their centre of mass, the fingers across the narrow side;
+* long objects (banana, fork, brush): at the centre of mass, across the short axis;
+* wide round containers (bowls, cups): by the wall, the hand turned (yaw, via
+  the axis-angle action) so that one finger goes inside and one outside; the
+  wall point is chosen clear of neighbours, nearest the robot, away from the
+  ceramic cup's handle.
+
+The operator style (:mod:`bcz_lib.operators`) sets the free-motion speed, the
+approach height, the path noise, hesitation pauses and a random grasp offset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from bcz_lib.experts.base import MAX_OPENING, Expert, closure_for_opening, yaw_for_axis
+from bcz_lib.operators import Operator
+from bcz_lib.sim.objects import TABLE_SURFACE, WALL
+from bcz_lib.sim.state import ObjectState, WorldState
+from bcz_lib.success import STACK_RIM_TOLERANCE, at_rest, inside, on_top_of
+from bcz_lib.tasks import Task
+
+FINGERTIP_BELOW_GRIP = 0.016  # the fingertips end 1.6 cm below the grip site
+FINGER_REACH = 0.075  # the palm is this far above the grip site's lowest useful height (finger length)
+FINGER_HALF_THICKNESS = 0.011  # half the thickness of a finger along the closing axis
+GRIP_MIN_Z = 0.0175  # lowest grip-site height over the table: fingertips 1.5 mm above it
+RIM_GRIP_DEPTH = 0.025  # rim grasps hold the wall this far below the rim (the fingertips 4 cm below it)
+PALM_ABOVE_GRIP = 0.067  # the palm's underside is this far above the grip site
+MIN_REACH = 0.34  # grasp points nearer the robot's base than this are hard to reach low down
+CLEAR_HAND = 0.05  # free-motion clearance of the fingertips over obstacles, metres
+CLEAR_HELD = 0.03  # clearance of a carried object's lowest point over obstacles
+MIN_LIFT = 0.08  # every pick lifts the object at least this much (the grasp detector needs 5 cm)
+SLIP = 0.03  # grasp lost: the grip point is this far from where it sat on the object
+LOW_SPEED = 0.5  # fraction of the translation limit when descending and lowering
+CLOSE_STEPS = 4  # control steps for the fingers to close (or open)
+#: Round containers are grasped by the wall; the tray is only ever a target.
+RIM_GRASPED = ("ceramic cup", "ceramic bowl", "purple bowl", "red bowl", "metal cup", "plastic cup", "paper cup")
+
+
+# --------------------------------------------------------------------------- #
+# Geometry (pure functions of the world state)
+# --------------------------------------------------------------------------- #
+
+
+def _xy(v: np.ndarray) -> np.ndarray:
+    return np.asarray(v, float)[:2]
+
+
+def lowest_z(obj: ObjectState) -> float:
+    """World height of the lowest point of ``obj``'s bounding box."""
+    return float(obj.pos[2] - np.abs(obj.rotation[2]) @ obj.half_size)
+
+
+def top_z(obj: ObjectState) -> float:
+    """World height of the highest point of ``obj``'s bounding box."""
+    return float(obj.pos[2] + np.abs(obj.rotation[2]) @ obj.half_size)
+
+
+def footprint_radius(obj: ObjectState) -> float:
+    """Radius of a disc that covers ``obj``'s bounding box seen from above."""
+    r = obj.rotation
+    hx = float(np.abs(r[0]) @ obj.half_size)
+    hy = float(np.abs(r[1]) @ obj.half_size)
+    return math.hypot(hx, hy)
+
+
+def xy_distance_to(obj: ObjectState, point: np.ndarray) -> float:
+    """Horizontal distance from ``point`` to ``obj``'s bounding box (0 inside); for round
+    containers, to the disc of the rim."""
+    d = _xy(point) - _xy(obj.pos)
+    if obj.container is not None and obj.container.inner_radius is not None:
+        return max(0.0, float(np.linalg.norm(d)) - (obj.container.inner_radius + WALL))
+    axes = obj.rotation[:2, :2]  # columns: the object's x and y axes, projected
+    local = axes.T @ d
+    excess = np.maximum(np.abs(local) - obj.half_size[:2], 0.0)
+    return float(np.linalg.norm(excess))
+
+
+def clearance(state: WorldState, point: np.ndarray, exclude: tuple[str, ...] = (), min_top: float = -1.0) -> float:
+    """Horizontal distance from ``point`` to the nearest object not in ``exclude`` whose top is
+    above ``min_top`` (capped at 1 m)."""
+    gaps = [xy_distance_to(o, point) for n, o in state.objects.items() if n not in exclude and top_z(o) > min_top]
+    return min(gaps, default=1.0)
+
+
+def palm_clearance(state: WorldState, grip: np.ndarray, axis: np.ndarray, exclude: tuple[str, ...] = ()) -> float:
+    """Clearance of the hand's palm (10 cm each side along the finger axis, 6.7 cm above the grip
+    point) from the objects tall enough to reach it."""
+    points = [np.asarray(grip, float) + s * np.r_[axis[:2], 0.0] for s in (-0.1, -0.05, 0.05, 0.1)]
+    return min(clearance(state, q, exclude, min_top=float(grip[2]) + PALM_ABOVE_GRIP - 0.01) for q in points)
+
+
+def obstacle_top(state: WorldState, a: np.ndarray, b: np.ndarray, radius: float,
+                 exclude: tuple[str, ...] = ()) -> float:
+    """Highest top of the objects within ``radius`` (plus their own size) of the xy segment ``a``-``b``."""
+    a2, b2 = _xy(a), _xy(b)
+    ab = b2 - a2
+    length2 = float(ab @ ab)
+    top = state.table_height
+    for name, o in state.objects.items():
+        if name in exclude:
+            continue
+        p = _xy(o.pos)
+        t = 0.0 if length2 < 1e-9 else float(np.clip((p - a2) @ ab / length2, 0.0, 1.0))
+        if np.linalg.norm(p - (a2 + t * ab)) < radius + footprint_radius(o):
+            top = max(top, top_z(o))
+    return top
+
+
+def _local_to_world(obj: ObjectState, local: np.ndarray) -> np.ndarray:
+    return np.asarray(obj.pos, float) + obj.rotation @ local
+
+
+@dataclass
+class GraspPlan:
+    """Where and how to close the fingers on an object (world frame, recomputed every step)."""
+
+    point: np.ndarray  # grip-site position at closing
+    axis: np.ndarray  # horizontal unit vector the fingers close along
+    opening: float  # finger opening before closing, metres
+    local: np.ndarray  # ``point`` in the object's frame (to re-plan as the object moves)
+    local_axis: np.ndarray  # ``axis`` in the object's frame
+
+    @property
+    def yaw(self) -> float:
+        """The hand's yaw for this grasp (see :func:`~bcz_lib.experts.base.yaw_for_axis`)."""
+        return yaw_for_axis(self.axis)
+
+    def follow(self, obj: ObjectState) -> "GraspPlan":
+        """The same grasp on the object's current pose."""
+        axis = obj.rotation @ self.local_axis
+        axis = np.r_[axis[:2], 0.0]
+        axis /= np.linalg.norm(axis) or 1.0
+        return GraspPlan(_local_to_world(obj, self.local), axis, self.opening, self.local, self.local_axis)
+
+
+def _plan_from(obj: ObjectState, point: np.ndarray, axis: np.ndarray, opening: float) -> GraspPlan:
+    rot = obj.rotation
+    return GraspPlan(point, axis, opening, rot.T @ (point - np.asarray(obj.pos, float)), rot.T @ axis)
+
+
+def _width_along(obj: ObjectState, axis: np.ndarray) -> float:
+    """Width of ``obj``'s bounding box along the horizontal ``axis``."""
+    return 2.0 * float(np.abs(obj.rotation.T @ axis) @ obj.half_size)
+
+
+def grasp_plan(state: WorldState, name: str, com: np.ndarray, offset: np.ndarray,
+               table_height: float = 0.0) -> GraspPlan:
+    """How to grasp object ``name`` (see the module docstring).
+
+    ``com``: the object's world centre of mass; ``offset``: a small random
+    horizontal displacement of the grasp point (the operator's imprecision).
+    """
+    obj = state.objects[name]
+    exclude = (name,)
+    if name in RIM_GRASPED and obj.container is not None:
+        return _rim_plan(state, obj, offset)
+    rot = obj.rotation
+    candidates = []
+    for k in range(6):  # horizontal axes: the object's own x and y, and diagonals for round things
+        phi = k * math.pi / 6
+        local = np.array([math.cos(phi), math.sin(phi), 0.0])
+        axis = rot @ local
+        axis = np.r_[axis[:2], 0.0]
+        axis /= np.linalg.norm(axis) or 1.0
+        width = _width_along(obj, axis)
+        if width > MAX_OPENING - 0.008:
+            continue
+        candidates.append((axis, width))
+    if not candidates:  # nothing narrow enough: squeeze the narrowest side
+        axis = rot @ np.array([0.0, 1.0, 0.0])
+        axis = np.r_[axis[:2], 0.0] / (np.linalg.norm(axis[:2]) or 1.0)
+        candidates = [(axis, _width_along(obj, axis))]
+    centre = np.asarray(com, float).copy()
+    centre[:2] += offset
+    best, best_score = None, -np.inf
+    narrowest = min(w for _, w in candidates)
+    for axis, width in candidates:
+        opening = min(MAX_OPENING, width + 0.03)
+        reach = opening / 2 + FINGER_HALF_THICKNESS
+        gap = min(clearance(state, centre + s * reach * axis, exclude) for s in (-1.0, 1.0))
+        gap = min(gap, palm_clearance(state, np.r_[centre[:2], float(com[2])], axis, exclude) + 0.01)
+        score = min(gap, 0.03) - 0.5 * (width - narrowest) - 0.002 * abs(yaw_for_axis(axis))
+        if score > best_score:
+            best, best_score = (axis, opening), score
+    axis, opening = best
+    top = top_z(obj)
+    z = max(table_height + GRIP_MIN_Z, top - FINGER_REACH, min(float(com[2]), table_height + 0.035))
+    z = min(z, max(top - 0.005, table_height + GRIP_MIN_Z))
+    point = np.array([centre[0], centre[1], z])
+    return _plan_from(obj, point, axis, opening)
+
+
+def _rim_plan(state: WorldState, obj: ObjectState, offset: np.ndarray) -> GraspPlan:
+    """Grasp a bowl or cup by its wall, fingers straddling it along the radius."""
+    c = obj.container
+    r_mid = c.inner_radius + WALL / 2
+    rim = float(obj.pos[2] + c.floor_z + c.wall_height)
+    centre = _xy(obj.pos)
+    to_robot = math.atan2(-centre[1], -centre[0])
+    handle = obj.rotation[:2, 0]  # the ceramic cup's handle points along its local +x
+    opening = WALL + 0.03
+    best, best_score = None, -np.inf
+    for k in range(16):
+        theta = to_robot + k * math.pi / 8
+        radial = np.array([math.cos(theta), math.sin(theta), 0.0])
+        if obj.name == "ceramic cup" and float(radial[:2] @ handle) > math.cos(math.radians(65)):
+            continue
+        outer = np.r_[centre + (r_mid + opening / 2 + FINGER_HALF_THICKNESS) * radial[:2], 0.0]
+        gap = clearance(state, outer, (obj.name,))
+        reach = float(np.linalg.norm(centre + r_mid * radial[:2]))  # from the robot's base
+        score = min(gap, 0.035) + 0.01 * math.cos(theta - to_robot) - 0.5 * max(0.0, MIN_REACH - reach)
+        if score > best_score:
+            best, best_score = radial, score
+    radial = best
+    tangent = np.array([-radial[1], radial[0], 0.0])
+    floor = float(obj.pos[2] + c.floor_z)
+    z = max(rim - RIM_GRIP_DEPTH, floor + FINGERTIP_BELOW_GRIP + 0.006)  # deep: a long lever against tipping
+    point = np.r_[centre + r_mid * radial[:2], z] + float(offset[0]) * tangent
+    return _plan_from(obj, point, radial, opening)
+
+
+# --------------------------------------------------------------------------- #
+# The expert
+# --------------------------------------------------------------------------- #
+
+
+@dataclass
+class Placement:
+    """Where a carried object goes: ``relation`` ("in", "on", "over", "table" or None = hold it up)."""
+
+    obj: str
+    target: str | None
+    relation: str | None
+
+
+class PickPlaceExpert(Expert):
+    """The pick-and-place state machine of chapter 2 (paper §4, App. B).
+
+    ``approach`` (above the grasp point, at the operator's approach height, the
+    hand turning to the grasp's yaw) -> ``descend`` -> ``close`` -> ``lift``
+    (above every obstacle on the way) -> ``carry`` (the object, not the hand,
+    over its goal) -> ``lower`` (until it touches something or reaches its
+    resting height) -> ``release`` -> ``retreat`` (up). A slipped grasp goes
+    back to ``approach``; an object that did not stay where it was put is
+    picked up again. Without a placement (skill ``grasp``) the machine stops
+    after ``lift`` holding the object up.
+
+    :class:`StackExpert` runs the same machine once per object of the stack.
+    """
+
+    def __init__(self, task: Task, operator: Operator, seed: int = 0) -> None:
+        super().__init__(task, operator, seed)
+        self.phase = "approach"
+        self.placement: Placement | None = None
+        self.plan: GraspPlan | None = None
+        self.timer = 0
+        self.goal_xy: np.ndarray | None = None
+        self.held_local: np.ndarray | None = None
+        self.last_grip: np.ndarray | None = None
+        self.stall = 0
+
+    # ------------------------------------------------------------- episode
+    def reset(self, env) -> None:  # noqa: ANN001 - a BCZEnv
+        """Start a new episode (after ``env.reset``)."""
+        super().reset(env)
+        state = env.world_state()
+        self.placement = self.next_placement(state)
+        self._start_xy = _xy(state.objects[self.task.objects[0]].pos).copy() if self.task.objects else np.zeros(2)
+        self._restart()
+
+    def next_placement(self, state: WorldState) -> Placement | None:
+        """The placement to work on now (a single one for grasp and pick-place)."""
+        t = self.task
+        if t.skill == "grasp":
+            return Placement(t.objects[0], None, None)
+        relation = "table" if t.target == TABLE_SURFACE else (t.relation or "in")
+        return Placement(t.objects[0], t.target, relation)
+
+    def _restart(self) -> None:
+        """Go back to the start of the machine: a new grasp of the current placement's object."""
+        self.phase = "approach"
+        self.plan = None
+        self.goal_xy = None
+        self.held_local = None
+        self.timer = 0
+        self.stall = 0
+        self._blocked = 0
+        self._carry_yaw: float | None = None
+
+    # ------------------------------------------------------------- helpers
+    def _com(self, env, name: str) -> np.ndarray:  # noqa: ANN001
+        return env.data.xipos[env.scene.body[name]].copy()
+
+    def _grasp(self, env, state: WorldState) -> GraspPlan:  # noqa: ANN001
+        name = self.placement.obj
+        obj = state.objects[name]
+        if self.plan is None:
+            offset = np.clip(self.rng.normal(0.0, self.operator.grasp_offset, 2), -0.008, 0.008)
+            self.plan = grasp_plan(state, name, self._com(env, name), offset, state.table_height)
+        else:
+            self.plan = self.plan.follow(obj)
+        return self.plan
+
+    def _holding(self, env, state: WorldState) -> bool:  # noqa: ANN001
+        """The object still sits in the hand where it sat when the fingers closed."""
+        obj = state.objects[self.placement.obj]
+        if self.held_local is None or self.opening(env) < 0.002:
+            return False
+        expected = _local_to_world(obj, self.held_local)
+        return float(np.linalg.norm(expected - self.grip_pos(env))) < SLIP
+
+    def _free(self, env, goal: np.ndarray, gripper: float, yaw: float | None = None,  # noqa: ANN001
+              speed: float | None = None) -> np.ndarray:
+        """Free motion (operator speed, noise and hesitations) towards ``goal``."""
+        if self.hesitating():
+            return self.still(gripper)
+        return self.toward(env, goal, gripper, speed=speed, rotation=self.turn_to(env, yaw))
+
+    def _stalled(self, env) -> bool:  # noqa: ANN001
+        """True when the hand has not moved for two steps (it is blocked)."""
+        g = self.grip_pos(env)
+        moved = self.last_grip is None or float(np.linalg.norm(g - self.last_grip)) > 0.002
+        self.last_grip = g
+        self.stall = 0 if moved else self.stall + 1
+        return self.stall >= 2
+
+    def _goal_of(self, state: WorldState, held: ObjectState) -> tuple[np.ndarray, float, float]:
+        """(goal xy of the held object's reference point, its resting lowest height, release height)."""
+        p = self.placement
+        if p.relation == "table":
+            if self.goal_xy is None:
+                self.goal_xy = self._table_spot(state, held)
+            return self.goal_xy, state.table_height, state.table_height + 0.005
+        target = state.objects[p.target]
+        xy = _xy(target.pos)
+        if p.relation == "in":
+            c = target.container
+            floor = float(target.pos[2] + c.floor_z)
+            return xy, floor, floor + 0.01
+        support = top_z(target)
+        return xy, support, support + 0.003
+
+    def _table_spot(self, state: WorldState, held: ObjectState) -> np.ndarray:
+        """A free spot on the table 15-25 cm from where the object started."""
+        start = self._start_xy
+        radius = footprint_radius(held)
+        best, best_score = start + np.array([-0.15, 0.0]), -np.inf
+        for k in range(24):
+            a = 2 * math.pi * k / 24
+            for d in (0.15, 0.2, 0.25):
+                xy = start + d * np.array([math.cos(a), math.sin(a)])
+                if not (0.32 <= xy[0] <= 0.68 and -0.3 <= xy[1] <= 0.3):
+                    continue
+                gap = clearance(state, np.r_[xy, 0.0], (held.name,)) - radius
+                score = min(gap, 0.06) - 0.05 * d - 0.1 * abs(xy[1]) * 0.1
+                if score > best_score:
+                    best, best_score = xy, score
+        return best
+
+    def _placed(self, state: WorldState) -> bool:
+        """The current placement holds (object released, resting where it should be)."""
+        p = self.placement
+        obj = state.objects[p.obj]
+        if state.touching(p.obj, "gripper") or not at_rest(obj):
+            return False
+        if p.relation == "table":
+            return float(np.linalg.norm(_xy(obj.pos) - self._start_xy)) > 0.11 and state.touching(p.obj, "table")
+        target = state.objects[p.target]
+        if p.relation == "in":
+            return inside(obj, target, rim_tolerance=STACK_RIM_TOLERANCE if self.task.skill == "stack" else 0.01)
+        return state.touching(p.obj, p.target) and on_top_of(obj, target)
+
+    def _carry_turn(self, env, state: WorldState, held: ObjectState) -> float:  # noqa: ANN001
+        """Hand yaw for carrying and lowering: the grasp's, unless a tall object near the goal would
+        catch the palm; then the turn (up to 90 deg, the object turning with the hand) that clears it."""
+        g = self.grip_pos(env)
+        axis = self.finger_axis(env)
+        yaw_now = yaw_for_axis(axis)
+        xy_goal, support, _ = self._goal_of(state, held)
+        grip_at_goal = np.r_[xy_goal + _xy(g) - self._reference(env, held), support + (g[2] - lowest_z(held))]
+        exclude = (held.name,)
+        best, best_score = yaw_now, -np.inf
+        for turn in (0.0, math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2):
+            c, s_ = math.cos(turn), math.sin(turn)
+            rotated = np.array([c * axis[0] - s_ * axis[1], s_ * axis[0] + c * axis[1], 0.0])
+            score = min(palm_clearance(state, grip_at_goal, rotated, exclude), 0.03) - 0.002 * abs(turn)
+            if score > best_score + 1e-9:
+                best, best_score = yaw_now + turn, score
+        return float((best + math.pi / 2) % math.pi - math.pi / 2)
+
+    # ------------------------------------------------------------- the machine
+    def act(self, env) -> np.ndarray:  # noqa: ANN001 - a BCZEnv
+        """One 10 Hz action of the state machine (see the class docstring)."""
+        state = env.world_state()
+        if self.placement is None:
+            return self.still(0.0)
+        self.timer += 1
+        return getattr(self, "_" + self.phase)(env, state)
+
+    def _go(self, phase: str) -> None:
+        self.phase, self.timer, self.stall, self.last_grip = phase, 0, 0, None
+
+    def _approach(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        plan = self._grasp(env, state)
+        g = self.grip_pos(env)
+        pre = closure_for_opening(plan.opening)
+        above = plan.point[2] + self.operator.approach_height
+        safe = obstacle_top(state, g, plan.point, 0.05, (self.placement.obj,)) + CLEAR_HAND + FINGERTIP_BELOW_GRIP
+        z = max(above, safe, top_z(state.objects[self.placement.obj]) + 0.02 + FINGERTIP_BELOW_GRIP)
+        far = float(np.linalg.norm(_xy(g) - _xy(plan.point)))
+        if far > 0.03 and g[2] < z - 0.015:  # low and far: rise first
+            goal = np.r_[_xy(g), z]
+        else:
+            goal = np.r_[_xy(plan.point), z]
+        yaw_err = float(np.linalg.norm(self.turn_to(env, plan.yaw, rate=100.0)))  # uncapped: the whole error
+        if far < 0.012 and abs(g[2] - z) < 0.03 and yaw_err < 0.08:
+            self._go("descend")
+        return self._free(env, goal, pre, plan.yaw)
+
+    def _descend(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        plan = self._grasp(env, state)
+        g = self.grip_pos(env)
+        pre = closure_for_opening(plan.opening)
+        if float(np.linalg.norm(_xy(g) - _xy(plan.point))) > 0.025:  # it moved: start over
+            self._go("approach")
+            return self.still(pre)
+        err = float(np.linalg.norm(g - plan.point))
+        if err < 0.005 or (self._stalled(env) and g[2] - plan.point[2] < 0.02) or self.timer > 40:
+            self._go("close")
+            self.held_local = None
+        speed = min(self.operator.speed, LOW_SPEED)
+        return self.toward(env, plan.point, pre, speed=speed, rotation=self.turn_to(env, plan.yaw),
+                           origin=self.commanded(env), noise=min(1.0, err / 0.05))
+
+    def _close(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.timer >= CLOSE_STEPS:
+            obj = state.objects[self.placement.obj]
+            self.held_local = obj.rotation.T @ (self.grip_pos(env) - np.asarray(obj.pos, float))
+            self._lift_from = self.grip_pos(env)
+            self._go("lift")
+        return self.still(1.0)
+
+    def _lift(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if not self._holding(env, state):
+            return self._drop_and_retry(env)
+        held = state.objects[self.placement.obj]
+        g = self.grip_pos(env)
+        hang = g[2] - lowest_z(held)  # how far the object hangs below the grip point
+        if self.placement.target is None:  # grasp: hold it up
+            goal = np.r_[_xy(self._lift_from), self._lift_from[2] + MIN_LIFT + 0.04]
+            return self._free(env, goal, 1.0, None, speed=min(self.operator.speed, 0.7))
+        xy_goal, _, _ = self._goal_of(state, held)
+        obstacles = obstacle_top(state, held.pos, np.r_[xy_goal, 0.0], footprint_radius(held) + 0.02,
+                                 (held.name,))
+        cruise = max(obstacles + CLEAR_HELD + hang, self._lift_from[2] + MIN_LIFT)
+        self._cruise = cruise
+        if g[2] > cruise - 0.01:
+            self._carry_yaw = self._carry_turn(env, state, held)
+            self._go("carry")
+        return self._free(env, np.r_[_xy(self._lift_from), cruise + 0.01], 1.0, None,
+                          speed=min(self.operator.speed, 0.8))
+
+    def _carry(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if not self._holding(env, state):
+            return self._drop_and_retry(env)
+        held = state.objects[self.placement.obj]
+        g = self.grip_pos(env)
+        xy_goal, _, _ = self._goal_of(state, held)
+        ref = self._reference(env, held)
+        goal = np.r_[_xy(g) + xy_goal - ref, self._cruise]
+        turned = float(np.linalg.norm(self.turn_to(env, self._carry_yaw, rate=100.0))) < 0.08
+        if float(np.linalg.norm(xy_goal - ref)) < 0.006 and float(np.linalg.norm(held.vel)) < 0.15 and turned:
+            self._go("lower")
+        far = float(np.linalg.norm(xy_goal - ref))
+        speed = self.operator.speed if far > 0.06 else min(self.operator.speed, LOW_SPEED)
+        return self._free(env, goal, 1.0, self._carry_yaw, speed=speed)
+
+    def _reference(self, env, held: ObjectState) -> np.ndarray:  # noqa: ANN001
+        """The point of the held object that goes over the goal: its centre of mass for on/over, else its centre."""
+        if self.placement.relation in ("on", "over"):
+            return _xy(self._com(env, held.name))
+        return _xy(held.pos)
+
+    def _lower(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if not self._holding(env, state):
+            return self._drop_and_retry(env)
+        p = self.placement
+        held = state.objects[p.obj]
+        g = self.grip_pos(env)
+        xy_goal, _, release = self._goal_of(state, held)
+        ref = self._reference(env, held)
+        low = lowest_z(held)
+        touching = any(state.touching(p.obj, other) for other in list(state.objects) + ["table"] if other != p.obj)
+        if p.target is not None:
+            touching = touching or state.touching("gripper", p.target)
+        others = [n for n in state.objects if n not in (p.obj, p.target)]
+        if any(state.touching("gripper", n) for n in others) and low > release + 0.03:
+            self._blocked = getattr(self, "_blocked", 0) + 1
+            if self._blocked < 3:  # the hand caught a neighbour: back up and come down turned
+                self._carry_yaw = float((self._carry_yaw + math.pi / 2 + math.pi / 2) % math.pi - math.pi / 2)
+                self._go("carry")
+                return self.toward(env, np.r_[_xy(g), g[2] + 0.04], 1.0)
+        floor_grip = self._lowest_grip(state, held, g)
+        if low <= release or touching or g[2] <= floor_grip + 0.003 or self._stalled(env) or self.timer > 60:
+            self._go("release")
+            return self.still(self._release_closure())
+        goal = np.r_[_xy(g) + xy_goal - ref, max(g[2] - (low - release), floor_grip)]
+        return self.toward(env, goal, 1.0, speed=min(self.operator.speed, LOW_SPEED * 0.8),
+                           rotation=self.turn_to(env, self._carry_yaw))
+
+    def _release_closure(self) -> float:
+        """Open just enough to let go (a wide-open hand would catch a cup's wall)."""
+        return closure_for_opening(self.plan.opening if self.plan is not None else MAX_OPENING)
+
+    def _lowest_grip(self, state: WorldState, held: ObjectState, g: np.ndarray) -> float:
+        """Lowest grip height while lowering: the fingertips stay above the rim of a container too
+        narrow for the opening hand (the object is dropped in from there)."""
+        p = self.placement
+        if p.relation != "in":
+            return -1.0
+        target = state.objects[p.target]
+        c = target.container
+        inner = c.inner_radius if c.inner_radius is not None else float(min(c.inner_half_xy))
+        opening = self.plan.opening if self.plan is not None else MAX_OPENING
+        off = float(np.linalg.norm(_xy(g) - _xy(target.pos)))
+        if off + opening / 2 + 2 * FINGER_HALF_THICKNESS + 0.008 < inner:
+            return -1.0
+        rim = float(target.pos[2] + c.floor_z + c.wall_height)
+        return rim + FINGERTIP_BELOW_GRIP + 0.008
+
+    def _release(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.timer >= CLOSE_STEPS:
+            self._go("retreat")
+        return self.still(self._release_closure())
+
+    def _retreat(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        g = self.grip_pos(env)
+        top = max(top_z(o) for o in state.objects.values())
+        goal = np.r_[_xy(g), max(g[2], top + CLEAR_HAND + FINGERTIP_BELOW_GRIP)]
+        if self.timer > 4 and self._placed(state):
+            nxt = self.next_placement(state)
+            if nxt is None or nxt == self.placement:
+                self._go("done")
+            else:
+                self.placement = nxt
+                self._restart()
+        elif self.timer > 12:  # it did not stay: pick it up again
+            self.placement = self.next_placement(state) or self.placement
+            self._restart()
+        return self._free(env, goal, self._release_closure(), None)
+
+    def _done(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if not self._placed(state) and self.timer > 3:
+            self.placement = self.next_placement(state) or self.placement
+            self._restart()
+        return self.still(0.0)
+
+    def _drop_and_retry(self, env) -> np.ndarray:  # noqa: ANN001
+        """The grasp slipped: open the hand and plan a new grasp from the current state."""
+        self._restart()
+        return self.still(0.0)
+
+
+class GraspExpert(PickPlaceExpert):
+    """"pick up X" (skill ``grasp``): the pick machine without a placement; it ends holding X up."""
+
+
+class StackExpert(PickPlaceExpert):
+    """Stacking ("stack cups/bowls on top of each other", "... into tray"): one pick-place per object.
+
+    The widest object goes at the bottom (into the tray first when there is
+    one); each next object is placed in the one below it. The next placement is
+    the first link of the chain that does not hold, so a stack that was knocked
+    apart is rebuilt from where it broke.
+    """
+
+    def order(self, state: WorldState) -> list[str]:
+        """Bottom to top: by decreasing outer radius."""
+        return sorted(self.task.objects, key=lambda n: -footprint_radius(state.objects[n]))
+
+    def next_placement(self, state: WorldState) -> Placement | None:
+        order = self.order(state)
+        links = []
+        if self.task.target is not None:
+            links.append(Placement(order[0], self.task.target, "in"))
+        links += [Placement(order[i + 1], order[i], "in") for i in range(len(order) - 1)]
+        for link in links:
+            obj, target = state.objects[link.obj], state.objects[link.target]
+            ok = inside(obj, target, rim_tolerance=STACK_RIM_TOLERANCE if link.target != self.task.target else 0.01)
+            if link.target != self.task.target:
+                ok = ok and state.touching(link.obj, link.target)
+            if not ok:
+                return link
+        return links[-1]
+
+
+#: skill -> expert class (merged with :mod:`bcz_lib.experts.contact` by ``expert_for``).
+EXPERTS: dict[str, type[Expert]] = {
+    "grasp": GraspExpert,
+    "pick-place": PickPlaceExpert,
+    "stack": StackExpert,
+}
+
+__all__ = ["EXPERTS", "GraspExpert", "GraspPlan", "PickPlaceExpert", "Placement", "StackExpert", "grasp_plan",
+           "clearance", "obstacle_top", "lowest_z", "top_z", "footprint_radius"]
