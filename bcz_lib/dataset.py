@@ -54,6 +54,7 @@ from typing import Any, Iterator, Literal, Sequence
 import numpy as np
 import torch
 
+from bcz_lib.policy import normalize_actions
 from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode
 from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
 
@@ -424,7 +425,8 @@ class Loader:
         self.dataset = dataset
         self.images = torch.from_numpy(dataset.images)  # shared memory, uint8 (F, H, W, 3)
         self.image_index = torch.from_numpy(dataset.image_index)
-        self.targets = torch.from_numpy(dataset.trajectory)
+        # targets in the policy's units (per-step limits), see policy.ACTION_SCALE
+        self.targets = torch.from_numpy(normalize_actions(dataset.trajectory))
         self.masks = torch.from_numpy(dataset.mask)
         self.task_slot = torch.from_numpy(dataset.task_slot)
         self.task_id = torch.from_numpy(dataset.task_id)

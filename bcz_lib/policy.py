@@ -305,9 +305,26 @@ class Policy(nn.Module):
         return self.predict(np.asarray(image)[None], emb)[0, 0].astype(np.float32)
 
 
+#: The policy predicts actions in units of the controller's per-step limits (5 cm, 0.25 rad):
+#: adaptive state differences are a few centimetres, so in metres their Huber loss (~1e-4)
+#: would vanish beside the gripper's log loss (~0.5) even with App. D's weights 100 / 10 / 0.5,
+#: and the shared torso would learn almost nothing about where to move. Targets are divided
+#: by this scale (:func:`normalize_actions`, in the training loader), predictions multiplied
+#: back (:func:`to_actions`); the gripper closure is left as it is.
+ACTION_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25, 0.25, 1.0], np.float32)
+
+
+def normalize_actions(actions: np.ndarray) -> np.ndarray:
+    """Actions ``(..., 7)`` in metres / radians -> the policy's units (:data:`ACTION_SCALE`)."""
+    return (np.asarray(actions, np.float32) / ACTION_SCALE).astype(np.float32)
+
+
 def to_actions(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
-    """Head outputs -> ``(B, L, 7)`` actions ``[dx, dy, dz, dax, day, daz, sigmoid(gripper logit)]``."""
-    return torch.cat([outputs["xyz"], outputs["axis_angle"], torch.sigmoid(outputs["gripper"])], dim=-1)
+    """Head outputs -> ``(B, L, 7)`` actions ``[dx, dy, dz, dax, day, daz, sigmoid(gripper logit)]``,
+    back in metres and radians (:data:`ACTION_SCALE`)."""
+    scale = torch.as_tensor(ACTION_SCALE[:6], dtype=outputs["xyz"].dtype, device=outputs["xyz"].device)
+    motion = torch.cat([outputs["xyz"], outputs["axis_angle"]], dim=-1) * scale
+    return torch.cat([motion, torch.sigmoid(outputs["gripper"])], dim=-1)
 
 
 def count_parameters(model: nn.Module) -> int:

@@ -17,6 +17,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
+from bcz_lib.policy import normalize_actions
 from bcz_lib.augment import AugmentConfig  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
@@ -141,7 +142,7 @@ def test_loader_batches_are_tensors_and_a_function_of_seed_and_step(data):
     assert b.images.shape == (8, 3, 32, 32) and b.images.dtype == torch.float32
     assert b.targets.shape == (8, 10, 7) and b.mask.shape == (8, 10) and b.mask.dtype == torch.bool
     assert b.embedding.shape == (8, 100) and b.task_id.dtype == torch.long
-    np.testing.assert_array_equal(b.targets.numpy(), data.trajectory[b.index.numpy()])
+    np.testing.assert_array_equal(b.targets.numpy(), normalize_actions(data.trajectory[b.index.numpy()]))  # policy units
     np.testing.assert_array_equal(b.task_id.numpy(), data.task_id[b.index.numpy()])
     clean = table[data.task_slot[b.index.numpy()]]
     assert 0.05 < float((b.embedding - torch.from_numpy(clean)).std()) < 0.2  # N(0, 0.1) noise

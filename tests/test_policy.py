@@ -85,7 +85,8 @@ def test_head_output_shapes_and_actions():
     actions = to_actions(out)
     assert actions.shape == (3, 10, 7)
     assert torch.all((actions[..., 6] >= 0) & (actions[..., 6] <= 1))
-    assert torch.equal(actions[..., :3], out["xyz"])
+    assert torch.allclose(actions[..., :3], out["xyz"] * 0.05)  # back from the policy's units to metres
+    assert torch.allclose(actions[..., 3:6], out["axis_angle"] * 0.25)
     # float channels-first input in [0, 1] is the same as the uint8 image
     as_float = images.permute(0, 3, 1, 2).float() / 255
     assert torch.allclose(model(as_float, z)["xyz"], out["xyz"], atol=1e-6)
