@@ -33,7 +33,12 @@ def data_dir() -> Path:
 
 
 def regenerate_command(relative: str) -> str:
-    """The command that writes ``data/<relative>``."""
+    """The command that writes ``data/<relative>``: its ``bcz reproduce`` stage when one writes it."""
+    from bcz_lib.reproduce import STAGES
+
+    for stage in STAGES:
+        if f"data/{relative}" in stage.outputs:
+            return f"bcz reproduce --stage {stage.name}"
     best = max((p for p in REGENERATE if relative.startswith(p)), key=len)
     return REGENERATE[best]
 

@@ -21,6 +21,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("db", "bcz_lib.catalog", "query, relabel, undo and check the episode catalog (ch 2)"),
     ("train", "bcz_lib.train", "train the FiLM ResNet-18 policy; resumable (`--resume RUN_DIR`) (ch 4)"),
     ("eval", "bcz_lib.evaluate", "closed-loop evaluation: success per task with std and Wilson interval (ch 4, 7)"),
+    ("reproduce", "bcz_lib.reproduce", "regenerate data/ stage by stage: demos, training, evaluation (--list)"),
 ]
 
 

@@ -1,0 +1,149 @@
+"""``bcz reproduce``: regenerate what ``data/`` ships, stage by stage (chapters 4 and 7; DESIGN §5).
+
+Each stage is one command line of the pipeline (collect, train, evaluate) with
+the exact arguments that made the shipped file, so a shipped figure always has
+a command beside it. Stages are resumable: a stage whose outputs exist is
+skipped (``--force`` reruns it), and the commands themselves resume
+(``bcz collect`` keeps finished episodes, ``bcz train --resume`` continues a
+run). Intermediate data (demonstrations, training runs) goes to ``runs/``,
+which is not shipped; what the chapters load goes to ``data/``.
+
+    bcz reproduce --list              # the stages and what each writes
+    bcz reproduce --stage train-21-language
+    bcz reproduce                     # every stage whose outputs are missing
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from bcz_lib.artifacts import data_dir, repo_root
+
+RUNS = "runs"
+DEMOS_21 = f"{RUNS}/demos21"
+TRAIN_STEPS_21 = 4000
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One step of the pipeline: a ``bcz`` command line and the files it leaves."""
+
+    name: str
+    describe: str
+    outputs: tuple[str, ...]  # repo-relative paths
+    commands: Callable[[], list[tuple[str, ...]]]  # the argv of each ``bcz`` sub-command, in order
+    after: Callable[[], None] | None = None  # e.g. export a trained checkpoint into data/
+    minutes: int = 0  # measured on the book's 2-core machine
+
+
+def _train_argv(conditioning: str) -> tuple[str, ...]:
+    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task",
+            "--conditioning", conditioning, "--balanced", "--steps", str(TRAIN_STEPS_21), "--val-every", "500",
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "0", "--out", f"{RUNS}/ch4_{conditioning}",
+            "--no-progress")
+
+
+def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Path:
+    """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts."""
+    from bcz_lib.policy import load_policy, save_policy
+
+    run_dir = Path(run_dir)
+    loaded = load_policy(run_dir / "policy.safetensors")
+    run = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    extra = {**loaded.extra, "command": command, "commit": run.get("commit", loaded.extra.get("commit")),
+             "wall_s": run.get("wall_s"), "dataset": run.get("dataset", loaded.extra.get("dataset"))}
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    return save_policy(dest, loaded.policy, loaded.config, extra, half=True)
+
+
+def _export(conditioning: str) -> Callable[[], None]:
+    def run() -> None:
+        export_checkpoint(repo_root() / RUNS / f"ch4_{conditioning}",
+                          data_dir() / "checkpoints" / f"policy_{conditioning}.safetensors",
+                          "bcz " + shlex.join(_train_argv(conditioning)))
+
+    return run
+
+
+def _eval_argv(conditioning: str) -> tuple[str, ...]:
+    return ("eval", "--checkpoint", f"data/checkpoints/policy_{conditioning}.safetensors", "--family", "21-task",
+            "--episodes", "10", "--distractors", "1-5", "--seed", "0", "--conditioning", conditioning,
+            "--n-envs", "4", "--no-progress", "--out", f"data/results/ch4_21task_{conditioning}.json")
+
+
+def _demos_argv() -> tuple[str, ...]:
+    from bcz_lib.tasks import train_tasks
+
+    return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", "40",
+            "--workers", "2", "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_21,
+            "--no-progress")
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("demos-21", "expert demonstrations of the 21-task family: 40 per task, 1-5 distractors, 72 px",
+          (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=10),
+    *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
+            (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=35)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}", f"closed-loop success of the shipped {c} policy on the 21 tasks, 10 episodes each",
+            (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=8)
+      for c in ("language", "onehot")),
+)
+
+
+def done(stage: Stage) -> bool:
+    """True when every output of ``stage`` exists."""
+    return all((repo_root() / path).exists() for path in stage.outputs)
+
+
+def run_stage(stage: Stage, *, force: bool = False) -> bool:
+    """Run ``stage`` unless its outputs exist (or ``force``); True if it ran."""
+    from bcz_lib import cli
+
+    if done(stage) and not force:
+        print(f"[{stage.name}] done already: {', '.join(stage.outputs)}")
+        return False
+    for argv in stage.commands():
+        if argv[0] == "train":
+            run_dir = argv[argv.index("--out") + 1]
+            if (repo_root() / run_dir / "policy.safetensors").exists():
+                print(f"[{stage.name}] {run_dir} finished already")
+                continue
+            if (repo_root() / run_dir / "checkpoint.json").exists():
+                argv = ("train", "--resume", run_dir)  # an interrupted run continues
+        print(f"[{stage.name}] bcz {shlex.join(argv)}")
+        status = cli.main(list(argv))
+        if status:
+            raise SystemExit(f"[{stage.name}] failed with exit status {status}; rerun `bcz reproduce --stage {stage.name}`")
+    if stage.after is not None:
+        stage.after()
+    return True
+
+
+def cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bcz reproduce``."""
+    parser.add_argument("--list", action="store_true", help="list the stages, their outputs and whether they are done")
+    parser.add_argument("--stage", action="append", choices=[s.name for s in STAGES],
+                        help="run only this stage (repeatable); default: every stage not done")
+    parser.add_argument("--force", action="store_true", help="rerun the chosen stages even if their outputs exist")
+
+
+def cli_main(args: argparse.Namespace) -> int:
+    """``bcz reproduce``: list or run stages."""
+    if args.list:
+        for stage in STAGES:
+            mark = "done" if done(stage) else "todo"
+            print(f"{stage.name:<20} [{mark}] ~{stage.minutes} min  {stage.describe}")
+            for path in stage.outputs:
+                print(f"{'':<20}   writes {path}")
+        return 0
+    chosen = [s for s in STAGES if not args.stage or s.name in args.stage]
+    for stage in chosen:
+        run_stage(stage, force=args.force)
+    return 0
