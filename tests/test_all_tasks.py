@@ -70,6 +70,20 @@ def _place_inside(env, name: str, container: str) -> None:
     env.set_object_pose(name, [base[0] + offset, base[1], z], quat)
 
 
+def _stack_on(env, upper: str, lower: str) -> None:
+    """Put ``upper`` on ``lower`` the way StackExpert does: nested when it fits through the
+    opening (the bowls), else centred on top, resting on the rim (the cups are too close in
+    size to nest: the plastic cup is wider than the paper cup's opening)."""
+    c = object_spec(lower).container
+    outer = float(min(object_spec(upper).half_size[:2]))
+    if c.inner_radius is not None and outer < c.inner_radius:
+        _place_inside(env, upper, lower)
+        return
+    base = _top_of(env, lower)
+    z = base[2] + object_spec(lower).half_size[2] + object_spec(upper).half_size[2] + 0.003
+    env.set_object_pose(upper, [base[0], base[1], z])
+
+
 @pytest.mark.parametrize("task", ALL, ids=[t.sentence for t in ALL])
 def test_task_builds_renders_and_starts_unsolved(task):
     env = make_env(task, distractors="4-5", seed=3, image_size=64)
@@ -119,7 +133,7 @@ def test_goal_configuration_is_detected(task):
                 _place_inside(env, order[0], task.target)
                 _idle(env, 3)
             for lower, upper in zip(order, order[1:]):
-                _place_inside(env, upper, lower)
+                _stack_on(env, upper, lower)
                 _idle(env, 3)
         elif task.skill == "push":
             start = _top_of(env, obj)

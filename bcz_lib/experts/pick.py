@@ -596,8 +596,15 @@ class StackExpert(PickPlaceExpert):
     """
 
     def order(self, state: WorldState) -> list[str]:
-        """Bottom to top: by decreasing outer radius."""
-        return sorted(self.task.objects, key=lambda n: -footprint_radius(state.objects[n]))
+        """Bottom to top: by decreasing outer radius.
+
+        The radius is the body-frame half size, not :func:`footprint_radius`: that one
+        depends on the pose (a yawed or slightly tilted cup's bounding box looks wider),
+        and the three cups differ by only 4 mm, so a plastic cup resting tilted on the
+        paper cup's rim flipped the order and the expert tried to put the paper cup on it
+        until the step limit ("stack cups on top of each other" seeds 13, 14, 16).
+        """
+        return sorted(self.task.objects, key=lambda n: -float(np.max(state.objects[n].half_size[:2])))
 
     def next_placement(self, state: WorldState) -> Placement | None:
         order = self.order(state)

@@ -54,7 +54,10 @@ MAX_OPENING = 2 * _scene.FINGER_MAX
 #: Control steps before truncation, by skill (10 Hz: 100 steps = 10 s).
 STEP_LIMITS: dict[str, int] = {
     "grasp": 100, "push": 120, "drag": 150, "knock-over": 100, "stand-upright": 150,
-    "pick-place": 150, "wipe": 200, "circle": 200, "stack": 250,
+    "pick-place": 150, "wipe": 200, "circle": 200,
+    # three pick-places in a row (the paper's longest demos are 186 +- 55 steps); at 250 the
+    # slowest operators ran out on "stack cups on top of each other" (seeds 13, 14, 16)
+    "stack": 300,
 }
 DEFAULT_STEP_LIMIT = 150
 CONTACT_SAMPLE_EVERY = 5  # physics steps between contact samples: 10 per control step

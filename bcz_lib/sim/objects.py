@@ -105,6 +105,8 @@ class ObjectSpec:
     half_size: np.ndarray = field(compare=False)
     container: Container | None = None
     friction: float = 1.0
+    #: Armature (kg m^2) on the free joint's dofs: inertia added isotropically, see :data:`ARMATURE`.
+    armature: float = 0.0
 
 
 def _ring(radius: float, height: float, rgba, n: int, z0: float = 0.0, floor: bool = True) -> list[Geom]:
@@ -213,6 +215,15 @@ Geom("box", (0.004, 0.008, 0.026), (0.059, 0, 0.068), rgba=white),
     return out
 
 
+#: Free-joint armature per object (kg m^2; isotropic, so frame-independent). The fork is a
+#: 17 cm bar 1 cm thick of 40 g: its roll inertia about the long axis is 1.9e-6 kg m^2, 50x
+#: below the other two axes. Contact impulses from a pinch or from the walls of the narrow
+#: metal cup it leans in then spun it about that axis past ``UNSTABLE_SPEED`` (20 rad/s,
+#: "place fork in metal cup" seeds 3 and 12 flagged unstable). 2e-5 raises the roll inertia
+#: ~12x, the other axes by ~20% and the translational mass by 0.05%.
+ARMATURE: dict[str, float] = {"fork": 2e-5}
+
+
 def _build_specs() -> dict[str, ObjectSpec]:
     specs = {}
     for name, (geoms, mass, cont) in _authoring().items():
@@ -225,7 +236,7 @@ def _build_specs() -> dict[str, ObjectSpec]:
             floor_z = cont["floor_auth"] - centre[2]
             container = Container(inner_radius=cont["inner_radius"], inner_half_xy=cont["inner_half_xy"],
                                   floor_z=float(floor_z), wall_height=float(cont["rim_auth"] - cont["floor_auth"]))
-        specs[name] = ObjectSpec(name, shifted, mass, (high - low) / 2, container)
+        specs[name] = ObjectSpec(name, shifted, mass, (high - low) / 2, container, armature=ARMATURE.get(name, 0.0))
     return specs
 
 

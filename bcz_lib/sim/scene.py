@@ -15,7 +15,7 @@ by ``(objects, robot)``. Measured on the book's 2-core machine: the robot's
 ``MjSpec`` is parsed once (~20 ms) and copied; building and compiling a scene
 then costs about 5 ms, and the renderer's upload of a new model (see
 :mod:`bcz_lib.sim.render`) some tens of ms once per model, against about
-1-2 s for an episode of 100-250 control steps; a cache hit costs nothing. The
+1-2 s for an episode of 100-300 control steps; a cache hit costs nothing. The
 alternative, one model with all 19 objects "parked" out of sight, costs
 nothing per episode but has 123 degrees of freedom and 211 geoms instead of
 ~40 and ~70 in every physics step and render of every episode, and needs
@@ -128,7 +128,8 @@ class Scene:
 def _add_object(body_parent: mujoco.MjsBody, name: str) -> None:
     spec = object_spec(name)
     body = body_parent.add_body(name=name, pos=[0, 0, -1.0])
-    body.add_freejoint(name=f"{name}/free")
+    joint = body.add_freejoint(name=f"{name}/free")
+    joint.armature = spec.armature  # thin bodies only (objects.ARMATURE)
     total = sum(g.volume() for g in spec.geoms)
     gtype = {"box": mujoco.mjtGeom.mjGEOM_BOX, "cylinder": mujoco.mjtGeom.mjGEOM_CYLINDER,
              "sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
