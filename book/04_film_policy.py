@@ -1,0 +1,309 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (bcz)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Chapter 4 — The FiLM ResNet-18 policy
+#
+# *Paper: §5.2 (policy), §5.3 (network architecture), Appendix D (training details),
+# Table `traintasks` (one-hot vs language on the 21-task family).*
+#
+# **After this chapter you can**
+#
+# 1. explain how BC-Z tells one network *which* task to do: FiLM in every residual block;
+# 2. read the policy's outputs — the current action and a 10-step open-loop trajectory —
+#    and the weighted behaviour-cloning loss that trains them;
+# 3. train a policy with `bcz train` and resume it after an interruption;
+# 4. evaluate a policy in closed loop with `bcz eval`, and read the result next to the paper's.
+
+# %% [markdown]
+# ## One network, many tasks
+#
+# A single-task policy maps an image to an action. BC-Z's policy must do 100 tasks with
+# the same weights, so it also takes a task embedding $z$ — a sentence embedding or a video
+# embedding (chapter 6), or, as a baseline, a one-hot task id. The question is *where* $z$
+# enters. BC-Z uses FiLM (feature-wise linear modulation): in every residual block of a
+# ResNet-18, after the block's first convolution and batch norm, each channel $c$ is scaled
+# and shifted by amounts computed from $z$:
+#
+# $$h_c \leftarrow (1 + \gamma_c(z))\, h_c + \beta_c(z),$$
+#
+# with $\gamma$ and $\beta$ from one linear layer per stage. With $\gamma = \beta = 0$ the
+# network is an ordinary ResNet; the task can switch features on and off at every depth, so
+# "which object" and "what to do with it" can shape what the network attends to from the
+# first stage on.
+
+# %%
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
+
+import json
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+import bcz_lib
+from bcz_lib import artifacts, collect, evaluate, language, modes, paper, policy, train
+from bcz_lib.stats import format_rate
+
+SIZES = modes.sizes()
+WORK = Path(tempfile.mkdtemp(prefix="bcz_ch04_"))  # nothing is written into book/
+policy.set_threads(1)
+print("mode:", modes.mode())
+
+# %% [markdown]
+# ## The architecture
+#
+# The torso is a pre-activation ResNet-18: a 7x7 stem, four stages of two residual blocks
+# (64, 128, 256, 512 channels at the paper's full width), FiLM in all eight blocks, mean
+# pooling. Three MLP heads (two hidden layers of 256, ReLU) predict the three parts of the
+# action — $\Delta$XYZ, $\Delta$axis-angle, gripper — each for the current step *and* the
+# next nine, a 10-step open-loop trajectory (only the first is executed; the rest is an
+# auxiliary target that makes the features plan ahead).
+
+# %%
+full = policy.PolicyConfig(width=64, image_size=96)
+book = policy.PolicyConfig()
+for name, cfg in (("paper's full width", full), ("book default", book)):
+    net = policy.Policy(cfg)
+    print(f"{name:>18}: width {cfg.width}, {cfg.image_size} px, {policy.count_parameters(net) / 1e6:.2f} M parameters, "
+          f"{cfg.film_outputs} FiLM outputs")
+assert full.film_outputs == 2 * (2 * 64 + 2 * 128 + 2 * 256 + 2 * 512) == 3840
+
+fig, ax = plt.subplots(figsize=(11, 2.6))
+boxes = [("image\n64x64x3", "#ddd"), ("stem\n7x7 conv", "#cde"), ("stage 1\n2 FiLM blocks", "#9cf"),
+         ("stage 2\n2 FiLM blocks", "#9cf"), ("stage 3\n2 FiLM blocks", "#9cf"), ("stage 4\n2 FiLM blocks", "#9cf"),
+         ("mean\npool", "#cde"), ("3 MLP heads\nxyz, axis-angle,\ngripper x 10 steps", "#fc9")]
+for i, (label, colour) in enumerate(boxes):
+    ax.add_patch(plt.Rectangle((i * 1.3, 0.4), 1.1, 0.9, color=colour))
+    ax.text(i * 1.3 + 0.55, 0.85, label, ha="center", va="center", fontsize=8)
+    if i:
+        ax.annotate("", (i * 1.3, 0.85), (i * 1.3 - 0.2, 0.85), arrowprops=dict(arrowstyle="->"))
+ax.add_patch(plt.Rectangle((3.3, -0.55), 3.3, 0.5, color="#fdd"))
+ax.text(4.95, -0.3, "task embedding z  →  one linear layer per stage  →  (γ, β) per block", ha="center", fontsize=8)
+for i in (2, 3, 4, 5):
+    ax.annotate("", (i * 1.3 + 0.55, 0.4), (i * 1.3 + 0.55, -0.05), arrowprops=dict(arrowstyle="->", color="#c33"))
+ax.set_xlim(-0.1, 10.5)
+ax.set_ylim(-0.7, 1.5)
+ax.axis("off")
+ax.set_title("BC-Z's policy: a FiLM-conditioned ResNet-18 (§5.3)")
+plt.show()
+
+# %% [markdown]
+# Why the book's default is half width at 64 px: measured on a 2-core laptop CPU (DESIGN
+# §5, `bcz bench train --sweep`), a training step of the paper's full width at 96 px runs
+# about 81 images/s, half width at 64 px about 442. An hour of training then sees about
+# 1.6 M images instead of 0.3 M, and batch-1 inference takes about 5 ms instead of 18 ms
+# (`bcz bench infer`), comfortably inside the 100 ms of a 10 Hz control step. On a CPU,
+# more gradient steps beat a bigger network.
+
+# %% [markdown]
+# ## The loss (App. D)
+#
+# Targets are the adaptive state differences of chapter 3, for the current step and the
+# next nine (masked where the episode runs out). Position and rotation use the Huber loss
+# ($\delta = 1$), the gripper a log loss on its closure, weighted
+#
+# $$\mathcal{L} = 100\,\mathcal{L}_\text{xyz} + 10\,\mathcal{L}_\text{axis-angle} + 0.5\,\mathcal{L}_\text{gripper}.$$
+#
+# The weights make the small numbers count: a 1 cm position error is 0.01 m, and its
+# Huber loss $5\cdot10^{-5}$ would vanish next to a gripper log loss of 0.7 without them.
+
+# %% [markdown]
+# ## A training run you can watch
+#
+# We collect a few demonstrations of two tasks and train a small policy for a few hundred
+# steps (in quick mode, a handful) — the same code path as the real run below, only
+# smaller. `train` writes a run folder with the config, per-step metrics, the commit and
+# checkpoints; interrupted (Ctrl-C), it saves a checkpoint, and `bcz train --resume` continues
+# with exactly the losses an uninterrupted run would have had.
+
+# %%
+demo_tasks = ["knock the bottle over", "place the pepper in the ceramic bowl"]
+collect.collect(demo_tasks, max(2, SIZES.episodes_per_task), WORK / "demos", workers=2, distractors=1,
+                image_size=72, seed=0, progress=False)
+run = train.train({"catalog": str(WORK / "demos"), "tasks": demo_tasks, "conditioning": "language", "width": 16,
+                   "steps": SIZES.train_steps, "val_every": max(1, SIZES.train_steps // 5), "batch_size": 16,
+                   "checkpoint_every": 0, "out": str(WORK / "run"), "threads": 1, "progress": False})
+print(f"{run.steps} steps, {run.samples_per_s:.0f} samples/s, validation loss {run.val_loss:.3f}")
+fig, ax = plt.subplots(figsize=(6, 3))
+ax.plot(run.losses)
+ax.set_xlabel("step")
+ax.set_ylabel("training loss")
+ax.set_yscale("log")
+plt.show()
+assert np.isfinite(run.losses).all() and run.policy_path.exists()
+
+# %% [markdown]
+# ## The shipped policies
+#
+# Training for real takes longer than a chapter should: the book ships two policies trained
+# on the 21-task family (demonstrations by the scripted operators of chapter 2, 40 per task,
+# 1–5 distractors), one conditioned on language, one on one-hot task ids. Each checkpoint
+# records its training config, seed and commit; the commands that made them are printed
+# below, and `bcz reproduce` reruns them.
+
+# %%
+shipped = {}
+for conditioning in ("language", "onehot"):
+    loaded = policy.load_policy(artifacts.data_path(f"checkpoints/policy_{conditioning}.safetensors"))
+    shipped[conditioning] = loaded
+    extra = loaded.extra
+    print(f"{conditioning:>8}: width {loaded.config.width}, {loaded.config.image_size} px, trained "
+          f"{extra.get('step', '?')} steps on {extra.get('dataset', {}).get('train_states', '?')} states of "
+          f"{extra.get('dataset', {}).get('train_episodes', '?')} demonstrations; "
+          f"commit {str(extra.get('commit', '?'))[:10]}")
+    print(f"          made by: {extra.get('command', 'see data/README.md')}")
+
+# %% [markdown]
+# ## Open-loop predictions
+#
+# At every step the policy predicts ten future end-effector displacements. Chained from the
+# current grip position they form a planned path; below, for a few states of a demonstration
+# the policy never trained on, the planned path (coloured) against where the demonstrator
+# actually went (black), seen from above.
+
+# %%
+from bcz_lib.catalog import Catalog
+
+demo_catalog = Catalog(WORK / "demos" / "catalog.sqlite")
+encoder = language.SentenceEncoder()
+lang = shipped["language"]
+fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+for ax, (episode_id, sentence) in zip(axes, demo_catalog.query(
+        "SELECT MIN(id), task FROM episodes WHERE success = 1 GROUP BY task ORDER BY task")):
+    episode = demo_catalog.load(episode_id)
+    z = encoder.embed([sentence])
+    ax.plot(episode.ee_pos[:, 0], episode.ee_pos[:, 1], "k-", lw=2, label="demonstration")
+    for t in range(0, episode.length, max(1, episode.length // 6)):
+        plan = lang.policy.predict(episode.images[t][None], z)[0]  # (10, 7), metres and radians
+        path = episode.ee_pos[t] + np.cumsum(plan[:, :3], axis=0)
+        ax.plot(*np.r_[episode.ee_pos[t][None], path][:, :2].T, "-o", ms=2, alpha=0.8)
+    ax.set_title(sentence, fontsize=9)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+axes[0].set_ylabel("y (m)")
+axes[0].legend(fontsize=7)
+plt.suptitle("10-step plans of the shipped language policy (coloured, from six states) vs the demonstration (black)")
+plt.show()
+
+# %% [markdown]
+# ## Closed loop, live
+#
+# In closed loop the policy sees a new image every 100 ms and executes only the first of its
+# ten predicted actions. `evaluate_policy` steps several environments in lockstep and batches
+# their images into one forward pass. Here are a few episodes of the shipped language policy;
+# one is recorded and replayed in meshcat below.
+
+# %%
+live_tasks = ["knock the bottle over", "pick up the ceramic cup", "place the pepper in the ceramic bowl"]
+live = evaluate.evaluate_policy(lang, live_tasks[: 2 if modes.is_quick() else 3], episodes=SIZES.episodes_per_task,
+                                distractors=1, seed=1, conditioning="language", n_envs=2, record=1,
+                                max_steps=40 if modes.is_quick() else None)
+print(live.table())
+recording = live.recordings[0]
+plt.figure(figsize=(12, 2))
+plt.imshow(recording.filmstrip())
+plt.axis("off")
+plt.title(f"{recording.task}: success {recording.success}", fontsize=9)
+plt.show()
+
+# %%
+import html as _html
+
+from IPython.display import HTML
+
+HTML(f'<div style="height: 400px"><iframe srcdoc="{_html.escape(recording.meshcat_html())}" '
+     'style="width: 100%; height: 100%; border: none"></iframe></div>')
+
+# %% [markdown]
+# ## One-hot vs language on the 21-task family
+#
+# The shipped result table: each training task evaluated in closed loop with the shipped
+# checkpoints (`bcz eval --family 21-task`), next to the paper's Table `traintasks`. Every
+# cell is a success rate with one standard deviation of the mean in parentheses.
+
+# %%
+results = {c: json.loads(artifacts.data_path(f"results/ch4_21task_{c}.json").read_text()) for c in ("language", "onehot")}
+n_episodes = results["language"]["tasks"][live_tasks[0]]["episodes"]
+print(f"{'task':<44} {'ours one-hot':>14} {'ours language':>14} {'paper one-hot':>14} {'paper language':>15}")
+for sentence, cells in paper.TRAIN_21.items():
+    ours = [results[c]["tasks"][sentence] for c in ("onehot", "language")]
+    print(f"{sentence:<44} " + " ".join(f"{format_rate(r['success'], r['std']):>14}" for r in ours)
+          + " " + " ".join(f"{format_rate(*cells[c]):>14}" for c in ("onehot", "language")))
+means = {c: np.mean([r["success"] for r in results[c]["tasks"].values()]) for c in ("onehot", "language")}
+print(f"{'overall':<44} {100 * means['onehot']:>13.0f}% {100 * means['language']:>13.0f}% "
+      f"{100 * paper.TRAIN_21_OVERALL['onehot']:>13.0f}% {100 * paper.TRAIN_21_OVERALL['language']:>14.0f}%")
+print(f"\n{n_episodes} episodes per task and conditioning; config, seed and commit in data/results/ch4_21task_*.json")
+
+# %% [markdown]
+# ## Paper vs ours
+#
+# | | paper (App. D) | this book |
+# |---|---|---|
+# | torso | ResNet-18, FiLM in every block | the same, pre-activation, from scratch |
+# | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
+# | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
+# | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
+# | data | 25,877 human demos and interventions, 100 tasks | 40 scripted demos per task, 21 tasks |
+# | training | days on accelerators | tens of minutes on 2 CPU cores |
+# | 21-task average | one-hot 42%, language 40% | in the table above |
+#
+# Where the numbers differ, the reasons are on both sides: the simulator's scripted
+# demonstrations are more consistent than people's (easier), the policy sees 64 px images
+# and trains for a thousandth of the paper's compute (harder), and the tasks the experts do
+# quickly here (pick-and-place) are long ones on the real robot.
+
+# %% [markdown]
+# ## Summary
+#
+# * FiLM lets one ResNet-18 do many tasks: each block's channels are scaled and shifted by
+#   the task embedding.
+# * The policy predicts the current action and nine more; only the first is executed.
+# * The loss weights position, rotation and gripper 100 / 10 / 0.5.
+# * `bcz train` writes reproducible, resumable runs; `bcz eval` measures closed-loop success
+#   with its standard deviation.
+
+# %% [markdown]
+# ## Exercises
+#
+# **Exercise 4.1 — a FiLM layer.** Write `my_film(h, gamma_beta)`: `h` is a feature map of
+# shape `(B, C, H, W)`, `gamma_beta` of shape `(B, 2C)` holds $\gamma$ (first $C$) and
+# $\beta$ (last $C$). Return $(1 + \gamma)\,h + \beta$, per channel.
+
+# %%
+def my_film(h, gamma_beta):
+    # Your code here.
+    raise NotImplementedError
+
+
+policy.check_film(my_film)
+
+# %% [markdown]
+# **Exercise 4.2 — the weighted BC loss.** Write `my_loss(outputs, targets, mask)`.
+# `outputs` has `"xyz"` and `"axis_angle"` of shape `(B, 10, 3)` and `"gripper"` logits of
+# shape `(B, 10, 1)`; `targets` is `(B, L, 7)` with `L <= 10` (xyz, axis-angle, closure);
+# `mask` is `(B, L)` booleans. Score the first `L` predicted steps: Huber ($\delta = 1$)
+# averaged over the three xyz components, the same for axis-angle, binary cross-entropy on
+# the gripper logit, each averaged over the unmasked (sample, step) pairs; return the scalar
+# $100\,\mathcal{L}_\text{xyz} + 10\,\mathcal{L}_\text{aa} + 0.5\,\mathcal{L}_\text{g}$.
+
+# %%
+def my_loss(outputs, targets, mask):
+    # Your code here: use torch.nn.functional.huber_loss and binary_cross_entropy_with_logits.
+    raise NotImplementedError
+
+
+policy.check_bc_loss(my_loss)
