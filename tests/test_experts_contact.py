@@ -1,8 +1,8 @@
-"""Scripted contact-skill experts (chapter 2; paper §4, App. B): push, drag, knock-over, circle.
+"""Scripted contact-skill experts (chapter 2; paper §4, App. B): push, drag, knock-over, stand-upright, wipe, circle.
 
-One representative task per working skill succeeds on a fixed seed with 4-5
-distractors; same seed -> same actions; the drag expert re-plans when its
-object is teleported before the grasp.
+One representative task per skill succeeds on a fixed seed with 4-5
+distractors (wipe: on the table, in a bowl and in the tray); same seed -> same
+actions; the drag expert re-plans when its object is teleported before the grasp.
 """
 
 from __future__ import annotations
@@ -41,6 +41,11 @@ def _episode(sentence: str, seed: int, disturb=None) -> tuple[bool, list[np.ndar
     "push red bowl across the table",
     "drag the pepper across the table",
     "knock the bottle over",
+    "knock the eraser over",
+    "stand the bottle upright",
+    "wipe table surface with eraser",
+    "wipe red bowl with sponge",
+    "wipe tray with towel",
     "move the arm in a circular motion",
     "drag the ceramic bowl in a circle",
 ])

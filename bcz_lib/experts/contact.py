@@ -14,16 +14,17 @@ noise, hesitations and grasp offset (via :class:`~bcz_lib.experts.base.Expert`).
   so they cannot slip away sideways. Never grasps, never lifts.
 * :class:`DragExpert` -- "drag X across the table": grasp, keep it 1 cm above
   the table, slide it 22 cm, re-grasp if it slips.
-* :class:`KnockOverExpert` -- "knock X over": push high on the object's
-  narrow side until it tips past 60 degrees.
+* :class:`KnockOverExpert` -- "knock X over": push with the fingertips high
+  on the object's narrow side until it tips past 60 degrees.
 * :class:`StandUprightExpert` -- "stand the bottle upright": grasp the lying
   bottle across its body, lift, turn it so it points away from the robot,
   rotate it upright about the finger axis (closed loop on its tilt), lower it
   onto its base, release and back away along the hand's axis.
 * :class:`WipeExpert` -- "wipe Y with X": grasp the tool, carry it over the
-  target, press it down until it touches (the inner floor of a bowl or tray,
-  the table, or a bowl's rim when the tool does not fit inside) and stroke
-  back and forth within the target's free space.
+  target, lower it until it touches (the inner floor of a bowl or tray, the
+  table, or a bowl's rim when the tool does not fit inside), open the fingers
+  to the tool's width so it rests on the surface, and shove it back and forth
+  along the finger axis within the target's free space.
 * :class:`CircleExpert` -- "move the arm in a circular motion" (a 7 cm circle
   in the air) and "drag the ceramic bowl in a circle" (the closed fingers
   inside the bowl press its inner wall along a 5.5 cm circle).
@@ -38,7 +39,7 @@ import math
 
 import numpy as np
 
-from bcz_lib.experts.base import Expert
+from bcz_lib.experts.base import Expert, closure_for_opening
 from bcz_lib.operators import Operator
 from bcz_lib.sim.controller import MAX_DAA, MAX_DXYZ, rotation_error
 from bcz_lib.sim.objects import TABLE_SURFACE, object_spec
@@ -280,12 +281,16 @@ class ContactExpert(Expert):
             goal = np.r_[point[:2], top + self.operator.approach_height]
             act = self.move(env, goal, OPEN, rotation=yaw_action(env, yaw))
             yaw_err = abs((yaw - finger_yaw(env) + math.pi / 2) % math.pi - math.pi / 2)
-            if np.linalg.norm(pos[:2] - point[:2]) < 0.012 and abs(pos[2] - goal[2]) < 0.03 and yaw_err < 0.1:
+            # wide objects (the 6 cm towel in the 8 cm hand) need the fingers centred more precisely
+            tol = float(np.clip((0.08 - 2 * extent_along(obj, self.finger_axis(env))) / 2 - 0.003, 0.005, 0.012))
+            if np.linalg.norm(pos[:2] - point[:2]) < tol and abs(pos[2] - goal[2]) < 0.03 and yaw_err < 0.1:
                 self.grasp_phase = "descend"
             return act
         if phase == "descend":
             goal = np.r_[point[:2], grip_z]
-            if np.linalg.norm(pos[:2] - point[:2]) > 0.03:  # it moved: approach again
+            # a fingertip (1.6 cm below the grip site) landed on top of it, rather than beside it
+            blocked = state.touching(name, "gripper") and pos[2] - 0.016 > top - 0.01
+            if np.linalg.norm(pos[:2] - point[:2]) > 0.03 or blocked:  # it moved, or a finger is on top: again
                 self.grasp_phase = "above"
             elif abs(pos[2] - grip_z) < 0.006:
                 self.grasp_phase, self.close_steps = "close", 0
@@ -348,6 +353,7 @@ class PushExpert(ContactExpert):
         self.goal = obj.pos[:2] + self.direction * self.PUSH_LENGTH
         # the inner floor's height at rest: a fixed pushing height (a tilting bowl must not drag the fingers up)
         self.floor0 = float(obj.pos[2] + obj.container.floor_z) if self.inside else 0.0
+        self.backoff = 0.0
         self.goto("above")
 
     def contact_point(self, obj: ObjectState, d: np.ndarray) -> tuple[np.ndarray, float]:
@@ -362,7 +368,7 @@ class PushExpert(ContactExpert):
                 along = min(hx / max(abs(local[0]), 1e-6), hy / max(abs(local[1]), 1e-6)) - 0.03
             return obj.pos[:2] + d * along, self.floor0 + 0.022
         r = extent_along(obj, d)
-        return obj.pos[:2] - d * (r + 0.015), MIN_GRIP_Z + 0.008
+        return obj.pos[:2] - d * (r + 0.015 + self.backoff), MIN_GRIP_Z + 0.008
 
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         obj = state.objects[self.name]
@@ -377,7 +383,10 @@ class PushExpert(ContactExpert):
                 self.goto("down")
             return self.move(env, goal, CLOSED, rotation=yaw_action(env, math.atan2(d[1], d[0]) + math.pi / 2))
         if self.phase == "down":
-            if np.linalg.norm(pos[:2] - point) > 0.03:
+            landed = not self.inside and state.touching(self.name, "gripper") and pos[2] > z + 0.01
+            if landed:  # a finger came down on the object: approach again, further back
+                self.backoff = min(self.backoff + 0.01, 0.03)
+            if np.linalg.norm(pos[:2] - point) > 0.03 or landed:
                 self.goto("retreat")
             elif abs(pos[2] - z) < 0.008:
                 self.goto("push")
@@ -439,9 +448,11 @@ class DragExpert(ContactExpert):
 class KnockOverExpert(ContactExpert):
     """knock-over ("knock the X over", chapter 2; paper §4, App. B): push high on its narrow side.
 
-    Phases: ``above`` (behind the object, closed fingers) -> ``down`` (to
-    70% of its height) -> ``push`` through it until it tips; ``retreat`` and
-    start over if it slid away instead.
+    Phases: ``above`` (behind the object, closed fingers) -> ``down`` (the
+    fingertips to 85% of its height, so only they touch: pushed lower, or
+    with the whole finger, the squat eraser slides instead of tipping) ->
+    ``push`` through it until it tips; ``retreat`` and start over if it slid
+    away instead or a finger came down on top of it.
     """
 
     def setup(self, env) -> None:  # noqa: ANN001
@@ -461,12 +472,19 @@ class KnockOverExpert(ContactExpert):
         self.direction = best[1]
         self.goto("above")
 
+    FINGERTIP = 0.016  # the fingertips are this far below the grip site
+    PUSH_AT = 0.85  # fraction of the object's height where the fingertips push
+    BEHIND = 0.02  # gap between the object's face and the fingers' centre line when coming down
+
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         obj = state.objects[self.name]
         d = self.direction
         height = 2 * footprint_z(obj)
-        z = float(obj.pos[2] - footprint_z(obj) + 0.75 * height) if obj.tilt < 0.3 else 0.02
-        point = obj.pos[:2] - d * (extent_along(obj, d) + 0.015)
+        bottom = float(obj.pos[2] - footprint_z(obj))
+        # only the fingertips touch, near the top: a push low on the side (or with the whole
+        # finger) slides a squat block such as the eraser (3.2 cm wide, 3.4 cm tall) instead of tipping it
+        z = bottom + self.PUSH_AT * height + self.FINGERTIP if obj.tilt < 0.3 else 0.02
+        point = obj.pos[:2] - d * (extent_along(obj, d) + self.BEHIND)
         pos = self.grip_pos(env)
         hover = float(obj.pos[2] + footprint_z(obj)) + self.operator.approach_height
         yaw = math.atan2(d[1], d[0]) + math.pi / 2
@@ -475,7 +493,9 @@ class KnockOverExpert(ContactExpert):
                 self.goto("down")
             return self.move(env, np.r_[point, hover], CLOSED, rotation=yaw_action(env, yaw))
         if self.phase == "down":
-            if abs(pos[2] - z) < 0.01:
+            if state.touching(self.name, "gripper") and pos[2] > z + 0.01:  # landed on top: further back
+                self.goto("retreat")
+            elif abs(pos[2] - z) < 0.01:
                 self.goto("push")
             return self.move(env, np.r_[point, z], CLOSED, speed=self.slow(0.7))
         if self.phase == "push":
@@ -503,6 +523,10 @@ class StandUprightExpert(ContactExpert):
     A drop sends it back to ``grasp``.
     """
 
+    LIFT = 0.2  # metres above the grasp height: room for the base to swing under the hand
+    RAISE_RATE = 0.15  # radians per step about the finger axis
+    UPRIGHT_ENOUGH = 0.3  # tilt at which to set it down: it settles onto its 3 cm-radius base
+
     def setup(self, env) -> None:  # noqa: ANN001
         self.name = self.task.objects[0]
         self.grasp_phase = "above"
@@ -513,7 +537,7 @@ class StandUprightExpert(ContactExpert):
         pos = self.grip_pos(env)
         u = obj.rotation[:, 2]  # base -> cap
         if self.phase == "grasp":
-            act = self.grasp_step(env, state, self.name, lift=0.12)
+            act = self.grasp_step(env, state, self.name, lift=self.LIFT)
             if act is not None:
                 return act
             self.hold_pos = self.grip_pos(env)
@@ -532,11 +556,11 @@ class StandUprightExpert(ContactExpert):
         if self.phase == "raise":
             axis = np.cross(u, [0.0, 0.0, 1.0])
             angle = math.acos(float(np.clip(u[2], -1.0, 1.0)))
-            if angle < 0.04:
+            if angle < self.UPRIGHT_ENOUGH:
                 self.goto("lower")
             rot = _unit(axis[:2]) if np.linalg.norm(axis) < 1e-6 else axis / np.linalg.norm(axis)
             rot = np.r_[rot, 0.0][:3] if rot.shape == (2,) else rot
-            return self.move(env, self.hold_pos, CLOSED, rotation=rot * min(angle, 0.18))
+            return self.move(env, self.hold_pos, CLOSED, rotation=rot * min(angle, self.RAISE_RATE))
         if self.phase == "lower":
             bottom = float(obj.pos[2] - footprint_z(obj))
             if state.touching(self.name, "table") or bottom < 0.002:
@@ -565,14 +589,35 @@ class StandUprightExpert(ContactExpert):
 class WipeExpert(ContactExpert):
     """wipe ("wipe Y with X", chapter 2; paper §4, App. B): rub the held tool over the target.
 
-    Phases: ``grasp`` (lift 4 cm) -> ``carry`` (above the wiping spot) ->
-    ``press`` (down until the tool touches the target) -> ``stroke`` (back
-    and forth along one axis inside the target's free space, pressing
-    lightly; the path counts relative to the target). A slip sends it back
-    to ``grasp``. Bowls too small for the tool (the brush) are wiped on the rim.
+    Phases: ``grasp`` (low on the tool, lift 5 cm) -> ``carry`` (above the
+    wiping spot, turning the hand so the fingers line up with the stroke
+    axis) -> ``press`` (down until the tool touches the target) -> ``stroke``
+    (back and forth inside the target's free space; the path counts relative
+    to the target). A slip sends it back to ``grasp``. Bowls too small for
+    the tool (the brush) are wiped on the rim.
+
+    What makes it reliable in simulation (a position-servoed arm cannot press
+    lightly, and MuJoCo's soft friction lets a pressed tool creep in the grasp):
+
+    * Once the tool touches, the fingers *open to the tool's width + 1 mm*
+      (:data:`SQUEEZE`): the tool rests on the surface under its own weight,
+      always in contact, and the fingers only shove it back and forth.
+      Strokes therefore run *along the finger axis* (the pads push it).
+    * The hand height is closed loop on contact, not a depth: the tool's
+      bottom is commanded :data:`PRESS` into the surface at first touch, 1 mm
+      lower whenever contact is lost, never below :data:`FINGER_CLEARANCE`
+      (fingertips on the surface would jam the stroke). A stroke also turns
+      when the tool stops moving (blocked).
+    * Inside a bowl the stroke length keeps the tool's corners off the wall
+      (decided once per grasp); on a rim the tool stays firmly held.
     """
 
-    PRESS = 0.002  # metres the tool's bottom is commanded into the surface (a light press)
+    PRESS = 0.002  # metres the tool's bottom is commanded into the surface at first touch
+    FINGER_CLEARANCE = 0.021  # lowest grip height above the surface: fingertips ~5 mm clear of it
+    SQUEEZE = -0.001  # finger opening while stroking: the tool's width + 1 mm (it rests on the surface)
+    STROKE_SPEED = 0.25  # fraction of the 5 cm/step limit while stroking
+    RIM_SPEED = 0.5  # on a bowl's rim (held firmly: a loosely held brush would pivot off the rim)
+    GRASP_ABOVE_BOTTOM = 0.026  # grip height above the tool's bottom (fingertips 1 cm above it)
 
     def setup(self, env) -> None:  # noqa: ANN001
         state = env.world_state()
@@ -582,68 +627,74 @@ class WipeExpert(ContactExpert):
         self.grasp_phase = "above"
         self.sign = 1.0
         self.press_z = None
+        self.in_bowl = None
         tool = state.objects[self.tool]
+        # low tools (the towel, 2 cm): the fingers hold its top 1.3 cm
+        self.above_bottom = min(self.GRASP_ABOVE_BOTTOM, 2 * footprint_z(tool) + 0.003)
         if self.target is None:
             self.axis = clear_direction(state, self.tool, 0.08, behind=0.08, rng=self.rng)
         self.goto("grasp")
 
     def spot(self, env, state: WorldState) -> tuple[np.ndarray, np.ndarray, float, float]:  # noqa: ANN001
         """(centre xy of the strokes, stroke axis, stroke half-length, height of the surface)."""
-        tool = state.objects[self.tool]
         if self.target is None:
             return self.table_spot, self.axis, 0.05, 0.0
         tgt = state.objects[self.target]
         c = tgt.container
-        floor = float(tgt.pos[2] + c.floor_z) if c is not None else float(tgt.pos[2] + footprint_z(tgt))
+        assert c is not None
+        floor = float(tgt.pos[2] + c.floor_z)
         grip = self.grip_pos(env)
-        if c is not None and c.inner_half_xy is not None:  # tray: along its long axis
+        if c.inner_half_xy is not None:  # tray: along its long axis
             axis = _unit(tgt.rotation[:2, 0])
-            side = _unit(tgt.rotation[:2, 1])
             reach = c.inner_half_xy[0] - self.tool_extent(state, axis, grip) - 0.015
             return tgt.pos[:2], axis, float(np.clip(reach, 0.01, 0.06)), floor
-        assert c is not None and c.inner_radius is not None
-        # bowls: along the finger axis (the tool's narrow side), inside if it fits
+        # bowls: along the finger axis as it is (the tool's narrow side), inside if it fits
         yaw = finger_yaw(env)
         axis = np.array([math.cos(yaw), math.sin(yaw)])
-        free = c.inner_radius - max(self.tool_radius(state, grip), 0.0) - 0.012
-        if free > 0.012:
-            return tgt.pos[:2], axis, float(min(free, 0.03)), floor
-        # the rim: the point of the rim nearest the robot side of the tool's approach, strokes tangent
-        radial = _unit(grip[:2] - tgt.pos[:2])
-        rim_r = c.inner_radius + 0.004
-        tangent = np.array([-radial[1], radial[0]])
-        return tgt.pos[:2] + radial * rim_r, tangent, 0.035, float(tgt.pos[2] + c.floor_z + c.wall_height)
+        across = np.array([-axis[1], axis[0]])
+        if self.in_bowl is None:  # decided once per grasp: do the tool's corners stay inside the wall?
+            room = (c.inner_radius - 0.003) ** 2 - self.tool_extent(state, across, grip) ** 2
+            self.half = math.sqrt(max(room, 0.0)) - self.tool_extent(state, axis, grip)
+            self.in_bowl = self.half > 0.005
+        if self.in_bowl:
+            return tgt.pos[:2], axis, float(min(self.half, 0.03)), floor
+        # the rim, where it runs parallel to the fingers: of the two such points the nearer one
+        radial = across if across @ (grip[:2] - tgt.pos[:2]) >= 0 else -across
+        return tgt.pos[:2] + radial * (c.inner_radius + 0.004), axis, 0.035, floor + c.wall_height
 
     def tool_extent(self, state: WorldState, axis: np.ndarray, grip: np.ndarray) -> float:
         """How far the tool reaches beyond the grip point along ±``axis`` (the larger side)."""
-        tool = state.objects[self.tool]
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * tool.half_size
-        world = tool.pos[:2] + (corners @ tool.rotation.T)[:, :2] - grip[:2]
-        return float(np.max(np.abs(world @ axis)))
+        return float(np.max(np.abs(self._tool_corners(state, grip) @ axis)))
 
     def tool_radius(self, state: WorldState, grip: np.ndarray) -> float:
+        """How far the tool reaches from the grip point in any horizontal direction."""
+        return float(np.max(np.linalg.norm(self._tool_corners(state, grip), axis=1)))
+
+    def _tool_corners(self, state: WorldState, grip: np.ndarray) -> np.ndarray:
         tool = state.objects[self.tool]
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * tool.half_size
-        world = tool.pos[:2] + (corners @ tool.rotation.T)[:, :2] - grip[:2]
-        return float(np.max(np.linalg.norm(world, axis=1)))
+        return tool.pos[:2] + (corners @ tool.rotation.T)[:, :2] - grip[:2]
 
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         pos = self.grip_pos(env)
         if self.phase == "grasp":
-            act = self.grasp_step(env, state, self.tool, lift=0.05, above_bottom=0.023)
-            if act is None:
-                act = None
-                self.table_spot = pos[:2].copy()
-                self.goto("carry")
-            else:
+            act = self.grasp_step(env, state, self.tool, lift=0.05, above_bottom=self.above_bottom)
+            if act is not None:
                 return act
-        if not self.holding(env, state, self.tool):
+            self.table_spot = pos[:2].copy()
+            self.in_bowl = None
+            self.goto("carry")
+        tool = state.objects[self.tool]
+        # while stroking the hand only loosely encloses the tool: lost = no longer between the fingers
+        lost = (float(np.linalg.norm(grasp_pose(tool)[0][:2] - pos[:2])) > 0.04 or tool.tilt > 0.5
+                if self.phase == "stroke" else not self.holding(env, state, self.tool))
+        if lost:
             self.grasp_phase = "above"
             self.press_z = None
             self.goto("grasp")
             return self.still(OPEN)
-        tool = state.objects[self.tool]
         centre, axis, half, surface = self.spot(env, state)
+        align = yaw_action(env, math.atan2(axis[1], axis[0]))  # fingers along the stroke axis
         tool_below = float(pos[2] - (tool.pos[2] - footprint_z(tool)))  # grip height above the tool's bottom
         if self.phase == "carry":
             top = surface + 0.06
@@ -653,22 +704,36 @@ class WipeExpert(ContactExpert):
             goal = np.r_[centre, top + tool_below]
             if pos[2] < goal[2] - 0.02 and np.linalg.norm(pos[:2] - centre) > 0.03:
                 goal = np.r_[pos[:2], goal[2]]  # rise first
-            if np.linalg.norm(pos[:2] - centre) < 0.015 and abs(pos[2] - goal[2]) < 0.02:
+            aligned = abs(axis @ self.finger_axis(env)[:2]) > 0.99
+            if np.linalg.norm(pos[:2] - centre) < 0.015 and abs(pos[2] - goal[2]) < 0.02 and aligned:
                 self.goto("press")
-            return self.move(env, goal, CLOSED)
-        press = surface + tool_below - self.PRESS  # the tool's bottom just into the surface
-        if self.phase == "press":
-            if abs(pos[2] - press) < 0.004 or state.touching(self.tool, self.contact_name):
+            return self.move(env, goal, CLOSED, rotation=align)
+        lowest = surface + self.FINGER_CLEARANCE
+        touching = state.touching(self.tool, self.contact_name)
+        if self.phase == "press":  # down until the tool's bottom touches: then hold that height
+            goal_z = max(surface + tool_below - self.PRESS, lowest)
+            if touching or abs(pos[2] - goal_z) < 0.004:
+                self.press_z = max(float(self.commanded(env)[2]) - self.PRESS, lowest)
+                self.last_xy, self.stall = None, 0
+                # from now on the tool rests on the surface, loosely enclosed by the fingers
+                self.loose = CLOSED if self.in_bowl is False else closure_for_opening(self.opening(env) - self.SQUEEZE)
                 self.goto("stroke")
-            return self.move(env, np.r_[centre, press], CLOSED, speed=self.slow(0.3))
+            return self.move(env, np.r_[centre, goal_z], CLOSED, speed=self.slow(0.3), rotation=align)
         # stroke: back and forth along the axis through the centre, pressing lightly
+        if not touching:
+            self.press_z = max(self.press_z - 0.001, lowest)
+        rel = tool.pos[:2] - (np.zeros(2) if self.target is None else state.objects[self.target].pos[:2])
+        moved = np.inf if self.last_xy is None else float(np.linalg.norm(rel - self.last_xy))
+        self.last_xy = rel
+        self.stall = self.stall + 1 if moved < 0.001 else 0
         along = float((pos[:2] - centre) @ axis)
-        if along * self.sign > half - 0.004:
-            self.sign = -self.sign
+        if along * self.sign > half - min(0.004, half / 2) or self.stall >= 3:  # the end of a stroke, or blocked: turn
+            self.sign, self.stall = -self.sign, 0
         target = centre + axis * (self.sign * (half + 0.01))
         lateral = (pos[:2] - centre) - axis * along
         target = target - 0.5 * lateral
-        return self.move(env, np.r_[target, press], CLOSED, speed=self.slow(0.5), flat=True)
+        return self.move(env, np.r_[target, self.press_z], self.loose, speed=self.slow(self.STROKE_SPEED if self.in_bowl is not False else self.RIM_SPEED), flat=True,
+                         rotation=align)
 
 
 # --------------------------------------------------------------------------- #
