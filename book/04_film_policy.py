@@ -261,10 +261,17 @@ print(f"\n{n_episodes} episodes per task and conditioning; config, seed and comm
 # | training | days on accelerators | tens of minutes on 2 CPU cores |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
 #
-# Where the numbers differ, the reasons are on both sides: the simulator's scripted
-# demonstrations are more consistent than people's (easier), the policy sees 64 px images
-# and trains for a thousandth of the paper's compute (harder), and the tasks the experts do
-# quickly here (pick-and-place) are long ones on the real robot.
+# **An honest reading of the table.** The shipped policies are far below the paper's: about
+# 6% (language) and 5% (one-hot) averaged over the 21 tasks, against the paper's 40% and 42%.
+# They learned the one task that needs no precision — moving the arm in a circle (70-80%) —
+# and occasionally knock the bottle over or push the bowl, but they do not yet grasp. Their
+# 10-step plans above head roughly the right way; in closed loop they stop a few centimetres
+# short or close the gripper too early, the paper's "last-centimetre" failures, all the time.
+# The gap is compute and data, not the recipe: 4,000 steps of batch 32 (19 minutes on two
+# cores, about 4 passes over 34,000 labelled states from 680 demonstrations) against the
+# paper's weeks on accelerators over 25,877 episodes. Longer runs are the first thing to try
+# (`bcz train --resume runs/ch4_language --steps 20000` continues this one exactly); how
+# success grows with steps and demonstrations is one of the book's open measurements.
 
 # %% [markdown]
 # ## Summary

@@ -1,0 +1,34 @@
+"""What data/ ships is small, loads safely and carries its provenance (chapters 4 and 7)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bcz_lib import artifacts, reproduce
+from bcz_lib.policy import load_policy
+from bcz_lib.tasks import train_tasks
+
+
+def test_data_stays_small():
+    total = sum(p.stat().st_size for p in artifacts.data_dir().rglob("*") if p.is_file())
+    assert total < 50 * 2**20, f"data/ holds {total / 2**20:.1f} MB; keep it to tens of MB"
+
+
+@pytest.mark.parametrize("conditioning", ["language", "onehot"])
+def test_shipped_checkpoint_loads_with_its_provenance(conditioning):
+    loaded = load_policy(artifacts.data_path(f"checkpoints/policy_{conditioning}.safetensors"))
+    assert loaded.extra["conditioning"] == conditioning
+    assert loaded.extra["step"] == reproduce.TRAIN_STEPS_21
+    assert loaded.extra["command"].startswith("bcz train ") and loaded.extra["commit"]
+    assert loaded.config.embedding_dim == (384 if conditioning == "language" else 100)
+
+
+@pytest.mark.parametrize("conditioning", ["language", "onehot"])
+def test_shipped_results_cover_the_family_with_config_seed_commit(conditioning):
+    doc = json.loads(artifacts.data_path(f"results/ch4_21task_{conditioning}.json").read_text())
+    assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
+    assert doc["seed"] == 0 and doc["commit"] and doc["config"]["checkpoint_extra"]["conditioning"] == conditioning
+    for cell in doc["tasks"].values():
+        assert cell["episodes"] == 10 and 0 <= cell["success"] <= 1
