@@ -171,12 +171,12 @@ class BCZEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         executed = self.controller.apply(self.data, action)
         m, d = self.model, self.data
-        touched: set[frozenset[str]] = set()
+        codes = []
         for k in range(1, SUBSTEPS + 1):
             mujoco.mj_step(m, d)
             if k % CONTACT_SAMPLE_EVERY == 0:
-                touched |= _scene.contact_pairs(self.scene, d)
-        self._touched = touched
+                codes.append(_scene.contact_codes(self.scene, d))
+        self._touched = _scene.pair_names(self.scene, np.concatenate(codes))
         self.steps += 1
         unstable = not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
                         and float(np.abs(d.qvel).max(initial=0.0)) < UNSTABLE_SPEED)

@@ -317,17 +317,34 @@ def _label_ids(labels: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
     return np.array([index.get(lab, 0) for lab in labels], np.int32), ("",) + names
 
 
+def contact_codes(scene: Scene, data: mujoco.MjData) -> np.ndarray:
+    """The labelled pairs touching now as integer codes ``lo * 256 + hi`` (cheap: no Python objects).
+
+    :func:`pair_names` turns codes back into name pairs; the env collects codes over the
+    substeps of a control step and decodes them once.
+    """
+    n = data.ncon
+    if n == 0:
+        return np.empty(0, np.int64)
+    ids, _ = _label_ids(tuple(scene.geom_label))
+    contact = data.contact
+    close = contact.dist[:n] <= CONTACT_DIST
+    geoms = contact.geom[:n][close]
+    a, b = ids[geoms[:, 0]], ids[geoms[:, 1]]
+    keep = (a > 0) & (b > 0) & (a != b)
+    a, b = a[keep], b[keep]
+    return np.minimum(a, b).astype(np.int64) * 256 + np.maximum(a, b)
+
+
+def pair_names(scene: Scene, codes: np.ndarray) -> set[frozenset[str]]:
+    """Integer pair codes of :func:`contact_codes` -> ``{frozenset((name_a, name_b))}``."""
+    _, names = _label_ids(tuple(scene.geom_label))
+    return {frozenset((names[c // 256], names[c % 256])) for c in np.unique(codes).tolist()}
+
+
 def contact_pairs(scene: Scene, data: mujoco.MjData) -> set[frozenset[str]]:
     """The labelled things touching now: pairs of object names, ``"gripper"``, ``"table"``, ``"arm"``."""
-    if data.ncon == 0:
-        return set()
-    ids, names = _label_ids(tuple(scene.geom_label))
-    geoms = data.contact.geom[: data.ncon]
-    close = data.contact.dist[: data.ncon] <= CONTACT_DIST
-    a, b = ids[geoms[close, 0]], ids[geoms[close, 1]]
-    keep = (a > 0) & (b > 0) & (a != b)
-    lo, hi = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
-    return {frozenset((names[i], names[j])) for i, j in set(zip(lo.tolist(), hi.tolist()))}
+    return pair_names(scene, contact_codes(scene, data))
 
 
 def world_state(scene: Scene, data: mujoco.MjData, contacts: set[frozenset[str]] | None = None) -> WorldState:
