@@ -39,6 +39,7 @@ def _episode(sentence: str, seed: int, disturb=None) -> tuple[bool, list[np.ndar
 
 @pytest.mark.parametrize("sentence", [
     "push red bowl across the table",
+    "push tray across the table",  # the hand's lead inside the tray stays within reach
     "drag the pepper across the table",
     "knock the bottle over",
     "knock the eraser over",
@@ -46,12 +47,37 @@ def _episode(sentence: str, seed: int, disturb=None) -> tuple[bool, list[np.ndar
     "wipe table surface with eraser",
     "wipe red bowl with sponge",
     "wipe tray with towel",
+    "wipe red bowl with brush",  # too long for the bowl: head inside, tilted over the rim
     "move the arm in a circular motion",
     "drag the ceramic bowl in a circle",
 ])
 def test_representative_task_succeeds(sentence: str) -> None:
     ok, actions = _episode(sentence, seed=0)
     assert ok, f"{sentence!r} failed in {len(actions)} steps"
+
+
+def test_stand_upright_heading_avoids_the_wrist_side_obstacle() -> None:
+    task = get_task("stand the bottle upright")
+    env = make_env(task, distractors="4-5", robot=0, seed=17, render_images=False)
+    env.reset(seed=17)
+    expert = contact.EXPERTS[task.skill](task, OPERATORS[17 % 7], seed=17)
+    expert.reset(env)
+    state = env.world_state()
+    grip = state.objects["bottle"].pos.copy()
+    off = expert.choose_turn(state, grip)
+    assert off in expert.TURN_CANDIDATES
+    assert expert.turn_scores[off] == max(expert.turn_scores.values())
+
+
+def test_clear_direction_keeps_the_hands_lead_within_reach() -> None:
+    env = make_env("push tray across the table", distractors="4-5", robot=5, seed=5, render_images=False)
+    env.reset(seed=5)
+    state = env.world_state()
+    tray = state.objects["tray"]
+    lead = contact._container_lead(tray)
+    d = contact.clear_direction(state, "tray", 0.24, lead=lead)
+    hand = tray.pos[:2] + d * (0.24 + lead)
+    assert np.linalg.norm(hand) <= contact.HAND_REACH + 0.02
 
 
 def test_experts_cover_the_contact_skills() -> None:

@@ -17,12 +17,15 @@ noise, hesitations and grasp offset (via :class:`~bcz_lib.experts.base.Expert`).
 * :class:`KnockOverExpert` -- "knock X over": push with the fingertips high
   on the object's narrow side until it tips past 60 degrees.
 * :class:`StandUprightExpert` -- "stand the bottle upright": grasp the lying
-  bottle across its body, lift, turn it so it points away from the robot,
+  bottle across its body (towards the cap, so the upright hand stays high),
+  lift, turn it so its cap points 45 (or 90) degrees to one side of "away from
+  the robot" (the side that leaves the wrist clear of the other objects),
   rotate it upright about the finger axis (closed loop on its tilt), lower it
   onto its base, release and back away along the hand's axis.
 * :class:`WipeExpert` -- "wipe Y with X": grasp the tool, carry it over the
-  target, lower it until it touches (the inner floor of a bowl or tray, the
-  table, or a bowl's rim when the tool does not fit inside), open the fingers
+  target, lower it until it touches (the inner floor of a bowl or tray, or the
+  table; a tool too long for a bowl, the brush, goes in head first with its
+  handle over the rim and tilts onto rim and floor), open the fingers
   to the tool's width so it rests on the surface, and shove it back and forth
   along the finger axis within the target's free space.
 * :class:`CircleExpert` -- "move the arm in a circular motion" (a 7 cm circle
@@ -52,6 +55,8 @@ DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 REACH_X = (0.30, 0.74)  # where pushed/dragged objects may be sent (metres, world x)
 REACH_Y = (-0.36, 0.36)
 MIN_GRIP_Z = 0.019  # lowest grip-site height: the fingertips reach 1.6 cm below the grip site
+HAND_REACH = 0.78  # metres from the robot's base (world origin): the hand works comfortably within it on the table
+BOTTLE_GRASP_ALONG = 0.03  # where the lying bottle is grasped: metres from its bbox centre towards the cap
 SAFE_Z = 0.30  # free-flight height above everything (the upright bottle is 0.2 m tall)
 
 
@@ -101,13 +106,15 @@ def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
 
 
 def clear_direction(state: WorldState, name: str, length: float, *, behind: float = 0.0,
-                    n: int = 16, rng: np.random.Generator | None = None) -> np.ndarray:
+                    n: int = 16, rng: np.random.Generator | None = None, lead: float = 0.0) -> np.ndarray:
     """The horizontal unit direction (of ``n``) in which object ``name`` can travel ``length`` most freely.
 
     Scores each direction by the smallest clearance between the swept segment
     (from ``behind`` metres behind the object to ``length`` ahead) and every
     other object; directions that leave the reachable table area lose. A
     seeded ``rng`` rotates the candidate set (operators differ a little).
+    ``lead``: how far ahead of the object's centre the hand works (pushing a
+    container from inside): the hand's end point must stay within reach too.
     """
     obj = state.objects[name]
     p0, r0 = obj.pos[:2], footprint_radius(obj)
@@ -125,6 +132,9 @@ def clear_direction(state: WorldState, name: str, length: float, *, behind: floa
             gap = _segment_distance(other.pos[:2], start, end) - r0 - footprint_radius(other)
             score = min(score, gap)
         out = max(REACH_X[0] - end[0], end[0] - REACH_X[1], REACH_Y[0] - end[1], end[1] - REACH_Y[1], 0.0)
+        if lead:
+            hand = end + d * lead
+            out = max(out, hand[0] - REACH_X[1], float(np.linalg.norm(hand)) - HAND_REACH)
         score -= 5.0 * out
         if score > best_score:
             best, best_score = d, score
@@ -159,9 +169,9 @@ def grasp_pose(obj: ObjectState) -> tuple[np.ndarray, float]:
     """World grasp point and finger-axis yaw for a top-down grasp of ``obj`` (its narrow side)."""
     rot = obj.rotation
     spec = object_spec(obj.name)
-    if obj.name == "bottle":  # lying: across the body, 3 cm from the bbox centre towards the base
+    if obj.name == "bottle":  # lying: across the body, 3 cm from the bbox centre towards the cap
         u = rot[:, 2]
-        point = obj.pos - 0.03 * u
+        point = obj.pos + BOTTLE_GRASP_ALONG * u
         across = np.cross([0.0, 0.0, 1.0], u)
         return point, math.atan2(across[1], across[0])
     local = np.zeros(3)
@@ -326,6 +336,13 @@ def _container_inner(obj: ObjectState) -> float:
     return float(c.inner_radius if c.inner_radius is not None else min(c.inner_half_xy))
 
 
+def _container_lead(obj: ObjectState) -> float:
+    """How far ahead of a container's centre the fingers push it from inside (its largest inner extent)."""
+    c = obj.container
+    assert c is not None
+    return float(c.inner_radius if c.inner_radius is not None else max(c.inner_half_xy)) - 0.03
+
+
 # --------------------------------------------------------------------------- #
 # push
 # --------------------------------------------------------------------------- #
@@ -348,8 +365,9 @@ class PushExpert(ContactExpert):
         self.name = self.task.objects[0]
         obj = state.objects[self.name]
         self.inside = obj.container is not None
+        lead = _container_lead(obj) if self.inside else 0.0
         self.direction = clear_direction(state, self.name, self.PUSH_LENGTH, behind=0.0 if self.inside else 0.08,
-                                         rng=self.rng)
+                                         rng=self.rng, lead=lead)
         self.goal = obj.pos[:2] + self.direction * self.PUSH_LENGTH
         # the inner floor's height at rest: a fixed pushing height (a tilting bowl must not drag the fingers up)
         self.floor0 = float(obj.pos[2] + obj.container.floor_z) if self.inside else 0.0
@@ -515,8 +533,12 @@ class KnockOverExpert(ContactExpert):
 class StandUprightExpert(ContactExpert):
     """stand-upright ("stand the bottle upright", chapter 2; paper §4, App. B).
 
-    Phases: ``grasp`` (across the lying body, lift 10 cm) -> ``turn`` (about
-    the vertical until the cap points away from the robot) -> ``raise``
+    Phases: ``grasp`` (across the lying body, lift 20 cm) -> ``turn`` (about
+    the vertical until the cap points 45 degrees to one side of "away from the
+    robot": straight away, the wrist ran into joint 6's limit while raising;
+    the side, or 90 degrees, is chosen so that the horizontal hand and forearm
+    of the upright pose stay clear of the other objects; if joint 7 reaches its
+    limit while turning, the best heading the other way round) -> ``raise``
     (rotate about the finger axis, closed loop on the bottle's tilt) ->
     ``lower`` (until the base touches the table) -> ``release`` ->
     ``back`` (along the hand's axis, away from the bottle) -> ``up``.
@@ -525,12 +547,40 @@ class StandUprightExpert(ContactExpert):
 
     LIFT = 0.2  # metres above the grasp height: room for the base to swing under the hand
     RAISE_RATE = 0.15  # radians per step about the finger axis
+    #: cap headings tried (radians from "away from the robot"): straight out, the wrist runs into
+    #: its joint limits while the cap comes up; 45 degrees to either side it does not
+    TURN_CANDIDATES = (math.pi / 4, -math.pi / 4, math.pi / 2, -math.pi / 2)
+    TURN_OFFSET: float | None = None  # fixed heading (experiments); None: the clearest candidate
+    WRIST_REACH = (0.03, 0.30)  # where the wrist and forearm end up, behind the grip (on the base side), once upright
     UPRIGHT_ENOUGH = 0.3  # tilt at which to set it down: it settles onto its 3 cm-radius base
 
     def setup(self, env) -> None:  # noqa: ANN001
         self.name = self.task.objects[0]
         self.grasp_phase = "above"
         self.goto("grasp")
+
+    def choose_turn(self, state: WorldState, grip: np.ndarray) -> float:
+        """The cap heading (offset from "away from the robot") whose upright pose leaves the hand clearest.
+
+        Once upright the hand is horizontal, its wrist behind the grip on the
+        side the base pointed to: that stretch of table must be free of the
+        other objects (a cup there blocks the hand on the way down).
+        """
+        out = math.atan2(grip[1], grip[0])
+        self.turn_scores = {}
+        for k, off in enumerate(self.TURN_CANDIDATES):
+            w = -np.array([math.cos(out + off), math.sin(out + off)])  # from the grip to the wrist
+            a, b = grip[:2] + w * self.WRIST_REACH[0], grip[:2] + w * self.WRIST_REACH[1]
+            score = min([_segment_distance(o.pos[:2], a, b) - footprint_radius(o)
+                         for o in state.objects.values() if o.name != self.name] + [0.15])
+            self.turn_scores[off] = min(score, 0.15) - (0.03 if k >= 2 else 0.0)  # 45 degrees is kinder to the wrist
+        return max(self.turn_scores, key=self.turn_scores.get)
+
+    def wrist_at_limit(self, env) -> bool:  # noqa: ANN001
+        """Joint 7 (the hand's yaw) is within 0.1 rad of a limit."""
+        q = float(env.data.qpos[env.scene.arm_qpos[6]])
+        lo, hi = env.scene.jnt_range[6]
+        return min(q - lo, hi - q) < 0.1
 
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         obj = state.objects[self.name]
@@ -541,6 +591,7 @@ class StandUprightExpert(ContactExpert):
             if act is not None:
                 return act
             self.hold_pos = self.grip_pos(env)
+            self.turn_offset = self.choose_turn(state, self.hold_pos) if self.TURN_OFFSET is None else self.TURN_OFFSET
             self.goto("turn")
         if self.phase in ("turn", "raise", "lower") and not self.holding(env, state, self.name):
             self.grasp_phase = "above"
@@ -548,10 +599,19 @@ class StandUprightExpert(ContactExpert):
             return self.still(OPEN)
         if self.phase == "turn":
             outward = _unit(self.hold_pos[:2])
-            err = math.atan2(outward[1], outward[0]) - math.atan2(u[1], u[0])
+            err = math.atan2(outward[1], outward[0]) + self.turn_offset - math.atan2(u[1], u[0])
             err = (err + math.pi) % (2 * math.pi) - math.pi
             if abs(err) < 0.08:
                 self.goto("raise")
+            elif self.wrist_at_limit(env) and self.phase_steps > 3 and getattr(self, "turn_scores", None):
+                # the hand's yaw joint is at its limit: the best heading reached by turning the other way
+                here = math.atan2(u[1], u[0]) - math.atan2(outward[1], outward[0])
+                other = {off: sc for off, sc in self.turn_scores.items()
+                         if ((off - here + math.pi) % (2 * math.pi) - math.pi) * err < 0}
+                if other:
+                    self.turn_offset = max(other, key=other.get)
+                    self.turn_scores = {}  # once
+                    self.phase_steps = 0
             return self.move(env, self.hold_pos, CLOSED, rotation=np.array([0.0, 0.0, float(np.clip(err, -0.2, 0.2))]))
         if self.phase == "raise":
             axis = np.cross(u, [0.0, 0.0, 1.0])
@@ -593,8 +653,11 @@ class WipeExpert(ContactExpert):
     wiping spot, turning the hand so the fingers line up with the stroke
     axis) -> ``press`` (down until the tool touches the target) -> ``stroke``
     (back and forth inside the target's free space; the path counts relative
-    to the target). A slip sends it back to ``grasp``. Bowls too small for
-    the tool (the brush) are wiped on the rim.
+    to the target). A slip sends it back to ``grasp``. In bowls too small for
+    the tool (the brush) the held head goes inside with the handle over the
+    rim; loosely held, the brush tilts onto the rim and the floor, and the head
+    is stroked tangentially (:data:`TILT_IN_BOWL`; the handle slides along
+    the rim). Stroking on the rim instead pivoted the brush off it.
 
     What makes it reliable in simulation (a position-servoed arm cannot press
     lightly, and MuJoCo's soft friction lets a pressed tool creep in the grasp):
@@ -609,7 +672,9 @@ class WipeExpert(ContactExpert):
       (fingertips on the surface would jam the stroke). A stroke also turns
       when the tool stops moving (blocked).
     * Inside a bowl the stroke length keeps the tool's corners off the wall
-      (decided once per grasp); on a rim the tool stays firmly held.
+      (decided once per grasp); tilted, the fingers' outer faces off it.
+    * A tool that dropped out of the loose fingers (it landed tilted in a
+      container) makes the hand come down 2 mm a step to enclose it again.
     """
 
     PRESS = 0.002  # metres the tool's bottom is commanded into the surface at first touch
@@ -618,6 +683,9 @@ class WipeExpert(ContactExpert):
     STROKE_SPEED = 0.25  # fraction of the 5 cm/step limit while stroking
     RIM_SPEED = 0.5  # on a bowl's rim (held firmly: a loosely held brush would pivot off the rim)
     GRASP_ABOVE_BOTTOM = 0.026  # grip height above the tool's bottom (fingertips 1 cm above it)
+    TILT_IN_BOWL = True  # a tool too long for a bowl: head inside, tilted over the rim (False: on the rim)
+    TILT_SPEED = 0.3  # stroking the tilted tool's head inside a bowl (short strokes: a little faster)
+    FINGER_WIDTH = 0.012  # how far a finger's outer face is beyond its pad
 
     def setup(self, env) -> None:  # noqa: ANN001
         state = env.world_state()
@@ -658,6 +726,13 @@ class WipeExpert(ContactExpert):
             self.in_bowl = self.half > 0.005
         if self.in_bowl:
             return tgt.pos[:2], axis, float(min(self.half, 0.03)), floor
+        if self.TILT_IN_BOWL:
+            # too long for the bowl (the brush): the head (held) goes inside, the handle sticks out over
+            # the rim; the loosely held tool tilts onto the rim and the floor, and the head is rubbed
+            # across the floor along the finger axis (tangential to the rim: the handle slides along it)
+            reach = self.opening(env) / 2 + self.FINGER_WIDTH  # the fingers' outer faces along the axis
+            half = float(np.clip(c.inner_radius - reach - 0.006, 0.008, 0.03))
+            return tgt.pos[:2], axis, half, floor
         # the rim, where it runs parallel to the fingers: of the two such points the nearer one
         radial = across if across @ (grip[:2] - tgt.pos[:2]) >= 0 else -across
         return tgt.pos[:2] + radial * (c.inner_radius + 0.004), axis, 0.035, floor + c.wall_height
@@ -714,14 +789,20 @@ class WipeExpert(ContactExpert):
             goal_z = max(surface + tool_below - self.PRESS, lowest)
             if touching or abs(pos[2] - goal_z) < 0.004:
                 self.press_z = max(float(self.commanded(env)[2]) - self.PRESS, lowest)
+                tilted = self.in_bowl is False and self.TILT_IN_BOWL
+                if tilted:  # the handle touched the rim: on down until the head reaches the floor
+                    self.press_z = max(goal_z, lowest)
                 self.last_xy, self.stall = None, 0
                 # from now on the tool rests on the surface, loosely enclosed by the fingers
-                self.loose = CLOSED if self.in_bowl is False else closure_for_opening(self.opening(env) - self.SQUEEZE)
+                self.loose = (CLOSED if self.in_bowl is False and not tilted
+                              else closure_for_opening(self.opening(env) - self.SQUEEZE))
                 self.goto("stroke")
             return self.move(env, np.r_[centre, goal_z], CLOSED, speed=self.slow(0.3), rotation=align)
         # stroke: back and forth along the axis through the centre, pressing lightly
         if not touching:
             self.press_z = max(self.press_z - 0.001, lowest)
+        if self.target is not None and not state.touching(self.tool, "gripper"):  # it dropped out of the loose fingers (landed tilted): lower
+            self.press_z = max(self.press_z - 0.002, lowest)
         rel = tool.pos[:2] - (np.zeros(2) if self.target is None else state.objects[self.target].pos[:2])
         moved = np.inf if self.last_xy is None else float(np.linalg.norm(rel - self.last_xy))
         self.last_xy = rel
@@ -732,7 +813,8 @@ class WipeExpert(ContactExpert):
         target = centre + axis * (self.sign * (half + 0.01))
         lateral = (pos[:2] - centre) - axis * along
         target = target - 0.5 * lateral
-        return self.move(env, np.r_[target, self.press_z], self.loose, speed=self.slow(self.STROKE_SPEED if self.in_bowl is not False else self.RIM_SPEED), flat=True,
+        return self.move(env, np.r_[target, self.press_z], self.loose, speed=self.slow(self.STROKE_SPEED if self.in_bowl is not False else
+                                                    self.TILT_SPEED if self.TILT_IN_BOWL else self.RIM_SPEED), flat=True,
                          rotation=align)
 
 
