@@ -5,8 +5,11 @@ yours there):
 
 * ``bcz bench env`` -- control steps per second of the environment with
   rendering at 64, 96 and 128 px, against the same-run *ceiling*: raw
-  ``mj_step`` x substeps plus one render on the same model, i.e. what a step
-  would cost with zero Python overhead. ``--json`` prints one JSON object as
+  ``mj_step`` x substeps plus one render on the same model, replaying the
+  env's own joint targets from the same state (so physics does the same
+  work), i.e. what a step would cost with zero Python overhead. Env and
+  ceiling alternate in :data:`ROUNDS` rounds and the best round of each is
+  kept, so the slow drifts of a shared machine cancel. ``--json`` prints one JSON object as
   the last line with ``steps_per_s``, ``ceiling_steps_per_s`` and
   ``ratio_to_ceiling`` per size. Targets (DESIGN §5): ratio >= 0.8 and >= 80
   steps/s per core at 96 px. Figures are single-threaded ("per core"): the
@@ -38,6 +41,7 @@ Torch benchmarks run on ``--threads`` intra-op threads (default
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import time
@@ -51,6 +55,9 @@ DEFAULT_TASK = "place the bottle in the ceramic bowl"
 def _setup_gl() -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("LP_NUM_THREADS", "1")
+
+
+ROUNDS = 4  # env / ceiling alternations per image size; the best round of each is reported
 
 
 def bench_env(sizes: tuple[int, ...] = (64, 96, 128), steps: int = 200, task: str = DEFAULT_TASK,
@@ -71,19 +78,27 @@ def bench_env(sizes: tuple[int, ...] = (64, 96, 128), steps: int = 200, task: st
                    for _ in range(steps)]
         for a in actions[:5]:  # warm-up
             env.step(a)
-        t0 = time.perf_counter()
-        for a in actions:
-            env.step(a)
-        env_rate = steps / (time.perf_counter() - t0)
-        m, d = env.model, mujoco.MjData(env.model)
-        d.qpos[:], d.ctrl[:] = env.data.qpos, env.data.ctrl
         env.render_frame(size)
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            for _ in range(SUBSTEPS):
-                mujoco.mj_step(m, d)
-            env._camera.render(m, d, size, size)
-        ceiling = steps / (time.perf_counter() - t0)
+        m = env.model
+        env_best = ceiling_best = 0.0
+        chunk = max(1, steps // ROUNDS)
+        for r in range(ROUNDS):  # alternate env and ceiling so slow drifts of a shared machine cancel
+            start = copy.deepcopy(env.data)  # the ceiling replays the same motion from the same state
+            ctrls = []
+            t0 = time.perf_counter()
+            for a in actions[r * chunk:(r + 1) * chunk]:
+                env.step(a)
+                ctrls.append(env.data.ctrl.copy())
+            env_best = max(env_best, len(ctrls) / (time.perf_counter() - t0))
+            d = start
+            t0 = time.perf_counter()
+            for ctrl in ctrls:  # same joint targets, so physics does the same work as in the env
+                d.ctrl[:] = ctrl
+                for _ in range(SUBSTEPS):
+                    mujoco.mj_step(m, d)
+                env._camera.render(m, d, size, size)
+            ceiling_best = max(ceiling_best, len(ctrls) / (time.perf_counter() - t0))
+        env_rate, ceiling = env_best, ceiling_best
         env.close()
         key = str(size)
         out["steps_per_s"][key] = round(env_rate, 1)
