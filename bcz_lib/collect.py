@@ -186,9 +186,7 @@ def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
     spec, cfg, out = job
     cpu0 = time.process_time()
     env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.seed,
-                   image_size=cfg["image_size"], max_steps=cfg["max_steps"])
-    own, env._camera = env._camera, _shared_camera()  # the env's renderer, swapped for the process-wide one
-    own.close()
+                   image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=_shared_camera())
     try:
         expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed)
         session = TeleopSession(env, operator=spec.operator, kind="expert", split=spec.split)
@@ -198,8 +196,7 @@ def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
                            f"seed {spec.seed}) failed: {type(e).__name__}: {e}. Episodes finished so far are "
                            f"kept; rerun the same command to resume.") from None
     finally:
-        env._camera = None  # the shared camera outlives the env
-        env.close()
+        env.close()  # the shared camera outlives the env
     return spec.index, spec.relpath, time.process_time() - cpu0
 
 

@@ -92,7 +92,7 @@ class BCZEnv(gym.Env):
 
     def __init__(self, task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
                  image_size: int = 96, max_steps: int | None = None, render_mode: str | None = "rgb_array",
-                 render_images: bool = True) -> None:
+                 render_images: bool = True, camera: Camera | None = None) -> None:
         self.task = _resolve_task(task)
         self.render_images = bool(render_images)
         if not 16 <= int(image_size) <= 480:
@@ -105,7 +105,8 @@ class BCZEnv(gym.Env):
         self.task_objects = tuple(scene_objects(self.task))
         self.pool = tuple(n for n in distractor_pool(self.task) if n not in self.task_objects)
         self._seed = seed
-        self._camera = Camera()
+        self._owns_camera = camera is None  # a camera passed in is shared and outlives the env
+        self._camera = Camera() if camera is None else camera
         self._detector = detector_for(self.task)
         self.scene: Scene | None = None
         self.model: mujoco.MjModel | None = None
@@ -227,12 +228,14 @@ class BCZEnv(gym.Env):
 
     def close(self) -> None:
         if getattr(self, "_camera", None) is not None:
-            self._camera.close()
+            if self._owns_camera:
+                self._camera.close()
             self._camera = None
 
 
 def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
-             image_size: int = 96, max_steps: int | None = None, render_images: bool = True) -> BCZEnv:
+             image_size: int = 96, max_steps: int | None = None, render_images: bool = True,
+             camera: Camera | None = None) -> BCZEnv:
     """The environment of ``task`` (a sentence of the paper or a :class:`~bcz_lib.tasks.Task`; chapter 1).
 
     ``distractors``: 1, ``"4-5"`` or an int 0-5 (the paper's 1 vs 4-5 setting).
@@ -242,6 +245,8 @@ def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int
     (64-128 in the book). ``max_steps``: override the per-skill limit.
     ``render_images=False`` skips the camera (the observation's image is black):
     for scripted experts measured without a policy, about 3x faster.
+    ``camera``: a :class:`~bcz_lib.sim.render.Camera` to render with instead of a
+    new one (its GL context costs ~0.2 s to create); the env does not close it.
     """
     return BCZEnv(task, distractors=distractors, robot=robot, seed=seed, image_size=image_size,
-                  max_steps=max_steps, render_images=render_images)
+                  max_steps=max_steps, render_images=render_images, camera=camera)

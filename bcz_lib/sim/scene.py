@@ -119,10 +119,16 @@ class Scene:
     obj_dof: dict[str, int]  # object name -> dof address of its free joint
     geom_label: list[str]  # per geom: object name, "gripper", "table", "arm" or "" (visual)
     jnt_range: np.ndarray = field(init=False)
+    label_id: np.ndarray = field(init=False)  # per geom: index into label_names (0 = unlabelled)
+    label_names: tuple[str, ...] = field(init=False)  # "" then the sorted labels
 
     def __post_init__(self) -> None:
         m = self.model
         self.jnt_range = np.array([m.jnt_range[m.joint(n).id] for n in ARM_JOINTS])
+        names = tuple(sorted({lab for lab in self.geom_label if lab}))
+        index = {name: i + 1 for i, name in enumerate(names)}
+        self.label_id = np.array([index.get(lab, 0) for lab in self.geom_label], np.int32)
+        self.label_names = ("",) + names
 
 
 def _add_object(body_parent: mujoco.MjsBody, name: str) -> None:
@@ -310,13 +316,6 @@ def gripper_opening(scene: Scene, data: mujoco.MjData) -> float:
 CONTACT_DIST = 1e-3  # metres: a contact counts as touching up to 1 mm apart
 
 
-@functools.lru_cache(maxsize=64)
-def _label_ids(labels: tuple[str, ...]) -> tuple[np.ndarray, tuple[str, ...]]:
-    names = tuple(sorted({lab for lab in labels if lab}))
-    index = {name: i + 1 for i, name in enumerate(names)}  # 0 = no label
-    return np.array([index.get(lab, 0) for lab in labels], np.int32), ("",) + names
-
-
 def contact_codes(scene: Scene, data: mujoco.MjData) -> np.ndarray:
     """The labelled pairs touching now as integer codes ``lo * 256 + hi`` (cheap: no Python objects).
 
@@ -326,7 +325,7 @@ def contact_codes(scene: Scene, data: mujoco.MjData) -> np.ndarray:
     n = data.ncon
     if n == 0:
         return np.empty(0, np.int64)
-    ids, _ = _label_ids(tuple(scene.geom_label))
+    ids = scene.label_id
     contact = data.contact
     close = contact.dist[:n] <= CONTACT_DIST
     geoms = contact.geom[:n][close]
@@ -338,7 +337,7 @@ def contact_codes(scene: Scene, data: mujoco.MjData) -> np.ndarray:
 
 def pair_names(scene: Scene, codes: np.ndarray) -> set[frozenset[str]]:
     """Integer pair codes of :func:`contact_codes` -> ``{frozenset((name_a, name_b))}``."""
-    _, names = _label_ids(tuple(scene.geom_label))
+    names = scene.label_names
     return {frozenset((names[c // 256], names[c % 256])) for c in np.unique(codes).tolist()}
 
 
