@@ -153,6 +153,8 @@ class EpisodeRecord:
     initial_object_to_target: float | None
     object_displacement: float | None  # how far the object moved from its start
     final_gripper: float  # measured closure, 1 = closed
+    closest_ee_to_object: float | None = None  # the nearest the grip came to the object, over the episode
+    other_displacement: float | None = None  # the most any other object moved from its start (wrong object?)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -376,11 +378,22 @@ class _Running:
         self.length, self.unstable, self.success = 0, False, False
         self.qpos = [self.env.data.qpos.copy()] if record else None
         self.images = [self.obs["image"]] if record else None
+        obj = task.objects[0] if task.objects else None
+        self._body = self.env.scene.body.get(obj) if obj is not None else None
+        self.closest = self._ee_to_object()
+
+    def _ee_to_object(self) -> float | None:
+        if self._body is None:
+            return None
+        scene, data = self.env.scene, self.env.data
+        return float(np.linalg.norm(data.site_xpos[scene.grip_site] - data.xpos[self._body]))
 
     def step(self, action: np.ndarray) -> bool:
         """Execute one action; True when the episode is over."""
         self.obs, _, terminated, truncated, info = self.env.step(action)
         self.length += 1
+        if self._body is not None:
+            self.closest = min(self.closest, self._ee_to_object())
         self.success = self.success or bool(info["success"])
         self.unstable = self.unstable or bool(info["unstable"])
         if self.qpos is not None:
@@ -401,7 +414,9 @@ class _Running:
             object_to_target=_dist(_pos(state, obj), _pos(state, target), slice(0, 2)),
             initial_object_to_target=_dist(start, _pos(self.initial, target), slice(0, 2)),
             object_displacement=_dist(_pos(state, obj), start),
-            final_gripper=float(self.obs["gripper"][0]))
+            final_gripper=float(self.obs["gripper"][0]), closest_ee_to_object=self.closest,
+            other_displacement=max((_dist(_pos(state, o), _pos(self.initial, o)) or 0.0
+                                    for o in self.objects if o != obj), default=None))
         recording = None
         if self.qpos is not None:
             recording = Recording(t.sentence, self.spec.episode, self.spec.seed, self.success,

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -61,6 +62,7 @@ from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet, emb
 
 TRAINER_FORMAT = "bcz-trainer/1"
 #: Fields that may change when a run is resumed (they do not change the numbers it computes).
+LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 RESUMABLE_OVERRIDES: tuple[str, ...] = ("steps", "val_every", "checkpoint_every", "keep_checkpoints", "progress",
                                         "threads", "prefetch")
 
@@ -83,8 +85,11 @@ class TrainConfig:
 
     Model and optimisation: ``conditioning`` (``"language"``: the frozen
     sentence encoder; ``"onehot"``: task ids), ``width``, ``image_size``,
-    ``batch_size``, ``steps``, ``lr`` (Adam), ``embedding_noise`` (std of the
-    Gaussian noise on the embedding, App. D: 0.1), ``seed``.
+    ``batch_size``, ``steps``, ``lr`` (Adam's peak rate), ``lr_schedule``
+    (``"constant"``, or ``"cosine"``: linear warm-up over ``warmup_steps``,
+    then a cosine decay to ``min_lr_fraction`` of ``lr`` at ``steps``; see
+    :func:`learning_rate`), ``embedding_noise`` (std of the Gaussian noise on
+    the embedding, App. D: 0.1), ``seed``.
 
     Bookkeeping: ``val_every`` / ``val_samples`` (validation loss every so many
     steps, on at most so many states; 0 = never), ``checkpoint_every`` (0 =
@@ -108,6 +113,9 @@ class TrainConfig:
     batch_size: int = 32
     steps: int = 1000
     lr: float = 1e-3
+    lr_schedule: str = "constant"
+    warmup_steps: int = 0
+    min_lr_fraction: float = 0.05
     embedding_noise: float = 0.1
     seed: int = 0
     val_every: int = 100
@@ -122,6 +130,8 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.conditioning not in ("language", "onehot"):
             raise TrainError(f"conditioning must be 'language' or 'onehot', got {self.conditioning!r}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise TrainError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.tasks is not None and self.family is not None:
             raise TrainError("give tasks or family, not both")
         for name in ("batch_size", "steps"):
@@ -335,6 +345,27 @@ def _dataset(config: TrainConfig, augment_size: int) -> tuple[TrainingSet, Train
     return data.split(config.val_fraction, seed=config.seed)
 
 
+def learning_rate(config: TrainConfig, step: int) -> float:
+    """Adam's rate for the update that produces step ``step + 1`` (a pure function of the step, so resume is exact).
+
+    ``"constant"``: ``lr``. ``"cosine"``: ``lr * (step + 1) / warmup_steps``
+    during the warm-up, then ``lr * (f + (1 - f) * (1 + cos(pi * t)) / 2)``
+    with ``t`` the fraction of the post-warm-up steps done and ``f =
+    min_lr_fraction``. The paper (App. D) gives Adam but no schedule; the
+    book's 2-core budget buys few epochs, and decaying the rate makes the last
+    of them count (chapter 4, "what we tried"). Extending ``steps`` on resume
+    stretches a cosine schedule from that step on.
+    """
+    if config.lr_schedule == "constant":
+        return float(config.lr)
+    warm = max(int(config.warmup_steps), 0)
+    if step < warm:
+        return float(config.lr) * (step + 1) / warm
+    t = min(max((step - warm) / max(config.steps - warm, 1), 0.0), 1.0)
+    f = float(config.min_lr_fraction)
+    return float(config.lr) * (f + (1.0 - f) * 0.5 * (1.0 + math.cos(math.pi * t)))
+
+
 @torch.no_grad()
 def validation_loss(model: Any, loader: Loader, limit: int | None = None) -> dict[str, float]:
     """Mean :func:`~bcz_lib.policy.bc_loss` parts over the validation states, eval mode, weighted by valid steps."""
@@ -445,6 +476,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
             while step < config.steps and not guard.requested:
                 try:
                     batch = next(loader)
+                    for group in optimizer.param_groups:
+                        group["lr"] = learning_rate(config, step)
                     optimizer.zero_grad(set_to_none=True)
                     parts = bc_loss(model(batch.images, batch.embedding), batch.targets, batch.mask)
                     parts["loss"].backward()
@@ -516,7 +549,9 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
     for name, typ, help_text in (("width", int, "policy base channels"), ("image-size", int, "policy input pixels"),
                                  ("batch-size", int, "states per batch"), ("steps", int, "training steps"),
-                                 ("lr", float, "Adam learning rate"), ("seed", int, "seed of everything"),
+                                 ("lr", float, "Adam (peak) learning rate"), ("seed", int, "seed of everything"),
+                                 ("warmup-steps", int, "linear warm-up steps of --lr-schedule cosine"),
+                                 ("min-lr-fraction", float, "final rate of the cosine schedule, as a fraction of lr"),
                                  ("val-every", int, "validation loss every N steps (0 = never)"),
                                  ("val-fraction", float, "fraction of episodes per task for validation"),
                                  ("checkpoint-every", int, "checkpoint every N steps (0 = at the end)"),
@@ -524,6 +559,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
                                  ("threads", int, "torch threads"), ("prefetch", int, "batches prefetched")):
         default = getattr(d, name.replace("-", "_"))
         parser.add_argument(f"--{name}", type=typ, default=None, help=f"{help_text} (default {default})")
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
+                        help=f"learning-rate schedule (default {d.lr_schedule})")
     parser.add_argument("--out", default=None, help="run folder (default runs/train-<time>)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
@@ -531,7 +568,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "balanced", "width", "image_size",
-             "batch_size", "steps", "lr", "seed", "val_every", "val_fraction", "checkpoint_every", "embedding_noise",
+             "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed", "val_every",
+             "val_fraction", "checkpoint_every", "embedding_noise",
              "threads", "prefetch", "out")
     out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if args.include_failures:
@@ -569,5 +607,5 @@ def cli_main(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["COLLECT_HINT", "RunResult", "TrainConfig", "TrainError", "git_commit", "load_checkpoint",
+__all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "git_commit", "learning_rate", "load_checkpoint",
            "read_metrics", "resume", "save_checkpoint", "train", "validation_loss"]

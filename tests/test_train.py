@@ -19,7 +19,7 @@ from bcz_lib.cli import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.dataset import DatasetError  # noqa: E402
 from bcz_lib.policy import load_policy  # noqa: E402
-from bcz_lib.train import TrainConfig, TrainError, read_metrics, resume, train  # noqa: E402
+from bcz_lib.train import TrainConfig, TrainError, learning_rate, read_metrics, resume, train  # noqa: E402
 
 T1, T2 = "pick up the ceramic cup", "knock the bottle over"
 
@@ -90,6 +90,32 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues(catalog, full_run, tm
     assert json.loads((tmp_path / "cut" / "checkpoint.json").read_text())["step"] == 7
     assert main(["train", "--resume", str(tmp_path / "cut"), "--no-progress"]) == 0
     np.testing.assert_allclose(train_losses(tmp_path / "cut"), full_run.losses, rtol=0, atol=1e-6)
+
+
+def test_cosine_schedule_warms_up_peaks_and_decays_to_the_floor():
+    cfg = TrainConfig(steps=100, lr=1e-3, lr_schedule="cosine", warmup_steps=10, min_lr_fraction=0.1)
+    rates = [learning_rate(cfg, k) for k in range(100)]
+    np.testing.assert_allclose(rates[:10], [1e-3 * (k + 1) / 10 for k in range(10)])
+    assert rates[10] == pytest.approx(1e-3) and max(rates) == pytest.approx(1e-3)
+    assert all(a >= b for a, b in zip(rates[10:], rates[11:]))  # monotone decay after the warm-up
+    assert rates[-1] == pytest.approx(1e-4, rel=0.01) and rates[55] == pytest.approx(0.55e-3, rel=0.01)
+    assert learning_rate(TrainConfig(lr=3e-4), 57) == 3e-4  # constant
+    with pytest.raises(TrainError, match="lr_schedule"):
+        TrainConfig(lr_schedule="linear")
+
+
+def test_cosine_run_resumes_exactly(catalog, tmp_path):
+    kw = dict(lr_schedule="cosine", warmup_steps=3, steps=12, checkpoint_every=4)
+    whole = train(tiny(catalog, tmp_path / "whole", **kw))
+
+    def stop(step, row):
+        if step == 6:
+            raise KeyboardInterrupt
+
+    cut = train(tiny(catalog, tmp_path / "cut", **kw), on_step=stop)
+    assert cut.interrupted and resume(tmp_path / "cut").step == 12
+    np.testing.assert_allclose(train_losses(tmp_path / "cut"), whole.losses, rtol=0, atol=1e-6)
+    assert whole.losses != train(tiny(catalog, tmp_path / "const", steps=12, checkpoint_every=4)).losses
 
 
 def test_cli_config_file_flags_and_errors(catalog, tmp_path, capsys):
