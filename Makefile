@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m ipykernel install --sys-prefix --name python3 --display-name "Python 3 (bcz)" >/dev/null
 	touch $(STAMP)
 
-# Debian packages the tests need (headless Chromium renders the meshcat export).
+# Debian packages the tests need (headless Chromium (and chromedriver) render the meshcat export and drive the episode browser tests).
 system-deps:
 	bash .ci/install_chromium.sh
 

@@ -1,17 +1,19 @@
 #!/usr/bin/env bash
-# Install Debian's Chromium for the headless render test of bcz_lib.viewer
-# (tests/test_viewer.py::test_static_html_renders_in_headless_chromium).
-# Idempotent and quiet: does nothing when chromium is already on PATH.
+# Install Debian's Chromium and its chromedriver for the headless browser tests:
+# the meshcat render test of bcz_lib.viewer (tests/test_viewer.py) and the episode
+# browser driven through selenium (tests/test_browse.py, `bcz browse --screenshots`).
+# Idempotent and quiet: does nothing when chromium and chromedriver are on PATH.
 # Needs root (or sudo) and apt. The rendering-relevant "Recommends" (Mesa, fonts)
 # are named explicitly; the rest (printer tools, udev, upower) are skipped.
+# chromium-driver comes from the same Debian source as chromium, so the versions match.
 set -euo pipefail
-if command -v chromium >/dev/null 2>&1; then
+if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; then
     exit 0
 fi
 SUDO=""
 if [ "$(id -u)" -ne 0 ]; then
     if ! command -v sudo >/dev/null 2>&1; then
-        echo "chromium is missing and this is not root: install Debian's chromium (apt-get install -y chromium) for the viewer test." >&2
+        echo "chromium or chromedriver is missing and this is not root: install Debian's chromium and chromium-driver (apt-get install -y chromium chromium-driver) for the browser tests." >&2
         exit 0
     fi
     SUDO="sudo"
@@ -19,5 +21,6 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 $SUDO apt-get update -qq
 $SUDO apt-get install -y -qq --no-install-recommends \
-    chromium fonts-liberation libgl1-mesa-dri >/dev/null
+    chromium chromium-driver fonts-liberation libgl1-mesa-dri >/dev/null
 chromium --version
+chromedriver --version

@@ -49,7 +49,14 @@ Python API (the notebook's)::
     cat.add("episodes/000001.npz", split="train")
     cat.query("SELECT task, AVG(success) FROM episodes GROUP BY task")
     cat.relabel(17, success=False); cat.undo_last_edit()
+    cat.add_note(17, "arm occludes the cup"); cat.set_flag(17, "occluded target")
     print(cat.check())
+
+Notes and flags live in the ``notes`` column, one entry a line; a flag is a line
+``flag: <name>`` with a name from :data:`FLAGS` (so ``WHERE notes LIKE '%flag:
+hardware fault%'`` finds them). Like every edit they are logged in ``edits`` with
+their old value and undoable. The episode browser (:mod:`bcz_lib.browse`,
+``bcz browse``) makes all of this a web page.
 
 CLI: ``bcz db --catalog PATH query "SELECT ..."``, ``bcz db relabel ID --success 0|1``,
 ``bcz db undo``, ``bcz db check`` (exit status 1 when there are problems).
@@ -61,10 +68,11 @@ import argparse
 import os
 import sqlite3
 import sys
+import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 from bcz_lib.episodes import SUFFIX, CorruptEpisodeError, Episode, is_temp_file, read_episode
 from bcz_lib.tasks import get_task
@@ -77,6 +85,23 @@ DEFAULT_NAME = "catalog.sqlite"
 SPLITS: tuple[str, ...] = ("train", "val", "heldout-eval", "test")
 #: Fields :meth:`Catalog.edit` may change (the rest describe what was recorded).
 EDITABLE: tuple[str, ...] = ("success", "split", "notes")
+#: Flags an annotator can put on an episode (App. G re-annotation); stored as ``flag: <name>`` lines in ``notes``.
+FLAGS: tuple[str, ...] = ("hardware fault", "occluded target", "wrong task", "wrong label", "operator error",
+                          "simulation glitch")
+FLAG_PREFIX = "flag: "
+MAX_NOTE_CHARS = 500
+#: The only PRAGMAs a read-only query may run: schema introspection, no settings.
+READ_PRAGMAS: frozenset[str] = frozenset({
+    "table_info", "table_xinfo", "table_list", "index_list", "index_info", "index_xinfo", "foreign_key_list",
+    "database_list", "collation_list", "function_list", "pragma_list", "compile_options"})
+_READ_ACTIONS = frozenset({sqlite3.SQLITE_SELECT, sqlite3.SQLITE_READ, sqlite3.SQLITE_FUNCTION,
+                           sqlite3.SQLITE_RECURSIVE})
+_ACTION_NAMES = {getattr(sqlite3, f"SQLITE_{n}"): n.replace("_", " ") for n in (
+    "ATTACH", "DETACH", "PRAGMA", "TRANSACTION", "SAVEPOINT", "INSERT", "UPDATE", "DELETE", "ALTER_TABLE",
+    "ANALYZE", "REINDEX", "CREATE_TABLE", "CREATE_TEMP_TABLE", "CREATE_INDEX", "CREATE_TEMP_INDEX",
+    "CREATE_VIEW", "CREATE_TEMP_VIEW", "CREATE_TRIGGER", "CREATE_TEMP_TRIGGER", "CREATE_VTABLE", "DROP_TABLE",
+    "DROP_TEMP_TABLE", "DROP_INDEX", "DROP_TEMP_INDEX", "DROP_VIEW", "DROP_TEMP_VIEW", "DROP_TRIGGER",
+    "DROP_TEMP_TRIGGER", "DROP_VTABLE")}
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta(key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -124,6 +149,14 @@ class ReadOnlyQueryError(RuntimeError):
     """A statement given to :meth:`Catalog.query` that would change the catalog."""
 
 
+class QueryTimeoutError(RuntimeError):
+    """A query stopped because it ran past its ``timeout_s`` (:meth:`Catalog.query`)."""
+
+
+class EditConflictError(RuntimeError):
+    """``undo_last_edit(expect=N)`` when the most recent edit is no longer N (someone edited meanwhile)."""
+
+
 def _now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
@@ -131,9 +164,10 @@ def _now() -> str:
 class Rows(list):
     """Query result: a list of row tuples with ``columns``; prints as a table (and as HTML in Jupyter)."""
 
-    def __init__(self, columns: Sequence[str], rows: Iterable[tuple]) -> None:
+    def __init__(self, columns: Sequence[str], rows: Iterable[tuple], truncated: bool = False) -> None:
         super().__init__(rows)
         self.columns = list(columns)
+        self.truncated = truncated  # more rows matched than ``max_rows`` (Catalog.query)
 
     def dicts(self) -> list[dict[str, Any]]:
         """The rows as ``{column: value}`` dicts."""
@@ -225,6 +259,7 @@ class Catalog:
         self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "INSERT OR IGNORE INTO meta VALUES "
                                f"('schema_version', '{SCHEMA_VERSION}'); COMMIT;")
         self._ro: sqlite3.Connection | None = None
+        self._denied: list[str] = []  # what the read-only connection's authorizer refused in the last query
 
     # ------------------------------------------------------------ plumbing
     def _transaction(self) -> "_Tx":
@@ -303,20 +338,31 @@ class Catalog:
 
         Returns the edit's id; :meth:`undo_last_edit` reverts it.
         """
+        if value is None:
+            raise ValueError(f"{field_name} cannot be set to None")
+        if field_name == "success" and value not in (0, 1, True, False):
+            raise ValueError(f"success must be 0 or 1, got {value!r}")
+        edit_id = self._edit(episode_id, field_name, lambda old: value)
+        assert edit_id is not None
+        return edit_id
+
+    def _edit(self, episode_id: int, field_name: str, change: Callable[[Any], Any]) -> int | None:
+        """One logged edit in one transaction: ``change(old value)`` is the new value (``None``: no edit)."""
         if field_name not in EDITABLE:
             raise ValueError(f"only {', '.join(EDITABLE)} can be edited, not {field_name!r}")
-        if field_name == "success":
-            if value not in (0, 1, True, False):
-                raise ValueError(f"success must be 0 or 1, got {value!r}")
-            value = int(bool(value))
-        row = self._db.execute("SELECT family, success, split, notes FROM episodes WHERE id = ?",
-                               (int(episode_id),)).fetchone()
-        if row is None:
-            raise KeyError(f"no episode with id {episode_id} in {str(self.path)!r}")
-        family, old = row[0], dict(zip(("success", "split", "notes"), row[1:]))[field_name]
-        if field_name == "split" and family == "heldout" and value == "train":
-            raise HeldoutSplitError(f"episode {episode_id} is of a held-out task: it can never be in 'train'")
-        with self._transaction():
+        with self._transaction():  # read, check and write under the same lock: concurrent edits never interleave
+            row = self._db.execute("SELECT family, success, split, notes FROM episodes WHERE id = ?",
+                                   (int(episode_id),)).fetchone()
+            if row is None:
+                raise KeyError(f"no episode with id {episode_id} in {str(self.path)!r}")
+            family, old = row[0], dict(zip(("success", "split", "notes"), row[1:]))[field_name]
+            value = change(old)
+            if value is None:
+                return None
+            if field_name == "success":
+                value = int(bool(value))
+            if field_name == "split" and family == "heldout" and value == "train":
+                raise HeldoutSplitError(f"episode {episode_id} is of a held-out task: it can never be in 'train'")
             self._db.execute(f"UPDATE episodes SET {field_name} = ? WHERE id = ?", (value, int(episode_id)))
             cur = self._db.execute("INSERT INTO edits(episode_id, field, old_value, new_value, edited_at) "
                                    "VALUES (?, ?, ?, ?, ?)", (int(episode_id), field_name, old, value, _now()))
@@ -326,17 +372,60 @@ class Catalog:
         """Re-annotate an episode's success label (App. G); logged, so :meth:`undo_last_edit` can revert it."""
         return self.edit(episode_id, "success", success)
 
-    def undo_last_edit(self) -> dict[str, Any] | None:
-        """Revert the most recent edit not yet undone; return what was undone (``None`` if nothing)."""
-        row = self._db.execute("SELECT edit_id, episode_id, field, old_value, new_value FROM edits "
-                               "WHERE undone = 0 ORDER BY edit_id DESC LIMIT 1").fetchone()
-        if row is None:
-            return None
-        edit_id, episode_id, field_name, old, new = row
+    def undo_last_edit(self, expect: int | None = None) -> dict[str, Any] | None:
+        """Revert the most recent edit not yet undone; return what was undone (``None`` if nothing).
+
+        ``expect``: the edit id the caller showed its user; if the most recent edit is
+        another one, nothing is undone and :class:`EditConflictError` is raised.
+        """
         with self._transaction():
+            row = self._db.execute("SELECT edit_id, episode_id, field, old_value, new_value FROM edits "
+                                   "WHERE undone = 0 ORDER BY edit_id DESC LIMIT 1").fetchone()
+            if row is None:
+                if expect is not None:
+                    raise EditConflictError(f"edit {expect} is not the most recent edit: there is nothing to undo")
+                return None
+            edit_id, episode_id, field_name, old, new = row
+            if expect is not None and int(expect) != edit_id:
+                raise EditConflictError(f"edit {expect} is not the most recent edit (edit {edit_id} is): "
+                                        "reload the page and undo again")
             self._db.execute(f"UPDATE episodes SET {field_name} = ? WHERE id = ?", (old, episode_id))
             self._db.execute("UPDATE edits SET undone = 1 WHERE edit_id = ?", (edit_id,))
         return {"edit_id": edit_id, "episode_id": episode_id, "field": field_name, "restored": old, "was": new}
+
+    def last_edit(self) -> dict[str, Any] | None:
+        """The most recent edit not yet undone (what :meth:`undo_last_edit` would revert), or ``None``."""
+        rows = self.query("SELECT * FROM edits WHERE undone = 0 ORDER BY edit_id DESC LIMIT 1").dicts()
+        return rows[0] if rows else None
+
+    def add_note(self, episode_id: int, text: str) -> int:
+        """Append one line of free text to an episode's ``notes``; logged (old value kept) and undoable."""
+        line = _clean_note(text)
+        edit_id = self._edit(episode_id, "notes", lambda notes: _append_line(notes, line))
+        assert edit_id is not None
+        return edit_id
+
+    def flags(self, episode_id: int) -> list[str]:
+        """The flags (:data:`FLAGS`) set on an episode, in the order they were added."""
+        return [ln[len(FLAG_PREFIX):] for ln in self.get(episode_id)["notes"].splitlines()
+                if ln.startswith(FLAG_PREFIX)]
+
+    def set_flag(self, episode_id: int, flag: str, on: bool = True) -> int | None:
+        """Set (or with ``on=False`` clear) a flag from :data:`FLAGS`; logged and undoable.
+
+        Returns the edit id, or ``None`` when the flag was already as asked (nothing changes).
+        """
+        if flag not in FLAGS:
+            raise ValueError(f"unknown flag {flag!r}; flags are: {', '.join(FLAGS)}")
+        line = FLAG_PREFIX + flag
+
+        def change(notes: str) -> str | None:
+            lines = notes.splitlines()
+            if (line in lines) == bool(on):
+                return None
+            return _append_line(notes, line) if on else "\n".join(ln for ln in lines if ln != line)
+
+        return self._edit(episode_id, "notes", change)
 
     # ------------------------------------------------------------ reading
     def _readonly(self) -> sqlite3.Connection:
@@ -344,30 +433,63 @@ class Catalog:
             uri = self.path.resolve().as_uri() + "?mode=ro"
             self._ro = sqlite3.connect(uri, uri=True, timeout=30.0)
             self._ro.execute("PRAGMA query_only=ON")
+            self._ro.set_authorizer(self._authorize)  # no ATTACH (it creates files), no settings PRAGMAs
+            if hasattr(self._ro, "setlimit"):  # Python >= 3.11: no gigabyte strings or blobs
+                self._ro.setlimit(sqlite3.SQLITE_LIMIT_LENGTH, 50_000_000)
         return self._ro
 
-    def query(self, sql: str, params: Sequence[Any] | dict[str, Any] = ()) -> Rows:
+    def _authorize(self, action: int, arg1: str | None, arg2: str | None, *_: object) -> int:
+        """sqlite3 authorizer of the read-only connection: reads, functions and schema PRAGMAs only."""
+        if action in _READ_ACTIONS or (action == sqlite3.SQLITE_PRAGMA and (arg1 or "").lower() in READ_PRAGMAS):
+            return sqlite3.SQLITE_OK
+        name = _ACTION_NAMES.get(action, f"action {action}")
+        self._denied.append(f"{name} {arg1}" if arg1 else name)
+        return sqlite3.SQLITE_DENY
+
+    def query(self, sql: str, params: Sequence[Any] | dict[str, Any] = (), *, max_rows: int | None = None,
+              timeout_s: float | None = None) -> Rows:
         """Run one SQL statement over a read-only connection; return :class:`Rows`.
 
-        A statement that would write (``UPDATE``, ``DELETE``, ...) raises
-        :class:`ReadOnlyQueryError`: use :meth:`relabel` / :meth:`edit` instead.
+        A statement that would write (``UPDATE``, ``DELETE``, ...), ``ATTACH`` a
+        database, change a setting (``PRAGMA``) or hold more than one statement
+        raises :class:`ReadOnlyQueryError`: use :meth:`relabel` / :meth:`edit`
+        instead. ``max_rows``: keep at most that many rows (``Rows.truncated``
+        says more matched). ``timeout_s``: stop a query that runs longer
+        (:class:`QueryTimeoutError`).
         """
+        db = self._readonly()
+        self._denied.clear()
+        if timeout_s is not None:
+            deadline = time.monotonic() + float(timeout_s)
+            db.set_progress_handler(lambda: int(time.monotonic() > deadline), 1000)
         try:
-            cur = self._readonly().execute(sql, params)
-            rows = cur.fetchall()
-        except sqlite3.OperationalError as e:
+            cur = db.execute(sql, params)
+            rows = cur.fetchall() if max_rows is None else cur.fetchmany(int(max_rows) + 1)
+        except sqlite3.ProgrammingError as e:  # (a DatabaseError too: caught first)
+            if "one statement" in str(e):
+                raise ReadOnlyQueryError("query runs exactly one SQL statement (no ';'-separated scripts)") from None
+            raise
+        except sqlite3.DatabaseError as e:
             msg = str(e)
+            if timeout_s is not None and "interrupted" in msg:
+                raise QueryTimeoutError(f"the query ran longer than {timeout_s:g} s and was stopped") from None
+            if self._denied:
+                raise ReadOnlyQueryError(
+                    f"refused {', '.join(dict.fromkeys(self._denied))}: the catalog query connection is read-only; "
+                    "to re-annotate use `bcz db relabel ID --success 0|1` or Catalog.relabel / Catalog.edit") from None
+            if not isinstance(e, sqlite3.OperationalError):
+                raise
             if "readonly" in msg or "read-only" in msg or "query_only" in msg or "attempt to write" in msg:
                 raise ReadOnlyQueryError(
                     f"the catalog query connection is read-only ({msg}); to re-annotate use "
                     f"`bcz db relabel ID --success 0|1` or Catalog.relabel / Catalog.edit") from None
             raise
-        except sqlite3.ProgrammingError as e:
-            if "one statement" in str(e):
-                raise ReadOnlyQueryError("query runs exactly one SQL statement (no ';'-separated scripts)") from None
-            raise
+        finally:
+            if timeout_s is not None:
+                db.set_progress_handler(None, 0)
+        truncated = max_rows is not None and len(rows) > int(max_rows)
         columns = [d[0] for d in cur.description] if cur.description else []
-        return Rows(columns, rows)
+        return Rows(columns, rows[: int(max_rows)] if truncated else rows, truncated=truncated)
 
     def paths(self) -> dict[str, int]:
         """``{relative path: id}`` of every catalogued episode."""
@@ -426,6 +548,24 @@ class Catalog:
                     except CorruptEpisodeError as e:
                         report.corrupt.append((None, rel, e.reason))
         return report
+
+
+def _clean_note(text: str) -> str:
+    """One line of note text: whitespace collapsed, non-empty, at most :data:`MAX_NOTE_CHARS`."""
+    if not isinstance(text, str):
+        raise ValueError(f"a note is text, got {type(text).__name__}")
+    line = " ".join(text.split())
+    if not line:
+        raise ValueError("a note must not be empty")
+    if len(line) > MAX_NOTE_CHARS:
+        raise ValueError(f"a note holds at most {MAX_NOTE_CHARS} characters, this one {len(line)}")
+    if line.startswith(FLAG_PREFIX.strip()):
+        raise ValueError(f"notes starting with {FLAG_PREFIX.strip()!r} are flags: use set_flag")
+    return line
+
+
+def _append_line(notes: str, line: str) -> str:
+    return f"{notes}\n{line}" if notes else line
 
 
 class _Tx:

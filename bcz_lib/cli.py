@@ -19,6 +19,7 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("bench", "bcz_lib.bench", "benchmarks that print figures: env, stability, experts, collect, loader, train, infer"),
     ("collect", "bcz_lib.collect", "collect expert demonstrations, resumable and parallel (ch 2)"),
     ("db", "bcz_lib.catalog", "query, relabel, undo and check the episode catalog (ch 2)"),
+    ("browse", "bcz_lib.browse", "the episode browser: SQL search, watch and re-annotate episodes in a web page (ch 2)"),
     ("train", "bcz_lib.train", "train the FiLM ResNet-18 policy; resumable (`--resume RUN_DIR`) (ch 4)"),
     ("eval", "bcz_lib.evaluate", "closed-loop evaluation: success per task with std and Wilson interval (ch 4, 7)"),
     ("reproduce", "bcz_lib.reproduce", "regenerate data/ stage by stage: demos, training, evaluation (--list)"),

@@ -22,7 +22,7 @@
 # 1. drive the robot through the paper's teleoperation controls (A, B, X, Y, clutch, trigger);
 # 2. record demonstrations by scripted operators with different styles, and one by hand;
 # 3. collect a dataset in parallel, resumably, with tasks sampled at random;
-# 4. query the episode catalog with SQL and re-annotate a mislabelled episode;
+# 4. query the episode catalog with SQL and re-annotate a mislabelled episode, in code and in the browser;
 # 5. replay any episode in meshcat and as a camera filmstrip.
 
 # %% [markdown]
@@ -209,6 +209,60 @@ print("after re-annotation:", cat.query("SELECT id, operator, success FROM episo
 print(cat.check())
 
 # %% [markdown]
+# ## The episode browser (App. G)
+#
+# The paper's annotators did this in "a data browsing and reannotation web interface":
+# episodes searchable with SQL, metadata edited in place. `bcz browse` is that interface
+# for our catalog:
+#
+# ```bash
+# bcz browse --catalog data/demos      # then open http://127.0.0.1:8765/ (Ctrl-C stops it)
+# ```
+#
+# The search page runs one read-only SQL statement (at most 500 rows and 2 s; writes,
+# `ATTACH` and multi-statement strings are refused and change nothing), with saved examples:
+# the failed episodes of a task, one operator's episodes, the longest demonstrations, the
+# most interventions. Every episode id links to its page: a head-camera filmstrip and the
+# episode played at 10 frames/s, the commanded actions and the gripper plotted, a meshcat
+# replay, and buttons that flip the label, add a note or a flag ("hardware fault",
+# "occluded target", ...) and undo. The buttons call the same `Catalog.relabel`,
+# `add_note`, `set_flag` and `undo_last_edit` as the cells above, so every change is
+# logged in `edits` with its old value and is visible to `bcz db query` at once. It
+# listens on this machine only unless you ask for another `--host`.
+#
+# Here it runs for a moment in the background, on a free port, over the dataset we just
+# collected: the cell fetches two pages the way your browser would and stops the server
+# when the `with` block ends.
+
+# %%
+import urllib.request
+
+from bcz_lib.browse import BrowserServer
+
+first = int(demos.query("SELECT MIN(id) FROM episodes")[0][0])
+with BrowserServer(WORK / "demos" / "catalog.sqlite", port=0) as server:  # stopped at the end of the block
+    search = urllib.request.urlopen(server.url + "?example=longest").read().decode()
+    page = urllib.request.urlopen(f"{server.url}episode/{first}").read().decode()
+linked = search.count('class="episode-link"')
+print(f"{server.url}: the longest demos link {linked} episodes; "
+      f"episode {first}'s page has the re-annotation buttons: {'flip-success' in page}")
+assert "flip-success" in page and "episode-link" in search
+
+# %% [markdown]
+# What the episode page looks like after fixing a mislabelled demo (flag "wrong label",
+# then *Mark as success*). The screenshot was taken in headless Chromium by
+# `bcz browse --screenshots docs/browser` (the tests take the same ones in a temporary folder).
+
+# %%
+from IPython.display import Image as ScreenImage, display
+
+screenshot = Path(bcz_lib.__file__).resolve().parents[1] / "docs" / "browser" / "reannotate.png"
+if screenshot.exists():
+    display(ScreenImage(filename=str(screenshot), width=800))
+else:
+    print(f"no screenshot at {screenshot}: `bcz browse --screenshots docs/browser` makes one")
+
+# %% [markdown]
 # ## Replaying an episode
 #
 # An episode file holds the head-camera images, end-effector poses, joints, gripper,
@@ -250,7 +304,7 @@ viewer.display_inline(height=400)
 # | operators | 7 people with VR controllers | 7 scripted styles through the same button semantics, and you |
 # | episodes | 25,877 (expert + HG-DAgger) | as many as `bcz collect` runs; this chapter a few dozen |
 # | task choice | uniformly random per episode | the same (`collect.schedule`) |
-# | storage | episodes + SQL-searchable metadata, web browser | one `.npz` per episode + SQLite catalog, `bcz db` |
+# | storage | episodes + SQL-searchable metadata, web browser | one `.npz` per episode + SQLite catalog, `bcz db`, `bcz browse` |
 # | re-annotation | humans relabel in the web interface | `relabel` with an undo log; mislabels found by the success detector |
 #
 # Our operators are tireless and consistent where people are not; the styles and the
@@ -263,6 +317,7 @@ viewer.display_inline(height=400)
 # * Scripted operators with seven styles record demonstrations through it; so can you.
 # * `bcz collect` samples tasks at random, runs workers, writes atomically and resumes.
 # * The SQLite catalog answers SQL queries read-only; `relabel` fixes labels, with undo.
+# * `bcz browse` puts search, replay and re-annotation in a web page (App. G's interface).
 # * Any episode replays as a filmstrip and in meshcat.
 
 # %% [markdown]

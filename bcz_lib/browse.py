@@ -1,0 +1,1048 @@
+"""``bcz browse``: the episode browser -- search, watch and re-annotate demonstrations (chapter 2; paper App. G).
+
+BC-Z's operators had "a data browsing and reannotation web interface": episodes
+searchable via SQL, their metadata editable in place (App. G). This module is
+that interface for the book's catalog (:mod:`bcz_lib.catalog`), a small Flask
+application served on ``127.0.0.1`` only (another ``--host`` must be asked for
+and prints a warning: there is no authentication).
+
+Pages:
+
+* ``/`` -- **search**: one SQL statement over the catalog (tables ``episodes``
+  and ``edits``), run on the catalog's read-only connection with a row limit
+  (:data:`ROW_LIMIT`) and a time limit (:data:`TIME_LIMIT_S`, an SQLite progress
+  handler). Writes (``UPDATE``, ``DROP``, ``ATTACH``, ``PRAGMA`` settings,
+  several ``;``-separated statements) are refused and change nothing; any error
+  is shown on the page (HTTP 400 / 403), never a traceback. Saved example
+  queries (``/?example=NAME``, :func:`example_queries`). Every ``id`` /
+  ``episode_id`` cell links to its episode.
+* ``/episode/<id>`` -- **watch and re-annotate**: the catalog row and the file's
+  metadata (including the simulator's success detector verdict), a filmstrip
+  of the head camera (``filmstrip.png``) and the whole episode as an animation
+  (``play.gif``, 10 frames/s), the commanded actions (delta XYZ, delta
+  axis-angle, gripper closure) with the measured gripper closure and the
+  steps where a person took over from the policy (``signals.png``, matplotlib
+  Agg), and a meshcat replay (``replay.html``, loaded when its box is opened;
+  the page remembers the choice). These are made from the episode file alone,
+  once per file version (re-annotation never changes the file), and
+  revalidated by ETag. A missing or corrupt file still shows the catalog row
+  and the forms, with the problem in place of the pictures. Forms (POST) flip the success label, add a note, set or
+  clear a flag (:data:`~bcz_lib.catalog.FLAGS`), and undo the catalog's most
+  recent edit. Every write goes through :class:`~bcz_lib.catalog.Catalog`'s
+  parameterised, transactional edit methods, is logged in ``edits`` with its
+  time and old value, and is visible to ``bcz db query`` at once.
+
+What the meshcat replay shows: episode files store the robot's states (arm
+joints, gripper, end-effector pose) but not the objects' poses. The scene is
+rebuilt from the recorded task, robot variant, distractor setting and seed
+(same seed, same initial scene: objects, poses, distractors), and the recorded
+*commanded* actions are re-simulated through the same controller; the page
+reports how far the re-simulated arm joints are from the recorded ones (zero
+on the machine that recorded it, as MuJoCo is deterministic). A recording
+without a seed shows no replay, only its camera images.
+
+Bad input gets a 4xx page with a clear message: a malformed id
+(``/episode/abc``, 400), an unknown one (``/episode/999999``, 404), a bad form
+value (400), a stale undo (409). A POST from another site (an ``Origin`` that
+is not this server) is refused (403), and while bound to loopback so is a
+request for another host name (DNS rebinding).
+
+Python API::
+
+    with BrowserServer("data/demos") as server:   # a free port, in a thread
+        print(server.url)
+
+CLI: ``bcz browse [--catalog PATH] [--port 8765] [--host 127.0.0.1]``, and
+``bcz browse --screenshots DIR`` (or ``python -m bcz_lib.browse --screenshots
+DIR``) drives headless Chromium through a search, an episode and a
+re-annotation and writes ``search.png``, ``episode.png`` and ``reannotate.png``
+(the README's images in ``docs/browser/``; needs Debian's ``chromium`` and
+``chromium-driver``, see ``.ci/install_chromium.sh``, and ``selenium``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import html
+import io
+import ipaddress
+import os
+import re
+import shutil
+import signal
+import socket
+import sqlite3
+import sys
+import tempfile
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+from flask import Flask, Response, current_app, g, redirect, render_template, request
+from jinja2 import DictLoader
+from werkzeug.exceptions import (BadRequest, Conflict, Forbidden, HTTPException, InternalServerError, NotFound,
+                                 UnprocessableEntity)
+from werkzeug.serving import WSGIRequestHandler, make_server
+
+from bcz_lib.catalog import (FLAGS, MAX_NOTE_CHARS, Catalog, EditConflictError, QueryTimeoutError,
+                             ReadOnlyQueryError, Rows)
+from bcz_lib.episodes import CorruptEpisodeError, Episode, read_episode, read_metadata
+
+if TYPE_CHECKING:
+    from selenium.webdriver.chrome.webdriver import WebDriver
+
+__all__ = ["BrowserServer", "create_app", "example_queries", "filmstrip_png", "animation_gif", "signals_png",
+           "replay_html", "run_search", "chromium_driver", "click_and_wait", "wait_for", "wait_for_images",
+           "take_screenshots"]
+
+ROW_LIMIT = 500  # rows a search shows at most
+TIME_LIMIT_S = 2.0  # a search running longer is stopped
+MAX_SQL_CHARS = 10_000
+DEFAULT_PORT = 8765
+FILMSTRIP_FRAMES = 6
+MIN_FRAME_PX = 128  # frames are scaled up (nearest) to at least this side
+ID_COLUMNS = ("id", "episode_id")  # result columns whose values link to an episode page
+SCREENSHOTS = ("search.png", "episode.png", "reannotate.png")
+_ID = re.compile(r"[0-9]{1,18}")
+_PLOT_LOCK = threading.Lock()  # matplotlib is not thread-safe; the server is
+#: one maker of each kind at a time (a replay costs a meshcat server process and a simulation)
+_ASSET_LOCKS: dict[str, threading.Lock] = {n: threading.Lock() for n in ("_filmstrip", "_animation", "_signals",
+                                                                           "_replay")}
+_ASSET_CACHE: OrderedDict[tuple, bytes | str] = OrderedDict()  # (kind, file, mtime, size) -> made once
+_ASSET_CACHE_SIZE = 32  # replays are about 1 MB, pictures tens of kB
+
+
+# --------------------------------------------------------------------------- search
+@dataclass
+class SearchResult:
+    """What the search page shows: rows, or an error message with its HTTP status."""
+
+    sql: str
+    rows: Rows | None = None
+    error: str | None = None
+    status: int = 200
+    elapsed_ms: float = 0.0
+    link_columns: list[int] = field(default_factory=list)
+
+
+def _sql_literal(text: str) -> str:
+    return "'" + text.replace("'", "''") + "'"
+
+
+def _most_common(cat: Catalog, column: str, where: str = "1") -> str | None:
+    rows = cat.query(f"SELECT {column} FROM episodes WHERE {column} IS NOT NULL AND {where} "
+                     f"GROUP BY {column} ORDER BY COUNT(*) DESC, {column} LIMIT 1")
+    return str(rows[0][0]) if rows else None
+
+
+def example_queries(cat: Catalog) -> dict[str, tuple[str, str]]:
+    """Saved queries: ``{name: (title, sql)}``; the task and operator are this catalog's most frequent."""
+    task = _most_common(cat, "task", "success = 0") or _most_common(cat, "task") or "pick up the ceramic cup"
+    operator = _most_common(cat, "operator") or "ada"
+    return {
+        "recent": ("Latest episodes", "SELECT id, task, kind, operator, success, length, interventions, split\n"
+                                      "FROM episodes ORDER BY id DESC LIMIT 50"),
+        "failed": (f"Failed episodes of '{task}'", "SELECT id, operator, robot, length, notes FROM episodes\n"
+                                                   f"WHERE success = 0 AND task = {_sql_literal(task)} ORDER BY id"),
+        "operator": (f"Episodes of operator '{operator}'", "SELECT id, task, success, length FROM episodes\n"
+                                                          f"WHERE operator = {_sql_literal(operator)} ORDER BY id"),
+        "longest": ("Longest demonstrations", "SELECT id, task, operator, length, success FROM episodes\n"
+                                              "ORDER BY length DESC, id LIMIT 20"),
+        "interventions": ("Most interventions (HG-DAgger take-overs)",
+                          "SELECT id, task, kind, interventions, length, success FROM episodes\n"
+                          "ORDER BY interventions DESC, id LIMIT 20"),
+        "per-task": ("Success rate per task", "SELECT task, COUNT(*) AS episodes, AVG(success) AS success_rate,\n"
+                                              "       AVG(length) AS mean_length\n"
+                                              "FROM episodes GROUP BY task ORDER BY success_rate"),
+        "flagged": ("Flagged episodes", "SELECT id, task, success, notes FROM episodes\n"
+                                        "WHERE notes LIKE '%flag: %' ORDER BY id"),
+        "edits": ("Re-annotation log", "SELECT edit_id, episode_id, field, old_value, new_value, edited_at, undone\n"
+                                       "FROM edits ORDER BY edit_id DESC LIMIT 50"),
+    }
+
+
+def run_search(cat: Catalog, sql: str, *, max_rows: int = ROW_LIMIT, timeout_s: float = TIME_LIMIT_S) -> SearchResult:
+    """Run one read-only statement with row and time limits; errors become a message, never an exception."""
+    result = SearchResult(sql=sql)
+    if not sql.strip():
+        result.error, result.status = "the query is empty: write one SELECT statement", 400
+        return result
+    if len(sql) > MAX_SQL_CHARS:
+        result.error, result.status = f"the query is {len(sql)} characters long; the limit is {MAX_SQL_CHARS}", 400
+        return result
+    start = time.perf_counter()
+    try:
+        result.rows = cat.query(sql, max_rows=max_rows, timeout_s=timeout_s)
+    except ReadOnlyQueryError as e:
+        result.error, result.status = f"refused, nothing was changed: {e}", 403
+    except QueryTimeoutError as e:
+        result.error, result.status = f"{e} (limit {timeout_s:g} s): add a WHERE or a LIMIT", 400
+    except (sqlite3.Error, ValueError, OverflowError) as e:
+        result.error, result.status = f"SQL error: {e}", 400
+    result.elapsed_ms = 1000 * (time.perf_counter() - start)
+    if result.rows is not None:
+        result.link_columns = [i for i, c in enumerate(result.rows.columns) if c.lower() in ID_COLUMNS]
+    return result
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return "NULL"
+    if isinstance(value, float):
+        return f"{value:.3f}"
+    if isinstance(value, bytes):
+        return f"<{len(value)} bytes>"
+    text = str(value)
+    return text if len(text) <= 300 else text[:299] + "…"
+
+
+# --------------------------------------------------------------------------- pictures
+def _frames_scaled(images: np.ndarray) -> tuple[list, int]:
+    from PIL import Image
+
+    side = int(images.shape[1])
+    scale = max(1, -(-MIN_FRAME_PX // side))
+    return [Image.fromarray(np.ascontiguousarray(f)).resize((f.shape[1] * scale, f.shape[0] * scale),
+                                                            Image.NEAREST) for f in images], scale
+
+
+def _label_font() -> Any:
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=12)  # Pillow >= 10.1 with FreeType
+    except (TypeError, OSError, ImportError):
+        return ImageFont.load_default()
+
+
+def filmstrip_png(episode: Episode, frames: int = FILMSTRIP_FRAMES) -> bytes:
+    """A row of ``frames`` head-camera images, evenly spaced from first to last, each labelled with its time."""
+    from PIL import Image, ImageDraw
+
+    picks = np.unique(np.linspace(0, len(episode.images) - 1, max(1, frames)).round().astype(int))
+    tiles, _ = _frames_scaled(np.asarray(episode.images)[picks])
+    w, h = tiles[0].size
+    gap, label = 4, 16
+    strip = Image.new("RGB", (len(tiles) * (w + gap) - gap, h + label), "white")
+    draw = ImageDraw.Draw(strip)
+    font = _label_font()
+    for k, (tile, step) in enumerate(zip(tiles, picks)):
+        strip.paste(tile, (k * (w + gap), 0))
+        draw.text((k * (w + gap) + 2, h + 1), f"t = {step / 10:.1f} s", fill=(60, 60, 60), font=font)
+    buf = io.BytesIO()
+    strip.save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def animation_gif(episode: Episode, fps: float = 10.0) -> bytes:
+    """Every head-camera frame of the episode as a looping animated GIF at ``fps`` (the 10 Hz of recording)."""
+    tiles, _ = _frames_scaled(np.asarray(episode.images))
+    buf = io.BytesIO()
+    tiles[0].save(buf, format="GIF", save_all=True, append_images=tiles[1:], duration=int(round(1000 / fps)),
+                  loop=0)
+    return buf.getvalue()
+
+
+def signals_png(episode: Episode) -> bytes:
+    """The commanded action (delta XYZ, delta axis-angle, gripper) and the measured gripper over time, as a PNG.
+
+    Shaded: the steps where the person took over from the engaged policy (HG-DAgger's
+    interventions, ``interventions & engaged``); a demonstration driven by a person
+    from start to finish has none.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    actions = np.asarray(episode.actions, float).reshape(-1, 7)
+    t_step = np.arange(len(actions)) / 10
+    t_state = np.arange(len(episode.gripper)) / 10
+    with _PLOT_LOCK:
+        fig = Figure(figsize=(7, 5.2), dpi=80)
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(3, 1, sharex=True)
+        for k, name in enumerate(("dx", "dy", "dz")):
+            axes[0].plot(t_step, actions[:, k], label=name)
+        for k, name in enumerate(("dax", "day", "daz")):
+            axes[1].plot(t_step, actions[:, 3 + k], label=name)
+        axes[2].step(t_step, actions[:, 6], where="post", label="commanded closure")
+        axes[2].plot(t_state, np.asarray(episode.gripper, float)[:, 0], label="measured closure")
+        for ax, unit in zip(axes, ("delta XYZ (m)", "delta axis-angle (rad)", "gripper (1 = closed)")):
+            ax.set_ylabel(unit, fontsize=8)
+            ax.tick_params(labelsize=7)
+            ax.grid(alpha=0.3)
+            for step in np.flatnonzero(np.asarray(episode.interventions, bool) & np.asarray(episode.engaged, bool)):
+                ax.axvspan(step / 10, (step + 1) / 10, color="orange", alpha=0.15, lw=0)
+        axes[0].legend(fontsize=7, ncol=3, loc="upper right")
+        axes[1].legend(fontsize=7, ncol=3, loc="upper right")
+        axes[2].legend(fontsize=7, ncol=2, loc="upper right")
+        axes[2].set_xlabel("time (s); shaded: the person took over from the policy", fontsize=8)
+        fig.suptitle(str(episode.metadata.get("task", "")), fontsize=10)
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png")
+    return buf.getvalue()
+
+
+def _replay_states(episode: Episode) -> tuple[Any, list[np.ndarray], float]:
+    """Rebuild the episode's scene from its seed and re-simulate its actions: (env, qpos per state, max joint error)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    from bcz_lib.sim.env import make_env
+
+    meta = episode.metadata
+    env = make_env(meta["task"], distractors=meta.get("distractors") or 1, robot=int(meta.get("robot") or 0),
+                   seed=int(meta["seed"]), image_size=int(meta.get("image_size") or 64), render_images=False,
+                   max_steps=episode.length + 1)
+    try:
+        env.reset(seed=int(meta["seed"]))
+        qpos, joints = [env.data.qpos.copy()], [env.data.qpos[env.scene.arm_qpos].copy()]
+        for action in np.asarray(episode.actions):
+            env.step(action)
+            qpos.append(env.data.qpos.copy())
+            joints.append(env.data.qpos[env.scene.arm_qpos].copy())
+    except BaseException:
+        env.close()
+        raise
+    error = float(np.abs(np.asarray(joints) - np.asarray(episode.joints, float)).max(initial=0.0))
+    return env, qpos, error
+
+
+def _caption_page(text: str) -> str:
+    return ("<!DOCTYPE html><html><body style='font-family: sans-serif; color: #444; padding: 1em'>"
+            f"<p>{html.escape(text)}</p></body></html>")
+
+
+def replay_html(episode: Episode) -> str:
+    """A self-contained meshcat page replaying the episode (see the module docstring for what it shows)."""
+    meta = episode.metadata
+    if meta.get("seed") is None:
+        return _caption_page("No replay: this recording has no seed, so its scene cannot be rebuilt. "
+                             "The filmstrip and the animation show what the head camera saw.")
+    from bcz_lib.viewer import MeshcatScene
+
+    env, qpos, error = _replay_states(episode)
+    try:
+        with MeshcatScene(env.model, env.data) as scene:
+            scene.set_camera([1.6, -0.9, 0.9])
+            scene.record(qpos, fps=10)
+            page = scene.static_html()
+    finally:
+        env.close()
+    verdict = ("matches the recording" if error < 1e-3 else
+               "DRIFTS from the recording (the simulator or the scene changed since it was recorded; objects may differ)")
+    caption = (f"Re-simulated from seed {meta['seed']} (robot {meta.get('robot')}, distractors "
+               f"{meta.get('distractors')}) with the {episode.length} recorded actions; the arm {verdict}: "
+               f"max joint difference {error:.1e} rad. Drag to orbit; the animation controls are top right.")
+    overlay = ("<div id='replay-caption' style='position: fixed; left: 0; bottom: 0; right: 0; padding: 4px 8px; "
+               "background: rgba(255,255,255,0.85); font: 12px sans-serif; color: #222'>"
+               f"{html.escape(caption)}</div>")
+    return page.replace("</body>", overlay + "</body>", 1) if "</body>" in page else page + overlay
+
+
+# --------------------------------------------------------------------------- templates
+_BASE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{% block title %}{% endblock %} · BC-Z episode browser</title>
+<style>
+ body { font-family: system-ui, sans-serif; margin: 0 1.2em 1.2em; color: #222; font-size: 14px; }
+ header { border-bottom: 1px solid #ccc; padding: .5em 0; margin-bottom: .8em; }
+ header a { color: #225; text-decoration: none; font-weight: 600; }
+ h1 { font-size: 1.25em; margin: .3em 0; } h2 { font-size: 1.05em; margin: 1em 0 .4em; }
+ table { border-collapse: collapse; } td, th { border: 1px solid #ddd; padding: 2px 6px; text-align: left;
+ vertical-align: top; } th { background: #f3f3f3; } td.num { text-align: right; }
+ textarea { width: 100%; font-family: monospace; font-size: 13px; }
+ .error { background: #fde8e8; border: 1px solid #d99; padding: .5em; color: #800; white-space: pre-wrap; }
+ .banner { background: #e8f6e8; border: 1px solid #9c9; padding: .5em; }
+ .muted { color: #666; } .examples a { margin-right: .9em; white-space: nowrap; }
+ .cols { display: flex; gap: 1.5em; align-items: flex-start; } .left { flex: 0 0 420px; } .right { flex: 1; }
+ .label-1 { color: #060; font-weight: 600; } .label-0 { color: #900; font-weight: 600; }
+ form.inline { display: inline; } img { max-width: 100%; image-rendering: pixelated; }
+ .results { max-height: 70vh; overflow: auto; display: inline-block; }
+ pre.notes { white-space: pre-wrap; margin: 0; font-family: inherit; }
+</style></head><body>
+<header><a href="/">BC-Z episode browser</a> <span class="muted">· {{ catalog_path }}
+ · {{ n_episodes }} episodes · paper App. G, book chapter 2</span></header>
+{% block body %}{% endblock %}
+</body></html>"""
+
+_SEARCH = """{% extends "base.html" %}{% block title %}Search{% endblock %}{% block body %}
+<h1>Search the catalog with SQL</h1>
+<form method="get" action="/" id="search-form">
+<textarea name="sql" id="sql" rows="5" spellcheck="false">{{ result.sql }}</textarea><br>
+<button type="submit" id="run">Run (read-only)</button>
+<span class="muted">one statement over <code>episodes</code> and <code>edits</code>; at most {{ row_limit }} rows,
+{{ time_limit }} s; writes are refused</span>
+</form>
+<p class="examples">Examples:
+{% for name, ex in examples.items() %}<a href="/?example={{ name }}" title="{{ ex[1] }}">{{ ex[0] }}</a>{% endfor %}
+</p>
+{% if result.error %}<div class="error" id="error">{{ result.error }}</div>{% endif %}
+{% if result.rows is not none %}
+<p id="summary">{{ result.rows|length }} row{{ '' if result.rows|length == 1 else 's' }}
+{% if result.rows.truncated %}(<b>truncated</b>: more rows matched than the limit of {{ row_limit }}){% endif %}
+in {{ '%.0f'|format(result.elapsed_ms) }} ms.</p>
+<div class="results"><table id="results"><thead><tr>{% for c in result.rows.columns %}<th>{{ c }}</th>{% endfor %}</tr></thead>
+<tbody>{% for row in result.rows %}<tr>{% for v in row %}<td{% if v is number %} class="num"{% endif %}>
+{%- if loop.index0 in result.link_columns and v is integer -%}
+<a class="episode-link" href="/episode/{{ v }}">{{ v }}</a>{%- else -%}{{ cell(v) }}{%- endif -%}
+</td>{% endfor %}</tr>{% endfor %}</tbody></table></div>
+{% endif %}
+<h2>Columns</h2>
+{% for table, cols in schema.items() %}<p><code>{{ table }}</code>: <span class="muted">{{ cols|join(', ') }}</span></p>{% endfor %}
+{% endblock %}"""
+
+_EPISODE = """{% extends "base.html" %}{% block title %}Episode {{ row.id }}{% endblock %}{% block body %}
+<h1>Episode {{ row.id }}: {{ row.task }}</h1>
+{% if message %}<div class="banner" id="banner">{{ message }}</div>{% endif %}
+<div class="cols"><div class="left">
+<h2>Label</h2>
+<p>Catalog label: <span id="label" class="label-{{ row.success }}">{{ 'success' if row.success else 'failure' }}</span>
+{% if detector is not none %} · success detector: <b>{{ 'success' if detector else 'failure' }}</b>
+{% if detector != (row.success == 1) %} <span class="label-0">(they disagree)</span>{% endif %}{% endif %}</p>
+<form method="post" action="/episode/{{ row.id }}/success" class="inline">
+<input type="hidden" name="success" value="{{ 0 if row.success else 1 }}">
+<button type="submit" id="flip-success">Mark as {{ 'failure' if row.success else 'success' }}</button></form>
+<h2>Notes and flags</h2>
+{% if row.notes %}<pre class="notes" id="notes">{{ row.notes }}</pre>{% else %}<p class="muted" id="notes">none</p>{% endif %}
+<form method="post" action="/episode/{{ row.id }}/note">
+<input type="text" name="note" id="note" maxlength="{{ max_note }}" size="40" placeholder="a note, e.g. arm occludes the cup">
+<button type="submit" id="add-note">Add note</button></form>
+<form method="post" action="/episode/{{ row.id }}/flag"><select name="flag" id="flag">
+{% for f in flags %}<option value="{{ f }}">{{ f }}</option>{% endfor %}</select>
+<input type="hidden" name="action" value="set"><button type="submit" id="add-flag">Set flag</button></form>
+{% for f in current_flags %}<form method="post" action="/episode/{{ row.id }}/flag" class="inline">
+<input type="hidden" name="flag" value="{{ f }}"><input type="hidden" name="action" value="clear">
+<button type="submit" class="clear-flag">clear "{{ f }}"</button></form>{% endfor %}
+<h2>Undo</h2>
+{% if last_edit %}<form method="post" action="/undo"><input type="hidden" name="edit_id" value="{{ last_edit.edit_id }}">
+<button type="submit" id="undo">Undo edit {{ last_edit.edit_id }}</button>
+<span class="muted">the catalog's latest: episode {{ last_edit.episode_id }}, {{ last_edit.field }}
+{{ cell(last_edit.old_value) }} → {{ cell(last_edit.new_value) }}</span></form>
+{% else %}<p class="muted">nothing to undo</p>{% endif %}
+<h2>Edit history of this episode</h2>
+{% if history %}<table id="history"><tr><th>edit</th><th>when (UTC)</th><th>field</th><th>old</th><th>new</th><th></th></tr>
+{% for e in history %}<tr><td>{{ e.edit_id }}</td><td>{{ e.edited_at|replace('T', ' ')|replace('+00:00', '') }}</td><td>{{ e.field }}</td>
+<td>{{ cell(e.old_value) }}</td><td>{{ cell(e.new_value) }}</td><td>{{ 'undone' if e.undone else '' }}</td></tr>{% endfor %}
+</table>{% else %}<p class="muted">no edits yet</p>{% endif %}
+<h2>Metadata</h2>
+<table id="metadata">{% for k, v in row.items() %}<tr><th>{{ k }}</th><td>{{ cell(v) }}</td></tr>{% endfor %}
+{% for k, v in file_meta.items() %}<tr><th>{{ k }} <span class="muted">(file)</span></th><td>{{ cell(v) }}</td></tr>{% endfor %}
+</table>
+</div><div class="right">
+{% if file_problem %}<div class="error" id="file-problem">{{ file_problem }}</div>{% else %}
+<h2>Head camera</h2>
+<img id="filmstrip" src="/episode/{{ row.id }}/filmstrip.png" alt="filmstrip of episode {{ row.id }}">
+<div class="cols"><div><h2>Played at 10 frames/s</h2>
+<img id="animation" src="/episode/{{ row.id }}/play.gif" alt="episode {{ row.id }} played at 10 Hz" style="width: 256px">
+</div><div class="right"><details id="replay-box"><summary id="show-replay"><b>Replay in meshcat</b> (3-D; click to
+show or hide, remembered)</summary>
+<iframe id="replay" data-src="/episode/{{ row.id }}/replay.html" style="width: 100%; height: 256px; border: 1px solid #ccc"></iframe>
+</details>
+<p class="muted">The meshcat scene is rebuilt from the recorded seed and the recorded actions are re-simulated
+(episode files keep the robot's states, not the objects'); its caption says how closely the arm matches the recording.</p>
+</div></div>
+<script>
+(function () {
+  const box = document.getElementById("replay-box"), frame = document.getElementById("replay");
+  box.addEventListener("toggle", function () {
+    if (box.open && !frame.getAttribute("src")) frame.setAttribute("src", frame.dataset.src);
+    try { localStorage.setItem("bcz-replay-open", box.open ? "1" : ""); } catch (e) {}
+  });
+  try { if (localStorage.getItem("bcz-replay-open")) box.open = true; } catch (e) {}
+})();
+</script>
+<h2>Actions and gripper</h2>
+<img id="signals" src="/episode/{{ row.id }}/signals.png" alt="actions of episode {{ row.id }}">
+{% endif %}
+</div></div>
+{% endblock %}"""
+
+_ERROR = """{% extends "base.html" %}{% block title %}{{ code }} {{ name }}{% endblock %}{% block body %}
+<h1>{{ code }} {{ name }}</h1><div class="error" id="error">{{ message }}</div>
+<p><a href="/">back to the search</a></p>{% endblock %}"""
+
+TEMPLATES: dict[str, str] = {"base.html": _BASE, "search.html": _SEARCH, "episode.html": _EPISODE,
+                             "error.html": _ERROR}
+
+
+# --------------------------------------------------------------------------- request helpers
+def _catalog() -> Catalog:
+    """This request's catalog (sqlite connections are per thread; the server runs one thread per request)."""
+    if "catalog" not in g:
+        g.catalog = Catalog(current_app.config["BCZ_CATALOG"], create=False)
+    return g.catalog
+
+
+def _close_catalog(_exc: BaseException | None) -> None:
+    cat = g.pop("catalog", None)
+    if cat is not None:
+        cat.close()
+
+
+def _page(template: str, status: int = 200, **context: Any) -> tuple[str, int]:
+    cat = _catalog()
+    return render_template(template, catalog_path=str(cat.path), n_episodes=len(cat), cell=_cell, **context), status
+
+
+def _int_param(text: str | None, what: str) -> int | None:
+    """A positive integer parameter (``None`` when absent); anything else is a 400 naming it."""
+    if text is None:
+        return None
+    if not _ID.fullmatch(text.strip()):
+        raise BadRequest(f"{what} must be a positive integer, got {text[:40]!r}")
+    return int(text)
+
+
+def _episode_row(raw: str) -> dict[str, Any]:
+    """The catalog row of ``/episode/<raw>``: 400 for a malformed id, 404 for an unknown one."""
+    if not _ID.fullmatch(raw):
+        raise BadRequest(f"episode ids are positive integers (like /episode/12), not {raw[:40]!r}")
+    try:
+        return _catalog().get(int(raw))
+    except KeyError:
+        span = _catalog().query("SELECT MIN(id), MAX(id) FROM episodes")[0]
+        known = f"its ids run from {span[0]} to {span[1]}" if span[0] is not None else "it is empty"
+        raise NotFound(f"there is no episode {raw} in this catalog ({known})") from None
+
+
+def _load(raw: str) -> tuple[Path, Episode]:
+    """The episode file of ``/episode/<raw>``: 404 when missing, 422 when corrupt."""
+    row = _episode_row(raw)
+    path = _catalog().abspath(row["path"])
+    try:
+        return path, read_episode(path)
+    except FileNotFoundError:
+        raise NotFound(f"episode {raw}'s file {row['path']} is missing (`bcz db check` lists every problem)") from None
+    except CorruptEpisodeError as e:
+        raise UnprocessableEntity(str(e)) from None
+
+
+def _asset(raw: str, make: Callable[[Path, Episode], bytes | str], mimetype: str) -> Response:
+    """A picture or page made from the episode file alone: cached by file version, revalidated by ETag.
+
+    Re-annotation never changes the file, so these are made once per file version.
+    """
+    row = _episode_row(raw)
+    path = _catalog().abspath(row["path"])
+    try:
+        stat = path.stat()
+    except FileNotFoundError:
+        raise NotFound(f"episode {raw}'s file {row['path']} is missing (`bcz db check` lists every problem)") from None
+    key = (make.__name__, str(path.resolve()), stat.st_mtime_ns, stat.st_size)
+    etag = hashlib.sha1(repr(key).encode()).hexdigest()[:20]
+    if etag in request.if_none_match:
+        return Response(status=304, headers={"ETag": f'"{etag}"', "Cache-Control": "no-cache"})
+    with _ASSET_LOCKS[make.__name__]:
+        if key not in _ASSET_CACHE:
+            _ASSET_CACHE[key] = make(*_load(raw))
+            while len(_ASSET_CACHE) > _ASSET_CACHE_SIZE:
+                _ASSET_CACHE.popitem(last=False)
+        _ASSET_CACHE.move_to_end(key)
+        data = _ASSET_CACHE[key]
+    response = Response(data, mimetype=mimetype, headers={"Cache-Control": "no-cache"})
+    response.set_etag(etag)
+    return response
+
+
+# --------------------------------------------------------------------------- views
+def search_view() -> tuple[str, int]:
+    """``GET /``: the SQL box, the examples, and the result of ``?sql=`` or ``?example=``."""
+    cat = _catalog()
+    examples = example_queries(cat)
+    name, sql = request.args.get("example"), request.args.get("sql")
+    if name is not None:
+        if name not in examples:
+            raise BadRequest(f"there is no example query {name[:40]!r}; the examples are: {', '.join(examples)}")
+        sql = examples[name][1]
+    result = run_search(cat, examples["recent"][1] if sql is None else sql)
+    schema = {t: [r[1] for r in cat.query(f"PRAGMA table_info({t})")] for t in ("episodes", "edits")}
+    return _page("search.html", result.status, result=result, examples=examples, schema=schema,
+                 row_limit=ROW_LIMIT, time_limit=TIME_LIMIT_S)
+
+
+def _edit_message(cat: Catalog, edit_id: int, verb: str) -> str:
+    rows = cat.query("SELECT episode_id, field, old_value, new_value FROM edits WHERE edit_id = ?", (edit_id,))
+    if not rows:
+        raise BadRequest(f"there is no edit {edit_id} in this catalog")
+    episode_id, field_name, old, new = rows[0]
+    old, new = (_cell(v).replace("\n", " | ") or "(empty)" for v in (old, new))
+    if verb == "undone":
+        return f"Undid edit {edit_id}: episode {episode_id}'s {field_name} is back to {old} (was {new})."
+    return (f"Saved edit {edit_id}: episode {episode_id}'s {field_name} {old} → {new}. "
+            "It is in the catalog now (`bcz db query`), logged with its old value; Undo reverts it.")
+
+
+def episode_view(raw: str) -> tuple[str, int]:
+    """``GET /episode/<id>``: metadata, pictures, replay and the re-annotation forms."""
+    cat = _catalog()
+    row = _episode_row(raw)
+    message = None
+    for param, verb in (("edit", "saved"), ("undone", "undone")):
+        edit_id = _int_param(request.args.get(param), param)
+        if edit_id is not None:
+            message = _edit_message(cat, edit_id, verb)
+    file_meta: dict[str, Any] = {}
+    file_problem = None
+    try:
+        meta = read_metadata(cat.abspath(row["path"]))
+        file_meta = {k: v for k, v in sorted(meta.items()) if k not in row}
+        file_meta["success (label at recording)"] = meta.get("success")
+    except FileNotFoundError:
+        file_problem = f"The episode file {row['path']} is missing (`bcz db check` lists every problem)."
+    except CorruptEpisodeError as e:
+        file_problem = str(e)
+    history = cat.query("SELECT edit_id, edited_at, field, old_value, new_value, undone FROM edits "
+                        "WHERE episode_id = ? ORDER BY edit_id DESC LIMIT 50", (row["id"],)).dicts()
+    return _page("episode.html", row=row, message=message, detector=file_meta.get("detector_success"),
+                 file_meta=file_meta, file_problem=file_problem, history=history, last_edit=cat.last_edit(),
+                 flags=FLAGS, current_flags=cat.flags(row["id"]), max_note=MAX_NOTE_CHARS)
+
+
+def _filmstrip(_path: Path, episode: Episode) -> bytes:
+    return filmstrip_png(episode)
+
+
+def _animation(_path: Path, episode: Episode) -> bytes:
+    return animation_gif(episode)
+
+
+def _signals(_path: Path, episode: Episode) -> bytes:
+    return signals_png(episode)
+
+
+def _replay(_path: Path, episode: Episode) -> str:
+    return replay_html(episode)
+
+
+def filmstrip_view(raw: str) -> Response:
+    return _asset(raw, _filmstrip, "image/png")
+
+
+def animation_view(raw: str) -> Response:
+    return _asset(raw, _animation, "image/gif")
+
+
+def signals_view(raw: str) -> Response:
+    return _asset(raw, _signals, "image/png")
+
+
+def replay_view(raw: str) -> Response:
+    return _asset(raw, _replay, "text/html")
+
+
+def _after_edit(episode_id: int, edit_id: int | None) -> Response:
+    target = f"/episode/{episode_id}" + (f"?edit={edit_id}" if edit_id is not None else "")
+    return redirect(target, code=303)
+
+
+def _form(name: str) -> str:
+    value = request.form.get(name)
+    if value is None:
+        raise BadRequest(f"the form lacks the field {name!r}")
+    return value
+
+
+def success_view(raw: str) -> Response:
+    """``POST /episode/<id>/success`` (``success=0|1``): relabel, logged."""
+    row = _episode_row(raw)
+    value = _form("success").strip()
+    if value not in ("0", "1"):
+        raise BadRequest(f"success must be 0 or 1, got {value[:20]!r}")
+    return _after_edit(row["id"], _catalog().relabel(row["id"], int(value)))
+
+
+def note_view(raw: str) -> Response:
+    """``POST /episode/<id>/note`` (``note=TEXT``): append a note line, logged."""
+    row = _episode_row(raw)
+    try:
+        edit_id = _catalog().add_note(row["id"], _form("note"))
+    except ValueError as e:
+        raise BadRequest(str(e)) from None
+    return _after_edit(row["id"], edit_id)
+
+
+def flag_view(raw: str) -> Response:
+    """``POST /episode/<id>/flag`` (``flag=NAME``, ``action=set|clear``): set or clear a flag, logged."""
+    row = _episode_row(raw)
+    action = request.form.get("action", "set")
+    if action not in ("set", "clear"):
+        raise BadRequest(f"action must be 'set' or 'clear', got {action[:20]!r}")
+    try:
+        edit_id = _catalog().set_flag(row["id"], _form("flag"), on=action == "set")
+    except ValueError as e:
+        raise BadRequest(str(e)) from None
+    return _after_edit(row["id"], edit_id)
+
+
+def undo_view() -> Response:
+    """``POST /undo`` (``edit_id=N``): undo the catalog's most recent edit, if it still is N."""
+    edit_id = _int_param(_form("edit_id"), "edit_id")
+    try:
+        done = _catalog().undo_last_edit(expect=edit_id)
+    except EditConflictError as e:
+        raise Conflict(str(e)) from None
+    return redirect(f"/episode/{done['episode_id']}?undone={done['edit_id']}", code=303)
+
+
+def error_view(error: HTTPException) -> tuple[str, int]:
+    """Every 4xx/5xx as a page with the message (never a traceback)."""
+    message = error.description or error.name
+    try:
+        return _page("error.html", error.code or 500, code=error.code, name=error.name, message=message)
+    except Exception:  # noqa: BLE001 - e.g. the catalog vanished: still answer plainly
+        return f"{error.code} {error.name}: {html.escape(str(message))}", error.code or 500
+
+
+def crash_view(error: Exception) -> tuple[str, int]:
+    """An unexpected error: logged with its traceback on the server, a one-line message in the page."""
+    current_app.logger.exception("error while serving %s", request.path)
+    return error_view(InternalServerError(f"the browser hit an internal error ({type(error).__name__}: {error}); "
+                                          "the server's log has the details"))
+
+
+def _is_loopback(host: str) -> bool:
+    name = host.strip("[]")
+    if name == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(name).is_loopback
+    except ValueError:
+        return False
+
+
+def _host_name(host_header: str) -> str:
+    """``127.0.0.1:8765`` -> ``127.0.0.1``; ``[::1]:8765`` -> ``::1``."""
+    if host_header.startswith("["):
+        return host_header[1:].split("]", 1)[0]
+    return host_header.rsplit(":", 1)[0] if host_header.count(":") == 1 else host_header
+
+
+def guard_request() -> None:
+    """Refuse cross-site form posts and (on loopback) other host names (DNS rebinding)."""
+    if current_app.config["BCZ_LOOPBACK_ONLY"] and not _is_loopback(_host_name(request.host)):
+        raise Forbidden(f"this browser serves loopback only; refused the host name {request.host[:60]!r}")
+    origin = request.headers.get("Origin")
+    if request.method == "POST" and origin not in (None, "null") and origin.rstrip("/") != request.host_url.rstrip("/"):
+        raise Forbidden(f"refused a form posted from another site ({origin[:60]!r})")
+
+
+def create_app(catalog: str | os.PathLike, *, loopback_only: bool = True) -> Flask:
+    """The Flask application browsing ``catalog`` (a ``.sqlite`` file or its dataset directory).
+
+    ``FileNotFoundError`` when there is no catalog there. Debug mode is off.
+    """
+    with Catalog(catalog, create=False) as cat:
+        path = cat.path.resolve()
+    app = Flask(__name__)
+    app.jinja_loader = DictLoader(TEMPLATES)
+    app.config.update(BCZ_CATALOG=str(path), BCZ_LOOPBACK_ONLY=bool(loopback_only), DEBUG=False,
+                      MAX_CONTENT_LENGTH=64 * 1024, PROPAGATE_EXCEPTIONS=False)
+    app.before_request(guard_request)
+    app.teardown_appcontext(_close_catalog)
+    app.register_error_handler(HTTPException, error_view)
+    app.register_error_handler(Exception, crash_view)
+    routes: list[tuple[str, Callable[..., Any], tuple[str, ...]]] = [
+        ("/", search_view, ("GET",)),
+        ("/episode/<raw>", episode_view, ("GET",)),
+        ("/episode/<raw>/filmstrip.png", filmstrip_view, ("GET",)),
+        ("/episode/<raw>/play.gif", animation_view, ("GET",)),
+        ("/episode/<raw>/signals.png", signals_view, ("GET",)),
+        ("/episode/<raw>/replay.html", replay_view, ("GET",)),
+        ("/episode/<raw>/success", success_view, ("POST",)),
+        ("/episode/<raw>/note", note_view, ("POST",)),
+        ("/episode/<raw>/flag", flag_view, ("POST",)),
+        ("/undo", undo_view, ("POST",)),
+    ]
+    for rule, view, methods in routes:
+        app.add_url_rule(rule, view.__name__, view, methods=list(methods))
+    return app
+
+
+# --------------------------------------------------------------------------- serving
+def _listen(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port`` (0: a free port)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind((host.strip("[]"), port))
+        sock.listen(128)
+    except OSError:
+        sock.close()
+        raise
+    return sock
+
+
+class _QuietHandler(WSGIRequestHandler):
+    """No line per request (a notebook cell, the tests); errors are still logged."""
+
+    def log_request(self, code: int | str = "-", size: int | str = "-") -> None:
+        pass
+
+
+class BrowserServer:
+    """The browser on ``host:port`` (0: a free port) in a background thread; ``close()`` stops it.
+
+    >>> with BrowserServer("data/demos") as server:   # doctest: +SKIP
+    ...     urllib.request.urlopen(server.url).read()
+    """
+
+    def __init__(self, catalog: str | os.PathLike, host: str = "127.0.0.1", port: int = 0, *,
+                 log_requests: bool = False) -> None:
+        self.app = create_app(catalog, loopback_only=_is_loopback(host))
+        sock = _listen(host, int(port))  # an OSError here (port in use), not werkzeug's sys.exit
+        handler = WSGIRequestHandler if log_requests else _QuietHandler
+        try:
+            self._server = make_server(host, sock.getsockname()[1], self.app, threaded=True, fd=sock.fileno(),
+                                       request_handler=handler)
+        finally:
+            sock.close()  # werkzeug serves a duplicate of the descriptor
+        self.host, self.port = host, int(self._server.server_address[1])
+        shown = f"[{host}]" if ":" in host else host
+        self.url = f"http://{shown}:{self.port}/"
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> "BrowserServer":
+        """Serve in a daemon thread (returns at once)."""
+        self._thread = threading.Thread(target=self._server.serve_forever, name="bcz-browse", daemon=True)
+        self._thread.start()
+        return self
+
+    def serve_forever(self) -> None:
+        """Serve in this thread until interrupted (the CLI)."""
+        self._server.serve_forever()
+
+    def close(self) -> None:
+        """Stop serving and release the port (safe to call twice)."""
+        if self._thread is not None:
+            self._server.shutdown()
+            self._thread.join(timeout=10)
+            self._thread = None
+        self._server.server_close()
+
+    def __enter__(self) -> "BrowserServer":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------- a real browser
+CHROMIUM_ARGS: tuple[str, ...] = (
+    "--headless=new", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
+    "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
+    "--hide-scrollbars")
+
+
+def chromium_driver(width: int = 1280, height: int = 900) -> "WebDriver":
+    """Headless Debian ``chromium`` under ``chromedriver`` through selenium (never downloads a driver).
+
+    ``RuntimeError`` naming the fix when chromium, chromedriver or selenium is missing.
+    """
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if browser is None or driver is None:
+        raise RuntimeError("headless screenshots need Debian's chromium and chromium-driver: "
+                           "run `bash .ci/install_chromium.sh` (as root)")
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.service import Service
+    except ImportError:
+        raise RuntimeError("headless screenshots need selenium: `pip install -e '.[dev]'`") from None
+    options = webdriver.ChromeOptions()
+    options.binary_location = browser
+    for arg in (*CHROMIUM_ARGS, f"--window-size={int(width)},{int(height)}"):
+        options.add_argument(arg)
+    return webdriver.Chrome(service=Service(driver), options=options)
+
+
+def wait_for(driver: "WebDriver", css: str, timeout: float = 20.0) -> Any:
+    """The first element matching ``css``, once it is in the page."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    return WebDriverWait(driver, timeout).until(ec.presence_of_element_located((By.CSS_SELECTOR, css)))
+
+
+def click_and_wait(driver: "WebDriver", element_id: str, css: str = "body", timeout: float = 20.0) -> Any:
+    """Click the element ``#element_id`` (a form's button), wait for the next page, return its ``css`` element."""
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support import expected_conditions as ec
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    old = driver.find_element(By.TAG_NAME, "html")
+    driver.find_element(By.ID, element_id).click()
+    WebDriverWait(driver, timeout).until(ec.staleness_of(old))
+    return wait_for(driver, css, timeout)
+
+
+def wait_for_images(driver: "WebDriver", timeout: float = 20.0) -> None:
+    """Wait until every image of the page is loaded and decoded."""
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    WebDriverWait(driver, timeout).until(lambda d: d.execute_script(
+        "return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)"))
+
+
+def _set_replay_open(driver: "WebDriver", is_open: bool) -> None:
+    from selenium.webdriver.common.by import By
+
+    currently_open = driver.find_element(By.ID, "replay-box").get_attribute("open") is not None
+    if currently_open != is_open:
+        driver.find_element(By.ID, "show-replay").click()
+
+
+def _wait_replay(driver: "WebDriver", timeout: float = 30.0) -> None:
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    WebDriverWait(driver, timeout).until(lambda d: d.execute_script(
+        "const f = document.getElementById('replay'); const doc = f && f.contentDocument;"
+        "return !f || (doc && doc.readyState === 'complete' && doc.body && doc.body.children.length > 0)"))
+    time.sleep(1.5)  # let three.js draw the first frames
+
+
+def _save_small_png(driver: "WebDriver", path: Path) -> Path:
+    """A screenshot as a 256-colour PNG (a third of the size of the full-colour one)."""
+    from PIL import Image
+
+    image = Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB")
+    image.quantize(colors=256).save(path, format="PNG", optimize=True)
+    return path
+
+
+def take_screenshots(driver: "WebDriver", base_url: str, out_dir: str | os.PathLike,
+                     episode_id: int | None = None) -> list[Path]:
+    """Drive the browser through a search, an episode and a re-annotation; write :data:`SCREENSHOTS`.
+
+    ``episode_id``: the episode to open and re-annotate (default: the first one the
+    search lists). The re-annotation (the flag "wrong label", then flipping the
+    label) is undone at the end through the page's Undo button, so the catalog's
+    labels end as they started (its ``edits`` log keeps the undone rows).
+    """
+    from selenium.webdriver.common.by import By
+    from selenium.webdriver.support.ui import Select
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    base = base_url.rstrip("/")
+    driver.set_window_size(1280, 820)
+    driver.get(base + "/?example=longest")
+    wait_for(driver, "#results a.episode-link")
+    paths = [_save_small_png(driver, out / SCREENSHOTS[0])]
+    driver.set_window_size(1280, 1250)
+    first = driver.find_element(By.CSS_SELECTOR, "#results a.episode-link").get_attribute("href")
+    driver.get(first if episode_id is None else f"{base}/episode/{int(episode_id)}")
+    wait_for(driver, "#filmstrip")
+    wait_for_images(driver)
+    _set_replay_open(driver, True)
+    _wait_replay(driver)
+    paths.append(_save_small_png(driver, out / SCREENSHOTS[1]))
+    _set_replay_open(driver, False)
+    Select(driver.find_element(By.ID, "flag")).select_by_visible_text("wrong label")
+    click_and_wait(driver, "add-flag", "#banner")
+    click_and_wait(driver, "flip-success", "#banner")
+    wait_for_images(driver)
+    driver.set_window_size(1280, 820)
+    paths.append(_save_small_png(driver, out / SCREENSHOTS[2]))
+    for _ in range(2):
+        click_and_wait(driver, "undo", "#banner")
+    return paths
+
+
+def collect_demo_catalog(directory: str | os.PathLike, *, expert: str = "scripted", episodes_per_task: int = 2,
+                         max_steps: int | None = None) -> Path:
+    """A small seeded dataset for screenshots and trying the browser (3 tasks, some mislabelled); its catalog."""
+    from bcz_lib.collect import collect
+
+    tasks = ["pick up the ceramic cup", "knock the eraser over", "place the pepper in the ceramic bowl"]
+    res = collect(tasks, episodes_per_task, directory, expert=expert, image_size=64, seed=3, mislabel_rate=0.3,
+                  max_steps=max_steps, progress=False)
+    return Path(res.catalog)
+
+
+def write_screenshots(out_dir: str | os.PathLike, catalog: str | os.PathLike | None = None) -> list[Path]:
+    """Screenshots of the browser on ``catalog`` (default: a fresh demo dataset in a temp dir)."""
+    from bcz_lib.catalog import mislabelled_episodes
+
+    with tempfile.TemporaryDirectory(prefix="bcz-browse-") as tmp:
+        if catalog is None:
+            print("collecting a small demo dataset (3 tasks x 2 episodes) ...", flush=True)
+            catalog = collect_demo_catalog(tmp)
+        with Catalog(catalog, create=False) as cat:  # re-annotate a mislabelled one, if there is one
+            wrong = mislabelled_episodes(cat)
+        with BrowserServer(catalog) as server:
+            driver = chromium_driver()
+            try:
+                return take_screenshots(driver, server.url, out_dir, wrong[0] if wrong else None)
+            finally:
+                driver.quit()
+
+
+# --------------------------------------------------------------------------- CLI
+def cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``bcz browse``."""
+    parser.add_argument("--catalog", "--db", dest="catalog", default=None,
+                        help="catalog file, or the dataset directory holding catalog.sqlite (default data/demos)")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1: this machine only; anything else is "
+                             "reachable by others and has no authentication)")
+    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
+                        help=f"port (default {DEFAULT_PORT}; 0 picks a free one)")
+    parser.add_argument("--screenshots", metavar="DIR", default=None,
+                        help="instead of serving: drive headless chromium through a search, an episode and a "
+                             "re-annotation and write search.png, episode.png, reannotate.png into DIR "
+                             "(on --catalog if given, else on a freshly collected demo dataset)")
+
+
+def cli_main(args: argparse.Namespace) -> int:
+    """``bcz browse``: serve the episode browser until Ctrl-C (exit 2 on a bad catalog, host or port)."""
+    if args.screenshots is not None:
+        try:
+            paths = write_screenshots(args.screenshots, args.catalog)
+        except (RuntimeError, FileNotFoundError) as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        for p in paths:
+            print(f"wrote {p} ({p.stat().st_size // 1024} KiB)")
+        return 0
+    if not 0 <= args.port <= 65535:
+        print(f"error: --port must be in 0..65535, got {args.port}", file=sys.stderr)
+        return 2
+    try:
+        server = BrowserServer(args.catalog or "data/demos", host=args.host, port=args.port, log_requests=True)
+    except FileNotFoundError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # port in use, address not available
+        print(f"error: cannot listen on {args.host}:{args.port}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    if not _is_loopback(args.host):
+        print(f"warning: listening on {args.host}, not loopback: anyone who can reach this machine can read "
+              "and re-annotate the catalog (there is no authentication)", file=sys.stderr)
+    print(f"bcz browse: {server.app.config['BCZ_CATALOG']} at {server.url}  (Ctrl-C stops it)", flush=True)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None  # `kill PID` = Ctrl-C
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
+        server.close()
+    print("bcz browse: stopped", flush=True)
+    return 0
+
+
+def _interrupt(_signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+if __name__ == "__main__":
+    from bcz_lib.cli import main
+
+    sys.exit(main(["browse", *sys.argv[1:]]))
