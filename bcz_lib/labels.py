@@ -37,8 +37,17 @@ An action is ``[dx, dy, dz, dax, day, daz, gripper]``:
   [0, pi]) of the **world-frame** delta ``R_delta = R[t+N] @ R[t].T``, so that
   ``R[t+N] = R_delta @ R[t]`` -- exactly how the controller composes an action
   with the current target (``target_rot = rotvec_to_mat(daa) @ base_rot``).
-* ``gripper``: the *absolute* closure target in [0, 1] (1 = closed), the
-  measured closure of state ``t+N`` -- not a difference.
+* ``gripper``: the *absolute* closure target in [0, 1] (1 = closed) -- not a
+  difference. :func:`action_targets` takes it from whatever closure array it
+  is given (``gripper[t+N]``); :func:`labels_for_episode` gives it the
+  closure the operator *commanded* into state ``t+N`` (the recorded action's
+  last component), not the *measured* closure. The two differ exactly when it
+  matters: a hand closed on the bottle measures 0.23, because the bottle stops
+  the fingers, while the operator commanded 1.0. A policy taught the measured
+  value commands a loose 0.23 and the bottle slips out -- the book's first
+  21-task policies grasped nothing for this reason (chapter 4, "what we
+  tried"). The *horizons* still use the measured closure: a gripper change
+  is detected where the fingers actually moved.
 
 Quaternions are ``(w, x, y, z)`` as MuJoCo and the environment record them;
 they need not be unit (they are normalised) and ``q`` and ``-q`` give the same
@@ -348,7 +357,8 @@ def action_targets(ee_pos: np.ndarray, ee_quat: np.ndarray, gripper: np.ndarray,
 def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["adaptive", "fixed"] = "adaptive",
                        n: int = 1, *, trajectory_length: int = TRAJECTORY_LENGTH,
                        joint_threshold: float = JOINT_THRESHOLD,
-                       gripper_threshold: float = GRIPPER_THRESHOLD) -> ActionTargets:
+                       gripper_threshold: float = GRIPPER_THRESHOLD,
+                       gripper_target: Literal["command", "measured"] = "command") -> ActionTargets:
     """Horizons and targets of one recorded episode (chapter 3; paper §5.2, App. C).
 
     ``episode`` is a mapping (a dict, an opened ``.npz``) or an object with
@@ -359,11 +369,16 @@ def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["a
     and the final one (no future) is never kept. ``mode="adaptive"`` uses
     :func:`adaptive_horizons` with the given thresholds; ``mode="fixed"`` uses
     :func:`fixed_horizons` with ``n`` (the ablation; N = 1 is the paper's "no
-    adaptive state-diff").
+    adaptive state-diff"). ``gripper_target="command"`` (default) labels the
+    gripper with the closure the operator commanded (:func:`commanded_closure`,
+    when the episode has ``actions``), ``"measured"`` with the measured one
+    (see the module docstring for why the policy must learn the command).
     """
     def get(name: str) -> Any:
         return episode.get(name) if isinstance(episode, Mapping) else getattr(episode, name, None)
 
+    if gripper_target not in ("command", "measured"):
+        raise ValueError(f"gripper_target must be 'command' or 'measured', got {gripper_target!r}")
     needed = ("ee_pos", "ee_quat", "gripper") + (("joints",) if mode == "adaptive" else ())
     missing = [name for name in needed if get(name) is None]
     if missing:
@@ -374,7 +389,25 @@ def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["a
         horizons = fixed_horizons(np.asarray(get("ee_pos")).shape[0], n)
     else:
         raise ValueError(f"mode must be 'adaptive' or 'fixed', got {mode!r}")
-    return action_targets(get("ee_pos"), get("ee_quat"), get("gripper"), horizons, trajectory_length)
+    target = get("gripper")
+    if gripper_target == "command" and get("actions") is not None:
+        target = commanded_closure(get("actions"), np.asarray(get("ee_pos")).shape[0])
+    return action_targets(get("ee_pos"), get("ee_quat"), target, horizons, trajectory_length)
+
+
+def commanded_closure(actions: np.ndarray, states: int) -> np.ndarray:
+    """(S,) the gripper closure commanded into each state: ``actions[s - 1, 6]`` for ``s >= 1`` (chapter 3).
+
+    State 0 (nothing commanded yet) takes the first command. ``actions`` is the
+    episode's (T, 7) record and ``states`` its S = T + 1 states.
+    """
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 7 or a.shape[0] != states - 1:
+        raise ValueError(f"actions must have shape ({states - 1}, 7) for {states} states, got {a.shape}")
+    closure = a[:, 6]
+    if closure.size == 0:
+        return np.zeros(states)
+    return np.clip(np.r_[closure[:1], closure], 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- 4. exercise checks
