@@ -319,6 +319,9 @@ def _caption_page(text: str) -> str:
 def replay_html(episode: Episode) -> str:
     """A self-contained meshcat page replaying the episode (see the module docstring for what it shows)."""
     meta = episode.metadata
+    if meta.get("kind") == "human" or meta.get("has_actions") is False:
+        return _caption_page("No replay: this is a human video (chapter 6) -- a floating hand, no robot actions to "
+                             "re-simulate. The filmstrip and the animation show what the webcam saw.")
     if meta.get("seed") is None:
         return _caption_page("No replay: this recording has no seed, so its scene cannot be rebuilt. "
                              "The filmstrip and the animation show what the head camera saw.")

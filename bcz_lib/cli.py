@@ -20,8 +20,12 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("collect", "bcz_lib.collect", "collect expert demonstrations, resumable and parallel (ch 2)"),
     ("db", "bcz_lib.catalog", "query, relabel, undo and check the episode catalog (ch 2)"),
     ("browse", "bcz_lib.browse", "the episode browser: SQL search, watch and re-annotate episodes in a web page (ch 2)"),
+    ("human-videos", "bcz_lib.human_videos", "record human videos: a floating hand, 5x faster, many viewpoints (ch 6)"),
+    ("train-video", "bcz_lib.video_encoder",
+     "video encoder (ch 6): train it, compute task vectors, measure video accuracy"),
     ("train", "bcz_lib.train", "train the FiLM ResNet-18 policy; resumable (`--resume RUN_DIR`) (ch 4)"),
     ("eval", "bcz_lib.evaluate", "closed-loop evaluation: success per task with std and Wilson interval (ch 4, 7)"),
+    ("dagger", "bcz_lib.dagger", "shared autonomy and HG-DAgger: the policy drives, a supervisor takes over, retrain (ch 5)"),
     ("reproduce", "bcz_lib.reproduce", "regenerate data/ stage by stage: demos, training, evaluation (--list)"),
 ]
 

@@ -244,6 +244,23 @@ def _manifest(specs_args: dict, out: Path) -> None:
     os.replace(tmp, path)
 
 
+def open_collection(out: Path, cfg: dict) -> Any:
+    """The catalog of the dataset directory ``out`` for a collection made with ``cfg`` (chapters 2, 6).
+
+    Refuses a directory collected with other arguments (its manifest), creates
+    ``episodes/``, deletes the temporary files a killed writer left behind,
+    and opens (or creates) the catalog.
+    """
+    from bcz_lib.catalog import Catalog
+
+    _manifest(cfg, out)
+    (out / EPISODE_DIR).mkdir(exist_ok=True)
+    for p in (out / EPISODE_DIR).iterdir():  # debris of a killed writer
+        if is_temp_file(p):
+            p.unlink(missing_ok=True)
+    return Catalog(out)
+
+
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
             distractors: int | str = "4-5", image_size: int = 64, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
@@ -255,7 +272,6 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
     """
     from tqdm import tqdm
 
-    from bcz_lib.catalog import Catalog
     from bcz_lib.sim.env import parse_distractors
 
     resolved = [get_task(t) for t in tasks]  # unknown sentences fail here, before any work
@@ -285,15 +301,8 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
            "distractors": distractors, "image_size": int(image_size), "expert": expert,
            "max_steps": None if max_steps is None else int(max_steps), "split": split,
            "mislabel_rate": float(mislabel_rate)}
-    _manifest(cfg, out)
     specs = schedule(resolved, episodes_per_task, seed, split=split, mislabel_rate=mislabel_rate)
-
-    (out / EPISODE_DIR).mkdir(exist_ok=True)
-    for p in (out / EPISODE_DIR).iterdir():  # debris of a killed writer
-        if is_temp_file(p):
-            p.unlink(missing_ok=True)
-
-    cat = Catalog(out)
+    cat = open_collection(out, cfg)
     try:
         catalogued = cat.paths()
         already = recovered = repaired = 0

@@ -11,7 +11,8 @@ Read top to bottom:
 1. :meth:`TrainingSet.from_catalog` -- select episodes with a catalog query
    (tasks, kind, success label, split), read them, label every state
    (``labels="adaptive"`` or the ``"fixed"`` N ablation) and keep the states
-   that have a label. **Held-out tasks are refused**: naming one raises
+   that have a label (of a shared-autonomy ``hgdagger`` episode, only the
+   supervisor's intervention steps: chapter 5). **Held-out tasks are refused**: naming one raises
    :class:`HeldoutTaskError`, and a selection that would contain one raises
    too, so zero-shot evaluation (§6) never sees a trained-on sentence.
 2. The arrays of a :class:`TrainingSet`, one row per kept state::
@@ -196,7 +197,8 @@ class TrainingSet:
                      kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
                      split: str | None = "train", labels: Literal["adaptive", "fixed"] = "adaptive", n: int = 1,
                      image_size: int | None = None, trajectory_length: int = TRAJECTORY_LENGTH,
-                     progress: bool = False) -> "TrainingSet":
+                     progress: bool = False,
+                     hgdagger_steps: Literal["interventions", "all"] = "interventions") -> "TrainingSet":
         """Query the catalog, read the episodes, label and keep their states (chapter 3; §5.2, App. C).
 
         Parameters
@@ -216,11 +218,19 @@ class TrainingSet:
             Store frames resized to this side (compact; e.g. the augmentation's
             :attr:`~bcz_lib.augment.AugmentConfig.resize_to`); ``None`` keeps the
             recorded size (episodes of different sizes then need one).
+        hgdagger_steps
+            Which states of an ``hgdagger`` episode (shared autonomy, chapter 5)
+            are kept: ``"interventions"`` (default) only those where the
+            supervisor held the clutch -- HG-DAgger aggregates the corrections,
+            not the policy's own actions (paper §4) -- or ``"all"``. Expert
+            episodes always keep every labelled state.
         """
         from tqdm import tqdm
 
         from bcz_lib.episodes import read_episode
 
+        if hgdagger_steps not in ("interventions", "all"):
+            raise DatasetError(f"hgdagger_steps must be 'interventions' or 'all', got {hgdagger_steps!r}")
         rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split)
         sentences = tuple(dict.fromkeys(r["task"] for r in rows))
         slot_of = {s: i for i, s in enumerate(sentences)}
@@ -234,6 +244,8 @@ class TrainingSet:
             episode = read_episode(row["abspath"])
             targets = labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
             kept = np.flatnonzero(targets.keep)  # the final state (no future) is never kept
+            if row["kind"] == "hgdagger" and hgdagger_steps == "interventions":
+                kept = kept[np.asarray(episode.interventions, bool)[kept]]  # the supervisor's steps only
             images = episode.images[kept]
             if image_size is not None:
                 images = _resize_frames(images, int(image_size))
@@ -341,7 +353,8 @@ def embedding_table(sentences: Sequence[str], conditioning: Conditioning = "lang
     ``"language"``: the frozen sentence encoder (384-d;
     :class:`bcz_lib.language.SentenceEncoder`, cached per sentence; pass
     ``encoder`` to reuse one). ``"onehot"``: ``one_hot(task_index)`` over the
-    100 training tasks. Held-out sentences are refused for one-hot (they have
+    100 training tasks. ``"video"``: ``encoder`` holds frozen task vectors
+    (:class:`bcz_lib.video_encoder.TaskVectors`, chapter 6). Held-out sentences are refused for one-hot (they have
     no id) and asserted absent here for both (this table is for training).
     """
     heldout = [s for s in sentences if is_heldout(s)]
@@ -350,13 +363,17 @@ def embedding_table(sentences: Sequence[str], conditioning: Conditioning = "lang
         from bcz_lib.language import one_hot
 
         return one_hot(np.asarray([task_index(s) for s in sentences], np.int64))
+    if conditioning == "video":
+        if encoder is None:
+            raise DatasetError("video conditioning needs task vectors (bcz_lib.video_encoder.TaskVectors) as encoder")
+        return np.asarray(encoder.embed(list(sentences)), np.float32)
     if conditioning == "language":
         if encoder is None:
             from bcz_lib.language import SentenceEncoder
 
             encoder = SentenceEncoder()
         return np.asarray(encoder.embed(list(sentences)), np.float32)
-    raise DatasetError(f"conditioning must be 'language' or 'onehot', got {conditioning!r}")
+    raise DatasetError(f"conditioning must be 'language', 'onehot' or 'video', got {conditioning!r}")
 
 
 # --------------------------------------------------------------------------- 5. batches

@@ -591,8 +591,10 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=10, help="episodes per task (default 10)")
     parser.add_argument("--distractors", default="1", help="1, 4-5, or an int 0-5 (default 1)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--conditioning", choices=("language", "onehot"), default=None,
-                        help="default: what the checkpoint was trained with")
+    parser.add_argument("--conditioning", choices=("language", "onehot", "video"), default=None,
+                        help="default: what the checkpoint was trained with (video needs --task-vectors)")
+    parser.add_argument("--task-vectors", type=Path, default=None,
+                        help="video conditioning: task vectors of `bcz train-video vectors` (ch 6)")
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: the policy's)")
     parser.add_argument("--max-steps", type=int, default=None, help="override the per-skill step limit")
@@ -634,9 +636,19 @@ def cli_main(args: argparse.Namespace) -> int:
         return 2
     set_threads()
     conditioning = args.conditioning or infer_conditioning(loaded.config, loaded.extra)
+    embeddings = None
+    if args.task_vectors is not None:
+        from bcz_lib.video_encoder import TaskVectors
+
+        if not args.task_vectors.exists():
+            print(f"bcz eval: error: no task vectors file {str(args.task_vectors)!r}; make it with "
+                  f"`bcz train-video vectors`", file=sys.stderr)
+            return 2
+        embeddings, conditioning = TaskVectors.load(args.task_vectors), "video"
     try:
         result = evaluate_policy(loaded.policy, tasks, episodes=args.episodes, distractors=distractors,
-                                 seed=args.seed, conditioning=conditioning, image_size=args.image_size,
+                                 seed=args.seed, conditioning=conditioning, embeddings=embeddings,
+                                 image_size=args.image_size,
                                  n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
                                  progress=not args.no_progress)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size

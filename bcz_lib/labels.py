@@ -44,10 +44,10 @@ An action is ``[dx, dy, dz, dax, day, daz, gripper]``:
   last component), not the *measured* closure. The two differ exactly when it
   matters: a hand closed on the bottle measures 0.23, because the bottle stops
   the fingers, while the operator commanded 1.0. A policy taught the measured
-  value commands a loose 0.23 and the bottle slips out -- the book's first
-  21-task policies grasped nothing for this reason (chapter 4, "what we
-  tried"). The *horizons* still use the measured closure: a gripper change
-  is detected where the fingers actually moved.
+  value is taught a loose grip (chapter 4, "what we tried": the fix cut the
+  gripper's validation loss by a third; closed-loop success did not move).
+  The *horizons* still use the measured closure: a gripper change is
+  detected where the fingers actually moved.
 
 Quaternions are ``(w, x, y, z)`` as MuJoCo and the environment record them;
 they need not be unit (they are normalised) and ``q`` and ``-q`` give the same

@@ -25,8 +25,13 @@ from pathlib import Path
 from bcz_lib.artifacts import data_dir, repo_root
 
 RUNS = "runs"
-DEMOS_21 = f"{RUNS}/demos21"
-TRAIN_STEPS_21 = 4000
+DEMOS_21 = f"{RUNS}/demos21x80"
+DEMOS_PER_TASK_21 = 80
+TRAIN_STEPS_21 = 12000
+WARMUP_STEPS_21 = 500
+DEMOS_100 = f"{RUNS}/demos100"
+DEMOS_PER_TASK_100 = 40
+TRAIN_STEPS_100 = 20000
 
 
 @dataclass(frozen=True)
@@ -41,11 +46,24 @@ class Stage:
     minutes: int = 0  # measured on the book's 2-core machine
 
 
-def _train_argv(conditioning: str) -> tuple[str, ...]:
-    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task",
-            "--conditioning", conditioning, "--balanced", "--steps", str(TRAIN_STEPS_21), "--val-every", "500",
-            "--checkpoint-every", "500", "--threads", "1", "--seed", "0", "--out", f"{RUNS}/ch4_{conditioning}",
+def _train_argv(conditioning: str, chapter: int = 4) -> tuple[str, ...]:
+    """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``."""
+    which = (("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task") if chapter == 4 else
+             ("--catalog", f"{DEMOS_100}/catalog.sqlite"))
+    steps = TRAIN_STEPS_21 if chapter == 4 else TRAIN_STEPS_100
+    return ("train", *which, "--conditioning", conditioning, "--balanced", "--steps", str(steps),
+            "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "0", "--out", _run_dir(conditioning, chapter),
             "--no-progress")
+
+
+def _run_dir(conditioning: str, chapter: int) -> str:
+    return f"{RUNS}/ch{chapter}_{conditioning}"
+
+
+def shipped_checkpoint(conditioning: str, chapter: int = 4) -> str:
+    """The repo path of a shipped policy: ``data/checkpoints/policy[100]_<conditioning>.safetensors``."""
+    return f"data/checkpoints/policy{'' if chapter == 4 else '100'}_{conditioning}.safetensors"
 
 
 def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Path:
@@ -62,11 +80,11 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Pa
     return save_policy(dest, loaded.policy, loaded.config, extra, half=True)
 
 
-def _export(conditioning: str) -> Callable[[], None]:
+def _export(conditioning: str, chapter: int = 4) -> Callable[[], None]:
     def run() -> None:
-        export_checkpoint(repo_root() / RUNS / f"ch4_{conditioning}",
-                          data_dir() / "checkpoints" / f"policy_{conditioning}.safetensors",
-                          "bcz " + shlex.join(_train_argv(conditioning)))
+        dest = data_dir() / Path(shipped_checkpoint(conditioning, chapter)).relative_to("data")
+        export_checkpoint(repo_root() / _run_dir(conditioning, chapter), dest,
+                          "bcz " + shlex.join(_train_argv(conditioning, chapter)))
 
     return run
 
@@ -80,20 +98,29 @@ def _eval_argv(conditioning: str) -> tuple[str, ...]:
 def _demos_argv() -> tuple[str, ...]:
     from bcz_lib.tasks import train_tasks
 
-    return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", "40",
+    return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", str(DEMOS_PER_TASK_21),
             "--workers", "2", "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_21,
             "--no-progress")
 
 
+def _demos_100_argv() -> tuple[str, ...]:
+    return ("collect", "--all-train", "--episodes-per-task", str(DEMOS_PER_TASK_100), "--workers", "2",
+            "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_100, "--no-progress")
+
+
 STAGES: tuple[Stage, ...] = (
-    Stage("demos-21", "expert demonstrations of the 21-task family: 40 per task, 1-5 distractors, 72 px",
-          (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=10),
+    Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
+                      "72 px",
+          (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=7),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
-            (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=35)
+            (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}", f"closed-loop success of the shipped {c} policy on the 21 tasks, 10 episodes each",
-            (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=8)
+            (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=5)
       for c in ("language", "onehot")),
+    Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
+                       "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
+          minutes=15),  # estimated from demos-21's 4.5 episodes/s; chapter 7's training stages come with its recipe
 )
 
 

@@ -91,6 +91,12 @@ class TrainConfig:
     :func:`learning_rate`), ``embedding_noise`` (std of the Gaussian noise on
     the embedding, App. D: 0.1), ``seed``.
 
+    Initialisation and task vectors: ``init_from`` (a policy checkpoint whose
+    weights start the run instead of random ones: HG-DAgger's fine-tuning,
+    chapter 5; the architecture must match), ``task_vectors`` (a
+    :class:`~bcz_lib.video_encoder.TaskVectors` file: the policy trains on
+    these frozen video-derived vectors, ``conditioning="video"``, chapter 6).
+
     Bookkeeping: ``val_every`` / ``val_samples`` (validation loss every so many
     steps, on at most so many states; 0 = never), ``checkpoint_every`` (0 =
     only at the end), ``keep_checkpoints``, ``out`` (the run folder; default
@@ -117,6 +123,8 @@ class TrainConfig:
     warmup_steps: int = 0
     min_lr_fraction: float = 0.05
     embedding_noise: float = 0.1
+    init_from: str | None = None
+    task_vectors: str | None = None
     seed: int = 0
     val_every: int = 100
     val_samples: int = 512
@@ -128,8 +136,12 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.conditioning not in ("language", "onehot"):
-            raise TrainError(f"conditioning must be 'language' or 'onehot', got {self.conditioning!r}")
+        if self.conditioning not in ("language", "onehot", "video"):
+            raise TrainError(f"conditioning must be 'language', 'onehot' or 'video', got {self.conditioning!r}")
+        if (self.conditioning == "video") != (self.task_vectors is not None):
+            raise TrainError("video conditioning needs task vectors and task vectors need conditioning='video' "
+                             "(`bcz train --conditioning video --task-vectors FILE`; make FILE with "
+                             "`bcz train-video vectors`)")
         if self.lr_schedule not in LR_SCHEDULES:
             raise TrainError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.tasks is not None and self.family is not None:
@@ -345,6 +357,19 @@ def _dataset(config: TrainConfig, augment_size: int) -> tuple[TrainingSet, Train
     return data.split(config.val_fraction, seed=config.seed)
 
 
+def initialise_from(model: Any, checkpoint: str | os.PathLike) -> None:
+    """Copy a saved policy's weights (and batch-norm statistics) into ``model``; the architectures must match."""
+    from bcz_lib.policy import load_policy
+
+    if not Path(checkpoint).exists():
+        raise TrainError(f"init_from checkpoint {str(checkpoint)!r} does not exist; train one with `bcz train`")
+    loaded = load_policy(checkpoint)
+    if loaded.config.to_dict() != model.config.to_dict():
+        raise TrainError(f"init_from {str(checkpoint)!r} is a {loaded.config} policy but the run builds "
+                         f"{model.config}: fine-tuning needs the same width, image size and embedding")
+    model.load_state_dict({k: v.float() for k, v in loaded.policy.state_dict().items()})
+
+
 def learning_rate(config: TrainConfig, step: int) -> float:
     """Adam's rate for the update that produces step ``step + 1`` (a pure function of the step, so resume is exact).
 
@@ -432,10 +457,16 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     torch.manual_seed(config.seed)
     augment_size = config.policy_config(1).augment_config().resize_to
     train_set, val_set = _dataset(config, augment_size)
+    if config.task_vectors is not None and encoder is None:
+        from bcz_lib.video_encoder import TaskVectors
+
+        encoder = TaskVectors.load(config.task_vectors)
     table = embedding_table(train_set.sentences, config.conditioning, encoder)  # type: ignore[arg-type]
     policy_config = config.policy_config(table.shape[1])
     augment = policy_config.augment_config()
     model = Policy(policy_config).train()
+    if config.init_from is not None and not resuming:
+        initialise_from(model, config.init_from)
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -461,7 +492,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     val_loader = (Loader(val_set, table, config.batch_size, augment=augment, seed=config.seed, train=False,
                          prefetch=0) if len(val_set) else None)
     extra = {"seed": config.seed, "conditioning": config.conditioning, "tasks": list(train_set.sentences),
-             "commit": commit}
+             "commit": commit, **({"init_from": config.init_from} if config.init_from else {}),
+             **({"task_vectors": config.task_vectors} if config.task_vectors else {})}
     losses: list[float] = []
     val_loss: float | None = None
     checkpoint: Path | None = None
@@ -541,8 +573,10 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="task sentences")
     which.add_argument("--family", choices=("21-task", "79-task"), default=None, help="a task family")
-    parser.add_argument("--conditioning", choices=("language", "onehot"), default=None,
-                        help=f"task embedding (default {d.conditioning})")
+    parser.add_argument("--conditioning", choices=("language", "onehot", "video"), default=None,
+                        help=f"task embedding (default {d.conditioning}; video needs --task-vectors)")
+    parser.add_argument("--task-vectors", default=None, help="task vectors file of `bcz train-video vectors` (ch 6)")
+    parser.add_argument("--init-from", default=None, help="start from this policy checkpoint's weights (ch 5)")
     parser.add_argument("--labels", choices=("adaptive", "fixed"), default=None, help="adaptive (App. C) or fixed N")
     parser.add_argument("--n", type=int, default=None, help="N of --labels fixed (default 1)")
     parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
@@ -569,7 +603,7 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "balanced", "width", "image_size",
              "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed", "val_every",
-             "val_fraction", "checkpoint_every", "embedding_noise",
+             "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
              "threads", "prefetch", "out")
     out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if args.include_failures:
@@ -607,5 +641,5 @@ def cli_main(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "git_commit", "learning_rate", "load_checkpoint",
+__all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "git_commit", "initialise_from", "learning_rate", "load_checkpoint",
            "read_metrics", "resume", "save_checkpoint", "train", "validation_loss"]

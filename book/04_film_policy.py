@@ -150,8 +150,9 @@ assert np.isfinite(run.losses).all() and run.policy_path.exists()
 # ## The shipped policies
 #
 # Training for real takes longer than a chapter should: the book ships two policies trained
-# on the 21-task family (demonstrations by the scripted operators of chapter 2, 40 per task,
-# 1–5 distractors), one conditioned on language, one on one-hot task ids. Each checkpoint
+# on the 21-task family (demonstrations by the scripted operators of chapter 2, 80 per task,
+# 1–5 distractors; 12,000 steps of batch 32 with a cosine learning-rate decay, about 29
+# minutes each on one CPU core), one conditioned on language, one on one-hot task ids. Each checkpoint
 # records its training config, seed and commit; the commands that made them are printed
 # below, and `bcz reproduce` reruns them.
 
@@ -249,6 +250,60 @@ print(f"{'overall':<44} {100 * means['onehot']:>13.0f}% {100 * means['language']
 print(f"\n{n_episodes} episodes per task and conditioning; config, seed and commit in data/results/ch4_21task_*.json")
 
 # %% [markdown]
+# ## What we tried
+#
+# The paper reports one recipe; on two CPU cores the book had to find its own, and the
+# first ones fell short. Like the paper's negative-results appendix, here is every attempt,
+# each evaluated with the same protocol (10 episodes per task, 1–5 distractors, seed 0):
+# attempts 1 and 2 from their unchanged result files in `data/results/ch4_attempts/`, the
+# shipped policy last. Each file names the training command and commit of its policy.
+
+# %%
+from bcz_lib import zeroshot
+
+attempts = {
+    "1: 40 demos/task, 4k steps, constant lr": "ch4_attempts/1_40demos_4k_constant_measured",
+    "2: 80 demos/task, 18k steps, cosine lr": "ch4_attempts/2_80demos_18k_cosine_measured",
+    "3: as 2, 12k steps, commanded gripper label (shipped)": None,
+}
+print(f"{'attempt':<56} {'val loss':>9} {'language':>9} {'one-hot':>8}")
+for label, stem in attempts.items():
+    docs = {c: (json.loads(artifacts.data_path(f"results/{stem}_{c}.json").read_text()) if stem else results[c])
+            for c in ("language", "onehot")}
+    val = docs["language"]["config"]["checkpoint_extra"].get("val_loss")
+    print(f"{label:<56} {val:>9.2f} " + " ".join(f"{100 * docs[c]['mean_success']:>8.0f}%"
+                                                 for c in ("language", "onehot")))
+
+print("\nwhy the shipped language policy failed, per skill (from the recorded episodes):")
+for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).items():
+    print(f"  {skill:<14}", ", ".join(f"{k} {v}" for k, v in counts.items() if v))
+
+# %% [markdown]
+# What each attempt taught:
+#
+# 1. **More steps and a decaying learning rate** (attempt 1 → 2): the validation loss fell
+#    from 2.25 to 1.60 and flattened after about 11,000 steps, and closed-loop success
+#    roughly doubled, but only on tasks that need no grasp: pushing, knocking over, the arm
+#    circle.
+# 2. **The gripper label** (attempt 2 → 3). The recorded episodes showed a bug that looked
+#    like the reason nothing was grasped: the gripper target was the *measured* closure of the next state, and a hand
+#    closed on the bottle measures 0.23 (the bottle stops the fingers) while the operator
+#    commanded 1.0: a policy imitating the measured value is taught a loose grip.
+#    Labelling the commanded closure (`bcz_lib.labels.commanded_closure`) cut the
+#    gripper's validation loss by a third (0.40 to 0.26) — but closed-loop success stayed
+#    where it was.
+#    The failure table above says why: in most grasp and pick-place episodes the policy
+#    reaches the object and shoves it without securing it ("moved, not finished", the
+#    largest class), stops a few centimetres short ("last-centimetre miss", "never
+#    reached"), or disturbs a neighbour ("wrong object"). At 64 px a cup is five pixels
+#    wide; an error of two pixels is a miss.
+#
+# So the gap to the paper is now precision, not a bug we know of. The next levers, each a
+# measurement for a later edition of this chapter: more pixels on the workspace (a larger
+# image or a tighter camera), more demonstrations per task, and — the paper's own answer
+# to compounding closed-loop errors — HG-DAgger corrections (chapter 5).
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (App. D) | this book |
@@ -257,21 +312,18 @@ print(f"\n{n_episodes} episodes per task and conditioning; config, seed and comm
 # | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
 # | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
 # | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
-# | data | 25,877 human demos and interventions, 100 tasks | 40 scripted demos per task, 21 tasks |
-# | training | days on accelerators | tens of minutes on 2 CPU cores |
+# | data | 25,877 human demos and interventions, 100 tasks | 80 scripted demos per task, 21 tasks |
+# | training | days on accelerators | 29 minutes per policy on one CPU core |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
 #
 # **An honest reading of the table.** The shipped policies are far below the paper's: about
-# 6% (language) and 5% (one-hot) averaged over the 21 tasks, against the paper's 40% and 42%.
-# They learned the one task that needs no precision — moving the arm in a circle (70-80%) —
-# and occasionally knock the bottle over or push the bowl, but they do not yet grasp. Their
-# 10-step plans above head roughly the right way; in closed loop they stop a few centimetres
-# short or close the gripper too early, the paper's "last-centimetre" failures, all the time.
-# The gap is compute and data, not the recipe: 4,000 steps of batch 32 (19 minutes on two
-# cores, about 4 passes over 34,000 labelled states from 680 demonstrations) against the
-# paper's weeks on accelerators over 25,877 episodes. Longer runs are the first thing to try
-# (`bcz train --resume runs/ch4_language --steps 20000` continues this one exactly); how
-# success grows with steps and demonstrations is one of the book's open measurements.
+# 10% (language) and 8% (one-hot) averaged over the 21 tasks, against the paper's 40% and
+# 42%. Where no grasp is needed they work part of the time — the bottle knocked over 60%,
+# the bowl pushed 50%, the arm circle 60% (language) — and they barely ever grasp. One-hot
+# and language are within a few points of each other, as in the paper, where the two were
+# 2 points apart. The 10-step plans above head the right way; in closed loop the errors of
+# a few centimetres at the object decide the episode. Closing that gap is the open problem
+# the "what we tried" list ends on.
 
 # %% [markdown]
 # ## Summary

@@ -342,3 +342,25 @@ def test_a_dict_answer_with_other_values_under_the_mask_passes():
         return {**d, "trajectory": np.where(d["trajectory_mask"][..., None], d["trajectory"], np.nan)}
 
     assert check_action_targets(with_nan_padding).passed
+
+
+def test_the_gripper_label_is_the_commanded_closure():
+    """A hand closed on an object measures less than 1 (the object stops the fingers); the label must say 'close'."""
+    ep = labels._synthetic_episode(np.random.default_rng(3), 30)
+    T = ep["ee_pos"].shape[0] - 1
+    command = (np.arange(T) >= 12).astype(np.float64)  # close at step 12
+    ep["actions"] = np.c_[np.zeros((T, 6)), command]
+    ep["gripper"] = np.clip(np.r_[0.0, np.cumsum(command)] * 0.1, 0, 0.23)  # the fingers stop at 0.23
+    out = labels_for_episode(ep)
+    measured = labels_for_episode(ep, gripper_target="measured")
+    kept = np.flatnonzero(out.keep)
+    target = kept + out.horizons[kept]
+    np.testing.assert_array_equal(out.gripper[kept], command[target - 1])  # the command into state t + N
+    assert set(np.unique(out.gripper[kept])) <= {0.0, 1.0} and measured.gripper.max() == pytest.approx(0.23)
+    np.testing.assert_array_equal(out.horizons, measured.horizons)  # horizons still follow the measured fingers
+    np.testing.assert_allclose(out.xyz, measured.xyz)
+    np.testing.assert_array_equal(labels.commanded_closure(ep["actions"], T + 1)[[0, 12, 13]], [0.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="shape"):
+        labels.commanded_closure(ep["actions"], T)
+    with pytest.raises(ValueError, match="gripper_target"):
+        labels_for_episode(ep, gripper_target="both")

@@ -144,3 +144,19 @@ def test_language_conditioning_with_an_encoder(catalog, tmp_path):
                      checkpoint_every=0), encoder=Stub())
     _, config, _ = load_policy(res.policy_path)
     assert config.embedding_dim == 12 and res.step == 2 and res.val_loss is None
+
+
+def test_init_from_starts_from_the_checkpoint_weights(catalog, full_run, tmp_path):
+    import torch
+
+    run = train(tiny(catalog, tmp_path / "ft", steps=1, init_from=str(full_run.run_dir / "policy.safetensors"),
+                     lr=1e-12))
+    before = load_policy(full_run.run_dir / "policy.safetensors").policy.state_dict()
+    after = load_policy(run.run_dir / "policy.safetensors").policy.state_dict()
+    conv = next(k for k in before if k.endswith("conv1.weight"))
+    torch.testing.assert_close(after[conv], before[conv], rtol=0, atol=1e-6)  # a 1e-12 step barely moves them
+    assert load_policy(run.run_dir / "policy.safetensors").extra["init_from"].endswith("policy.safetensors")
+    with pytest.raises(TrainError, match="does not exist"):
+        train(tiny(catalog, tmp_path / "ft2", init_from=str(tmp_path / "nope.safetensors")))
+    with pytest.raises(TrainError, match="task vectors"):
+        TrainConfig(conditioning="video")

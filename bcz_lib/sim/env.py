@@ -146,7 +146,7 @@ class BCZEnv(gym.Env):
         layout = sample_layout({n: object_spec(n).half_size for n in wanted}, rng, lying=lying,
                                optional=frozenset(wanted) - set(self.task_objects), table_height=TABLE_HEIGHT)
         objects = tuple(o for o in wanted if o in layout)  # distractors that did not fit are left out
-        scene = _scene.build_scene(objects, self.robot)
+        scene = self._build_scene(objects)
         if scene is not self.scene:
             self.scene, self.model = scene, scene.model
             self.data = mujoco.MjData(scene.model)
@@ -166,6 +166,10 @@ class BCZEnv(gym.Env):
         state = self.world_state()
         self._detector.reset(state)
         return self._obs(), {"success": False, "unstable": False, "objects": objects}
+
+    def _build_scene(self, objects: tuple[str, ...]) -> Scene:
+        """The compiled scene of one episode's ``objects`` (cached; chapter 6's hand env builds another)."""
+        return _scene.build_scene(objects, self.robot)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         if self.data is None:

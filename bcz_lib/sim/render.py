@@ -55,6 +55,11 @@ class Camera:
         hit = self._contexts.get(key)
         if hit is not None and hit[0] is model:
             self._contexts.move_to_end(key)
+            # Re-select this context's own offscreen buffer: creating (or using) another model's
+            # MjrContext in the same GL context leaves *its* framebuffer bound, and the next frame of
+            # this model came out wrong (another model's table texture: a robot-5 frame rendered after
+            # a robot-3 one differed by up to 177 levels). Costs one glBindFramebuffer.
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, hit[1])
             return hit[1], hit[2]
         con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, con)

@@ -39,7 +39,7 @@ import math
 import os
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -166,7 +166,10 @@ def _lookat_quat(pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     return _mat_quat(np.stack([x, y, -fwd], axis=1))
 
 
-def _build(objects: tuple[str, ...], variant: RobotVariant) -> Scene:
+def _build(objects: tuple[str, ...], variant: RobotVariant,
+           customize: "Callable[[mujoco.MjSpec], None] | None" = None) -> Scene:
+    """Compile the scene; ``customize(spec)`` may edit the spec just before compiling
+    (chapter 6's human-video rooms hide the arm, add a hand and walls: :mod:`bcz_lib.human_videos`)."""
     spec = _robot_spec().copy()
     spec.option.timestep = TIMESTEP
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
@@ -218,6 +221,8 @@ def _build(objects: tuple[str, ...], variant: RobotVariant) -> Scene:
                      quat=list(_lookat_quat(cam_pos, np.array(variant.camera_lookat))))
     for name in objects:
         _add_object(world, name)
+    if customize is not None:
+        customize(spec)
 
     model = spec.compile()
     labels = []

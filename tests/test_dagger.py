@@ -1,0 +1,345 @@
+"""Tests of shared autonomy and HG-DAgger (chapter 5; paper §4, §6.3, App. K): the gating rule, the
+supervisor's rollouts, one tiny iteration end to end, the live metric, ``bcz dagger``'s errors, the
+exercise graders.
+
+Rollouts use an untrained width-8 policy at 32 px and one-hot conditioning (no sentence encoder);
+the iteration trains it 10 steps on a stand-in catalog. One torch thread throughout.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from bcz_lib import dagger  # noqa: E402
+from bcz_lib.catalog import Catalog  # noqa: E402
+from bcz_lib.cli import main  # noqa: E402
+from bcz_lib.collect import collect  # noqa: E402
+from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
+from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402
+from bcz_lib.policy import Policy, PolicyConfig, load_policy, save_policy, set_threads  # noqa: E402
+from bcz_lib.sim.env import make_env  # noqa: E402
+from bcz_lib.teleop import TeleopSession  # noqa: E402
+
+EASY = "knock the bottle over"
+set_threads(1)
+
+
+def stub(*_args, **_kwargs):
+    raise NotImplementedError
+
+
+def sit(policy=(0.03, 0, 0), plan=(0.03, 0, 0), moved=0.02, pg=0.3, eg=0.3, **kw) -> Situation:
+    return Situation(np.array(policy, float), np.array(plan, float), pg, eg, moved, **kw)
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(tmp_path_factory):
+    """An untrained width-8, 32 px, one-hot policy saved as a checkpoint."""
+    torch.manual_seed(0)
+    model = Policy(PolicyConfig(width=8, image_size=32, embedding_dim=100)).eval()
+    path = tmp_path_factory.mktemp("policy") / "tiny.safetensors"
+    save_policy(path, model, extra={"conditioning": "onehot"})
+    return path
+
+
+# --------------------------------------------------------------------------- 1. the gating rule
+def test_step_judgements():
+    rule = GatingRule()
+    assert not dagger.off_course(sit(policy=(0.02, 0.01, 0)))  # 27 deg: on course
+    assert dagger.off_course(sit(policy=(-0.02, 0.01, 0)))  # 153 deg
+    assert not dagger.off_course(sit(policy=(-0.02, 0, 0), plan=(0.002, 0, 0)))  # the plan barely moves: not judged
+    assert not dagger.off_course(sit(policy=(-0.0005, 0, 0)))  # the policy barely moves: (b)'s business
+    assert dagger.stalled(sit(moved=0.0005)) and not dagger.stalled(sit(moved=0.01))
+    assert not dagger.stalled(sit(moved=float("nan")))  # the first step: nothing moved yet
+    assert dagger.wrong_grip(sit(pg=0.0, eg=1.0)) and not dagger.wrong_grip(sit(pg=0.9, eg=1.0))
+    assert dagger.imminent_failure(sit(dropped=True)) == "dropped"
+    assert dagger.imminent_failure(sit(out_of_reach=True)) == "out-of-reach"
+    assert dagger.step_fault(sit(), rule) is None
+    assert dagger.angle_deg(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])) == pytest.approx(90.0)
+
+
+def test_patience_and_immediate_take_over():
+    away = sit(policy=(-0.03, 0, 0))
+    good = sit()
+    rule = GatingRule(patience=3)
+    assert not dagger.should_intervene([away, away], rule)
+    assert dagger.should_intervene([away, away, away], rule)
+    assert dagger.intervention_reason([away, away, away], rule) == "off-course"
+    assert not dagger.should_intervene([away, away, good], rule)
+    assert dagger.intervention_reason([good, sit(dropped=True)], rule) == "dropped"  # no patience for a drop
+    mixed = [away, sit(moved=0.0), sit(pg=0.0, eg=1.0, policy=(0, 0, 0), plan=(0, 0, 0))]
+    assert dagger.should_intervene(mixed, rule)  # wrong steps of different kinds add up
+    assert not dagger.should_intervene([])
+
+
+def test_hand_back_rule_and_trust_backoff():
+    rule = GatingRule(hand_back_after=10, max_control=60, trust_backoff=2.0)
+    assert not dagger.should_hand_back(5, "approach", "descend", rule)  # too early
+    assert not dagger.should_hand_back(12, "approach", "approach", rule)  # no sub-goal reached yet
+    assert dagger.should_hand_back(12, "approach", "descend", rule)
+    assert dagger.should_hand_back(60, "approach", "approach", rule)  # max_control
+    assert not dagger.should_hand_back(12, "approach", "descend", rule, takeover=2)  # the 2nd holds 20 steps
+    assert dagger.should_hand_back(20, "approach", "descend", rule, takeover=2)
+    with pytest.raises(ValueError):
+        GatingRule(hand_back_after=10, max_control=5)
+
+
+def test_the_reference_rule_gets_every_recorded_case_right():
+    for situations, failing in dagger.gating_cases():
+        assert dagger.should_intervene(situations) == failing, situations[-1].note
+
+
+# --------------------------------------------------------------------------- 2. the supervisor
+def test_experts_take_over_from_mid_episode_states():
+    """A fresh expert, reset where random motion left the arm, still finishes the task."""
+    from bcz_lib.experts import expert_for
+
+    for task in (EASY, "pick up the ceramic cup"):
+        env = make_env(task, distractors=1, seed=3, image_size=32, render_images=False)
+        env.reset(seed=3)
+        rng = np.random.default_rng(3)
+        for _ in range(12):
+            env.step(np.r_[rng.normal(0, 0.02, 3), np.zeros(3), float(rng.random() < 0.5)].astype(np.float32))
+        expert = expert_for(task, "ben", 3)
+        expert.reset(env)
+        done = success = False
+        while not done:
+            _, _, term, trunc, info = env.step(expert.act(env))
+            success, done = success or info["success"], term or trunc
+        env.close()
+        assert success, task
+
+
+def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path):
+    loaded = load_policy(tiny_policy)
+    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    cat = Catalog(tmp_path / "data")
+    outcomes = []
+    for seed in (0, 1):
+        env = make_env(EASY, distractors=1, seed=seed, image_size=32)
+        session = TeleopSession(env, cat, operator="ben", kind="hgdagger")
+        outcomes.append(dagger.run_shared_autonomy(session, policy, Supervisor(EASY, "ben", seed), seed=seed))
+        env.close()
+    assert any(o.success for o in outcomes), "the supervisor should finish an easy task at least sometimes"
+    for o in outcomes:
+        assert o.interventions >= 1 and o.takeovers and o.takeovers[0].step < 20  # caught within 2 s
+        assert o.interventions == len(o.takeovers)
+        episode = read_episode(o.path)
+        assert episode.metadata["kind"] == "hgdagger" and episode.engaged.all()
+        assert int(episode.interventions.sum()) == o.intervention_steps == sum(t.steps for t in o.takeovers)
+        assert count_interventions(episode.interventions, episode.engaged) == o.interventions
+        row = cat.get(o.episode_id)
+        assert row["kind"] == "hgdagger" and row["interventions"] == o.interventions
+        assert bool(row["success"]) == o.success
+    s = dagger.summarize([(o.success, o.interventions) for o in outcomes])
+    assert s.intervention_rate == pytest.approx(np.mean([o.interventions for o in outcomes]))
+    assert s.autonomous_success == 0.0 and s.episodes == 2
+    cat.close()
+
+
+def test_a_custom_gate_drives_the_supervisor(tiny_policy, tmp_path):
+    loaded = load_policy(tiny_policy)
+    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    seen = []
+
+    def never(recent):
+        seen.append(len(recent))
+        return False
+
+    env = make_env(EASY, distractors=1, seed=0, image_size=32, max_steps=8)
+    out = dagger.run_shared_autonomy(TeleopSession(env, kind="hgdagger"), policy,
+                                     Supervisor(EASY, "ben", 0, gate=never), seed=0)
+    env.close()
+    assert out.interventions == 0 and out.intervention_steps == 0 and seen == list(range(1, 9))
+    env = make_env(EASY, distractors=1, seed=0, image_size=32, max_steps=8)
+    out = dagger.run_shared_autonomy(TeleopSession(env, kind="hgdagger"), policy,
+                                     Supervisor(EASY, "ben", 0, gate=lambda recent: len(recent) == 2), seed=0)
+    env.close()
+    assert out.takeovers[0].step == 1 and out.takeovers[0].reason == "gate" and out.interventions == 1
+
+
+def test_summary_numbers():
+    s = dagger.summarize([(True, 0), (True, 2), (False, 1), (True, 0)], ["stalled", "off-course", "stalled"])
+    assert s.intervention_rate == pytest.approx(0.75) and s.interventions == 3
+    assert s.autonomous_success == pytest.approx(0.5) and s.autonomous_success_std == pytest.approx(0.25)
+    assert s.success == pytest.approx(0.75) and s.takeover_reasons == {"off-course": 1, "stalled": 2}
+    with pytest.raises(ValueError):
+        dagger.summarize([])
+
+
+def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_policy, tmp_path):
+    from bcz_lib.dataset import TrainingSet
+
+    loaded = load_policy(tiny_policy)
+    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    cat = Catalog(tmp_path / "data")
+    env = make_env(EASY, distractors=1, seed=0, image_size=32)
+    out = dagger.run_shared_autonomy(TeleopSession(env, cat, operator="ben", kind="hgdagger"), policy,
+                                     Supervisor(EASY, "ben", 0), seed=0)
+    env.close()
+    cat.close()
+    episode = read_episode(out.path)
+    data = TrainingSet.from_catalog(tmp_path / "data", success=None)
+    assert len(data) > 0 and np.all(episode.interventions[data.step])
+    everything = TrainingSet.from_catalog(tmp_path / "data", success=None, hgdagger_steps="all")
+    assert len(everything) > len(data)
+
+
+# --------------------------------------------------------------------------- 3. one tiny iteration
+@pytest.fixture(scope="module")
+def stand_in_catalog(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dagger") / "demos"
+    collect([EASY], 3, out, seed=2, expert="stand-in", max_steps=10, image_size=32, distractors=1, progress=False)
+    return out
+
+
+TINY_TRAIN = dict(success=None, batch_size=4, val_fraction=0.0, val_every=0, checkpoint_every=0, threads=1,
+                  prefetch=0)
+
+
+def test_one_iteration_end_to_end_then_skipped(stand_in_catalog, tiny_policy, tmp_path):
+    cfg = dagger.DaggerConfig(catalog=str(stand_in_catalog), tasks=[EASY], out=str(tmp_path / "run"),
+                              policy=str(tiny_policy), iterations=1, episodes=2, seed=0, train_steps=10,
+                              distractors="1", image_size=32, max_steps=25, train_overrides=TINY_TRAIN)
+    result = dagger.run_dagger(cfg, progress=False)
+    doc = json.loads((tmp_path / "run" / "iterations.json").read_text())
+    assert len(doc["iterations"]) == 1 and result.skipped == []
+    row = doc["iterations"][0]
+    assert row["iteration"] == 1 and row["episodes"] == 2 and row["intervention_rate"] >= 1
+    for key in ("autonomous_success", "autonomous_success_std", "wall_s", "collect_wall_s", "train_wall_s",
+                "seconds_per_episode", "commit", "seed", "policy_trained", "policy_deployed"):
+        assert key in row, key
+    assert doc["config"]["train_steps"] == 10 and doc["seed"] == 0 and "commit" in doc
+    assert row["dataset"]["expert"] == 3 and row["dataset"]["hgdagger"] == 2
+    trained = load_policy(row["policy_trained"])
+    assert trained.extra["step"] == 10
+    train_cfg = json.loads((tmp_path / "run" / "iter_01" / "train" / "config.json").read_text())
+    assert train_cfg["train"]["init_from"] == str(tiny_policy)  # fine-tuned from the deployed policy
+    before = load_policy(tiny_policy).policy.state_dict()
+    assert any(not torch.equal(v, before[k]) for k, v in trained.policy.state_dict().items())
+    with Catalog(stand_in_catalog) as source:  # the source catalog is never written
+        assert len(source) == 3
+    # a rerun skips the finished iteration
+    again = dagger.run_dagger(cfg, progress=False)
+    assert again.skipped == [1] and again.iterations == doc["iterations"]
+    # other arguments in the same folder are refused
+    with pytest.raises(dagger.DaggerError, match="other arguments"):
+        dagger.run_dagger(dagger.DaggerConfig(**{**cfg.__dict__, "episodes": 3}), progress=False)
+
+
+def test_an_interrupted_collection_resumes_without_duplicates(stand_in_catalog, tiny_policy, tmp_path):
+    dataset = tmp_path / "dataset"
+    dagger.prepare_dataset(stand_in_catalog, dataset, [EASY], expert_episodes=2)
+    kw = dict(seed=1, distractors=1, image_size=32, max_steps=8, progress=False)
+    first = dagger.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
+    assert first.collected == 2 and first.already == 0
+    with sqlite3.connect(dataset / "catalog.sqlite") as db:  # the parent died before cataloguing one file
+        db.execute("DELETE FROM episodes WHERE kind = 'hgdagger' AND path LIKE '%000001.npz'")
+    again = dagger.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
+    assert again.collected == 0 and again.already == 2
+    with Catalog(dataset) as cat:
+        assert cat.query("SELECT COUNT(*) FROM episodes WHERE kind = 'hgdagger'")[0][0] == 2
+        assert cat.query("SELECT COUNT(*) FROM episodes WHERE kind = 'expert'")[0][0] == 2  # expert_episodes=2
+        assert cat.check().ok
+
+
+def test_no_iterations_and_a_final_policy_is_the_expert_only_arm(stand_in_catalog, tiny_policy, tmp_path):
+    cfg = dagger.DaggerConfig(catalog=str(stand_in_catalog), tasks=[EASY], out=str(tmp_path / "arm"),
+                              policy=str(tiny_policy), iterations=0, expert_episodes=2, final_steps=5,
+                              distractors="1", image_size=32, train_overrides=TINY_TRAIN)
+    result = dagger.run_dagger(cfg, progress=False)
+    assert result.iterations == [] and result.final["dataset"] == {"expert": 2, "expert_successful": 0}
+    assert load_policy(result.policy).extra["step"] == 5
+    assert json.loads((tmp_path / "arm" / "final" / "config.json").read_text())["train"]["init_from"] is None
+
+
+def test_fine_tuning_needs_the_same_architecture(stand_in_catalog, tiny_policy, tmp_path):
+    from bcz_lib.train import TrainConfig, TrainError, train
+
+    config = TrainConfig(catalog=str(stand_in_catalog), width=16, image_size=32, conditioning="onehot", steps=1,
+                         success=None, out=str(tmp_path / "t"), init_from=str(tiny_policy), progress=False)
+    with pytest.raises(TrainError, match="same width"):
+        train(config)
+
+
+# --------------------------------------------------------------------------- 4. the live metric
+def test_intervention_success_correlation():
+    assert dagger.intervention_success_correlation([3, 2, 1, 0.5], [0.1, 0.2, 0.4, 0.5]) < -0.9
+    assert dagger.intervention_success_correlation([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="at least 3"):
+        dagger.intervention_success_correlation([1, 2], [0.5, 0.4])
+    with pytest.raises(ValueError, match="constant"):
+        dagger.intervention_success_correlation([1, 2, 3], [0.2, 0.2, 0.2])
+    rates, success = dagger.iteration_points({"iterations": [{"intervention_rate": 2, "autonomous_success": 0.1}]})
+    assert rates == [2.0] and success == [0.1]
+    doc = {"iterations": [{"per_task": {"a": {"intervention_rate": 1, "autonomous_success": 0.5},
+                                        "b": {"intervention_rate": 3, "autonomous_success": 0.0}}}]}
+    assert dagger.iteration_points(doc, per_task=True) == ([1.0, 3.0], [0.5, 0.0])
+
+
+# --------------------------------------------------------------------------- 5. bcz dagger's errors
+def test_cli_errors(stand_in_catalog, tiny_policy, tmp_path, capsys):
+    base = ["dagger", "--catalog", str(stand_in_catalog), "--out", str(tmp_path / "r"), "--no-progress"]
+    assert main(base + ["--tasks", "knock the bottle overr", "--policy", str(tiny_policy)]) == 2
+    assert "knock the bottle over" in capsys.readouterr().err  # names the closest task
+    assert main(base + ["--tasks", EASY, "--policy", str(tmp_path / "missing.safetensors")]) == 2
+    assert "bcz train" in capsys.readouterr().err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "catalog.sqlite").write_bytes(b"this is not a database" * 100)
+    assert main(["dagger", "--catalog", str(bad), "--tasks", EASY, "--policy", str(tiny_policy),
+                 "--out", str(tmp_path / "r2")]) == 2
+    assert "bcz db" in capsys.readouterr().err
+    assert main(["dagger", "--catalog", str(tmp_path / "nowhere"), "--tasks", EASY, "--policy", str(tiny_policy),
+                 "--out", str(tmp_path / "r3")]) == 2
+    assert "bcz collect" in capsys.readouterr().err
+    assert main(base + ["--tasks", EASY, "--policy", str(tiny_policy), "--episodes", "0"]) == 2
+    assert "--episodes" in capsys.readouterr().err
+    assert not (tmp_path / "r3").exists()
+    assert dagger.resolve_tasks(family="8-task") and len(dagger.resolve_tasks(family="8-task")) == 8
+
+
+def test_cli_without_the_shipped_policy(stand_in_catalog, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("BCZ_DATA", str(tmp_path / "empty"))  # no data/checkpoints/policy_language.safetensors
+    assert main(["dagger", "--catalog", str(stand_in_catalog), "--tasks", EASY, "--out", str(tmp_path / "r")]) == 2
+    assert "bcz reproduce" in capsys.readouterr().err
+
+
+def test_cli_refuses_heldout_tasks(stand_in_catalog, tiny_policy, tmp_path, capsys):
+    from bcz_lib.tasks import heldout_tasks
+
+    held = heldout_tasks()[0].sentence
+    assert main(["dagger", "--catalog", str(stand_in_catalog), "--tasks", held, "--policy", str(tiny_policy),
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "held-out" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- 6. the exercises
+def test_gating_rule_exercise():
+    assert dagger.check_gating_rule(dagger.should_intervene).passed
+    assert "not attempted" in dagger.check_gating_rule(stub).message
+    impatient = dagger.check_gating_rule(dagger._twitchy)
+    assert not impatient.passed and "Hint" in impatient.message
+    never = dagger.check_gating_rule(lambda recent: False)
+    assert not never.passed
+
+
+def test_intervention_stats_exercise():
+    assert dagger.check_intervention_stats(dagger.intervention_stats).passed
+    assert "not attempted" in dagger.check_intervention_stats(stub).message
+
+    def steps_not_runs(flags, failing):
+        return sum(int(np.sum(f)) for f in flags) / len(flags), 0
+
+    grade = dagger.check_intervention_stats(steps_not_runs)
+    assert not grade.passed and "runs" in grade.message
+    flags = [np.array([0, 1, 1, 0, 1], bool)]
+    assert dagger.intervention_stats(flags, [np.array([0, 1, 1, 0, 0], bool)]) == (2.0, 1)

@@ -1,0 +1,325 @@
+"""The video task encoder of chapter 6 (paper §5.1, App. E, App. F): frames, tiles, augmentation, network,
+losses, the training step, task vectors, metrics and the exercise graders. Tiny sizes throughout."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import pytest
+import torch
+
+from bcz_lib import video_encoder as ve
+from bcz_lib.dataset import TrainingSet
+from bcz_lib.tasks import train_tasks
+
+TINY = ve.VideoEncoderConfig(width=8, frame_size=16)
+TASKS = ("knock the eraser over", "pick up the ceramic cup", "push the eraser across the table")
+
+
+def stub(*_args, **_kwargs):
+    raise NotImplementedError
+
+
+@pytest.fixture(autouse=True, scope="module")
+def one_thread():
+    """One torch thread: the book's 2 cores are usually shared, and two threads then crawl (bcz_lib.policy)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+# --------------------------------------------------------------------------- frames and tiles
+def test_subsample_uniform_at_test_time_keeps_first_and_last():
+    idx = ve.subsample_indices(96, 20, train=False)
+    assert len(idx) == 20 and idx[0] == 0 and idx[-1] == 95
+    steps = np.diff(idx)
+    assert steps.min() >= 4 and steps.max() <= 6  # a uniform frame rate (95 / 19 = 5)
+    assert np.array_equal(idx, ve.subsample_indices(96, 20, train=False))  # nothing random
+
+
+def test_subsample_random_in_training_keeps_first_and_last():
+    rng = np.random.default_rng(0)
+    draws = [ve.subsample_indices(60, 20, train=True, rng=rng) for _ in range(5)]
+    for idx in draws:
+        assert len(idx) == 20 and idx[0] == 0 and idx[-1] == 59
+        assert np.all(np.diff(idx) > 0)  # enough frames: no repeats, in order
+    assert len({tuple(d) for d in draws}) > 1
+    short = ve.subsample_indices(7, 20, train=True, rng=rng)  # a short human video repeats frames
+    assert len(short) == 20 and short[0] == 0 and short[-1] == 6 and np.all(np.diff(short) >= 0)
+    assert np.array_equal(ve.subsample_indices(1, 20), np.zeros(20, int))
+    with pytest.raises(ValueError):
+        ve.subsample_indices(0, 20)
+
+
+def test_tile_shape_and_layout():
+    frames = np.zeros((20, 3, 4, 3), np.uint8)
+    frames[:, 0, 0, 0] = np.arange(20)
+    tile = ve.tile_frames(frames)
+    assert tile.shape == (12, 20, 3)
+    assert tile[0, 0, 0] == 0 and tile[9, 16, 0] == 19  # first frame top left, last bottom right
+    assert tile[0, 4, 0] == 1 and tile[3, 0, 0] == 5  # row by row
+    torch_tile = ve.tile_frames(torch.from_numpy(frames))
+    assert np.array_equal(torch_tile.numpy(), tile)
+    chw = torch.from_numpy(frames).permute(0, 3, 1, 2)[None]  # (1, 20, 3, H, W)
+    assert np.array_equal(ve.tile_batch(chw)[0].permute(1, 2, 0).numpy(), tile)
+    with pytest.raises(ValueError):
+        ve.tile_frames(frames[:19])
+
+
+def _cells(tile: torch.Tensor, s: int) -> list[torch.Tensor]:
+    return [tile[:, r * s:(r + 1) * s, c * s:(c + 1) * s] for r in range(4) for c in range(5)]
+
+
+def test_augmentation_is_drawn_once_per_video():
+    rng = np.random.default_rng(1)
+    frame = rng.integers(0, 256, (18, 18, 3), dtype=np.uint8)
+    clips = np.broadcast_to(frame, (6, 20, 18, 18, 3)).copy()  # every frame of every video the same
+    g = torch.Generator().manual_seed(0)
+    tiles = ve.augment_videos(clips, TINY, train=True, generator=g)
+    assert tiles.shape == (6, 3, 64, 80)
+    for tile in tiles:  # same crop, flip and jitter for all 20 frames of a video
+        cells = _cells(tile, 16)
+        assert all(torch.equal(cells[0], c) for c in cells[1:])
+    assert not all(torch.equal(tiles[0], t) for t in tiles[1:])  # but different videos differ
+    test = ve.augment_videos(clips, TINY, train=False)
+    assert torch.equal(test, ve.augment_videos(clips, TINY, train=False))  # test time: deterministic
+
+
+def test_random_reflections():
+    cfg = ve.VideoEncoderConfig(width=8, frame_size=16, crop_fraction=1.0, brightness=0, contrast=0, saturation=0,
+                                hue=0, flip_y=False)
+    frame = np.random.default_rng(2).integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    clips = np.broadcast_to(frame, (16, 20, 16, 16, 3)).copy()
+    plain = ve.augment_videos(clips[:1], cfg, train=False)[0]
+    tiles = ve.augment_videos(clips, cfg, train=True, generator=torch.Generator().manual_seed(3))
+    mirrored = ve.tile_batch(torch.from_numpy(frame[:, ::-1].copy()).permute(2, 0, 1).float().div(255)
+                             .expand(1, 20, 3, 16, 16))[0]
+    kinds = [("plain" if torch.allclose(t, plain, atol=1e-6) else "mirror" if torch.allclose(t, mirrored, atol=1e-6)
+              else "other") for t in tiles]
+    assert "other" not in kinds and {"plain", "mirror"} <= set(kinds)
+
+
+# --------------------------------------------------------------------------- the network
+def test_embeddings_are_unit_vectors_of_the_language_dimension():
+    torch.manual_seed(0)
+    encoder = ve.VideoEncoder(TINY)
+    clips = np.random.default_rng(4).integers(0, 256, (3, 20, 18, 18, 3), dtype=np.uint8)
+    z = encoder.encode(clips, train=True, generator=torch.Generator().manual_seed(0))
+    assert z.shape == (3, 384)
+    assert torch.allclose(z.norm(dim=1), torch.ones(3), atol=1e-5)
+    videos = [np.random.default_rng(i).integers(0, 256, (n, 18, 18, 3), dtype=np.uint8) for i, n in enumerate((5, 40))]
+    e = ve.embed_videos(encoder, videos)
+    assert e.shape == (2, 384) and np.allclose(np.linalg.norm(e, axis=1), 1, atol=1e-5)
+    assert np.allclose(e, ve.embed_videos(encoder, videos))  # test time: deterministic
+    from bcz_lib.policy import FiLMBlock
+
+    assert any(isinstance(m, FiLMBlock) for m in encoder.modules())  # the policy's blocks, reused
+
+
+def test_encoder_checkpoint_round_trip(tmp_path):
+    torch.manual_seed(0)
+    encoder = ve.VideoEncoder(TINY).eval()
+    path = ve.save_video_encoder(tmp_path / "enc.safetensors", encoder, {"step": 3})
+    loaded, extra = ve.load_video_encoder(path)
+    videos = [np.random.default_rng(5).integers(0, 256, (12, 18, 18, 3), dtype=np.uint8)]
+    assert extra["step"] == 3 and loaded.config == TINY
+    assert np.allclose(ve.embed_videos(encoder, videos), ve.embed_videos(loaded, videos), atol=1e-6)
+
+
+# --------------------------------------------------------------------------- losses
+def test_cosine_loss_zero_for_identical_two_for_opposite():
+    v = torch.nn.functional.normalize(torch.randn(4, 384, generator=torch.Generator().manual_seed(0)), dim=1)
+    assert float(ve.cosine_language_loss(v, v)) == pytest.approx(0.0, abs=1e-6)
+    assert float(ve.cosine_language_loss(v, -v)) == pytest.approx(2.0, abs=1e-6)
+    assert float(ve.cosine_language_loss(3 * v, v)) == pytest.approx(0.0, abs=1e-6)  # a distance of directions
+    orthogonal = torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, 1.0]])
+    assert float(ve.cosine_language_loss(*orthogonal)) == pytest.approx(1.0)
+
+
+def test_contrastive_loss():
+    eye = torch.eye(3)
+    assert float(ve.contrastive_loss(eye, eye, [0, 1, 2], margin=0.5)) == 0.0  # separated by more than the margin
+    swapped = eye[[1, 0, 2]]
+    assert float(ve.contrastive_loss(eye, swapped, [0, 1, 2], margin=0.1)) > 0.5
+    same = torch.ones(2, 4)
+    assert float(ve.contrastive_loss(same, same, [5, 5])) == 0.0  # rows of one task are never negatives
+
+
+def test_sample_batch_modes():
+    human, robot = np.array([0, 0, 1, 2, 2]), np.array([0, 1, 1, 2])
+    rng = np.random.default_rng(0)
+    h, r = ve.sample_batch("task", human, robot, 3, 8, rng)
+    assert len(h) == len(r) == 8 and np.array_equal(human[h], robot[r])  # pairs of one task
+    h, r = ve.sample_batch("50-50", human, robot, 3, 8, rng)
+    assert len(h) == len(r) == 8
+    h, r = ve.sample_batch("uniform", human, robot, 3, 8, rng)
+    assert len(h) + len(r) == 16 and h.max(initial=0) < 5 and r.max(initial=0) < 4
+    with pytest.raises(ValueError):
+        ve.VideoTrainConfig(loss="bcz", batch_mode="uniform")
+
+
+# --------------------------------------------------------------------------- the training step
+def _videos(kind: str, per_task: int, seed: int) -> ve.VideoSet:
+    rng = np.random.default_rng(seed)
+    out = ve.VideoSet([], [], [], [], [], [])
+    for t, sentence in enumerate(TASKS):
+        for k in range(per_task):
+            out.videos.append(rng.integers(0, 256, (int(rng.integers(6, 30)), 18, 18, 3), dtype=np.uint8))
+            out.tasks.append(sentence)
+            out.kinds.append(kind)
+            out.ids.append(100 * t + k)
+            out.splits.append("train")
+            out.rollouts.append(None)
+    return out
+
+
+def _states(robot: ve.VideoSet) -> TrainingSet:
+    rng = np.random.default_rng(9)
+    per = 4
+    n = per * len(robot)
+    slot = {s: i for i, s in enumerate(TASKS)}
+    episode = np.repeat(np.arange(len(robot)), per)
+    return TrainingSet(images=rng.integers(0, 256, (n, 36, 36, 3), dtype=np.uint8), image_index=np.arange(n),
+                       task_slot=np.array([slot[robot.tasks[e]] for e in episode]), task_id=np.zeros(n, np.int64),
+                       trajectory=np.concatenate([rng.normal(0, 0.02, (n, 10, 6)), rng.integers(0, 2, (n, 10, 1))],
+                                                 -1).astype(np.float32),
+                       mask=np.ones((n, 10), bool), episode=episode, step=np.tile(np.arange(per), len(robot)),
+                       sentences=TASKS, episode_ids=np.asarray(robot.ids), episode_task_slot=np.array(
+                           [slot[t] for t in robot.tasks]))
+
+
+def _language() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(11)
+    out = {}
+    for t in train_tasks():
+        v = rng.normal(size=384)
+        out[t.sentence] = (v / np.linalg.norm(v)).astype(np.float32)
+    return out
+
+
+def _config(**kw) -> ve.VideoTrainConfig:
+    return ve.VideoTrainConfig(**{"width": 8, "frame_size": 16, "policy_width": 8, "image_size": 32, "batch_tasks": 3,
+                                  "lr": 1e-3, "progress": False, "checkpoint_every": 0, "threads": 1, **kw})
+
+
+@pytest.mark.parametrize("loss", ["bcz", "tecnet", "language"])
+def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
+    human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
+    trainer = ve.VideoTrainer(_config(loss=loss), human, robot, _language(), _states(robot))
+    before = trainer.losses(0)
+    assert {"bcz": {"bc", "lang_human", "lang_robot"}, "tecnet": {"bc", "contrastive"},
+            "language": {"lang_human", "lang_robot"}}[loss] <= set(before)
+    assert float(before["loss"].detach()) == pytest.approx(sum(float(v.detach()) for k, v in before.items() if k != "loss"), rel=1e-5)
+    trainer.train_step()  # batch 0 again
+    with torch.no_grad():
+        after = trainer.losses(0)
+    assert float(after["loss"]) < float(before["loss"].detach())
+
+
+def test_heldout_videos_are_refused_for_training():
+    human = _videos("human", 1, 0)
+    human.tasks[0] = "pick up apple"  # a held-out task
+    with pytest.raises(ValueError, match="held-out"):
+        ve.VideoTrainer(_config(loss="language"), human, _videos("expert", 1, 1), _language())
+
+
+def test_train_run_writes_encoder_and_accuracy(tmp_path):
+    human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
+    val = _videos("human", 1, 5)
+    res = ve.train_video_encoder(_config(loss="bcz", steps=2, out=str(tmp_path / "run")), language=_language(),
+                                 data=(human, robot, _states(robot)), val=val)
+    assert res.step == 2 and len(res.losses) == 2 and 0.0 <= res.accuracy <= 1.0
+    encoder, extra = ve.load_video_encoder(res.encoder_path)
+    assert extra["loss"] == "bcz" and (tmp_path / "run" / "policy.safetensors").is_file()
+
+
+# --------------------------------------------------------------------------- task vectors and metrics
+def test_task_vectors(tmp_path):
+    torch.manual_seed(0)
+    encoder = ve.VideoEncoder(TINY)
+    videos = _videos("human", 3, 2)
+    vectors = ve.compute_task_vectors(encoder, videos, per_task=2, seed=0)
+    assert set(vectors) == set(TASKS) and vectors.info["videos"] == {s: 2 for s in TASKS}
+    for v in vectors.values():
+        assert v.shape == (384,) and np.linalg.norm(v) == pytest.approx(1.0, abs=1e-5)
+    assert isinstance(vectors, Mapping)  # evaluate_policy(embeddings=vectors)
+    table = vectors.embed(list(TASKS))  # bcz_lib.train.train(encoder=vectors)
+    assert table.shape == (3, 384)
+    loaded = ve.TaskVectors.load(vectors.save(tmp_path / "vectors.npz"))
+    assert all(np.allclose(loaded[s], vectors[s]) for s in TASKS) and loaded.info["per_task"] == 2
+    with pytest.raises(KeyError, match="no task vector"):
+        vectors.embed(["stand the bottle upright"])
+    from bcz_lib.evaluate import _embedding_table
+
+    assert np.allclose(_embedding_table(list(TASKS), "video", vectors, 384)[TASKS[0]], vectors[TASKS[0]])
+
+
+def test_video_accuracy_and_similarity_matrix():
+    language = _language()
+    videos = _videos("human", 2, 3)
+    perfect = np.stack([language[t] for t in videos.tasks])
+    res = ve.video_accuracy(perfect, videos, language)
+    assert res["accuracy"] == 1.0 and res["videos"] == 6
+    wrong = np.roll(perfect, 2, axis=0)  # each video now points at another task's sentence
+    assert ve.video_accuracy(wrong, videos, language)["accuracy"] == 0.0
+    per_task = {t: language[t] for t in ("place towel in tray", "wipe red bowl with towel", *TASKS)}
+    m, names = ve.similarity_matrix(per_task)
+    assert names[:3] == ["knock the eraser over", "pick up the ceramic cup", "push the eraser across the table"]
+    assert names[3:] == sorted(names[3:])  # App. F: the 21-task family first, then alphabetical
+    assert m.shape == (5, 5) and np.allclose(np.diag(m), 1, atol=1e-6) and np.allclose(m, m.T)
+
+
+# --------------------------------------------------------------------------- exercises
+def test_tile_grader():
+    assert ve.check_tile(ve.tile_frames).passed
+    grade = ve.check_tile(stub)
+    assert not grade.passed and "not attempted" in grade.message
+    wrong = ve.check_tile(lambda f: f.reshape(4 * f.shape[1], 5 * f.shape[2], 3))  # no transpose
+    assert not wrong.passed and "Hint" in wrong.message
+    column_major = ve.check_tile(lambda f: ve.tile_frames(f.reshape(5, 4, *f.shape[1:]).swapaxes(0, 1)
+                                                          .reshape(f.shape)))
+    assert not column_major.passed and "row by row" in column_major.message
+
+
+def test_cosine_loss_grader():
+    assert ve.check_cosine_loss(ve.cosine_language_loss).passed
+    grade = ve.check_cosine_loss(stub)
+    assert not grade.passed and "not attempted" in grade.message
+    unnormalised = ve.check_cosine_loss(lambda v, l: (1 - (v * l).sum(-1)).mean())
+    assert not unnormalised.passed and "Hint" in unnormalised.message
+    similarity = ve.check_cosine_loss(lambda v, l: torch.nn.functional.cosine_similarity(v, l).mean())
+    assert not similarity.passed
+
+
+# --------------------------------------------------------------------------- CLI
+def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
+    from bcz_lib.cli import main
+    from bcz_lib.human_videos import collect_human_videos
+
+    tasks = ["knock the eraser over", "knock the bottle over"]
+    collect_human_videos(tasks, 2, tmp_path / "human", views=2, image_size=32, distractors=1, seed=0, progress=False)
+    torch.manual_seed(0)
+    enc = ve.save_video_encoder(tmp_path / "enc.safetensors", ve.VideoEncoder(TINY))
+    out = tmp_path / "vectors.npz"
+    rc = main(["train-video", "vectors", "--encoder", str(enc), "--catalog", str(tmp_path / "human"), "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    vectors = ve.TaskVectors.load(out)
+    assert set(vectors) == set(tasks) and vectors.dim == 384
+    assert main(["train-video"]) == 2
+    assert main(["train-video", "vectors", "--encoder", str(enc), "--catalog", str(tmp_path / "human"), "--heldout",
+                 "--out", str(tmp_path / "none.npz")]) == 2  # no held-out videos recorded: a clear error
+    assert main(["train-video", "encoder", "--robot-catalog", str(tmp_path / "missing"), "--human-catalog",
+                 str(tmp_path / "human"), "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+
+
+def test_subsample_grader():
+    assert ve.check_subsample(ve.subsample_indices).passed
+    grade = ve.check_subsample(stub)
+    assert not grade.passed and "not attempted" in grade.message
+    floor = ve.check_subsample(lambda n, k=20, train=False, rng=None: np.linspace(0, n - 1, k).astype(int))
+    assert not floor.passed and "linspace" in floor.message  # truncation instead of rounding
+    no_last = ve.check_subsample(lambda n, k=20, train=False, rng=None: ve.subsample_indices(n, k, False) if not train
+                                 else np.sort(np.r_[0, rng.choice(np.arange(1, n), k - 1, replace=n - 1 < k - 1)]))
+    assert not no_last.passed and "last frame" in no_last.message
