@@ -334,22 +334,34 @@ def _embedding_table(sentences: Sequence[str], conditioning: Conditioning,
     return table
 
 
-def _first_actions(policy: Any) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Any]:
+GRIPPER_MODES: tuple[str, ...] = ("probability", "binary")
+
+
+def _first_actions(policy: Any, binary_gripper: bool = False
+                   ) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Any]:
     """``(images (B,H,W,3), z (B,D)) -> (B, 7)`` first actions, and the config (if any), for any policy object.
 
     Uses ``predict`` (one batched forward pass, ``(B, L, 7)`` trajectories) when
-    the policy has it, else calls ``act`` per image.
+    the policy has it, else calls ``act`` per image. ``binary_gripper``
+    thresholds the closure at 0.5.
     """
     policy = getattr(policy, "policy", policy)  # a LoadedPolicy (policy, config, extra)
     config = getattr(policy, "config", None)
+
+    def finish(actions: np.ndarray) -> np.ndarray:
+        if binary_gripper:
+            actions = actions.copy()
+            actions[:, 6] = (actions[:, 6] > 0.5).astype(np.float32)
+        return actions
+
     if hasattr(policy, "predict"):
         def batched(images: np.ndarray, z: np.ndarray) -> np.ndarray:
             out = np.asarray(policy.predict(images, z), np.float32)
-            return out[:, 0] if out.ndim == 3 else out  # execute only the first action of the trajectory
+            return finish(out[:, 0] if out.ndim == 3 else out)  # execute only the first action of the trajectory
         return batched, config
     if hasattr(policy, "act"):
-        return (lambda images, z: np.stack([np.asarray(policy.act(i, e), np.float32) for i, e in zip(images, z)]),
-                config)
+        return (lambda images, z: finish(np.stack([np.asarray(policy.act(i, e), np.float32)
+                                                   for i, e in zip(images, z)])), config)
     raise TypeError(f"{type(policy).__name__} has neither predict(images, embeddings) nor act(image, embedding)")
 
 
@@ -429,7 +441,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
                     seed: int = 0, conditioning: Conditioning = "language",
                     embeddings: EmbeddingProvider | None = None, image_size: int | None = None, n_envs: int = 4,
                     record: int = 0, max_steps: int | Mapping[str, int] | None = None,
-                    progress: bool = False) -> EvalResult:
+                    progress: bool = False, gripper: str = "probability") -> EvalResult:
     """Run ``policy`` closed loop on each task for ``episodes`` seeded episodes (chapters 4, 7; paper §6).
 
     Parameters
@@ -460,6 +472,11 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         Override the per-skill step limit (an int, or per sentence): for quick runs.
     progress
         Show a tqdm bar over episodes (on stderr).
+    gripper
+        How the predicted gripper closure is executed: ``"probability"`` (the
+        sigmoid output as the closure target, the default) or ``"binary"``
+        (closed when it exceeds 0.5, open otherwise: the labels are the
+        operator's 0/1 commands, chapter 4's "what we tried").
 
     Deterministic for a seed: the same arguments give identical results; a
     different ``n_envs`` gives the same episodes and outcomes, with distances
@@ -475,7 +492,9 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         raise ValueError("evaluate_policy needs at least one task")
     if int(n_envs) < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs!r}")
-    act, config = _first_actions(policy)
+    if gripper not in GRIPPER_MODES:
+        raise ValueError(f"gripper must be one of {GRIPPER_MODES}, got {gripper!r}")
+    act, config = _first_actions(policy, binary_gripper=gripper == "binary")
     uses_film = getattr(getattr(policy, "policy", policy), "film_generators", True) is not None
     dim = getattr(config, "embedding_dim", None) if uses_film else None
     sentences = [t.sentence for t in resolved]
@@ -539,7 +558,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         results[s] = TaskResult(s, wins, len(mine), mean, std, wilson_interval(wins, len(mine)),
                                 float(np.mean([r.length for r in mine])))
     cfg = {"tasks": sentences, "episodes": int(episodes), "distractors": distractors, "seed": int(seed),
-           "conditioning": conditioning, "image_size": size, "n_envs": int(n_envs),
+           "conditioning": conditioning, "image_size": size, "n_envs": int(n_envs), "gripper": gripper,
            "max_steps": dict(max_steps) if isinstance(max_steps, Mapping) else max_steps,
            "policy": config.to_dict() if hasattr(config, "to_dict") else None}
     return EvalResult(results, records, recordings, cfg, wall, env_steps)
@@ -596,6 +615,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--task-vectors", type=Path, default=None,
                         help="video conditioning: task vectors of `bcz train-video vectors` (ch 6)")
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
+    parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
+                        help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: the policy's)")
     parser.add_argument("--max-steps", type=int, default=None, help="override the per-skill step limit")
     parser.add_argument("--record", type=int, default=0, help="episodes per task to record (filmstrip + meshcat)")
@@ -650,7 +671,7 @@ def cli_main(args: argparse.Namespace) -> int:
                                  seed=args.seed, conditioning=conditioning, embeddings=embeddings,
                                  image_size=args.image_size,
                                  n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
-                                 progress=not args.no_progress)
+                                 progress=not args.no_progress, gripper=args.gripper)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2

@@ -265,6 +265,7 @@ attempts = {
     "1: 40 demos/task, 4k steps, constant lr": "ch4_attempts/1_40demos_4k_constant_measured",
     "2: 80 demos/task, 18k steps, cosine lr": "ch4_attempts/2_80demos_18k_cosine_measured",
     "3: as 2, 12k steps, commanded gripper label (shipped)": None,
+    "4: policies of 3, gripper executed 0/1 (--gripper binary)": "ch4_attempts/4_binary_gripper",
 }
 print(f"{'attempt':<56} {'val loss':>9} {'language':>9} {'one-hot':>8}")
 for label, stem in attempts.items():
@@ -297,6 +298,13 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    largest class), stops a few centimetres short ("last-centimetre miss", "never
 #    reached"), or disturbs a neighbour ("wrong object"). At 64 px a cup is five pixels
 #    wide; an error of two pixels is a miss.
+#
+# 3. **Executing the gripper as 0/1** (attempt 4: the same policies, `bcz eval --gripper
+#    binary`). The labels are now the operator's 0/1 commands, so the predicted closure is a
+#    probability; thresholding it at 0.5 instead of executing it as a closure target gave
+#    three more successes (language; two of them placing the bottle in the bowl) and two more
+#    (one-hot) on the same seeds: about a point on the mean, within the noise of 10 episodes
+#    per task. The shipped results use the default.
 #
 # So the gap to the paper is now precision, not a bug we know of. The next levers, each a
 # measurement for a later edition of this chapter: more pixels on the workspace (a larger

@@ -201,3 +201,32 @@ def test_cli_unknown_sentence_before_any_work(tmp_path, monkeypatch, capsys):
     assert cli.main(["eval", "--tasks", "pick up the unicorn", "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert "unknown task" in err and "bcz tasks" in err
+
+
+class HalfClosed:
+    """Predicts no motion and a closure of 0.6 (or 0.4) everywhere."""
+
+    def __init__(self, closure: float) -> None:
+        self.closure = closure
+
+    def predict(self, images, z):
+        out = np.zeros((len(images), 10, 7), np.float32)
+        out[..., 6] = self.closure
+        return out
+
+
+@pytest.mark.parametrize("closure, binary", [(0.6, 1.0), (0.4, 0.0)])
+def test_binary_gripper_thresholds_the_executed_closure(closure, binary):
+    from bcz_lib.evaluate import _first_actions
+
+    act, _ = _first_actions(HalfClosed(closure), binary_gripper=True)
+    assert act(np.zeros((2, 32, 32, 3), np.uint8), np.zeros((2, 100)))[:, 6].tolist() == [binary, binary]
+    act, _ = _first_actions(HalfClosed(closure))
+    assert act(np.zeros((1, 32, 32, 3), np.uint8), np.zeros((1, 100)))[0, 6] == pytest.approx(closure)
+    r = evaluate_policy(HalfClosed(closure), TASKS[:1], episodes=1, distractors=1, seed=3, conditioning="onehot",
+                        image_size=32, max_steps=8, gripper="binary")
+    assert r.config["gripper"] == "binary"
+    expected = 0.5 if binary else 0.0  # the hand closes (measured closure rises) only when commanded 1
+    assert (r.episodes[0].final_gripper > expected) == bool(binary)
+    with pytest.raises(ValueError, match="gripper"):
+        evaluate_policy(HalfClosed(closure), TASKS[:1], episodes=1, conditioning="onehot", gripper="soft")
