@@ -47,7 +47,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -261,6 +261,29 @@ def open_collection(out: Path, cfg: dict) -> Any:
     return Catalog(out)
 
 
+def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: str, task: str, split: str) -> str:
+    """What a resumed collection does with one scheduled file (chapters 2, 6).
+
+    ``"already"``: catalogued and on disk; ``"repaired"``: catalogued but its
+    file was deleted (collect it again: same seed, same episode);
+    ``"recovered"``: a complete file of the right task that a killed run wrote
+    but did not catalogue (added now); ``"missing"``: to collect (a corrupt or
+    foreign leftover is deleted first).
+    """
+    path = out / relpath
+    if relpath in catalogued:
+        return "already" if path.exists() else "repaired"
+    if path.exists():
+        try:
+            if read_metadata(path).get("task") != task:
+                raise CorruptEpisodeError(path, "it holds another task than the schedule's")
+            cat.add(path, split=split)
+            return "recovered"
+        except CorruptEpisodeError:
+            path.unlink()
+    return "missing"
+
+
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
             distractors: int | str = "4-5", image_size: int = 64, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
@@ -308,24 +331,12 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
         already = recovered = repaired = 0
         pending: list[EpisodeSpec] = []
         for s in specs:
-            if s.relpath in catalogued:
-                if (out / s.relpath).exists():
-                    already += 1
-                else:  # catalogued, but its file was deleted: collect it again (same seed, same episode)
-                    repaired += 1
-                    pending.append(s)
-                continue
-            path = out / s.relpath
-            if path.exists():
-                try:
-                    if read_metadata(path).get("task") != s.task:
-                        raise CorruptEpisodeError(path, "it holds another task than the schedule's")
-                    cat.add(path, split=s.split)
-                    recovered += 1
-                    continue
-                except CorruptEpisodeError:
-                    path.unlink()
-            pending.append(s)
+            status = resume_status(cat, catalogued, out, s.relpath, s.task, s.split)
+            already += status == "already"
+            recovered += status == "recovered"
+            repaired += status == "repaired"
+            if status in ("repaired", "missing"):
+                pending.append(s)
 
         bar = tqdm(total=len(specs), initial=len(specs) - len(pending), desc="collect", unit="ep",
                    disable=not progress, dynamic_ncols=True)

@@ -486,8 +486,9 @@ def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out:
     """
     from tqdm import tqdm
 
-    from bcz_lib.collect import CollectArgumentsError, CollectResult, _init_worker, _warm, open_collection
-    from bcz_lib.episodes import CorruptEpisodeError, read_metadata
+    from bcz_lib.collect import (CollectArgumentsError, CollectResult, _init_worker, _warm, open_collection,
+                                 resume_status)
+    from bcz_lib.episodes import read_metadata
     from bcz_lib.sim.env import parse_distractors
 
     resolved = [get_task(t) for t in tasks]  # unknown sentences fail here, before any work
@@ -514,24 +515,12 @@ def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out:
         for s in specs:
             missing = []
             for k, rel in enumerate(s.relpaths):
-                path = out / rel
-                if rel in catalogued:
-                    if path.exists():
-                        already += 1
-                    else:
-                        repaired += 1
-                        missing.append(k)
-                    continue
-                if path.exists():
-                    try:
-                        if read_metadata(path).get("task") != s.task:
-                            raise CorruptEpisodeError(path, "it holds another task than the schedule's")
-                        cat.add(path, split=s.split)
-                        recovered += 1
-                        continue
-                    except CorruptEpisodeError:
-                        path.unlink()
-                missing.append(k)
+                status = resume_status(cat, catalogued, out, rel, s.task, s.split)
+                already += status == "already"
+                recovered += status == "recovered"
+                repaired += status == "repaired"
+                if status in ("repaired", "missing"):
+                    missing.append(k)
             if missing:
                 jobs.append((s, missing, cfg, str(out)))
         total = sum(len(s.viewpoints) for s in specs)
