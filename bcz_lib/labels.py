@@ -358,7 +358,8 @@ def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["a
                        n: int = 1, *, trajectory_length: int = TRAJECTORY_LENGTH,
                        joint_threshold: float = JOINT_THRESHOLD,
                        gripper_threshold: float = GRIPPER_THRESHOLD,
-                       gripper_target: Literal["command", "measured"] = "command") -> ActionTargets:
+                       gripper_target: Literal["command", "measured"] = "command",
+                       pose_target: Literal["command", "measured"] = "command") -> ActionTargets:
     """Horizons and targets of one recorded episode (chapter 3; paper §5.2, App. C).
 
     ``episode`` is a mapping (a dict, an opened ``.npz``) or an object with
@@ -373,12 +374,16 @@ def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["a
     gripper with the closure the operator commanded (:func:`commanded_closure`,
     when the episode has ``actions``), ``"measured"`` with the measured one
     (see the module docstring for why the policy must learn the command).
+    ``pose_target="command"`` (default) differences the poses the arm was
+    *sent to* (:func:`commanded_poses`), ``"measured"`` the measured poses;
+    the horizons always come from the measured joints and closure.
     """
     def get(name: str) -> Any:
         return episode.get(name) if isinstance(episode, Mapping) else getattr(episode, name, None)
 
-    if gripper_target not in ("command", "measured"):
-        raise ValueError(f"gripper_target must be 'command' or 'measured', got {gripper_target!r}")
+    for name, value in (("gripper_target", gripper_target), ("pose_target", pose_target)):
+        if value not in ("command", "measured"):
+            raise ValueError(f"{name} must be 'command' or 'measured', got {value!r}")
     needed = ("ee_pos", "ee_quat", "gripper") + (("joints",) if mode == "adaptive" else ())
     missing = [name for name in needed if get(name) is None]
     if missing:
@@ -389,10 +394,71 @@ def labels_for_episode(episode: Mapping[str, np.ndarray] | Any, mode: Literal["a
         horizons = fixed_horizons(np.asarray(get("ee_pos")).shape[0], n)
     else:
         raise ValueError(f"mode must be 'adaptive' or 'fixed', got {mode!r}")
-    target = get("gripper")
+    pos, quat, target = get("ee_pos"), get("ee_quat"), get("gripper")
+    if pose_target == "command" and get("actions") is not None:
+        pos, quat = commanded_poses(pos, quat, get("actions"))
     if gripper_target == "command" and get("actions") is not None:
         target = commanded_closure(get("actions"), np.asarray(get("ee_pos")).shape[0])
-    return action_targets(get("ee_pos"), get("ee_quat"), target, horizons, trajectory_length)
+    return action_targets(pos, quat, target, horizons, trajectory_length)
+
+
+def commanded_poses(ee_pos: np.ndarray, ee_quat: np.ndarray, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S, 3) positions and (S, 4) quaternions the arm was *sent to* at each state (chapter 3; paper §5.2).
+
+    The controller keeps a target pose and adds each (clipped) action to it
+    (:func:`bcz_lib.sim.controller.next_target`); the servos then chase that
+    target and, in this simulation, trail it by up to 2 cm at full speed. So
+    the measured pose of state ``t + N`` is not where the operator sent the arm
+    by then, and a difference of *measured* states, executed by the same
+    controller, does not retrace the demonstration: of 20 recorded demos
+    replayed with measured-state labels 6 succeeded, against 18 with the
+    recorded commands (chapter 3, "Labels that retrace the demo"). This
+    function replays the controller's target update on the recorded states and
+    actions: state 0's target is its measured pose (the controller is reset
+    there), state ``s`` holds the target after action ``s - 1``. Differences of
+    these poses are the labels a stiff real arm, which reaches its target within
+    the 0.1 s step, would give from its measured states.
+    """
+    from bcz_lib.sim.controller import clip_action
+
+    pos_m, quat_m, _ = _check_poses(ee_pos, ee_quat, np.zeros(len(np.asarray(ee_pos))))
+    a = np.asarray(actions, dtype=np.float64)
+    if a.ndim != 2 or a.shape != (pos_m.shape[0] - 1, 7):
+        raise ValueError(f"actions must have shape ({pos_m.shape[0] - 1}, 7) for {pos_m.shape[0]} states, got {a.shape}")
+    rot_m = np.array([_quat_mat(q) for q in quat_m])
+    pos, rot = pos_m[0].copy(), rot_m[0].copy()
+    out_pos, out_rot = [pos], [rot]
+    for t in range(a.shape[0]):
+        step = clip_action(a[t])
+        pos, rot = pos + step[:3], _rotvec_mat(step[3:6]) @ rot
+        out_pos.append(pos)
+        out_rot.append(rot)
+    return np.array(out_pos), np.array([_mat_quat(r) for r in out_rot])
+
+
+def _rotvec_mat(v: np.ndarray) -> np.ndarray:
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-12:
+        return np.eye(3)
+    k = v / angle
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * K @ K
+
+
+def _quat_mat(q: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    m = np.empty(9)
+    mujoco.mju_quat2Mat(m, np.asarray(q, dtype=np.float64))
+    return m.reshape(3, 3)
+
+
+def _mat_quat(m: np.ndarray) -> np.ndarray:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.asarray(m, dtype=np.float64).ravel())
+    return q
 
 
 def commanded_closure(actions: np.ndarray, states: int) -> np.ndarray:

@@ -72,11 +72,36 @@ def rotation_error(target: np.ndarray, current: np.ndarray) -> np.ndarray:
     return vel
 
 
+REANCHOR_POS = 0.03  # metres: a target further than this from the grip point is re-anchored there
+REANCHOR_ROT = 0.3  # radians, the same for the orientation
+
+
+def next_target(target_pos: np.ndarray, target_rot: np.ndarray, cur_pos: np.ndarray, cur_rot: np.ndarray,
+                action: np.ndarray, reanchor_pos: float = REANCHOR_POS,
+                reanchor_rot: float = REANCHOR_ROT) -> tuple[np.ndarray, np.ndarray]:
+    """Step 2 of the module docstring: the new target pose after a clipped ``action`` (chapters 1 and 3).
+
+    ``target_*`` is the previous target (position, 3x3 rotation), ``cur_*`` the
+    measured grip-site pose. The delta is added to the previous target unless
+    the two have drifted apart by more than ``reanchor_*`` (the arm was
+    blocked), in which case it is added to the measured pose. Pure: the
+    controller calls it every step, and :func:`bcz_lib.labels.commanded_poses`
+    replays it on a recorded episode to recover the poses the arm was sent to.
+    """
+    base_pos = target_pos if np.linalg.norm(target_pos - cur_pos) < reanchor_pos else cur_pos
+    drift = np.linalg.norm(rotation_error(target_rot, cur_rot))
+    base_rot = target_rot if drift < reanchor_rot else cur_rot
+    pos = np.clip(base_pos + action[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
+    rot = _rotvec_to_mat(action[3:6]) @ base_rot if np.any(action[3:6]) else np.array(base_rot, dtype=np.float64)
+    return pos, rot
+
+
 class DiffIKController:
     """Damped-least-squares differential IK on the ``grip`` site of a :class:`~bcz_lib.sim.scene.Scene`."""
 
     def __init__(self, scene: Scene, *, damping: float = 0.05, iterations: int = 3,
-                 nullspace_gain: float = 0.05, reanchor_pos: float = 0.03, reanchor_rot: float = 0.3) -> None:
+                 nullspace_gain: float = 0.05, reanchor_pos: float = REANCHOR_POS,
+                 reanchor_rot: float = REANCHOR_ROT) -> None:
         self.scene = scene
         self.damping = damping
         self.iterations = iterations
@@ -127,13 +152,9 @@ class DiffIKController:
         """
         a = clip_action(action)
         sc = self.scene
-        cur_pos = data.site_xpos[sc.grip_site]
-        cur_rot = data.site_xmat[sc.grip_site].reshape(3, 3)
-        base_pos = self.target_pos if np.linalg.norm(self.target_pos - cur_pos) < self.reanchor_pos else cur_pos
-        drift = np.linalg.norm(rotation_error(self.target_rot, cur_rot))
-        base_rot = self.target_rot if drift < self.reanchor_rot else cur_rot
-        self.target_pos = np.clip(base_pos + a[:3], WORKSPACE_LOW, WORKSPACE_HIGH)
-        self.target_rot = _rotvec_to_mat(a[3:6]) @ base_rot if np.any(a[3:6]) else base_rot.copy()
+        self.target_pos, self.target_rot = next_target(
+            self.target_pos, self.target_rot, data.site_xpos[sc.grip_site],
+            data.site_xmat[sc.grip_site].reshape(3, 3), a, self.reanchor_pos, self.reanchor_rot)
         data.ctrl[sc.arm_act] = self.solve(data, self.target_pos, self.target_rot)
         data.ctrl[sc.finger_act] = FINGER_MAX * (1.0 - a[6])
         return a
