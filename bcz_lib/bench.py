@@ -368,6 +368,18 @@ def _loader_main(args: argparse.Namespace) -> dict:
     return bench_main(args)
 
 
+def _labels_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.replay import bench_arguments  # chapter 3's retrace check lives with the replay
+
+    bench_arguments(p)
+
+
+def _labels_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.replay import bench_main
+
+    return bench_main(args)
+
+
 #: name -> (add arguments, run and return a JSON-able dict, help)
 BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "env": (_env_args, _env_main, "env control steps/s with rendering vs the physics+render ceiling"),
@@ -376,6 +388,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "infer": (_infer_args, _infer_main, "batch-1 latency (ms) of the policy's act() (ch 4; target <= 10 ms)"),
     "train": (_train_args, _train_main, "policy train-step samples/s on in-memory tensors, batch 32 (ch 4)"),
     "experts": (_experts_args, _experts_main, "scripted experts: success rate and length per task (ch 2)"),
+    "labels": (_labels_args, _labels_main, "demos replayed from their labels: success per labelling (ch 3)"),
     "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
 }
 

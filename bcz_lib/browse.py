@@ -288,29 +288,6 @@ def signals_png(episode: Episode) -> bytes:
     return buf.getvalue()
 
 
-def _replay_states(episode: Episode) -> tuple[Any, list[np.ndarray], float]:
-    """Rebuild the episode's scene from its seed and re-simulate its actions: (env, qpos per state, max joint error)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    from bcz_lib.sim.env import make_env
-
-    meta = episode.metadata
-    env = make_env(meta["task"], distractors=meta.get("distractors") or 1, robot=int(meta.get("robot") or 0),
-                   seed=int(meta["seed"]), image_size=int(meta.get("image_size") or 64), render_images=False,
-                   max_steps=episode.length + 1)
-    try:
-        env.reset(seed=int(meta["seed"]))
-        qpos, joints = [env.data.qpos.copy()], [env.data.qpos[env.scene.arm_qpos].copy()]
-        for action in np.asarray(episode.actions):
-            env.step(action)
-            qpos.append(env.data.qpos.copy())
-            joints.append(env.data.qpos[env.scene.arm_qpos].copy())
-    except BaseException:
-        env.close()
-        raise
-    error = float(np.abs(np.asarray(joints) - np.asarray(episode.joints, float)).max(initial=0.0))
-    return env, qpos, error
-
-
 def _caption_page(text: str) -> str:
     return ("<!DOCTYPE html><html><body style='font-family: sans-serif; color: #444; padding: 1em'>"
             f"<p>{html.escape(text)}</p></body></html>")
@@ -327,7 +304,10 @@ def replay_html(episode: Episode) -> str:
                              "The filmstrip and the animation show what the head camera saw.")
     from bcz_lib.viewer import MeshcatScene
 
-    env, qpos, error = _replay_states(episode)
+    from bcz_lib.replay import replay_episode
+
+    rep = replay_episode(episode, keep_env=True)
+    env, qpos, error = rep.env, rep.qpos, rep.joint_error
     try:
         with MeshcatScene(env.model, env.data) as scene:
             scene.set_camera([1.6, -0.9, 0.9])
