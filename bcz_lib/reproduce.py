@@ -112,6 +112,10 @@ STAGES: tuple[Stage, ...] = (
     Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
                       "72 px",
           (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=7),
+    Stage("labels-retrace", "chapter 3's retrace check: 42 of those demos replayed from their labels, per labelling",
+          ("data/results/ch3_label_retrace.json",),
+          lambda: [("bench", "labels", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--episodes", "42",
+                    "--out", "data/results/ch3_label_retrace.json")], minutes=2),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)
       for c in ("language", "onehot")),

@@ -251,6 +251,62 @@ assert np.all(lab.horizons[:-1][next_grip] == 1), "a gripper change in the next 
 print(f"N ranges over {sorted(set(lab.horizons.tolist()))}; {int(lab.keep.sum())} of {ep.length + 1} states kept")
 
 # %% [markdown]
+# ## Labels that retrace the demo: measured or commanded poses?
+#
+# A label is what a perfect policy would send in that state. So here is a test any
+# labelling must pass: rebuild a demonstration's scene from its seed, send the labels
+# one after the other through the same controller, and see whether the arm retraces the
+# demonstration. `replay.label_actions` turns an episode's labels into that action
+# sequence and `replay.replay_episode` runs it.
+#
+# There is a catch in *which* pose to difference. The controller of chapter 1 keeps a
+# target pose and adds each action to it; the position servos then chase that target and
+# trail it by up to 2 cm at full speed (about one control step). So the **measured** pose
+# of state $t+N$ is not where the operator had sent the arm by then, and a difference of
+# measured poses, executed, moves the arm *less* than the operator did, and late. The
+# fix is to difference the **commanded** poses — the targets the controller held, which
+# `labels.commanded_poses` recovers exactly from the recorded actions (a stiff real arm
+# reaches its target within the 0.1 s step, so on the robot the two are the same).
+# `labels_for_episode` does that by default (`pose_target="command"`); the horizons
+# $N_t$ still come from the measured joints and gripper, as App. C says. The gripper
+# label is, likewise, the commanded closure (chapter 4 tells that story).
+
+# %%
+import json
+
+from bcz_lib import artifacts, replay
+
+LABELLINGS = {name: replay.LABELLINGS[name] for name in
+              ("recorded commands", "measured poses, adaptive N", "commanded poses, adaptive N",
+               "commanded poses, N = 1")}
+ours = replay.retrace_table([recorded[i] for i in episode_ids], LABELLINGS)
+shipped = json.loads(artifacts.data_path("results/ch3_label_retrace.json").read_text())
+print(f"{'labels replayed':<30}{'this run':>14}{'shipped (' + str(len(shipped['episode_ids'])) + ' demos)':>24}"
+      f"{'final error':>14}")
+for name in LABELLINGS:
+    here, ship = ours[name], shipped["results"][name]
+    print(f"{name:<30}{100 * here['success']:>9.0f}% / {here['episodes']:<3}"
+          f"{100 * ship['success']:>14.0f}% ± {100 * ship['std']:.0f}{100 * ship['final_error_m']:>11.1f} cm")
+
+# %% [markdown]
+# The shipped column comes from `bcz bench labels --out data/results/ch3_label_retrace.json`
+# on 42 demonstrations spread over the 21-task family (the file holds their ids and the
+# commit). Three things to read in it:
+#
+# * **Commanded poses at N = 1 retrace every demonstration exactly**: they *are* the
+#   commands, recovered from the states (up to float32 rounding).
+# * **Measured poses** fail about half the demonstrations, and where they fail the arm
+#   ends centimetres away: the lag, integrated.
+# * **Commanded poses with the adaptive N** do no better *open loop*. Where the operator
+#   hesitates (the scripted operators of chapter 2 stop for a few steps, as people do),
+#   nothing moves, so $N$ stretches over the pause to the first step after it, and every
+#   paused state's label is that step. Replayed blindly, the arm skips the hesitation and
+#   runs ahead. That is App. C's intent — no tiny labels, a policy that does not dither —
+#   and a policy acting *closed loop* sees that it is ahead and continues from there; but
+#   it is a real bias, the one App. C warns of ("introduces bias in the robot trajectory
+#   depending on N"). Which labelling trains the better policy is measured in chapter 4.
+
+# %% [markdown]
 # ## The 10-step open-loop trajectory
 #
 # Besides the current action the policy predicts the next ten, chained by the same rule
