@@ -614,6 +614,9 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
                         help="default: what the checkpoint was trained with (video needs --task-vectors)")
     parser.add_argument("--task-vectors", type=Path, default=None,
                         help="video conditioning: task vectors of `bcz train-video vectors` (ch 6)")
+    parser.add_argument("--paraphrase", choices=("close", "far"), default=None,
+                        help="held-out tasks, language: the policy reads a reworded command (ch 7, "
+                             "bcz_lib.zeroshot.PARAPHRASES) while the scene and success detector are the task's")
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
     parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
                         help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
@@ -666,6 +669,16 @@ def cli_main(args: argparse.Namespace) -> int:
                   f"`bcz train-video vectors`", file=sys.stderr)
             return 2
         embeddings, conditioning = TaskVectors.load(args.task_vectors), "video"
+    if args.paraphrase is not None:
+        from bcz_lib.language import SentenceEncoder
+        from bcz_lib.zeroshot import PARAPHRASES, paraphrase_embeddings
+
+        unknown = [t for t in tasks if (t if isinstance(t, str) else t.sentence) not in PARAPHRASES]
+        if conditioning != "language" or unknown:
+            print("bcz eval: error: --paraphrase needs a language-conditioned policy and held-out tasks "
+                  f"(use --heldout); {len(unknown)} selected tasks have no paraphrase", file=sys.stderr)
+            return 2
+        embeddings = paraphrase_embeddings(SentenceEncoder(), ("close", "far").index(args.paraphrase), tasks)
     try:
         result = evaluate_policy(loaded.policy, tasks, episodes=args.episodes, distractors=distractors,
                                  seed=args.seed, conditioning=conditioning, embeddings=embeddings,
@@ -685,6 +698,12 @@ def cli_main(args: argparse.Namespace) -> int:
         doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
                "command": "bcz eval " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["eval"] else None}
         doc["config"]["checkpoint_extra"] = loaded.extra
+        if args.paraphrase is not None:
+            from bcz_lib.zeroshot import PARAPHRASES
+
+            which = ("close", "far").index(args.paraphrase)
+            doc["paraphrase"] = {"which": args.paraphrase,
+                                 "commands": {t.sentence: PARAPHRASES[t.sentence][which] for t in tasks}}
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(doc, indent=1))
         print(f"wrote {args.out}")

@@ -124,8 +124,34 @@ STAGES: tuple[Stage, ...] = (
       for c in ("language", "onehot")),
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
-          minutes=15),  # estimated from demos-21's 4.5 episodes/s; chapter 7's training stages come with its recipe
+          minutes=15),  # estimated from demos-21's 4.5 episodes/s
+    *(Stage(f"train-100-{c}", f"the {c}-conditioned policy on all 100 training tasks ({TRAIN_STEPS_100} steps)",
+            (shipped_checkpoint(c, 7),), lambda c=c: [_train_argv(c, 7)], after=_export(c, 7), minutes=55)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-100-heldout-{d}", f"chapter 7: the 100-task language policy on the 28 held-out tasks, {d} "
+                                     "distractor(s), 10 episodes each",
+            (f"data/results/ch7_heldout_{d}.json",), lambda d=d: [_eval_100_argv("language", "heldout", d)],
+            minutes=8)
+      for d in ("1", "4-5")),
+    *(Stage(f"eval-100-paraphrase-{w}", f"chapter 7: held-out tasks, 1 distractor, commands reworded ({w})",
+            (f"data/results/ch7_paraphrase_{w}.json",), lambda w=w: [_eval_100_argv("language", "heldout", "1", w)],
+            minutes=8)
+      for w in ("close", "far")),
+    *(Stage(f"eval-100-train-{c}", f"chapter 7: the 100-task {c} policy on the 21 family-1 training tasks",
+            (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")], minutes=6)
+      for c in ("language", "onehot")),
 )
+
+
+def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None) -> tuple[str, ...]:
+    """Chapter 7's evaluations of the 100-task policies (``which``: ``heldout`` or a family)."""
+    select = ("--heldout",) if which == "heldout" else ("--family", which)
+    name = (f"ch7_paraphrase_{paraphrase}" if paraphrase else
+            f"ch7_heldout_{distractors}" if which == "heldout" else f"ch7_train21_{conditioning}")
+    return ("eval", "--checkpoint", shipped_checkpoint(conditioning, 7), *select, "--episodes", "10",
+            "--distractors", distractors, "--seed", "0", "--conditioning", conditioning, "--n-envs", "4",
+            *(("--paraphrase", paraphrase) if paraphrase else ()), "--no-progress", "--out",
+            f"data/results/{name}.json")
 
 
 def done(stage: Stage) -> bool:

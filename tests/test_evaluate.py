@@ -230,3 +230,26 @@ def test_binary_gripper_thresholds_the_executed_closure(closure, binary):
     assert (r.episodes[0].final_gripper > expected) == bool(binary)
     with pytest.raises(ValueError, match="gripper"):
         evaluate_policy(HalfClosed(closure), TASKS[:1], episodes=1, conditioning="onehot", gripper="soft")
+
+
+def test_cli_paraphrase_reads_the_reworded_command(tmp_path, capsys):
+    from bcz_lib.language import EMBEDDING_DIM
+    from bcz_lib.tasks import heldout_tasks
+    from bcz_lib.zeroshot import PARAPHRASES
+
+    torch.manual_seed(0)
+    lang = save_policy(tmp_path / "lang.safetensors", Policy(PolicyConfig(width=4, image_size=32,
+                                                                          embedding_dim=EMBEDDING_DIM)).eval(),
+                       extra={"conditioning": "language"})
+    task = heldout_tasks()[0].sentence
+    out = tmp_path / "para.json"
+    rc = cli.main(["eval", "--checkpoint", str(lang), "--tasks", task, "--episodes", "1", "--max-steps", "2",
+                   "--n-envs", "1", "--paraphrase", "close", "--no-progress", "--out", str(out)])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["episodes"][0]["task"] == task  # the task's scene and detector ...
+    assert doc["paraphrase"] == {"which": "close", "commands": {task: PARAPHRASES[task][0]}}  # ... its rewording read
+    assert PARAPHRASES[task][0] != task
+    # a one-hot policy, or a training task, has no paraphrase to read
+    rc = cli.main(["eval", "--checkpoint", str(lang), "--tasks", TASKS[0], "--episodes", "1", "--paraphrase", "far"])
+    assert rc == 2 and "--paraphrase needs" in capsys.readouterr().err
