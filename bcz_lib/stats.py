@@ -75,3 +75,43 @@ def check_episodes_behind(answer) -> "Grade":  # noqa: ANN001 - any callable
         "episodes behind a reported rate", answer, episodes_behind, _EPISODE_CASES,
         hint="solve std = sqrt(p (1 - p) / N) for N and round to the nearest integer.",
     )
+
+
+def two_proportion_p_value(k1: int, n1: int, k2: int, n2: int) -> float:
+    """Two-sided p-value that two success rates ``k1/n1`` and ``k2/n2`` are equal (chapter 7).
+
+    The pooled two-proportion z-test: ``z = (p1 - p2) / sqrt(p (1 - p) (1/n1 + 1/n2))``
+    with the pooled rate ``p = (k1 + k2) / (n1 + n2)``; p-value ``erfc(|z| / sqrt 2)``.
+    When both policies always fail (or always succeed) the rates are equal and the
+    p-value is 1. Raises ``ValueError`` for ``n < 1`` or ``k`` outside ``0..n``.
+    """
+    import math
+
+    for k, n in ((k1, n1), (k2, n2)):
+        if int(n) != n or n < 1 or int(k) != k or not 0 <= k <= n:
+            raise ValueError(f"need integers 0 <= k <= n and n >= 1, got k={k!r}, n={n!r}")
+    p = (k1 + k2) / (n1 + n2)
+    if p in (0.0, 1.0):
+        return 1.0
+    z = (k1 / n1 - k2 / n2) / math.sqrt(p * (1 - p) * (1 / n1 + 1 / n2))
+    return float(math.erfc(abs(z) / math.sqrt(2)))
+
+
+def policies_differ(k1: int, n1: int, k2: int, n2: int, alpha: float = 0.05) -> bool:
+    """True when the two success rates differ at level ``alpha`` (:func:`two_proportion_p_value`; chapter 7)."""
+    return two_proportion_p_value(k1, n1, k2, n2) < alpha
+
+
+_DIFFER_CASES = [(21, 210, 8, 210), (30, 100, 26, 100), (0, 10, 0, 10), (9, 10, 3, 10), (40, 280, 30, 280),
+                 (55, 280, 30, 280), (10, 10, 10, 10)]
+
+
+def check_policies_differ(answer) -> "Grade":  # noqa: ANN001 - any callable
+    """Grade a reader's ``policies_differ(k1, n1, k2, n2) -> bool`` at the 5% level (ch 7 exercise 2)."""
+    from bcz_lib.exercises import grade
+
+    return grade(
+        "do two policies differ?", answer, policies_differ, _DIFFER_CASES,
+        hint="pool the two rates, p = (k1 + k2) / (n1 + n2); z = (p1 - p2) / sqrt(p (1 - p) (1/n1 + 1/n2)); "
+             "they differ when the two-sided p-value erfc(|z| / sqrt 2) is below 0.05.",
+    )

@@ -123,3 +123,17 @@ def test_wrong_answer_gets_a_useful_message():
     assert not grade.passed and "expected" in grade.message and "sqrt" in grade.message
     crashing = exercises.grade("x", lambda v: 1 / 0, lambda v: v, [(1,)])
     assert not crashing.passed and "ZeroDivisionError" in crashing.message
+
+
+def test_two_proportion_test_matches_known_values():
+    from bcz_lib import stats
+
+    # 21/210 vs 8/210: z = 2.50, p = 0.012 (textbook pooled z-test)
+    assert abs(stats.two_proportion_p_value(21, 210, 8, 210) - 0.01243) < 1e-4
+    assert stats.two_proportion_p_value(3, 10, 3, 10) == 1.0 and stats.two_proportion_p_value(0, 5, 0, 9) == 1.0
+    assert stats.policies_differ(9, 10, 3, 10) and not stats.policies_differ(30, 100, 26, 100)
+    assert abs(stats.two_proportion_p_value(10, 20, 4, 20) - stats.two_proportion_p_value(4, 20, 10, 20)) < 1e-12
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        stats.two_proportion_p_value(11, 10, 0, 10)
+    assert stats.check_policies_differ(stats.policies_differ).passed
+    assert not stats.check_policies_differ(lambda k1, n1, k2, n2: k1 / n1 > k2 / n2).passed
