@@ -83,3 +83,14 @@ def test_failure_table_counts_per_skill():
     table = zeroshot.failure_table([record(), record(success=True), record(task="pick up apple")])
     assert table["pick-place"]["never reached"] == 1 and table["pick-place"]["success"] == 1
     assert table["grasp"]["never reached"] == 1 and set(table["grasp"]) == set(zeroshot.FAILURES)
+
+
+def test_check_new_command_grades_a_rewording():
+    from bcz_lib.language import SentenceEncoder
+
+    enc = SentenceEncoder()
+    assert zeroshot.check_new_command("put the grapes into the red bowl", "place grapes in red bowl", enc).passed
+    assert not zeroshot.check_new_command("place grapes in red bowl", "place grapes in red bowl", enc).passed
+    wrong = zeroshot.check_new_command("put the apple in the paper cup", "place grapes in red bowl", enc)
+    assert not wrong.passed and "place apple in paper cup" in wrong.message
+    assert "not attempted" in zeroshot.check_new_command("", "place grapes in red bowl", enc).message
