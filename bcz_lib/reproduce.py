@@ -32,6 +32,10 @@ WARMUP_STEPS_21 = 500
 DEMOS_100 = f"{RUNS}/demos100"
 DEMOS_PER_TASK_100 = 40
 TRAIN_STEPS_100 = 20000
+DAGGER_ITERATIONS = 4
+DAGGER_EXPERT_EPISODES = 40
+DAGGER_FINAL_STEPS = 6000
+DAGGER_RUN = f"{RUNS}/ch5_dagger8"
 
 
 @dataclass(frozen=True)
@@ -122,6 +126,15 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"eval-21-{c}", f"closed-loop success of the shipped {c} policy on the 21 tasks, 10 episodes each",
             (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=5)
       for c in ("language", "onehot")),
+    Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
+                      f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
+          ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()], after=lambda: _ship_iterations(), minutes=50),
+    Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
+                            "the 8-task subset, the same recipe from scratch",
+          (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()], minutes=16),
+    *(Stage(f"eval-5-{arm}", f"chapter 5: the {arm} arm on the 8-task subset, 10 episodes each",
+            (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)], minutes=3)
+      for arm in ("expert", "hgdagger")),
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
           minutes=15),  # estimated from demos-21's 4.5 episodes/s
@@ -141,6 +154,43 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")], minutes=6)
       for c in ("language", "onehot")),
 )
+
+
+def _eight_tasks() -> list[str]:
+    from bcz_lib.tasks import train_tasks
+
+    return [t.sentence for t in train_tasks("21-task") if t.eight_task]
+
+
+def _dagger_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--family", "8-task", "--policy", shipped_checkpoint("language"),
+            "--iterations", str(DAGGER_ITERATIONS), "--episodes", "10", "--expert-episodes",
+            str(DAGGER_EXPERT_EPISODES), "--final-steps", str(DAGGER_FINAL_STEPS), "--seed", "0", "--workers", "1",
+            "--out", DAGGER_RUN, "--no-progress")
+
+
+def _ship_iterations() -> None:
+    """Copy the run's ``iterations.json`` (every row carries its commit) into ``data/results``."""
+    src = repo_root() / DAGGER_RUN / "iterations.json"
+    doc = json.loads(src.read_text())
+    doc["command"] = "bcz " + shlex.join(_dagger_argv())
+    dest = data_dir() / "results" / "ch5_dagger_8task.json"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(json.dumps(doc, indent=1))
+
+
+def _expert_arm_argv() -> tuple[str, ...]:
+    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", *_eight_tasks(), "--conditioning",
+            "language", "--balanced", "--steps", str(DAGGER_FINAL_STEPS), "--lr-schedule", "cosine",
+            "--warmup-steps", "500", "--val-every", "1500", "--checkpoint-every", "500", "--threads", "1",
+            "--seed", "0", "--out", f"{RUNS}/ch5_expert8", "--no-progress")
+
+
+def _ablation_eval_argv(arm: str) -> tuple[str, ...]:
+    checkpoint = f"{RUNS}/ch5_expert8/policy.safetensors" if arm == "expert" else f"{DAGGER_RUN}/final/policy.safetensors"
+    return ("eval", "--checkpoint", checkpoint, "--tasks", *_eight_tasks(), "--episodes", "10", "--distractors",
+            "1-5", "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/ch5_ablation_{arm}_8task.json")
 
 
 def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None) -> tuple[str, ...]:

@@ -266,14 +266,25 @@ attempts = {
     "2: 80 demos/task, 18k steps, cosine lr": "ch4_attempts/2_80demos_18k_cosine_measured",
     "3: as 2, 12k steps, commanded gripper label (shipped)": None,
     "4: policies of 3, gripper executed 0/1 (--gripper binary)": "ch4_attempts/4_binary_gripper",
+    "5: as 3, labels from commanded poses, adaptive N": "ch4_attempts/5_commanded_pose_adaptive",
+    "6: as 3, labels from commanded poses, N = 1": "ch4_attempts/6_commanded_pose_n1",
 }
+
+
+def attempt_file(stem, conditioning):
+    """An attempt's evaluation, or None where that attempt trained one conditioning only."""
+    if stem is None:
+        return results[conditioning]
+    path = artifacts.data_dir() / f"results/{stem}_{conditioning}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
 print(f"{'attempt':<56} {'val loss':>9} {'language':>9} {'one-hot':>8}")
 for label, stem in attempts.items():
-    docs = {c: (json.loads(artifacts.data_path(f"results/{stem}_{c}.json").read_text()) if stem else results[c])
-            for c in ("language", "onehot")}
+    docs = {c: attempt_file(stem, c) for c in ("language", "onehot")}
     val = docs["language"]["config"]["checkpoint_extra"].get("val_loss")
-    print(f"{label:<56} {val:>9.2f} " + " ".join(f"{100 * docs[c]['mean_success']:>8.0f}%"
-                                                 for c in ("language", "onehot")))
+    print(f"{label:<56} {val:>9.2f} " + " ".join(
+        f"{100 * docs[c]['mean_success']:>8.0f}%" if docs[c] else f"{'-':>9}" for c in ("language", "onehot")))
 
 print("\nwhy the shipped language policy failed, per skill (from the recorded episodes):")
 for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).items():
@@ -305,6 +316,18 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    three more successes (language; two of them placing the bottle in the bowl) and two more
 #    (one-hot) on the same seeds: about a point on the mean, within the noise of 10 episodes
 #    per task. The shipped results use the default.
+#
+# 4. **Labels that retrace the demo** (attempts 5 and 6, language only). Chapter 3's retrace
+#    check found a second label bug: the position and rotation labels were differences of
+#    *measured* poses, which trail the controller's target by up to 2 cm, so they do not
+#    say what the operator commanded. Labels from the *commanded* poses retrace every
+#    demonstration at N = 1. The validation loss went *up* (2.89 adaptive, 2.30 at N = 1,
+#    against 1.52: the commands carry the operators' path noise and hesitations, which the
+#    lagging servos had smoothed away) and closed-loop success did not move: 9% and 8%,
+#    against 10%, on the same seeds. The labels are now right, and they were not what held
+#    the policy back. The recorded episodes show what does: over the cup the arm stops, its
+#    gripper half closed (a predicted closure near 0.7), unable to tell from 64 pixels
+#    whether its fingers are around the rim yet.
 #
 # So the gap to the paper is now precision, not a bug we know of. The next levers, each a
 # measurement for a later edition of this chapter: more pixels on the workspace (a larger
