@@ -19,6 +19,7 @@ import argparse
 import json
 import shlex
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -132,6 +133,10 @@ STAGES: tuple[Stage, ...] = (
     Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
                             "the 8-task subset, the same recipe from scratch",
           (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()], minutes=16),
+    *(Stage(f"eval-5-iteration-{k}", f"chapter 5: the policy deployed in HG-DAgger iteration {k}, evaluated "
+                                      "autonomously on the 8-task subset (the live metric's success axis)",
+            (f"data/results/ch5_iteration{k}_8task.json",), lambda k=k: [_iteration_eval_argv(k)], minutes=3)
+      for k in range(1, DAGGER_ITERATIONS + 1)),
     *(Stage(f"eval-5-{arm}", f"chapter 5: the {arm} arm on the 8-task subset, 10 episodes each",
             (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)], minutes=3)
       for arm in ("expert", "hgdagger")),
@@ -169,10 +174,21 @@ def _dagger_argv() -> tuple[str, ...]:
             "--out", DAGGER_RUN, "--no-progress")
 
 
+def _repo_relative(value: Any) -> Any:
+    """``value`` with every absolute path into a ``runs/`` folder rewritten as ``runs/...`` (shipped files name no machine)."""
+    if isinstance(value, dict):
+        return {k: _repo_relative(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_repo_relative(v) for v in value]
+    if isinstance(value, str) and value.startswith("/") and f"/{RUNS}/" in value:
+        return f"{RUNS}/" + value.split(f"/{RUNS}/", 1)[1]
+    return value
+
+
 def _ship_iterations() -> None:
-    """Copy the run's ``iterations.json`` (every row carries its commit) into ``data/results``."""
+    """Copy the run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
     src = repo_root() / DAGGER_RUN / "iterations.json"
-    doc = json.loads(src.read_text())
+    doc = _repo_relative(json.loads(src.read_text()))
     doc["command"] = "bcz " + shlex.join(_dagger_argv())
     dest = data_dir() / "results" / "ch5_dagger_8task.json"
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -186,11 +202,20 @@ def _expert_arm_argv() -> tuple[str, ...]:
             "--seed", "0", "--out", f"{RUNS}/ch5_expert8", "--no-progress")
 
 
+def _eight_task_eval_argv(checkpoint: str, out: str) -> tuple[str, ...]:
+    return ("eval", "--checkpoint", checkpoint, "--tasks", *_eight_tasks(), "--episodes", "10", "--distractors",
+            "1-5", "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out", out)
+
+
 def _ablation_eval_argv(arm: str) -> tuple[str, ...]:
     checkpoint = f"{RUNS}/ch5_expert8/policy.safetensors" if arm == "expert" else f"{DAGGER_RUN}/final/policy.safetensors"
-    return ("eval", "--checkpoint", checkpoint, "--tasks", *_eight_tasks(), "--episodes", "10", "--distractors",
-            "1-5", "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
-            f"data/results/ch5_ablation_{arm}_8task.json")
+    return _eight_task_eval_argv(checkpoint, f"data/results/ch5_ablation_{arm}_8task.json")
+
+
+def _iteration_eval_argv(k: int) -> tuple[str, ...]:
+    """Iteration ``k`` deploys the shipped policy (k = 1) or the one iteration ``k - 1`` trained."""
+    checkpoint = shipped_checkpoint("language") if k == 1 else f"{DAGGER_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+    return _eight_task_eval_argv(checkpoint, f"data/results/ch5_iteration{k}_8task.json")
 
 
 def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None) -> tuple[str, ...]:
