@@ -129,7 +129,12 @@ STAGES: tuple[Stage, ...] = (
       for c in ("language", "onehot")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
-          ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()], after=lambda: _ship_iterations(), minutes=50),
+          ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],
+          after=lambda: _ship_iterations(DAGGER_RUN, "ch5_dagger_8task.json", _dagger_argv()), minutes=50),
+    Stage("dagger-live", "chapter 5's live metric: 3 HG-DAgger iterations on the four tasks the shipped policy "
+                         "sometimes does alone (knocking over, pushing, the arm circle)",
+          ("data/results/ch5_dagger_live.json",), lambda: [_dagger_live_argv()],
+          after=lambda: _ship_iterations(LIVE_RUN, "ch5_dagger_live.json", _dagger_live_argv()), minutes=25),
     Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
                             "the 8-task subset, the same recipe from scratch",
           (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()], minutes=16),
@@ -175,22 +180,36 @@ def _dagger_argv() -> tuple[str, ...]:
 
 
 def _repo_relative(value: Any) -> Any:
-    """``value`` with every absolute path into a ``runs/`` folder rewritten as ``runs/...`` (shipped files name no machine)."""
+    """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
     if isinstance(value, dict):
         return {k: _repo_relative(v) for k, v in value.items()}
     if isinstance(value, list):
         return [_repo_relative(v) for v in value]
-    if isinstance(value, str) and value.startswith("/") and f"/{RUNS}/" in value:
-        return f"{RUNS}/" + value.split(f"/{RUNS}/", 1)[1]
+    if isinstance(value, str) and value.startswith("/"):
+        hits = [(value.find(f"/{top}/"), top) for top in (RUNS, "data") if f"/{top}/" in value]
+        if hits:
+            at, top = min(hits)
+            return value[at + 1:]
     return value
 
 
-def _ship_iterations() -> None:
-    """Copy the run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
-    src = repo_root() / DAGGER_RUN / "iterations.json"
+LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table", "move the arm in a circular motion",
+              "knock the eraser over")
+LIVE_RUN = f"{RUNS}/ch5_dagger_live"
+
+
+def _dagger_live_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--tasks", *LIVE_TASKS, "--policy", shipped_checkpoint("language"),
+            "--iterations", "3", "--episodes", "10", "--seed", "0", "--workers", "1", "--out", LIVE_RUN,
+            "--no-progress")
+
+
+def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
+    """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
+    src = repo_root() / run / "iterations.json"
     doc = _repo_relative(json.loads(src.read_text()))
-    doc["command"] = "bcz " + shlex.join(_dagger_argv())
-    dest = data_dir() / "results" / "ch5_dagger_8task.json"
+    doc["command"] = "bcz " + shlex.join(argv)
+    dest = data_dir() / "results" / name
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(doc, indent=1))
 

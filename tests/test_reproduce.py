@@ -30,3 +30,11 @@ def test_stage_commands_parse():
         for argv in stage.commands():
             assert argv[0] in parser_commands
             cli.build_parser(argv[0]).parse_args(list(argv))  # every flag exists
+
+
+def test_shipped_files_name_no_machine_paths():
+    doc = {"policy": "/home/x/book/runs/ch5/iter_01/policy.safetensors", "deployed": "/tmp/wt/data/checkpoints/p.st",
+           "rows": [{"train_run": "/a/runs/r/data/x"}], "kept": "runs/already/relative", "n": 3}
+    assert reproduce._repo_relative(doc) == {"policy": "runs/ch5/iter_01/policy.safetensors",
+                                             "deployed": "data/checkpoints/p.st", "rows": [{"train_run": "runs/r/data/x"}],
+                                             "kept": "runs/already/relative", "n": 3}
