@@ -135,6 +135,10 @@ STAGES: tuple[Stage, ...] = (
                          "sometimes does alone (knocking over, pushing, the arm circle)",
           ("data/results/ch5_dagger_live.json",), lambda: [_dagger_live_argv()],
           after=lambda: _ship_iterations(LIVE_RUN, "ch5_dagger_live.json", _dagger_live_argv()), minutes=25),
+    *(Stage(f"eval-5-live-iteration-{k}", f"chapter 5: the policy deployed in live-run iteration {k}, evaluated "
+                                           "autonomously on its four tasks",
+            (f"data/results/ch5_live_iteration{k}.json",), lambda k=k: [_live_eval_argv(k)], minutes=2)
+      for k in (1, 2, 3)),
     Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
                             "the 8-task subset, the same recipe from scratch",
           (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()], minutes=16),
@@ -202,6 +206,13 @@ def _dagger_live_argv() -> tuple[str, ...]:
     return ("dagger", "--catalog", DEMOS_21, "--tasks", *LIVE_TASKS, "--policy", shipped_checkpoint("language"),
             "--iterations", "3", "--episodes", "10", "--seed", "0", "--workers", "1", "--out", LIVE_RUN,
             "--no-progress")
+
+
+def _live_eval_argv(k: int) -> tuple[str, ...]:
+    checkpoint = shipped_checkpoint("language") if k == 1 else f"{LIVE_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+    return ("eval", "--checkpoint", checkpoint, "--tasks", *LIVE_TASKS, "--episodes", "10", "--distractors", "1-5",
+            "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/ch5_live_iteration{k}.json")
 
 
 def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
