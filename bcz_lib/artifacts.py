@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 #: Which command regenerates which part of ``data/`` (longest prefix wins).
 REGENERATE: dict[str, str] = {
@@ -59,3 +60,17 @@ def data_path(relative: str, *, must_exist: bool = True) -> Path:
             f"`{regenerate_command(rel.as_posix())}` (see README, 'Where results come from')."
         )
     return path
+
+
+def repo_relative(value: Any) -> Any:
+    """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
+    if isinstance(value, dict):
+        return {k: repo_relative(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [repo_relative(v) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        hits = [(value.find(f"/{top}/"), top) for top in ("runs", "data") if f"/{top}/" in value]
+        if hits:
+            at, top = min(hits)
+            return value[at + 1:]
+    return value

@@ -704,8 +704,10 @@ def cli_main(args: argparse.Namespace) -> int:
             which = ("close", "far").index(args.paraphrase)
             doc["paraphrase"] = {"which": args.paraphrase,
                                  "commands": {t.sentence: PARAPHRASES[t.sentence][which] for t in tasks}}
+        from bcz_lib.artifacts import repo_relative
+
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(doc, indent=1))
+        args.out.write_text(json.dumps(repo_relative(doc), indent=1))  # result files name no machine paths
         print(f"wrote {args.out}")
     if args.json:
         print(json.dumps(result.summary()))

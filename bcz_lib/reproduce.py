@@ -19,11 +19,10 @@ import argparse
 import json
 import shlex
 from collections.abc import Callable
-from typing import Any
 from dataclasses import dataclass
 from pathlib import Path
 
-from bcz_lib.artifacts import data_dir, repo_root
+from bcz_lib.artifacts import data_dir, repo_relative, repo_root
 
 RUNS = "runs"
 DEMOS_21 = f"{RUNS}/demos21x80"
@@ -183,20 +182,6 @@ def _dagger_argv() -> tuple[str, ...]:
             "--out", DAGGER_RUN, "--no-progress")
 
 
-def _repo_relative(value: Any) -> Any:
-    """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
-    if isinstance(value, dict):
-        return {k: _repo_relative(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_repo_relative(v) for v in value]
-    if isinstance(value, str) and value.startswith("/"):
-        hits = [(value.find(f"/{top}/"), top) for top in (RUNS, "data") if f"/{top}/" in value]
-        if hits:
-            at, top = min(hits)
-            return value[at + 1:]
-    return value
-
-
 LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table", "move the arm in a circular motion",
               "knock the eraser over")
 LIVE_RUN = f"{RUNS}/ch5_dagger_live"
@@ -218,7 +203,7 @@ def _live_eval_argv(k: int) -> tuple[str, ...]:
 def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
     """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
     src = repo_root() / run / "iterations.json"
-    doc = _repo_relative(json.loads(src.read_text()))
+    doc = repo_relative(json.loads(src.read_text()))
     doc["command"] = "bcz " + shlex.join(argv)
     dest = data_dir() / "results" / name
     dest.parent.mkdir(parents=True, exist_ok=True)

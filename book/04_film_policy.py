@@ -332,7 +332,8 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 # So the gap to the paper is now precision, not a bug we know of. The next levers, each a
 # measurement for a later edition of this chapter: more pixels on the workspace (a larger
 # image or a tighter camera), more demonstrations per task, and — the paper's own answer
-# to compounding closed-loop errors — HG-DAgger corrections (chapter 5).
+# to compounding closed-loop errors — HG-DAgger corrections. Chapter 5 measures four
+# iterations of those on the 8-task subset: they did not lift this policy (0–1% alone).
 
 # %% [markdown]
 # ## Paper vs ours

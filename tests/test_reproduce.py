@@ -35,6 +35,6 @@ def test_stage_commands_parse():
 def test_shipped_files_name_no_machine_paths():
     doc = {"policy": "/home/x/book/runs/ch5/iter_01/policy.safetensors", "deployed": "/tmp/wt/data/checkpoints/p.st",
            "rows": [{"train_run": "/a/runs/r/data/x"}], "kept": "runs/already/relative", "n": 3}
-    assert reproduce._repo_relative(doc) == {"policy": "runs/ch5/iter_01/policy.safetensors",
+    assert artifacts.repo_relative(doc) == {"policy": "runs/ch5/iter_01/policy.safetensors",
                                              "deployed": "data/checkpoints/p.st", "rows": [{"train_run": "runs/r/data/x"}],
                                              "kept": "runs/already/relative", "n": 3}

@@ -32,3 +32,21 @@ def test_shipped_results_cover_the_family_with_config_seed_commit(conditioning):
     assert doc["seed"] == 0 and doc["commit"] and doc["config"]["checkpoint_extra"]["conditioning"] == conditioning
     for cell in doc["tasks"].values():
         assert cell["episodes"] == 10 and 0 <= cell["success"] <= 1
+
+
+@pytest.mark.parametrize("name, iterations", [("ch5_dagger_8task", reproduce.DAGGER_ITERATIONS), ("ch5_dagger_live", 3)])
+def test_shipped_dagger_runs_carry_their_rows_and_no_machine_paths(name, iterations):
+    text = artifacts.data_path(f"results/{name}.json").read_text()
+    doc = json.loads(text)
+    assert [r["iteration"] for r in doc["iterations"]] == list(range(1, iterations + 1))
+    assert doc["command"].startswith("bcz dagger ") and all(r["commit"] for r in doc["iterations"])
+    for row in doc["iterations"]:
+        assert row["episodes"] == 10 * len(row["per_task"]) and 0 <= row["autonomous_success"] <= row["success"] <= 1
+    assert '": "/' not in text  # every path is repo-relative
+
+
+@pytest.mark.parametrize("name", ["ablation_expert", "ablation_hgdagger", "iteration1", "iteration4"])
+def test_shipped_chapter5_evaluations_cover_the_8_task_subset(name):
+    doc = json.loads(artifacts.data_path(f"results/ch5_{name}_8task.json").read_text())
+    assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task") if t.eight_task}
+    assert doc["seed"] == 0 and doc["commit"] and all(c["episodes"] == 10 for c in doc["tasks"].values())

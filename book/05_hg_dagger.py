@@ -1,0 +1,297 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (bcz)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Chapter 5 — Shared autonomy and HG-DAgger
+#
+# *Paper: §4 ("Shared Autonomy Data Collection", "Shared Autonomy Evaluation"), §6.3,
+# Appendix K, Table `ablation-results` (right), the intervention-rate figure.*
+#
+# **After this chapter you can**
+#
+# 1. explain why a cloned policy drifts off the demonstrations, and how human-gated DAgger
+#    (HG-DAgger) collects exactly the data that fixes it;
+# 2. run a shared-autonomy episode: the policy drives, a supervisor takes over by a gating
+#    rule and hands back, and every step records who was in control;
+# 3. take over yourself with the teleop controls of chapter 2;
+# 4. read the iterations, the intervention rate as a free live metric, and the equal-data
+#    ablation, next to the paper's numbers.
+
+# %% [markdown]
+# ## Why plain behaviour cloning drifts
+#
+# A cloned policy is trained on the states the *operator* visited. Its own small errors
+# take it to states no demonstration passed through — a gripper two centimetres too high,
+# a cup nudged aside — where its predictions are worse, so the errors compound. Chapter 4
+# showed it: over the cup the arm stops with its gripper half closed, a state the
+# demonstrations never lingered in. DAgger's fix is to label the states the *policy*
+# visits. BC-Z does it the human way (HG-DAgger, Kelly et al. 2019): the policy drives, a
+# person watches with a hand on the override switch, takes over when the policy is about
+# to fail, drives until the task is back on track, and lets go. Only the person's
+# corrections are added to the data; the policy is retrained on the aggregate and deployed
+# again. In the paper this went on for 16 iterations, and the number of take-overs per
+# episode — the **intervention rate** — doubled as a free estimate of how good the
+# deployed policy was.
+
+# %%
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
+
+import json
+from dataclasses import asdict
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from bcz_lib import artifacts, dagger, modes, paper, policy, teleop
+from bcz_lib.sim.env import make_env
+from bcz_lib.stats import format_rate
+
+SIZES = modes.sizes()
+policy.set_threads(1)
+print("mode:", modes.mode())
+
+# %% [markdown]
+# ## The supervisor and its gating rule
+#
+# Our person at the clutch is scripted. At every step it asks the task's scripted expert
+# (chapter 2) what *it* would do from the current state and judges the policy's step wrong
+# when it points the wrong way, makes no progress, or has the gripper wrong; a few wrong
+# steps in a row, or an imminent failure (an object dropped in mid-air, pushed out of
+# reach), and it takes over. It hands back once the expert has reached its next sub-goal.
+# The thresholds:
+
+# %%
+print(json.dumps(asdict(dagger.DEFAULT_RULE), indent=1))
+
+# %% [markdown]
+# ## One shared-autonomy episode
+#
+# The shipped language policy of chapter 4 drives "place the bottle in the ceramic bowl";
+# the supervisor watches. The strip below marks who was in control at each step.
+
+# %%
+loaded = policy.load_policy(artifacts.data_path("checkpoints/policy_language.safetensors"))
+TASK = "place the bottle in the ceramic bowl"
+embedding = dagger.task_embeddings([TASK], "language")[TASK]
+env = make_env(TASK, distractors=1, seed=5, image_size=loaded.config.image_size)
+session = teleop.TeleopSession(env, operator="supervisor", kind="hgdagger")
+supervisor = dagger.Supervisor(TASK, operator="ada", seed=5)
+outcome = dagger.run_shared_autonomy(session, dagger.policy_function(loaded, embedding), supervisor, seed=5)
+episode = session.last.episode
+print(f"success {outcome.success}, {outcome.interventions} take-over(s), {outcome.intervention_steps} of "
+      f"{outcome.length} steps by the supervisor; {outcome.notes() or 'no take-overs'}")
+fig, ax = plt.subplots(figsize=(10, 1.2))
+ax.imshow(np.asarray(episode.interventions, float)[None], aspect="auto", cmap="coolwarm", vmin=0, vmax=1)
+ax.set_yticks([])
+ax.set_xlabel("step (red: supervisor in control, blue: policy)")
+plt.show()
+
+# %% [markdown]
+# ## Your turn at the clutch
+#
+# The same controls as chapter 2, with autonomy engaged (button **Y**): the policy drives
+# whenever the clutch is released; hold it and the sliders drive. Every step you drive is
+# recorded as an intervention. Headless, the cell after the widgets plays a reader who lets
+# the policy drive, takes over for a few steps to lift the arm, and hands back.
+
+# %%
+you = teleop.TeleopSession(env, operator="you", kind="hgdagger", policy=dagger.policy_function(loaded, embedding))
+you.reset(seed=9)
+teleop.teleop_widgets(you)
+
+# %%
+you.reset(seed=9)
+you.engage()                      # Y: the policy drives
+you.press_a()                     # A: record
+for t in range(12 if modes.is_quick() else 30):
+    if t == 4:
+        you.hold_clutch()         # take over ...
+    if t == 8:
+        you.release_clutch()      # ... and hand back
+    you.step(np.r_[0, 0, 0.02, 0, 0, 0] if you.clutch_held else None)
+mine = you.press_x()
+print(f"your episode: {mine.length} steps, {mine.interventions} intervention(s), "
+      f"{int(np.count_nonzero(mine.episode.interventions))} steps by you")
+env.close()
+
+# %% [markdown]
+# ## HG-DAgger iterations
+#
+# `bcz dagger` repeats: deploy the latest policy in shared autonomy for 10 episodes per
+# task, aggregate the supervisor's corrections with the data so far, fine-tune, deploy
+# again. The shipped run (`bcz reproduce --stage dagger-8`) does four iterations on the
+# paper's 8-task subset, starting from 40 expert demonstrations per task.
+
+# %%
+doc = json.loads(artifacts.data_path("results/ch5_dagger_8task.json").read_text())
+rows = doc["iterations"]
+k = [r["iteration"] for r in rows]
+fig, ax = plt.subplots(1, 2, figsize=(10, 3.2))
+ax[0].errorbar(k, [r["intervention_rate"] for r in rows], [r["intervention_rate_std"] for r in rows], marker="o")
+ax[0].set_xlabel("iteration (policy deployed)")
+ax[0].set_ylabel("interventions per episode")
+ax[1].errorbar(k, [100 * r["autonomous_success"] for r in rows], [100 * r["autonomous_success_std"] for r in rows],
+               marker="o", color="tab:green")
+ax[1].set_xlabel("iteration (policy deployed)")
+ax[1].set_ylabel("autonomous success (%)")
+plt.tight_layout()
+plt.show()
+for r in rows:
+    print(f"iteration {r['iteration']}: {r['episodes']} episodes, {r['intervention_rate']:.2f} interventions/episode, "
+          f"autonomous success {format_rate(r['autonomous_success'], r['autonomous_success_std'])}, "
+          f"with help {format_rate(r['success'], r['success_std'])}; take-overs {r['takeover_reasons']}")
+
+# %% [markdown]
+# **Reading the iterations.** Four iterations did not move this policy. It needed about
+# three take-overs per episode in every iteration; with the supervisor's help 70–80% of
+# the episodes finished, but none finished without it. Most take-overs were "off-course":
+# the policy heads somewhere the expert's plan does not. Evaluated alone (below), the four
+# deployed policies succeed on 0–1% of the subset's episodes. HG-DAgger corrects a policy
+# that is *nearly* right in the states it visits; a policy that cannot yet grasp at all is
+# mostly corrected back to the demonstrations it already had, and 2,000 fine-tuning steps
+# per iteration on a few hundred intervention steps do not change that. The paper ran 16
+# iterations on a policy that already succeeded a third of the time.
+
+# %% [markdown]
+# ## The intervention rate as a live metric
+#
+# Is the intervention rate, counted for free while collecting, an estimate of how well the
+# deployed policy does on its own? The paper plots the mean number of interventions of
+# each policy evaluated during collection against its success. Our supervisor is strict:
+# it took over at least once in almost every episode, so "success without any
+# intervention" during collection is zero nearly everywhere and says nothing. So each
+# deployed policy was *also* evaluated alone, no supervisor, 10 episodes per task, with
+# the same seeds (`bcz reproduce --stage eval-5-iteration-k`, `eval-5-live-iteration-k`).
+# Two runs give the points: the 8-task run above, and a shorter one
+# (`bcz reproduce --stage dagger-live`: three iterations on the four tasks the shipped
+# policy sometimes does alone — knocking over, pushing, the arm circle). One point per
+# (iteration, task): its intervention rate while collecting, its success alone.
+
+# %%
+live = json.loads(artifacts.data_path("results/ch5_dagger_live.json").read_text())
+
+
+def cells(run, stem):
+    """(intervention rate, evaluated success) of every (iteration, task) of a run."""
+    out = []
+    for r in run["iterations"]:
+        ev = json.loads(artifacts.data_path(f"results/{stem.format(k=r['iteration'])}.json").read_text())
+        out += [(c["intervention_rate"], ev["tasks"][t]["success"]) for t, c in r["per_task"].items()]
+    return np.array(out)
+
+
+points = {"8-task run": cells(doc, "ch5_iteration{k}_8task"), "live run": cells(live, "ch5_live_iteration{k}")}
+everything = np.vstack(list(points.values()))
+r_all = dagger.intervention_success_correlation(everything[:, 0], everything[:, 1])
+plt.figure(figsize=(5, 3.6))
+for name, xy in points.items():
+    plt.scatter(xy[:, 0], 100 * xy[:, 1], alpha=0.6, label=f"{name} ({len(xy)} cells)")
+plt.xlabel("interventions per episode (while collecting)")
+plt.ylabel("success alone (%)")
+plt.title(f"Pearson r = {r_all:.2f} over {len(everything)} (iteration, task) cells", fontsize=9)
+plt.legend(fontsize=7)
+plt.show()
+live_xy = points["live run"]
+print(f"r over all cells: {r_all:.2f}; over the live run's {len(live_xy)}: "
+      f"{dagger.intervention_success_correlation(live_xy[:, 0], live_xy[:, 1]):.2f}")
+for r in live["iterations"]:
+    ev = json.loads(artifacts.data_path(f"results/ch5_live_iteration{r['iteration']}.json").read_text())
+    print(f"live run, iteration {r['iteration']}: {r['intervention_rate']:.2f} interventions/episode, success alone "
+          f"{100 * ev['mean_success']:.0f}%, during collection without any intervention "
+          f"{100 * r['autonomous_success']:.0f}%")
+for r in rows:
+    ev = json.loads(artifacts.data_path(f"results/ch5_iteration{r['iteration']}_8task.json").read_text())
+    print(f"8-task run, iteration {r['iteration']}: {r['intervention_rate']:.2f} interventions/episode, success alone "
+          f"{100 * ev['mean_success']:.0f}%")
+
+# %% [markdown]
+# **Reading the live metric.** Over all cells the correlation is negative, as in the
+# paper — but only because the 8-task cells sit at zero success with about three
+# take-overs each. *Within* the live run it is positive: the arm circle draws the most
+# take-overs and is among the tasks the policy does best. Our scripted supervisor is not the
+# paper's person. It judges every step against the expert's own path (off by more than
+# 60 degrees for four steps: take over), so it intervenes whenever the policy takes a
+# different road, failing or not, and long tasks give it more steps to object to. A
+# gating rule that fires only when failure is imminent would make the rate a better proxy
+# for success; exercise 5.2 measures exactly that trade-off, in false alarms.
+
+# %% [markdown]
+# ## The equal-data ablation (§6.3, App. K)
+#
+# Same number of episodes per task, two ways to spend them: 80 expert demonstrations, or 40
+# expert demonstrations plus 40 HG-DAgger episodes (the run above), each policy trained
+# from scratch with the same recipe and evaluated in closed loop, 10 episodes per task.
+
+# %%
+arms = {name: json.loads(artifacts.data_path(f"results/ch5_ablation_{name}_8task.json").read_text())
+        for name in ("expert", "hgdagger")}
+print(f"{'8-task subset':<34}{'ours':>14}{'paper':>12}")
+for name, label, ref in (("expert", "100% expert", 0.23), ("hgdagger", "50% expert + 50% HG-DAgger", 0.47)):
+    rates = [t["success"] for t in arms[name]["tasks"].values()]
+    n = sum(t["episodes"] for t in arms[name]["tasks"].values())
+    mean = float(np.mean(rates))
+    print(f"{label:<34}{format_rate(mean, np.sqrt(mean * (1 - mean) / n)):>14}{100 * ref:>11.0f}%")
+
+# %% [markdown]
+# **Reading the ablation.** Both arms fail every episode: 0 of 80 with 80 expert demos per
+# task (28,131 training states), 0 of 80 with 40 expert demos and 40 HG-DAgger episodes
+# per task (23,932 states: the supervisor's steps only), the same recipe and 6,000 steps
+# from scratch each. The
+# paper's 23% vs 47% could not be reproduced here, because the control layer underneath
+# cannot grasp yet (chapter 4); with nothing to improve on, the comparison has no
+# resolution: at 0 of 80 the Wilson 95% interval already reaches 4.6%. The paper's 1-task
+# arm ("place the bottle in the ceramic bowl" alone) was not run. The machinery — gating,
+# take-overs, intervention-only training data, iterations, the from-scratch final policy —
+# is what this chapter delivers, measured; the result is waiting for a policy that
+# nearly works.
+
+# %% [markdown]
+# ## Summary
+#
+# * A cloned policy drifts to states its data never covered; HG-DAgger labels exactly those,
+#   with a person (here a scripted supervisor) taking over only when needed.
+# * Every step of a shared-autonomy episode records who was in control; only the
+#   supervisor's steps are trained on.
+# * The intervention rate is a free live estimate of policy quality.
+
+# %% [markdown]
+# ## Exercises
+#
+# **Exercise 5.1 — a gating rule.** Write `my_gate(recent)`: `recent` is the list of the
+# last few `dagger.Situation`s the supervisor saw (the newest last). Return True when the
+# supervisor should take over. The check replays recorded situations whose truth is known.
+
+# %%
+def my_gate(recent):
+    # Your code here: compare recent[-1].policy_move with recent[-1].expert_move, the grips, .moved, .dropped ...
+    raise NotImplementedError
+
+
+dagger.check_gating_rule(my_gate)
+
+# %% [markdown]
+# **Exercise 5.2 — intervention rate and false alarms.** Write
+# `my_stats(flags, failing)`: `flags` is a list of per-step boolean arrays (one per
+# episode) saying when a rule intervened, `failing` the same shape saying when the policy
+# really was failing. Return `(interventions per episode, false alarms)`, where an
+# intervention is a run of consecutive True flags and a false alarm is an intervention
+# that starts at a step where the policy was not failing.
+
+# %%
+def my_stats(flags, failing):
+    # Your code here.
+    raise NotImplementedError
+
+
+dagger.check_intervention_stats(my_stats)
