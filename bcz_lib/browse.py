@@ -853,13 +853,27 @@ def wait_for(driver: "WebDriver", css: str, timeout: float = 20.0) -> Any:
 
 def click_and_wait(driver: "WebDriver", element_id: str, css: str = "body", timeout: float = 20.0) -> Any:
     """Click the element ``#element_id`` (a form's button), wait for the next page, return its ``css`` element."""
+    from selenium.common.exceptions import StaleElementReferenceException, WebDriverException
     from selenium.webdriver.common.by import By
-    from selenium.webdriver.support import expected_conditions as ec
     from selenium.webdriver.support.ui import WebDriverWait
 
     old = driver.find_element(By.TAG_NAME, "html")
     driver.find_element(By.ID, element_id).click()
-    WebDriverWait(driver, timeout).until(ec.staleness_of(old))
+
+    def page_replaced(_: Any) -> bool:
+        # While the next page replaces the old one Chromium answers either "stale element" or, in a short
+        # window, "Node with given id does not belong to the document" (seen once in CI): both mean it is gone.
+        try:
+            old.is_enabled()
+        except StaleElementReferenceException:
+            return True
+        except WebDriverException as error:
+            if "does not belong to the document" in str(error):
+                return True
+            raise
+        return False
+
+    WebDriverWait(driver, timeout).until(page_replaced)
     return wait_for(driver, css, timeout)
 
 
