@@ -148,6 +148,15 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"eval-5-{arm}", f"chapter 5: the {arm} arm on the 8-task subset, 10 episodes each",
             (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)], minutes=3)
       for arm in ("expert", "hgdagger")),
+    Stage("dagger-1", "chapter 5: the equal-data ablation on the paper's one task, 4 short HG-DAgger iterations "
+                      f"from {DAGGER_EXPERT_EPISODES} expert demos, then a policy from scratch",
+          ("data/results/ch5_dagger_1task.json",), lambda: [_dagger_one_argv()],
+          after=lambda: _ship_iterations(ONE_RUN, "ch5_dagger_1task.json", _dagger_one_argv()), minutes=15),
+    Stage("train-5-expert-1", f"chapter 5: the one-task expert arm, {2 * DAGGER_EXPERT_EPISODES} demos, the same recipe",
+          (f"{RUNS}/ch5_expert1/policy.safetensors",), lambda: [_expert_one_argv()], minutes=8),
+    *(Stage(f"eval-5-{arm}-1", f"chapter 5: the one-task {arm} arm, 20 episodes",
+            (f"data/results/ch5_ablation_{arm}_1task.json",), lambda arm=arm: [_one_eval_argv(arm)], minutes=1)
+      for arm in ("expert", "hgdagger")),
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
           minutes=15),  # estimated from demos-21's 4.5 episodes/s
@@ -198,6 +207,32 @@ def _live_eval_argv(k: int) -> tuple[str, ...]:
     return ("eval", "--checkpoint", checkpoint, "--tasks", *LIVE_TASKS, "--episodes", "10", "--distractors", "1-5",
             "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
             f"data/results/ch5_live_iteration{k}.json")
+
+
+ONE_TASK = "place the bottle in the ceramic bowl"
+ONE_RUN = f"{RUNS}/ch5_dagger1"
+ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and the session's budget
+
+
+def _dagger_one_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--tasks", ONE_TASK, "--policy", shipped_checkpoint("language"),
+            "--iterations", str(DAGGER_ITERATIONS), "--episodes", "10", "--train-steps", "500", "--expert-episodes",
+            str(DAGGER_EXPERT_EPISODES), "--final-steps", str(ONE_FINAL_STEPS), "--seed", "0", "--workers", "1",
+            "--out", ONE_RUN, "--no-progress")
+
+
+def _expert_one_argv() -> tuple[str, ...]:
+    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", ONE_TASK, "--conditioning", "language",
+            "--balanced", "--steps", str(ONE_FINAL_STEPS), "--lr-schedule", "cosine", "--warmup-steps", "300",
+            "--val-every", "1000", "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
+            "--out", f"{RUNS}/ch5_expert1", "--no-progress")
+
+
+def _one_eval_argv(arm: str) -> tuple[str, ...]:
+    checkpoint = f"{RUNS}/ch5_expert1/policy.safetensors" if arm == "expert" else f"{ONE_RUN}/final/policy.safetensors"
+    return ("eval", "--checkpoint", checkpoint, "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1-5",
+            "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/ch5_ablation_{arm}_1task.json")
 
 
 def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
