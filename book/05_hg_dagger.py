@@ -130,7 +130,10 @@ env.close()
 #
 # `bcz dagger` repeats: deploy the latest policy in shared autonomy for 10 episodes per
 # task, aggregate the supervisor's corrections with the data so far, fine-tune, deploy
-# again. The shipped run (`bcz reproduce --stage dagger-8`) does four iterations on the
+# again. Fine-tuned, not retrained from scratch: each iteration starts from the deployed
+# policy's weights (2,000 steps at a lower rate, on all the data so far, so nothing is
+# forgotten), because a from-scratch run costs half an hour per iteration on two CPU cores;
+# the equal-data ablation below does train its policies from scratch. The shipped run (`bcz reproduce --stage dagger-8`) does four iterations on the
 # paper's 8-task subset, starting from 40 expert demonstrations per task.
 
 # %%
