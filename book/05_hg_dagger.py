@@ -233,28 +233,35 @@ for r in rows:
 # ## The equal-data ablation (§6.3, App. K)
 #
 # Same number of episodes per task, two ways to spend them: 80 expert demonstrations, or 40
-# expert demonstrations plus 40 HG-DAgger episodes (the run above), each policy trained
-# from scratch with the same recipe and evaluated in closed loop, 10 episodes per task.
+# expert demonstrations plus 40 HG-DAgger episodes, each policy trained from scratch with
+# the same recipe and evaluated in closed loop. Two settings, as in the paper: its 8-task
+# subset (the run above; 6,000 steps per arm, 10 episodes per task) and its one task,
+# "place the bottle in the ceramic bowl" (`bcz reproduce --stage dagger-1`: four short
+# iterations of 500 fine-tuning steps, then 3,000 steps from scratch per arm, 20 episodes).
 
 # %%
-arms = {name: json.loads(artifacts.data_path(f"results/ch5_ablation_{name}_8task.json").read_text())
-        for name in ("expert", "hgdagger")}
-print(f"{'8-task subset':<34}{'ours':>14}{'paper':>12}")
-for name, label, ref in (("expert", "100% expert", 0.23), ("hgdagger", "50% expert + 50% HG-DAgger", 0.47)):
-    rates = [t["success"] for t in arms[name]["tasks"].values()]
-    n = sum(t["episodes"] for t in arms[name]["tasks"].values())
-    mean = float(np.mean(rates))
-    print(f"{label:<34}{format_rate(mean, np.sqrt(mean * (1 - mean) / n)):>14}{100 * ref:>11.0f}%")
+PAPER = {("1task", "expert"): (0.27, 0.052), ("1task", "hgdagger"): (0.53, 0.058),
+         ("8task", "expert"): (0.23, 0.042), ("8task", "hgdagger"): (0.47, 0.052)}  # table:ablation-results, right
+print(f"{'dataset':<30}{'ours 1-task':>14}{'paper':>12}{'ours 8-task':>14}{'paper':>12}")
+for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-DAgger")):
+    cells = []
+    for setting in ("1task", "8task"):
+        ev = json.loads(artifacts.data_path(f"results/ch5_ablation_{arm}_{setting}.json").read_text())
+        outcomes = [e["success"] for e in ev["episodes"]]
+        mean = float(np.mean(outcomes))
+        cells.append(f"{format_rate(mean, np.sqrt(mean * (1 - mean) / len(outcomes))):>14}"
+                     f"{format_rate(*PAPER[(setting, arm)]):>12}")
+    print(f"{label:<30}" + "".join(cells))
 
 # %% [markdown]
-# **Reading the ablation.** Both arms fail every episode: 0 of 80 with 80 expert demos per
-# task (28,131 training states), 0 of 80 with 40 expert demos and 40 HG-DAgger episodes
-# per task (23,932 states: the supervisor's steps only), the same recipe and 6,000 steps
-# from scratch each. The
-# paper's 23% vs 47% could not be reproduced here, because the control layer underneath
+# **Reading the ablation.** On the 8-task subset both arms fail every episode: 0 of 80
+# with 80 expert demos per task (28,131 training states), 0 of 80 with 40 expert demos and
+# 40 HG-DAgger episodes per task (23,932 states: the supervisor's steps only), the same
+# recipe and 6,000 steps from scratch each. On the one task the expert arm placed the
+# bottle once in 20 episodes and the HG-DAgger arm never (3,000 steps each). The
+# paper's 27% vs 53% and 23% vs 47% could not be reproduced here, because the control layer underneath
 # cannot grasp yet (chapter 4); with nothing to improve on, the comparison has no
-# resolution: at 0 of 80 the Wilson 95% interval already reaches 4.6%. The paper's 1-task
-# arm ("place the bottle in the ceramic bowl" alone) was not run. The machinery — gating,
+# resolution: at 0 of 80 the Wilson 95% interval already reaches 4.6%. The machinery — gating,
 # take-overs, intervention-only training data, iterations, the from-scratch final policy —
 # is what this chapter delivers, measured; the result is waiting for a policy that
 # nearly works.
