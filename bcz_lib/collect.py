@@ -47,7 +47,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -343,7 +343,6 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
         jobs = [(s, cfg, str(out)) for s in pending]
         by_index = {s.index: s for s in pending}
         steps = 0
-        t_start = time.perf_counter()
 
         worker_cpu = 0.0
 
@@ -355,26 +354,8 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
             steps += int(read_metadata(out / rel)["length"])
             bar.update(1)
 
-        n_workers = max(1, min(int(workers), len(jobs)))
-        if n_workers == 1:
-            startup = 0.0
-            t0 = time.perf_counter()
-            parent_cpu0 = time.process_time()
-            for job in jobs:
-                record(*_collect_one(job))
-        else:
-            import multiprocessing as mp
-
-            ctx = mp.get_context("spawn")
-            with ctx.Pool(n_workers, initializer=_init_worker) as pool:
-                pool.map(_warm, range(n_workers), chunksize=1)  # imports done, EGL ready
-                startup = time.perf_counter() - t_start
-                t0 = time.perf_counter()
-                parent_cpu0 = time.process_time()
-                for index, rel, cpu_s in pool.imap_unordered(_collect_one, jobs, chunksize=1):
-                    record(index, rel, cpu_s)
-        elapsed = time.perf_counter() - t0
-        parent_cpu = time.process_time() - parent_cpu0 - (worker_cpu if n_workers == 1 else 0.0)
+        n_workers, startup, elapsed, parent_cpu = run_jobs(jobs, _collect_one, record, workers)
+        parent_cpu -= worker_cpu if n_workers == 1 else 0.0
         bar.close()
         return CollectResult(str(out), str(cat.path), len(specs), already, recovered, repaired, len(jobs), steps,
                              n_workers, round(startup, 3), round(elapsed, 3), round(worker_cpu, 3),
@@ -395,6 +376,36 @@ def _warm(_: int) -> int:
 
 
 # --------------------------------------------------------------------------- CLI
+def run_jobs(jobs: Sequence[Any], worker: Callable[[Any], tuple], record: Callable[..., None],
+             workers: int) -> tuple[int, float, float, float]:
+    """Run ``worker(job)`` for every job and ``record(*result)`` as each finishes (chapters 2 and 6).
+
+    One worker runs in-process; more run in a pool of spawned processes,
+    warmed first (imports done, EGL ready) so start-up is measured apart.
+    Returns ``(workers used, start-up s, elapsed s, parent CPU s)``; with one
+    worker the parent's CPU includes the work itself.
+    """
+    t_start = time.perf_counter()
+    n_workers = max(1, min(int(workers), len(jobs)))
+    if n_workers == 1:
+        startup = 0.0
+        t0 = time.perf_counter()
+        parent_cpu0 = time.process_time()
+        for job in jobs:
+            record(*worker(job))
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(n_workers, initializer=_init_worker) as pool:
+            pool.map(_warm, range(n_workers), chunksize=1)
+            startup = time.perf_counter() - t_start
+            t0 = time.perf_counter()
+            parent_cpu0 = time.process_time()
+            for result in pool.imap_unordered(worker, jobs, chunksize=1):
+                record(*result)
+    return n_workers, startup, time.perf_counter() - t0, time.process_time() - parent_cpu0
+
+
 def cli_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``bcz collect``."""
     which = parser.add_mutually_exclusive_group(required=True)

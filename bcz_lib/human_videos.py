@@ -486,7 +486,7 @@ def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out:
     """
     from tqdm import tqdm
 
-    from bcz_lib.collect import (CollectArgumentsError, CollectResult, _init_worker, _warm, open_collection,
+    from bcz_lib.collect import (CollectArgumentsError, CollectResult, open_collection, run_jobs,
                                  resume_status)
     from bcz_lib.episodes import read_metadata
     from bcz_lib.sim.env import parse_distractors
@@ -540,26 +540,8 @@ def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out:
                 steps += int(read_metadata(out / rel)["length"])
                 bar.update(1)
 
-        t_start = time.perf_counter()
-        n_workers = max(1, min(int(workers), len(jobs)))
-        if n_workers == 1:
-            startup = 0.0
-            t0 = time.perf_counter()
-            parent_cpu0 = time.process_time()
-            for job in jobs:
-                record(*_record_one(job))
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(n_workers, initializer=_init_worker) as pool:
-                pool.map(_warm, range(n_workers), chunksize=1)
-                startup = time.perf_counter() - t_start
-                t0 = time.perf_counter()
-                parent_cpu0 = time.process_time()
-                for result in pool.imap_unordered(_record_one, jobs, chunksize=1):
-                    record(*result)
-        elapsed = time.perf_counter() - t0
-        parent_cpu = time.process_time() - parent_cpu0 - (worker_cpu if n_workers == 1 else 0.0)
+        n_workers, startup, elapsed, parent_cpu = run_jobs(jobs, _record_one, record, workers)
+        parent_cpu -= worker_cpu if n_workers == 1 else 0.0
         bar.close()
         return CollectResult(str(out), str(cat.path), total, already, recovered, repaired, pending, steps,
                              n_workers, round(startup, 3), round(elapsed, 3), round(worker_cpu, 3),
