@@ -22,6 +22,9 @@ episode -- letting operators choose biased the data towards easy scenes (App. B,
   deleted); ``bcz db check`` is then clean. The arguments that define
   the dataset are stored in ``<out>/collect.json``; a rerun with different
   ones is refused (use another ``--out``).
+* **Fixed scene** (``--scene-seed S``): every episode starts from the one
+  object layout of env seed ``S`` (operators, robots and the operator's noise
+  still vary): App. B's check of single-task BC without scene randomisation.
 * **Splits**: training tasks go to ``train`` (or ``--split val``); held-out
   tasks may be collected only as ``heldout-eval`` (evaluation scenes, human
   videos) -- never for training.
@@ -76,6 +79,12 @@ class EpisodeSpec:
     seed: int
     split: str
     mislabel: bool = False
+    scene_seed: int | None = None  # the env seed of a fixed-scene collection, else ``seed``
+
+    @property
+    def world_seed(self) -> int:
+        """The env seed: the object layout of this episode."""
+        return self.seed if self.scene_seed is None else self.scene_seed
 
     @property
     def relpath(self) -> str:
@@ -89,11 +98,13 @@ def default_split(task: Task, split: str = "train") -> str:
 
 
 def schedule(tasks: Sequence[str | Task], episodes_per_task: int, seed: int = 0, *, split: str = "train",
-             mislabel_rate: float = 0.0) -> list[EpisodeSpec]:
+             mislabel_rate: float = 0.0, scene_seed: int | None = None) -> list[EpisodeSpec]:
     """The seeded episode sequence: ``episodes_per_task`` of each task in uniformly random order (App. B).
 
     Operators, robots, env seeds and mislabels are drawn per episode from the
     same generator, so the whole dataset is a function of the arguments.
+    ``scene_seed`` fixes every episode's env seed (one object layout); the
+    operator's own randomness still comes from the episode's seed.
     """
     resolved = [get_task(t) for t in tasks]
     rng = np.random.default_rng(seed)
@@ -104,7 +115,8 @@ def schedule(tasks: Sequence[str | Task], episodes_per_task: int, seed: int = 0,
     seeds = rng.integers(2**31 - 1, size=n)
     mislabels = rng.random(n) < float(mislabel_rate)
     return [EpisodeSpec(i, resolved[k].sentence, OPERATORS[operators[i]].name, int(robots[i]), int(seeds[i]),
-                        default_split(resolved[k], split), bool(mislabels[i])) for i, k in enumerate(order)]
+                        default_split(resolved[k], split), bool(mislabels[i]),
+                        None if scene_seed is None else int(scene_seed)) for i, k in enumerate(order)]
 
 
 class StandInExpert:
@@ -185,12 +197,12 @@ def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
 
     spec, cfg, out = job
     cpu0 = time.process_time()
-    env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.seed,
+    env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.world_seed,
                    image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=_shared_camera())
     try:
         expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed)
         session = TeleopSession(env, operator=spec.operator, kind="expert", split=spec.split)
-        record_scripted(session, expert, seed=spec.seed, path=Path(out) / spec.relpath, mislabel=spec.mislabel)
+        record_scripted(session, expert, seed=spec.world_seed, path=Path(out) / spec.relpath, mislabel=spec.mislabel)
     except Exception as e:  # noqa: BLE001 - name the episode; the finished ones stay catalogued
         raise RuntimeError(f"episode {spec.index} ({spec.task!r}, operator {spec.operator}, robot {spec.robot}, "
                            f"seed {spec.seed}) failed: {type(e).__name__}: {e}. Episodes finished so far are "
@@ -287,7 +299,7 @@ def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: s
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
             distractors: int | str = "4-5", image_size: int = 64, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
-            progress: bool = True) -> CollectResult:
+            scene_seed: int | None = None, progress: bool = True) -> CollectResult:
     """Collect (or resume collecting) ``episodes_per_task`` demonstrations of each task into ``out``.
 
     See the module docstring. Raises :class:`~bcz_lib.tasks.UnknownTaskError`
@@ -308,6 +320,9 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
     if expert not in EXPERTS:
         raise CollectArgumentsError(f"--expert must be one of {EXPERTS}, got {expert!r}")
     lo, hi = parse_distractors(distractors)
+    if scene_seed is not None and lo != hi:
+        raise CollectArgumentsError(f"a fixed scene (--scene-seed) needs a fixed number of distractors "
+                                    f"(e.g. --distractors 1), got {distractors!r}")
     distractors = str(lo) if lo == hi else f"{lo}-{hi}"
     for t in resolved:  # an expert that cannot be built fails now too
         try:
@@ -324,7 +339,10 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
            "distractors": distractors, "image_size": int(image_size), "expert": expert,
            "max_steps": None if max_steps is None else int(max_steps), "split": split,
            "mislabel_rate": float(mislabel_rate)}
-    specs = schedule(resolved, episodes_per_task, seed, split=split, mislabel_rate=mislabel_rate)
+    if scene_seed is not None:  # only then: older collections' manifests stay valid
+        cfg["scene_seed"] = int(scene_seed)
+    specs = schedule(resolved, episodes_per_task, seed, split=split, mislabel_rate=mislabel_rate,
+                     scene_seed=scene_seed)
     cat = open_collection(out, cfg)
     try:
         catalogued = cat.paths()
@@ -417,6 +435,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--distractors", default="4-5", help="'1' or '4-5' (default 4-5)")
     parser.add_argument("--image-size", type=int, default=64, help="head-camera image side in pixels (default 64)")
     parser.add_argument("--seed", type=int, default=0, help="seeds the schedule, operators, robots and scenes")
+    parser.add_argument("--scene-seed", type=int, default=None,
+                        help="every episode starts from this env seed's object layout (App. B's fixed-scene check)")
     parser.add_argument("--split", default="train", choices=("train", "val"),
                         help="split of training tasks' episodes (held-out tasks always go to heldout-eval)")
     parser.add_argument("--expert", default="scripted", choices=EXPERTS,
@@ -436,7 +456,8 @@ def cli_main(args: argparse.Namespace) -> int:
     try:
         res = collect(tasks, args.episodes_per_task, args.out, workers=args.workers, distractors=args.distractors,
                       image_size=args.image_size, seed=args.seed, expert=args.expert, max_steps=args.max_steps,
-                      split=args.split, mislabel_rate=args.mislabel_rate, progress=not args.no_progress)
+                      split=args.split, mislabel_rate=args.mislabel_rate, scene_seed=args.scene_seed,
+                      progress=not args.no_progress)
     except (UnknownTaskError, CollectArgumentsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

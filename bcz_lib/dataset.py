@@ -108,10 +108,13 @@ def _open_catalog(catalog: Any) -> tuple[Any, bool]:
 
 def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
                     kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
-                    split: str | None = "train") -> list[dict[str, Any]]:
+                    split: str | None = "train", per_task: int | None = None) -> list[dict[str, Any]]:
     """Catalog rows (``id``, ``task``, ``path``, ...) of the episodes a training set uses, by id.
 
     ``success=None`` takes successes and failures; ``split=None`` any split.
+    ``per_task`` keeps the first so many matching episodes of each task (by
+    id, so 40 demos are a subset of 200: the demo-count ablation of chapter 4,
+    paper §6.3); a task with fewer raises :class:`DatasetError`.
     Raises :class:`HeldoutTaskError` if a held-out task is named or selected.
     """
     sentences = resolve_tasks(tasks)
@@ -148,7 +151,52 @@ def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
             + (" (only successful episodes are kept: success=None, or `--include-failures`, takes failures too)"
                if success else "")
             + f"; {COLLECT_HINT}")
+    if per_task is not None:
+        rows = first_per_task(rows, int(per_task), source)
     return rows
+
+
+def first_per_task(rows: list[dict[str, Any]], per_task: int, source: str = "the catalog") -> list[dict[str, Any]]:
+    """The first ``per_task`` of ``rows`` (ordered by id) for each task; :class:`DatasetError` if a task has fewer."""
+    if per_task < 1:
+        raise DatasetError(f"episodes per task must be at least 1, got {per_task}")
+    counts: dict[str, int] = {}
+    kept = []
+    for r in rows:
+        if counts.get(r["task"], 0) < per_task:
+            counts[r["task"]] = counts.get(r["task"], 0) + 1
+            kept.append(r)
+    short = {t: c for t, c in counts.items() if c < per_task}
+    if short:
+        raise DatasetError(f"{per_task} episodes per task were asked for, but {source} has only "
+                           + ", ".join(f"{c} of {t!r}" for t, c in short.items())
+                           + f"; collect more (`bcz collect --episodes-per-task {per_task} ...`) or ask for fewer")
+    return kept
+
+
+def _first_ids(pairs: Sequence[tuple[int, str]], n: int) -> list[int]:
+    """:func:`first_per_task` on ``(id, task)`` pairs: the ids kept, in order (the exercise's reference)."""
+    return [r["id"] for r in first_per_task([{"id": i, "task": t} for i, t in sorted(pairs)], n)]
+
+
+def check_first_per_task(answer: Any) -> Any:
+    """Chapter 4's demo-count exercise: grade a reader's ``first_per_task(pairs, n) -> ids``.
+
+    ``pairs`` are ``(episode id, task)`` in id order; the answer keeps the
+    first ``n`` ids of every task, in id order, so that 40 demos are a subset
+    of 200 (the ablation then varies only the count).
+    """
+    from bcz_lib.exercises import grade
+
+    rng = np.random.default_rng(4)
+    cases: list[tuple[Any, ...]] = [([(0, "a"), (1, "b"), (2, "a"), (3, "a")], 1),
+                                    ([(0, "a"), (1, "b"), (2, "a"), (3, "b")], 2),
+                                    ([(5, "a"), (7, "a"), (9, "a")], 3)]
+    for n in (2, 5, 10):  # shuffled episodes, every task with a few more than n
+        tasks = rng.permutation(np.repeat(["cup", "bowl", "bottle"], [n + 1, n + 3, n + 6]))
+        cases.append(([(i, str(t)) for i, t in enumerate(tasks)], n))
+    return grade("first_per_task", answer, _first_ids, cases,
+                 hint="walk the pairs in order, counting per task, and keep an id while its task's count is below n.")
 
 
 # --------------------------------------------------------------------------- 2. the training set
@@ -196,7 +244,7 @@ class TrainingSet:
     def from_catalog(cls, catalog: Any, *, tasks: str | Sequence[str] | None = None,
                      kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
                      split: str | None = "train", labels: Literal["adaptive", "fixed"] = "adaptive", n: int = 1,
-                     image_size: int | None = None, trajectory_length: int = TRAJECTORY_LENGTH,
+                     per_task: int | None = None, image_size: int | None = None, trajectory_length: int = TRAJECTORY_LENGTH,
                      progress: bool = False,
                      hgdagger_steps: Literal["interventions", "all"] = "interventions") -> "TrainingSet":
         """Query the catalog, read the episodes, label and keep their states (chapter 3; §5.2, App. C).
@@ -214,6 +262,8 @@ class TrainingSet:
             The catalog's (re-annotated) success label is the one used.
         labels, n
             ``"adaptive"`` horizons (App. C) or ``"fixed"`` with ``N = n`` (the ablation).
+        per_task
+            Keep only the first so many episodes of each task (see :func:`select_episodes`).
         image_size
             Store frames resized to this side (compact; e.g. the augmentation's
             :attr:`~bcz_lib.augment.AugmentConfig.resize_to`); ``None`` keeps the
@@ -231,7 +281,7 @@ class TrainingSet:
 
         if hgdagger_steps not in ("interventions", "all"):
             raise DatasetError(f"hgdagger_steps must be 'interventions' or 'all', got {hgdagger_steps!r}")
-        rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split)
+        rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split, per_task=per_task)
         sentences = tuple(dict.fromkeys(r["task"] for r in rows))
         slot_of = {s: i for i, s in enumerate(sentences)}
         # Frames go straight into one preallocated uint8 array (the catalog knows every episode's length,
@@ -678,4 +728,5 @@ def bench_main(args: Any) -> dict[str, Any]:
 
 
 __all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "bench_loader",
-           "embedding_table", "resolve_tasks", "select_episodes"]
+           "check_first_per_task", "embedding_table", "first_per_task", "resolve_tasks",
+           "select_episodes"]

@@ -103,7 +103,7 @@ class EpisodeSpec:
 
 
 def episode_schedule(tasks: Sequence[str | Task], episodes: int, seed: int = 0,
-                     distractors: int | str = 1) -> list[EpisodeSpec]:
+                     distractors: int | str = 1, scene_seed: int | None = None) -> list[EpisodeSpec]:
     """The seeded episodes of an evaluation, task by task (chapter 7; paper §6).
 
     Episode ``k`` of task ``t`` draws its env seed, its robot variant (one of
@@ -111,18 +111,24 @@ def episode_schedule(tasks: Sequence[str | Task], episodes: int, seed: int = 0,
     (within ``distractors``: 1, ``"4-5"``, an int 0-5) from
     ``SeedSequence([seed, uid(t), k])``, ``uid`` being the task's index among
     all 128: evaluating a subset of tasks, or in another order, runs the same
-    episodes.
+    episodes. ``scene_seed`` replaces every env seed (one fixed object layout,
+    as a ``bcz collect --scene-seed`` collection; the robots still vary), and
+    needs a fixed number of distractors.
     """
     from bcz_lib.sim.env import parse_distractors
 
     if int(episodes) < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes!r}")
     lo, hi = parse_distractors(distractors)
+    if scene_seed is not None and lo != hi:
+        raise ValueError(f"a fixed scene (scene_seed) needs a fixed number of distractors, got {distractors!r}")
     specs: list[EpisodeSpec] = []
     for task in dict.fromkeys(get_task(t).sentence for t in tasks):
         for k in range(int(episodes)):
             rng = np.random.default_rng(np.random.SeedSequence([int(seed), _TASK_UID[task], k]))
             env_seed, robot, n = int(rng.integers(2**31 - 1)), int(rng.integers(N_ROBOTS)), int(rng.integers(lo, hi + 1))
+            if scene_seed is not None:
+                env_seed = int(scene_seed)
             specs.append(EpisodeSpec(len(specs), task, k, env_seed, robot, n))
     return specs
 
@@ -441,7 +447,8 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
                     seed: int = 0, conditioning: Conditioning = "language",
                     embeddings: EmbeddingProvider | None = None, image_size: int | None = None, n_envs: int = 4,
                     record: int = 0, max_steps: int | Mapping[str, int] | None = None,
-                    progress: bool = False, gripper: str = "probability") -> EvalResult:
+                    progress: bool = False, gripper: str = "probability",
+                    scene_seed: int | None = None) -> EvalResult:
     """Run ``policy`` closed loop on each task for ``episodes`` seeded episodes (chapters 4, 7; paper §6).
 
     Parameters
@@ -477,6 +484,8 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         sigmoid output as the closure target, the default) or ``"binary"``
         (closed when it exceeds 0.5, open otherwise: the labels are the
         operator's 0/1 commands, chapter 4's "what we tried").
+    scene_seed
+        Every episode in this env seed's object layout (see :func:`episode_schedule`).
 
     Deterministic for a seed: the same arguments give identical results; a
     different ``n_envs`` gives the same episodes and outcomes, with distances
@@ -500,7 +509,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
     sentences = [t.sentence for t in resolved]
     table = _embedding_table(sentences, conditioning, embeddings, dim)
     size = int(image_size or getattr(config, "image_size", 64))
-    schedule = episode_schedule(resolved, episodes, seed, distractors)
+    schedule = episode_schedule(resolved, episodes, seed, distractors, scene_seed)
     by_sentence = {t.sentence: t for t in resolved}
 
     def limit(task: str) -> int | None:
@@ -559,6 +568,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
                                 float(np.mean([r.length for r in mine])))
     cfg = {"tasks": sentences, "episodes": int(episodes), "distractors": distractors, "seed": int(seed),
            "conditioning": conditioning, "image_size": size, "n_envs": int(n_envs), "gripper": gripper,
+           "scene_seed": scene_seed,
            "max_steps": dict(max_steps) if isinstance(max_steps, Mapping) else max_steps,
            "policy": config.to_dict() if hasattr(config, "to_dict") else None}
     return EvalResult(results, records, recordings, cfg, wall, env_steps)
@@ -617,6 +627,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--paraphrase", choices=("close", "far"), default=None,
                         help="held-out tasks, language: the policy reads a reworded command (ch 7, "
                              "bcz_lib.zeroshot.PARAPHRASES) while the scene and success detector are the task's")
+    parser.add_argument("--scene-seed", type=int, default=None,
+                        help="every episode in this env seed's object layout (App. B's fixed-scene check)")
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
     parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
                         help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
@@ -684,7 +696,8 @@ def cli_main(args: argparse.Namespace) -> int:
                                  seed=args.seed, conditioning=conditioning, embeddings=embeddings,
                                  image_size=args.image_size,
                                  n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
-                                 progress=not args.no_progress, gripper=args.gripper)
+                                 progress=not args.no_progress, gripper=args.gripper,
+                                 scene_seed=args.scene_seed)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2

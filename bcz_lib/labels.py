@@ -159,6 +159,47 @@ def fixed_horizons(T: int, n: int) -> np.ndarray:
     return np.where(np.arange(T) + n <= T - 1, n, 0).astype(np.int64)
 
 
+def still_fraction(joint_positions: np.ndarray, gripper: np.ndarray, joint_threshold: float = JOINT_THRESHOLD,
+                   gripper_threshold: float = GRIPPER_THRESHOLD) -> float:
+    """The share of an episode's N = 1 labels that say "barely move" (chapter 3's label ablation; §6.3).
+
+    Over the labelled states ``t = 0 .. T-2``: the fraction whose next state
+    moves neither the joints by more than ``joint_threshold`` (L2) nor the
+    gripper by more than ``gripper_threshold`` -- exactly the states where
+    :func:`adaptive_horizons` looks further ahead (N > 1) or drops the label.
+    A policy cloned from N = 1 labels learns those near-zero actions too, which
+    is why it "moves too slowly" (the paper's reading of its 3%).
+    """
+    q = np.asarray(joint_positions, dtype=np.float64)
+    if q.ndim != 2 or q.shape[0] < 2:
+        raise ValueError(f"joint_positions must have shape (T, J) with T >= 2, got shape {q.shape}")
+    g = _as_gripper(gripper, q.shape[0])
+    moved = (np.linalg.norm(np.diff(q, axis=0), axis=1) > joint_threshold) | (np.abs(np.diff(g)) > gripper_threshold)
+    return float(1.0 - moved.mean())
+
+
+def _still_cases() -> list[tuple[Any, ...]]:
+    cases: list[tuple[Any, ...]] = [
+        (np.array([[0.0], [0.1], [0.2], [0.3]]), np.zeros(4), 0.05, 0.01),  # always moving: 0
+        (np.zeros((4, 2)), np.zeros(4), 0.05, 0.01),  # never moving: 1
+        (np.array([[0.0], [0.03], [0.06], [0.09], [0.12]]), np.zeros(5), 0.05, 0.01),  # slow: every step is still
+        (np.zeros((5, 1)), np.array([0.0, 0.0, 0.0, 1.0, 1.0]), 0.05, 0.01),  # only the gripper moves, once
+        (np.array([[0.0], [0.05], [0.1]]), np.array([0.0, 0.25, 0.5]), 0.05, 0.25),  # exact ties are still
+    ]
+    rng = np.random.default_rng(5)
+    for T in (10, 25, 40):
+        ep = _synthetic_episode(rng, T)
+        cases.append((ep["joints"], ep["gripper"], 0.05, 0.01))
+    return cases
+
+
+def check_still_fraction(fn: Callable[..., Any]) -> Grade:
+    """Chapter 3's label-ablation exercise: grade a reader's ``still_fraction(joint_positions, gripper, jt, gt)``."""
+    return grade("still_fraction", fn, still_fraction, _still_cases(), atol=1e-9,
+                 hint="compare each state with the *next* one (np.diff), a move is strictly above a threshold, "
+                      "and average over the T - 1 labelled states.")
+
+
 # --------------------------------------------------------------------------- 2. one state difference
 def _unit_quats(quats: Any, length: int | None = None) -> np.ndarray:
     q = np.asarray(quats, dtype=np.float64)

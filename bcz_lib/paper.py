@@ -3,9 +3,10 @@
 Success rates are fractions; each comes with the paper's one standard deviation
 of the mean (the number in parentheses), also as a fraction. ``None`` marks a
 cell the paper left without one. Sources: Table ``traintasks`` (one-hot,
-language and video conditioning on the 21-task family) and Table
+language and video conditioning on the 21-task family), Table
 ``holdouttasks`` (language with 1 and with 4-5 distractors, video with 4-5, on
-the 28 held-out tasks). These are the real robots' numbers; the book prints
+the 28 held-out tasks) and Table ``ablation-results`` (left). These are the
+real robots' numbers (except App. B's simulated single-task check); the book prints
 them beside its own, never instead of them.
 """
 
@@ -73,3 +74,16 @@ HELDOUT: dict[str, dict[str, Rate]] = {
 }
 #: Table holdouttasks, row "Holdout Task Overall".
 HELDOUT_OVERALL: dict[str, float] = {"language_1": 0.38, "language_4_5": 0.32, "video_4_5": 0.04}
+
+#: Table ablation-results (left), "place the bottle in the ceramic bowl", real robots (§6.3).
+ABLATION_1TASK: dict[str, Rate] = {
+    "multi-task, language": (0.52, 0.063),
+    "multi-task, one-hot": (0.45, 0.053),
+    "single-task, 1000 demos": (0.05, 0.028),
+    "multi-task, one-hot, N = 1": (0.03, 0.023),  # "no adaptive state-diff"
+}
+#: App. B, "Inter-task Variability": single-task BC on the same task in the paper's simulation.
+SIM_SINGLE_TASK: dict[str, Rate] = {
+    "fixed scene, 37 demos": (0.972, 0.007),
+    "randomised scenes, 40 demos": (0.56, 0.022),
+}

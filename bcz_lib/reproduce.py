@@ -36,6 +36,9 @@ DAGGER_ITERATIONS = 4
 DAGGER_EXPERT_EPISODES = 40
 DAGGER_FINAL_STEPS = 6000
 DAGGER_RUN = f"{RUNS}/ch5_dagger8"
+SINGLE_SCENE_SEED = 7  # the fixed scene of the single-task ablation (App. B)
+SINGLE_STEPS = 3000
+SINGLE_ARMS = (("fixed", 40), ("random", 40), ("random", 200), ("random", 1000))  # (scenes, demos)
 
 
 @dataclass(frozen=True)
@@ -50,19 +53,23 @@ class Stage:
     minutes: int = 0  # measured on the book's 2-core machine
 
 
-def _train_argv(conditioning: str, chapter: int = 4) -> tuple[str, ...]:
-    """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``."""
-    which = (("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task") if chapter == 4 else
-             ("--catalog", f"{DEMOS_100}/catalog.sqlite"))
-    steps = TRAIN_STEPS_21 if chapter == 4 else TRAIN_STEPS_100
-    return ("train", *which, "--conditioning", conditioning, "--balanced", "--steps", str(steps),
+def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None) -> tuple[str, ...]:
+    """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
+
+    ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels.
+    """
+    which = (("--catalog", f"{DEMOS_100}/catalog.sqlite") if chapter == 7 else
+             ("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task"))
+    steps = TRAIN_STEPS_100 if chapter == 7 else TRAIN_STEPS_21
+    labels = ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+    return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
             "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
-            "--checkpoint-every", "500", "--threads", "1", "--seed", "0", "--out", _run_dir(conditioning, chapter),
-            "--no-progress")
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
+            "--out", _run_dir(conditioning, chapter, fixed_n), "--no-progress")
 
 
-def _run_dir(conditioning: str, chapter: int) -> str:
-    return f"{RUNS}/ch{chapter}_{conditioning}"
+def _run_dir(conditioning: str, chapter: int, fixed_n: int | None = None) -> str:
+    return f"{RUNS}/ch{chapter}_{conditioning}" + (f"_n{fixed_n}" if fixed_n else "")
 
 
 def shipped_checkpoint(conditioning: str, chapter: int = 4) -> str:
@@ -93,10 +100,12 @@ def _export(conditioning: str, chapter: int = 4) -> Callable[[], None]:
     return run
 
 
-def _eval_argv(conditioning: str) -> tuple[str, ...]:
-    return ("eval", "--checkpoint", f"data/checkpoints/policy_{conditioning}.safetensors", "--family", "21-task",
-            "--episodes", "10", "--distractors", "1-5", "--seed", "0", "--conditioning", conditioning,
-            "--n-envs", "4", "--no-progress", "--out", f"data/results/ch4_21task_{conditioning}.json")
+def _eval_argv(conditioning: str, checkpoint: str | None = None, out: str | None = None) -> tuple[str, ...]:
+    """Chapter 4's protocol: the 21 tasks, 10 episodes each, 1-5 distractors, seed 0."""
+    return ("eval", "--checkpoint", checkpoint or f"data/checkpoints/policy_{conditioning}.safetensors",
+            "--family", "21-task", "--episodes", "10", "--distractors", "1-5", "--seed", "0",
+            "--conditioning", conditioning, "--n-envs", "4", "--no-progress",
+            "--out", out or f"data/results/ch4_21task_{conditioning}.json")
 
 
 def _demos_argv() -> tuple[str, ...]:
@@ -110,6 +119,41 @@ def _demos_argv() -> tuple[str, ...]:
 def _demos_100_argv() -> tuple[str, ...]:
     return ("collect", "--all-train", "--episodes-per-task", str(DEMOS_PER_TASK_100), "--workers", "2",
             "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_100, "--no-progress")
+
+
+def _single_demos(scenes: str) -> str:
+    return f"{RUNS}/single_bottle_{scenes}"
+
+
+def _single_demos_argv(scenes: str, n: int) -> tuple[str, ...]:
+    """Demos of the ablations' one task (chapter 4; §6.3, App. B): one fixed scene, or randomised ones."""
+    fixed = ("--scene-seed", str(SINGLE_SCENE_SEED)) if scenes == "fixed" else ()
+    return ("collect", "--tasks", ONE_TASK, "--episodes-per-task", str(n), "--distractors", "1", *fixed,
+            "--image-size", "72", "--seed", "11", "--out", _single_demos(scenes), "--no-progress")
+
+
+def _single_run(scenes: str, n: int, fixed_n: int | None = None) -> str:
+    return f"{RUNS}/single_{scenes}{n}" + (f"_n{fixed_n}" if fixed_n else "")
+
+
+def _single_result(scenes: str, n: int, fixed_eval: bool) -> str:
+    return f"ch4_single_{scenes}{n}" + ("_fixedscene" if fixed_eval else "")
+
+
+def _single_train_argv(scenes: str, n: int, fixed_n: int | None = None) -> tuple[str, ...]:
+    """One single-task arm: ``n`` demos; adaptive labels, or fixed ``N = fixed_n`` (chapter 3's ablation)."""
+    labels = ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+    return ("train", "--catalog", f"{_single_demos(scenes)}/catalog.sqlite", "--tasks", ONE_TASK,
+            "--episodes-per-task", str(n), "--conditioning", "onehot", *labels, "--steps", str(SINGLE_STEPS),
+            "--lr-schedule", "cosine", "--warmup-steps", "300", "--val-every", "1000", "--checkpoint-every", "500",
+            "--threads", "1", "--seed", "0", "--out", _single_run(scenes, n, fixed_n), "--no-progress")
+
+
+def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditioning: str = "onehot") -> tuple[str, ...]:
+    fixed = ("--scene-seed", str(SINGLE_SCENE_SEED)) if fixed_scene else ()
+    return ("eval", "--checkpoint", checkpoint, "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1",
+            *fixed, "--seed", "0", "--conditioning", conditioning, "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/{name}.json")
 
 
 STAGES: tuple[Stage, ...] = (
@@ -175,6 +219,51 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"eval-100-train-{c}", f"chapter 7: the 100-task {c} policy on the 21 family-1 training tasks",
             (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")], minutes=6)
       for c in ("language", "onehot")),
+    *(Stage(f"demos-single-{scenes}", f"the ablations' single task, {n} demos, 1 distractor, "
+                                      f"{'one fixed scene' if scenes == 'fixed' else 'randomised scenes'}",
+            (f"{_single_demos(scenes)}/catalog.sqlite",), lambda scenes=scenes, n=n: [_single_demos_argv(scenes, n)],
+            minutes=2 if scenes == "fixed" else 6)
+      for scenes, n in (("fixed", 200), ("random", 1000))),
+    *(Stage(f"train-single-{scenes}-{n}", f"single-task policy on the first {n} {scenes}-scene demos "
+                                          f"({SINGLE_STEPS} steps, one-hot)",
+            (f"{_single_run(scenes, n)}/policy.safetensors",), lambda scenes=scenes, n=n: [_single_train_argv(scenes, n)],
+            minutes=10)
+      for scenes, n in SINGLE_ARMS),
+    *(Stage(f"eval-single-{scenes}-{n}{'-fixed' if fixed else ''}",
+            f"that policy on the single task, 20 episodes, 1 distractor, {'the fixed' if fixed else 'random'} scene(s)",
+            (f"data/results/{_single_result(scenes, n, fixed)}.json",),
+            lambda scenes=scenes, n=n, fixed=fixed: [_single_eval_argv(f"{_single_run(scenes, n)}/policy.safetensors",
+                                                                       _single_result(scenes, n, fixed), fixed)],
+            minutes=1)
+      for scenes, n in SINGLE_ARMS for fixed in ((False, True) if scenes == "fixed" else (False,))),
+    *(Stage(f"train-single-random-200-n{k}", f"chapter 3's label ablation: the random-200 arm with fixed N = {k} "
+                                             "labels, the same recipe",
+            (f"{_single_run('random', 200, k)}/policy.safetensors",),
+            lambda k=k: [_single_train_argv("random", 200, k)], minutes=10)
+      for k in (1, 3)),
+    *(Stage(f"eval-single-random-200-n{k}", f"that policy on the single task, 20 episodes, 1 distractor",
+            (f"data/results/ch3_labels_single_n{k}.json",),
+            lambda k=k: [_single_eval_argv(f"{_single_run('random', 200, k)}/policy.safetensors",
+                                           f"ch3_labels_single_n{k}", False)], minutes=1)
+      for k in (1, 3)),
+    Stage("train-21-onehot-n1", f"chapter 3's label ablation on the family: the one-hot 21-task recipe "
+                                f"({TRAIN_STEPS_21} steps) with N = 1 labels",
+          (f"{_run_dir('onehot', 4, 1)}/policy.safetensors",), lambda: [_train_argv("onehot", 4, 1)], minutes=35),
+    Stage("eval-21-onehot-n1", "that policy on the 21 tasks, 10 episodes each (chapter 4's protocol)",
+          ("data/results/ch3_labels_21task_onehot_n1.json",),
+          lambda: [_eval_argv("onehot", f"{_run_dir('onehot', 4, 1)}/policy.safetensors",
+                              "data/results/ch3_labels_21task_onehot_n1.json")], minutes=5),
+    Stage("eval-single-multi-onehot-n1", "that policy on the single task, 20 episodes, 1 distractor, random scenes "
+                                         "(the paper's 'no adaptive state-diff' row)",
+          ("data/results/ch3_labels_single_multitask_onehot_n1.json",),
+          lambda: [_single_eval_argv(f"{_run_dir('onehot', 4, 1)}/policy.safetensors",
+                                     "ch3_labels_single_multitask_onehot_n1", False)], minutes=1),
+    *(Stage(f"eval-single-multi{tag}-{c}", f"the shipped {tasks} {c} policy on the single task, 20 episodes, "
+                                           "1 distractor, random scenes",
+            (f"data/results/ch4_single_multitask{tag}_{c}.json",),
+            lambda c=c, tag=tag: [_single_eval_argv(shipped_checkpoint(c, 7 if tag else 4),
+                                                    f"ch4_single_multitask{tag}_{c}", False, c)], minutes=1)
+      for tag, tasks in (("", "21-task"), ("100", "100-task")) for c in ("language", "onehot")),
 )
 
 

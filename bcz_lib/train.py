@@ -80,7 +80,8 @@ class TrainConfig:
     collect``), ``tasks`` (sentences) or ``family`` (``"21-task"``,
     ``"79-task"``; neither = every training task in the catalog), ``kind``,
     ``success`` (``None``: failures too), ``split``, ``labels`` / ``n``
-    (adaptive, or the fixed-N ablation), ``val_fraction`` (episodes held out
+    (adaptive, or the fixed-N ablation), ``episodes_per_task`` (only the
+    first so many episodes of each task: the demo-count ablation), ``val_fraction`` (episodes held out
     for the validation loss, per task), ``balanced`` (task-balanced sampling).
 
     Model and optimisation: ``conditioning`` (``"language"``: the frozen
@@ -111,6 +112,7 @@ class TrainConfig:
     split: str = "train"
     labels: str = "adaptive"
     n: int = 1
+    episodes_per_task: int | None = None
     val_fraction: float = 0.1
     balanced: bool = False
     conditioning: str = "language"
@@ -353,7 +355,8 @@ def _dataset(config: TrainConfig, augment_size: int) -> tuple[TrainingSet, Train
     tasks = config.tasks if config.tasks is not None else config.family
     data = TrainingSet.from_catalog(config.catalog, tasks=tasks, kind=tuple(config.kind), success=config.success,
                                     split=config.split, labels=config.labels, n=config.n,  # type: ignore[arg-type]
-                                    image_size=augment_size, progress=config.progress)
+                                    per_task=config.episodes_per_task, image_size=augment_size,
+                                    progress=config.progress)
     return data.split(config.val_fraction, seed=config.seed)
 
 
@@ -579,6 +582,8 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-from", default=None, help="start from this policy checkpoint's weights (ch 5)")
     parser.add_argument("--labels", choices=("adaptive", "fixed"), default=None, help="adaptive (App. C) or fixed N")
     parser.add_argument("--n", type=int, default=None, help="N of --labels fixed (default 1)")
+    parser.add_argument("--episodes-per-task", type=int, default=None,
+                        help="train on only the first N episodes of each task (default: all)")
     parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
     parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
     for name, typ, help_text in (("width", int, "policy base channels"), ("image-size", int, "policy input pixels"),
@@ -601,9 +606,9 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "balanced", "width", "image_size",
-             "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed", "val_every",
-             "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
+    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "episodes_per_task", "balanced", "width",
+             "image_size", "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed",
+             "val_every", "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
              "threads", "prefetch", "out")
     out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if args.include_failures:

@@ -45,6 +45,17 @@ def test_schedule_is_seeded_uniform_and_random():
     assert 0 < sum(s.mislabel for s in schedule([T1], 50, seed=0, mislabel_rate=0.2)) < 25
 
 
+def test_a_fixed_scene_fixes_the_layout_seed_only(tmp_path):
+    a = schedule([T1, T2], 5, seed=3)
+    fixed = schedule([T1, T2], 5, seed=3, scene_seed=9)
+    assert {s.world_seed for s in fixed} == {9} and len({s.world_seed for s in a}) == 10
+    # operators, robots and the operators' own seeds are those of the randomised schedule
+    assert [(s.task, s.operator, s.robot, s.seed) for s in fixed] == [(s.task, s.operator, s.robot, s.seed) for s in a]
+    with pytest.raises(CollectArgumentsError, match="fixed number of distractors"):
+        collect([T1], 1, tmp_path / "f", distractors="4-5", scene_seed=9, **FAST)
+    assert not (tmp_path / "f").exists()
+
+
 def test_bad_input_fails_before_any_work(tmp_path, capsys):
     out = tmp_path / "x"
     assert main(["collect", "--tasks", T1, "pick up the ceramc cup", "--out", str(out), "--expert", "stand-in"]) == 2

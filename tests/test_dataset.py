@@ -106,6 +106,21 @@ def test_filters_and_clear_errors(catalog_dir, tmp_path):
         TrainingSet.from_catalog(catalog_dir, kind="hgdagger", success=None)
 
 
+def test_episodes_per_task_keeps_the_first_ones_and_refuses_too_few(catalog_dir):
+    from bcz_lib.dataset import select_episodes
+
+    every = select_episodes(catalog_dir, success=None)
+    two = select_episodes(catalog_dir, success=None, per_task=2)
+    assert [r["id"] for r in two] == [r["id"] for r in every if r["id"] in {x["id"] for x in two}]
+    for t in (T1, T2):  # the first two of each task, by id: 2 demos are a subset of 3
+        assert [r["id"] for r in two if r["task"] == t] == [r["id"] for r in every if r["task"] == t][:2]
+    assert TrainingSet.from_catalog(catalog_dir, success=None, per_task=1).num_episodes == 2
+    with pytest.raises(DatasetError, match="only 3 of"):
+        select_episodes(catalog_dir, success=None, per_task=4)
+    with pytest.raises(DatasetError, match="at least 1"):
+        select_episodes(catalog_dir, success=None, per_task=0)
+
+
 def test_split_is_by_episode_seeded_and_shares_images(data):
     train, val = data.split(0.34, seed=0)
     assert len(train) + len(val) == len(data)

@@ -80,6 +80,15 @@ def test_schedule_is_seeded_per_task_and_episode():
     assert key(episode_schedule(TASKS[:1], 1, seed=8)[0]) != key(episode_schedule(TASKS[:1], 1, seed=7)[0])
 
 
+def test_a_fixed_scene_replaces_the_env_seed_only():
+    a = episode_schedule(TASKS, 3, seed=7, distractors=1)
+    fixed = episode_schedule(TASKS, 3, seed=7, distractors=1, scene_seed=5)
+    assert {s.seed for s in fixed} == {5}
+    assert [(s.task, s.robot, s.distractors) for s in fixed] == [(s.task, s.robot, s.distractors) for s in a]
+    with pytest.raises(ValueError, match="fixed number of distractors"):
+        episode_schedule(TASKS, 1, distractors="4-5", scene_seed=5)
+
+
 # --------------------------------------------------------------------------- the closed loop
 def test_result_structure(batched):
     r = batched

@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from bcz_lib import catalog as catalogs
-from bcz_lib import labels, policy, stats, success
+from bcz_lib import dataset, labels, policy, stats, success
 from bcz_lib.collect import collect
 from bcz_lib.sim import motion
 
@@ -26,14 +26,27 @@ def stub(*_args, **_kwargs):
         (labels.check_action_targets, labels.action_targets),
         (policy.check_film, policy.film),
         (policy.check_bc_loss, lambda o, t, m: policy.bc_loss(o, t, m)["loss"]),
+        (labels.check_still_fraction, labels.still_fraction),
+        (dataset.check_first_per_task, dataset._first_ids),
+        (stats.check_policies_differ, stats.policies_differ),
     ],
     ids=["0.1 success rate", "0.2 episodes", "1.1 knock over", "1.2 reach", "3.1 horizons", "3.2 targets",
-         "4.1 film", "4.2 bc loss"],
+         "4.1 film", "4.2 bc loss", "3.4 still labels", "4.3 first per task", "7.2 policies differ"],
 )
 def test_reference_passes_and_stub_fails(check, reference):
     assert check(reference).passed
     grade = check(stub)
     assert not grade.passed and "not attempted" in grade.message
+
+
+def test_wrong_label_and_subset_answers_are_caught():
+    import numpy as np
+
+    def diff_to_first(q, g, jt, gt):  # compares with the first state, not the next one
+        return float(np.mean([np.linalg.norm(q[t + 1] - q[0]) <= jt for t in range(len(q) - 1)]))
+
+    assert not labels.check_still_fraction(diff_to_first).passed
+    assert not dataset.check_first_per_task(lambda pairs, n: [i for i, _ in pairs][:n]).passed
 
 
 def test_wrong_knock_over_is_caught():

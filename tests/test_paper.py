@@ -17,3 +17,10 @@ def test_rates_are_fractions_and_overall_rows_agree_roughly():
     for key, overall in paper.TRAIN_21_OVERALL.items():
         mean = sum(c[key][0] for c in paper.TRAIN_21.values()) / len(paper.TRAIN_21)
         assert abs(mean - overall) < 0.02, key
+
+
+def test_ablation_rows_are_the_papers():
+    assert paper.ABLATION_1TASK["multi-task, language"] == paper.TRAIN_21["place the bottle in the ceramic bowl"]["language"]
+    assert paper.ABLATION_1TASK["multi-task, one-hot"] == paper.TRAIN_21["place the bottle in the ceramic bowl"]["onehot"]
+    assert paper.ABLATION_1TASK["single-task, 1000 demos"][0] < paper.SIM_SINGLE_TASK["randomised scenes, 40 demos"][0]
+    assert paper.SIM_SINGLE_TASK["fixed scene, 37 demos"] == (0.972, 0.007)
