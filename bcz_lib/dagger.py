@@ -1169,9 +1169,10 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _default_policy() -> str:
-    from bcz_lib.evaluate import default_checkpoint
+    from bcz_lib.artifacts import data_path
 
-    return str(default_checkpoint())  # MissingArtifactError (exit 2 in bcz_lib.cli) naming how to make it
+    # chapter 4's 21-task policy; MissingArtifactError (exit 2 in bcz_lib.cli) names the stage that makes it
+    return str(data_path("checkpoints/policy_language.safetensors"))
 
 
 def config_from_args(args: argparse.Namespace) -> DaggerConfig:

@@ -61,7 +61,7 @@ Conditioning = Literal["language", "onehot", "video"]
 EmbeddingProvider = Callable[[Sequence[str]], np.ndarray] | Mapping[str, np.ndarray]
 
 #: The shipped language-conditioned policy (``bcz eval`` without ``--checkpoint``).
-DEFAULT_CHECKPOINT = "checkpoints/policy_language.safetensors"
+DEFAULT_CHECKPOINT = "checkpoints/policy100_language.safetensors"  # chapter 7's policy: all 100 training tasks
 #: One-hot ids cover the 100 training tasks (:func:`bcz_lib.tasks.task_index`).
 N_ONEHOT = 100
 
@@ -193,6 +193,26 @@ class Recording:
             parts += [self.images[i], sep]
         return np.concatenate(parts[:-1], axis=1)
 
+    def plot_filmstrip(self, ax: Any = None, frames: int = 8, title: str | None = None) -> Any:
+        """Draw :meth:`filmstrip` on a matplotlib axis (a new wide one by default), titled with the outcome."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(12, 2))
+        ax.imshow(self.filmstrip(frames))
+        ax.axis("off")
+        ax.set_title(f"{title or self.task}: success {self.success}", fontsize=9)
+        return ax
+
+    def meshcat_iframe(self, height: int = 400) -> Any:
+        """:meth:`meshcat_html` embedded in a notebook cell (an ``IPython.display.HTML``; no server needed)."""
+        import html
+
+        from IPython.display import HTML
+
+        return HTML(f'<div style="height: {height}px"><iframe srcdoc="{html.escape(self.meshcat_html())}" '
+                    'style="width: 100%; height: 100%; border: none"></iframe></div>')
+
     def write_filmstrip(self, path: str | Path, frames: int = 8, scale: int = 2) -> Path:
         """Write :meth:`filmstrip` as a PNG (``scale``-times enlarged, nearest neighbour)."""
         from PIL import Image
@@ -204,6 +224,22 @@ class Recording:
             strip = strip.repeat(scale, axis=0).repeat(scale, axis=1)
         Image.fromarray(strip).save(path)
         return path
+
+    def grip_positions(self) -> np.ndarray:
+        """``(T + 1, 3)`` world positions of the gripper along the episode (forward kinematics of ``qpos``).
+
+        Chapter 3 plots their step-to-step distance: the speed a label scheme taught.
+        """
+        import mujoco
+
+        data = mujoco.MjData(self.model)
+        site = self.model.site("grip").id
+        out = np.empty((len(self.qpos), 3))
+        for i, q in enumerate(self.qpos):
+            data.qpos[:] = q
+            mujoco.mj_kinematics(self.model, data)
+            out[i] = data.site_xpos[site]
+        return out
 
     def meshcat_html(self, fps: float = 10) -> str:
         """The episode as a self-contained meshcat animation page (no server needed to view it)."""
@@ -586,7 +622,7 @@ def git_commit() -> str:
 
 
 def default_checkpoint() -> Path:
-    """The shipped language-conditioned policy, ``data/checkpoints/policy_language.safetensors``.
+    """The shipped 100-task language-conditioned policy, ``data/checkpoints/policy100_language.safetensors`` (ch 7).
 
     Raises :class:`~bcz_lib.artifacts.MissingArtifactError` naming the commands
     that make it when it is not there.
@@ -595,8 +631,9 @@ def default_checkpoint() -> Path:
         return data_path(DEFAULT_CHECKPOINT)
     except MissingArtifactError as err:
         raise MissingArtifactError(
-            f"data/{DEFAULT_CHECKPOINT} (the shipped language-conditioned policy) is missing. It is not "
-            "downloaded: regenerate it with `bcz reproduce`, or train one with `bcz train` and pass "
+            f"data/{DEFAULT_CHECKPOINT} (the shipped 100-task language-conditioned policy) is missing. It is not "
+            "downloaded: regenerate it with `bcz reproduce --stage train-100-language`, or train one with "
+            "`bcz train` and pass "
             "`--checkpoint <run>/...safetensors`.") from err
 
 

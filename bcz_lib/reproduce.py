@@ -38,7 +38,8 @@ DAGGER_FINAL_STEPS = 6000
 DAGGER_RUN = f"{RUNS}/ch5_dagger8"
 SINGLE_SCENE_SEED = 7  # the fixed scene of the single-task ablation (App. B)
 SINGLE_STEPS = 3000
-SINGLE_ARMS = (("fixed", 40), ("random", 40), ("random", 200), ("random", 1000))  # (scenes, demos)
+SINGLE_COLLECTIONS = (("fixed", 200), ("random", 1000))  # (scenes, episodes collected)
+SINGLE_ARMS = (("fixed", 40), ("fixed", 200), ("random", 40), ("random", 200), ("random", 1000))  # (scenes, demos)
 
 
 @dataclass(frozen=True)
@@ -121,6 +122,14 @@ def _demos_100_argv() -> tuple[str, ...]:
             "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_100, "--no-progress")
 
 
+N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
+
+
+def _export_n1() -> None:
+    export_checkpoint(repo_root() / _run_dir("onehot", 4, 1), data_dir() / Path(N1_CHECKPOINT).relative_to("data"),
+                      "bcz " + shlex.join(_train_argv("onehot", 4, 1)))
+
+
 def _single_demos(scenes: str) -> str:
     return f"{RUNS}/single_bottle_{scenes}"
 
@@ -143,8 +152,10 @@ def _single_result(scenes: str, n: int, fixed_eval: bool) -> str:
 def _single_train_argv(scenes: str, n: int, fixed_n: int | None = None) -> tuple[str, ...]:
     """One single-task arm: ``n`` demos; adaptive labels, or fixed ``N = fixed_n`` (chapter 3's ablation)."""
     labels = ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+    # the largest arm takes every successful demo of its collection (998 of the 1000 collected)
+    subset = ("--episodes-per-task", str(n)) if n < dict(SINGLE_COLLECTIONS)[scenes] else ()
     return ("train", "--catalog", f"{_single_demos(scenes)}/catalog.sqlite", "--tasks", ONE_TASK,
-            "--episodes-per-task", str(n), "--conditioning", "onehot", *labels, "--steps", str(SINGLE_STEPS),
+            *subset, "--conditioning", "onehot", *labels, "--steps", str(SINGLE_STEPS),
             "--lr-schedule", "cosine", "--warmup-steps", "300", "--val-every", "1000", "--checkpoint-every", "500",
             "--threads", "1", "--seed", "0", "--out", _single_run(scenes, n, fixed_n), "--no-progress")
 
@@ -223,7 +234,7 @@ STAGES: tuple[Stage, ...] = (
                                       f"{'one fixed scene' if scenes == 'fixed' else 'randomised scenes'}",
             (f"{_single_demos(scenes)}/catalog.sqlite",), lambda scenes=scenes, n=n: [_single_demos_argv(scenes, n)],
             minutes=2 if scenes == "fixed" else 6)
-      for scenes, n in (("fixed", 200), ("random", 1000))),
+      for scenes, n in SINGLE_COLLECTIONS),
     *(Stage(f"train-single-{scenes}-{n}", f"single-task policy on the first {n} {scenes}-scene demos "
                                           f"({SINGLE_STEPS} steps, one-hot)",
             (f"{_single_run(scenes, n)}/policy.safetensors",), lambda scenes=scenes, n=n: [_single_train_argv(scenes, n)],
@@ -248,16 +259,25 @@ STAGES: tuple[Stage, ...] = (
       for k in (1, 3)),
     Stage("train-21-onehot-n1", f"chapter 3's label ablation on the family: the one-hot 21-task recipe "
                                 f"({TRAIN_STEPS_21} steps) with N = 1 labels",
-          (f"{_run_dir('onehot', 4, 1)}/policy.safetensors",), lambda: [_train_argv("onehot", 4, 1)], minutes=35),
+          (N1_CHECKPOINT,), lambda: [_train_argv("onehot", 4, 1)], after=_export_n1, minutes=35),
     Stage("eval-21-onehot-n1", "that policy on the 21 tasks, 10 episodes each (chapter 4's protocol)",
           ("data/results/ch3_labels_21task_onehot_n1.json",),
-          lambda: [_eval_argv("onehot", f"{_run_dir('onehot', 4, 1)}/policy.safetensors",
-                              "data/results/ch3_labels_21task_onehot_n1.json")], minutes=5),
+          lambda: [_eval_argv("onehot", N1_CHECKPOINT, "data/results/ch3_labels_21task_onehot_n1.json")], minutes=5),
     Stage("eval-single-multi-onehot-n1", "that policy on the single task, 20 episodes, 1 distractor, random scenes "
                                          "(the paper's 'no adaptive state-diff' row)",
           ("data/results/ch3_labels_single_multitask_onehot_n1.json",),
-          lambda: [_single_eval_argv(f"{_run_dir('onehot', 4, 1)}/policy.safetensors",
-                                     "ch3_labels_single_multitask_onehot_n1", False)], minutes=1),
+          lambda: [_single_eval_argv(N1_CHECKPOINT, "ch3_labels_single_multitask_onehot_n1", False)], minutes=1),
+    Stage("train-21-onehot-n3", f"chapter 3's label ablation, the larger fixed N: the one-hot 21-task recipe "
+                                f"({TRAIN_STEPS_21} steps) with N = 3 labels",
+          (f"{_run_dir('onehot', 4, 3)}/policy.safetensors",), lambda: [_train_argv("onehot", 4, 3)], minutes=35),
+    *(Stage(f"eval-{where}-onehot-n3", f"that policy on {what}",
+            (f"data/results/{name}.json",), lambda where=where, name=name: [
+                _eval_argv("onehot", f"{_run_dir('onehot', 4, 3)}/policy.safetensors", f"data/results/{name}.json")
+                if where == "21" else
+                _single_eval_argv(f"{_run_dir('onehot', 4, 3)}/policy.safetensors", name, False)], minutes=5)
+      for where, what, name in (("21", "the 21 tasks, 10 episodes each", "ch3_labels_21task_onehot_n3"),
+                                ("single-multi", "the single task, 20 episodes, 1 distractor",
+                                 "ch3_labels_single_multitask_onehot_n3"))),
     *(Stage(f"eval-single-multi{tag}-{c}", f"the shipped {tasks} {c} policy on the single task, 20 episodes, "
                                            "1 distractor, random scenes",
             (f"data/results/ch4_single_multitask{tag}_{c}.json",),

@@ -32,9 +32,9 @@ def success_rate(outcomes: Sequence[bool] | np.ndarray) -> tuple[float, float]:
     return p, float(np.sqrt(p * (1.0 - p) / values.size))
 
 
-def format_rate(mean: float, std: float) -> str:
-    """The paper's way of writing a rate: ``'83% (6.8)'``."""
-    return f"{100 * mean:.0f}% ({100 * std:.1f})"
+def format_rate(mean: float, std: float | None) -> str:
+    """The paper's way of writing a rate: ``'83% (6.8)'``; ``'83%'`` where the paper gives no std (``None``)."""
+    return f"{100 * mean:.0f}%" if std is None else f"{100 * mean:.0f}% ({100 * std:.1f})"
 
 
 def episodes_behind(mean: float, std: float) -> int:

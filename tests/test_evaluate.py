@@ -141,6 +141,27 @@ def test_recordings(batched, tmp_path):
     assert strip.shape == (32, 3 * 32 + 2 * 2, 3)
     paths = rec.write(tmp_path, html=False)
     assert paths[0].suffix == ".png" and paths[0].stat().st_size > 0
+    import matplotlib
+
+    matplotlib.use("Agg")
+    ax = rec.plot_filmstrip(title="arm A")
+    assert ax.get_title() == f"arm A: success {rec.success}" and ax.images[0].get_array().shape == rec.filmstrip().shape
+
+
+def test_recorded_grip_positions_start_where_the_env_starts(batched):
+    from bcz_lib.sim.env import make_env
+
+    rec = batched.recordings[0]
+    ep = next(e for e in batched.episodes if (e.task, e.episode) == (rec.task, rec.episode))
+    path = rec.grip_positions()
+    assert path.shape == (len(rec.qpos), 3) and np.all(np.isfinite(path))
+    env = make_env(rec.task, distractors=ep.distractors, robot=ep.robot, seed=rec.seed, image_size=32)
+    try:
+        obs, _ = env.reset(seed=rec.seed)
+        assert np.allclose(path[0], obs["ee_pos"], atol=1e-4)
+    finally:
+        env.close()
+    assert np.linalg.norm(np.diff(path, axis=0), axis=1).max() > 1e-4  # the arm moved
 
 
 def test_conditioning_errors(tiny_policy):
@@ -197,7 +218,8 @@ def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch,
     monkeypatch.setenv("BCZ_DATA", str(tmp_path))
     assert cli.main(["eval", "--tasks", TASKS[0], "--episodes", "1"]) == 2
     err = capsys.readouterr().err
-    assert "policy_language.safetensors" in err and "bcz reproduce" in err and "bcz train" in err
+    assert "policy100_language.safetensors" in err and "bcz reproduce --stage train-100-language" in err
+    assert "bcz train" in err
 
 
 def test_cli_missing_explicit_checkpoint(tmp_path, capsys):

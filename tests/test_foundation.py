@@ -96,6 +96,7 @@ def test_success_rate_matches_the_papers_convention():
     mean, std = stats.success_rate([True] * 25 + [False] * 5)
     assert stats.format_rate(mean, std) == "83% (6.9)" or stats.format_rate(mean, std) == "83% (6.8)"
     assert stats.success_rate([False] * 4) == (0.0, 0.0)
+    assert stats.format_rate(0.5, None) == "50%"  # a paper cell without a std
     with pytest.raises(ValueError, match="at least one"):
         stats.success_rate([])
     assert stats.episodes_behind(0.5, 0.158) == 10
