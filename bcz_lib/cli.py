@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command)
     args = parser.parse_args(argv)
+    args._argv = argv  # the command line as given, for the result files' provenance (`bcz eval --out`)
     if not getattr(args, "_module", None):
         parser.print_help()
         return 0

@@ -40,6 +40,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shlex
 import subprocess
 import sys
 import time
@@ -746,7 +747,7 @@ def cli_main(args: argparse.Namespace) -> int:
             print(path)
     if args.out is not None:
         doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
-               "command": "bcz eval " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["eval"] else None}
+               "command": "bcz " + shlex.join(getattr(args, "_argv", None) or ["eval", *sys.argv[2:]])}
         doc["config"]["checkpoint_extra"] = loaded.extra
         if args.paraphrase is not None:
             from bcz_lib.zeroshot import PARAPHRASES

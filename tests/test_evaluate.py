@@ -210,6 +210,7 @@ def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
     assert any("success (std)" in line for line in lines)
     doc = json.loads(out.read_text())
     assert doc["seed"] == 5 and doc["commit"] == git_commit() and doc["wall_time_s"] > 0
+    assert doc["command"].startswith("bcz eval --checkpoint ") and "--seed 5" in doc["command"]
     assert doc["config"]["conditioning"] == "onehot" and doc["config"]["episodes"] == 2
     assert len(doc["episodes"]) == 2
 
