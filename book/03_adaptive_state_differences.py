@@ -457,6 +457,97 @@ except dataset.HeldoutTaskError as error:
 assert refused
 
 # %% [markdown]
+# ## The label ablation, trained (§6.3)
+#
+# The paper's sharpest ablation is about these labels: the same multi-task one-hot policy
+# trained on N = 1 labels instead of adaptive ones succeeded 3% on "place the bottle in
+# the ceramic bowl" against 45%: "the policy fits the noise and moves too slowly,
+# resulting in state drift away from good trajectories" (Table `ablation-results`). Here is
+# the mechanism in our data first. An N = 1 label is the difference to the very next
+# state; wherever the arm is slow or pauses, that difference is below the thresholds of
+# the adaptive rule, and the N = 1 policy is taught to barely move there. The share of such
+# "still" labels in the demonstrations of this chapter (Exercise 3.4 asks you to write it):
+
+# %%
+still = [labels.still_fraction(ep.joints, ep.gripper) for ep in recorded.values()]
+print(f"N = 1 labels that say 'barely move': {100 * np.mean(still):.0f}% on average "
+      f"({100 * min(still):.0f}-{100 * max(still):.0f}% per demonstration); adaptive N lifts every one of them")
+
+# %% [markdown]
+# Does it matter for a trained policy? The same one-hot recipe as chapter 4's shipped
+# policy (21 tasks, 80 demonstrations each, 12,000 steps), once with adaptive labels (the
+# shipped policy) and once with N = 1 (`bcz reproduce --stage train-21-onehot-n1`), both
+# evaluated with chapter 4's protocol on the family and with 20 episodes (1 distractor) on
+# the paper's ablation task. Below them, the single-task arm of chapter 4's ablation (200
+# demonstrations of that task, 3,000 steps) with adaptive labels, N = 1 and N = 3.
+
+# %%
+from bcz_lib import evaluate, paper, policy
+from bcz_lib.stats import format_rate
+
+ONE_TASK = "place the bottle in the ceramic bowl"
+
+
+def shipped_result(name):
+    return json.loads(artifacts.data_path(f"results/{name}.json").read_text())
+
+
+def rate(name, task=ONE_TASK):
+    cell = shipped_result(name)["tasks"][task]
+    return format_rate(cell["success"], cell["std"])
+
+
+print(f"{'arm':<42} {'21-task mean':>13} {'bottle task':>12} {'paper, bottle':>14}")
+for arm, family, bottle, row in (
+        ("21 tasks, one-hot, adaptive N", "ch4_21task_onehot", "ch4_single_multitask_onehot", "multi-task, one-hot"),
+        ("21 tasks, one-hot, N = 1", "ch3_labels_21task_onehot_n1", "ch3_labels_single_multitask_onehot_n1",
+         "multi-task, one-hot, N = 1")):
+    mean = 100 * shipped_result(family)["mean_success"]
+    print(f"{arm:<42} {mean:>12.0f}% {rate(bottle):>12} {format_rate(*paper.ABLATION_1TASK[row]):>14}")
+for arm, name in (("1 task, 200 demos, adaptive N", "ch4_single_random200"), ("1 task, 200 demos, N = 1", "ch3_labels_single_n1"),
+                  ("1 task, 200 demos, N = 3", "ch3_labels_single_n3")):
+    print(f"{arm:<42} {'':>13} {rate(name):>12}")
+
+# %% [markdown]
+# A rollout pair: the two 21-task one-hot policies on the same episode of the bottle task
+# (same scene, same robot), and the gripper's speed along the way.
+
+# %%
+policy.set_threads(1)
+pair = {}
+for name, checkpoint in (("adaptive N", "checkpoints/policy_onehot.safetensors"),
+                         ("N = 1", "checkpoints/policy_onehot_n1.safetensors")):
+    run = evaluate.evaluate_policy(policy.load_policy(artifacts.data_path(checkpoint)), [ONE_TASK], episodes=1,
+                                   distractors=1, seed=0, conditioning="onehot", n_envs=1, record=1,
+                                   max_steps=40 if modes.is_quick() else None)
+    pair[name] = run.recordings[0]
+fig, axes = plt.subplots(3, 1, figsize=(12, 6.5))
+for ax, (name, rec) in zip(axes, pair.items()):
+    rec.plot_filmstrip(ax, title=name)
+for name, rec in pair.items():
+    speed = 100 * np.linalg.norm(np.diff(rec.grip_positions(), axis=0), axis=1)
+    axes[2].plot(speed, label=f"{name} (mean {speed.mean():.2f} cm/step)")
+axes[2].set_xlabel("control step (10 Hz)")
+axes[2].set_ylabel("gripper speed, cm/step")
+axes[2].legend(fontsize=8)
+plt.tight_layout()
+plt.show()
+
+# %% [markdown]
+# **An honest reading.** On the single task the ablation goes the paper's way: with the
+# same 200 demonstrations, model and 3,000 steps, adaptive labels succeed 20%, N = 3 5%
+# and N = 1 0% (the paper: 45% adaptive, 3% with N = 1). On the 21-task family the difference is lost in
+# the floor: 17 of 210 episodes with adaptive labels against 13 of 210 with N = 1 (8% and
+# 6%, p = 0.45), both only on the tasks that need no grasp, and both 0% on the bottle
+# task. These two arms also differ in where the labels come from: the shipped policy's
+# labels are differences of *measured* poses, the N = 1 arm's of the *commanded* poses that
+# are now the default (the retrace section above); in chapter 4 that change alone moved the
+# language policy from 10% to 9%.
+# With 20 episodes per arm the gap between adaptive and N = 1 (4 of 20 against 0 of 20) is
+# significant at the 5% level (two-proportion test, p = 0.035, `stats.two_proportion_p_value`);
+# adaptive against N = 3 (4 against 1) is not (p = 0.15).
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (§5.2, App. C, `table:ablation-results`) | this book |
@@ -465,12 +556,11 @@ assert refused
 # | rule for N | start at 1, grow until the gripper changes by > 0.01 or the arm joints by > 0.05 (L2); drop labels where nothing moves | the same, strict inequalities, 0 = dropped |
 # | trajectory | current action + 10-step open-loop trajectory | the same, chained by the rule, with a mask |
 # | demonstrations | people in VR, slow and uneven at 10 Hz | scripted operators, steady in free space, slowing near contact and when hesitating |
-# | N = 1 ablation | 3% success, against 45% with adaptive (multi-task, one-hot, "place the bottle in the ceramic bowl") | labels only in this chapter; the trained comparison is the ablation experiment of a later chapter, and its measured numbers appear there |
+# | N = 1 ablation | 3% success, against 45% with adaptive (multi-task, one-hot, "place the bottle in the ceramic bowl") | trained and evaluated in "The label ablation, trained" above, with N = 3 as well |
 #
 # Our operators move faster and more evenly than people, so in our data most labels are
-# N = 1 either way and the adaptive rule mainly lifts the slow stretches and hesitations;
-# how much that matters for a trained policy in this simulation is for the ablation to
-# measure, not for this chapter to guess.
+# N = 1 either way and the adaptive rule mainly lifts the slow stretches and hesitations
+# (the "still" labels measured above).
 
 # %% [markdown]
 # ## Summary
@@ -536,6 +626,21 @@ def my_action_targets(ee_pos, ee_quat, gripper, horizons, trajectory_length=10):
 
 
 labels.check_action_targets(my_action_targets)
+
+# %% [markdown]
+# **Exercise 3.4 — the labels that say "barely move".** Write
+# `my_still_fraction(joint_positions, gripper, joint_threshold=0.05, gripper_threshold=0.01)`:
+# over the labelled states `t = 0 .. T-2`, the fraction whose *next* state moves neither
+# the joints by more than `joint_threshold` (L2 norm) nor the gripper by more than
+# `gripper_threshold`. These are the N = 1 labels the adaptive rule stretches or drops.
+
+# %%
+def my_still_fraction(joint_positions, gripper, joint_threshold=0.05, gripper_threshold=0.01):
+    # Your code here: return a float in [0, 1].
+    raise NotImplementedError
+
+
+labels.check_still_fraction(my_still_fraction)
 
 # %%
 viewer.close()

@@ -215,19 +215,11 @@ live = evaluate.evaluate_policy(lang, live_tasks[: 2 if modes.is_quick() else 3]
                                 max_steps=40 if modes.is_quick() else None)
 print(live.table())
 recording = live.recordings[0]
-plt.figure(figsize=(12, 2))
-plt.imshow(recording.filmstrip())
-plt.axis("off")
-plt.title(f"{recording.task}: success {recording.success}", fontsize=9)
+recording.plot_filmstrip()
 plt.show()
 
 # %%
-import html as _html
-
-from IPython.display import HTML
-
-HTML(f'<div style="height: 400px"><iframe srcdoc="{_html.escape(recording.meshcat_html())}" '
-     'style="width: 100%; height: 100%; border: none"></iframe></div>')
+recording.meshcat_iframe()
 
 # %% [markdown]
 # ## One-hot vs language on the 21-task family
@@ -329,11 +321,95 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    gripper half closed (a predicted closure near 0.7), unable to tell from 64 pixels
 #    whether its fingers are around the rim yet.
 #
-# So the gap to the paper is now precision, not a bug we know of. The next levers, each a
-# measurement for a later edition of this chapter: more pixels on the workspace (a larger
-# image or a tighter camera), more demonstrations per task, and — the paper's own answer
-# to compounding closed-loop errors — HG-DAgger corrections. Chapter 5 measures four
-# iterations of those on the 8-task subset: they did not lift this policy (0–1% alone).
+# So the gap to the paper is now precision, not a bug we know of. The levers left: more
+# pixels on the workspace (a larger image or a tighter camera), more demonstrations per
+# task and the steps to match them,
+# and — the paper's own answer to compounding closed-loop errors — HG-DAgger corrections.
+# Chapter 5 measures four iterations of those on the 8-task subset: they did not lift this
+# policy (0–1% alone). The ablation section below measures the second lever on one task:
+# the same pipeline that scores 0% there as part of the 21-task policy reaches 45% on one
+# fixed scene and 20% on random scenes with 200 demonstrations of that task alone.
+
+# %% [markdown]
+# ## Ablations: one task or many, a sentence or an id (§6.3, App. B)
+#
+# The paper asks whether pooling 100 tasks helps a single one. On "place the bottle in the
+# ceramic bowl", the task with the most demonstrations, the multi-task policy succeeded 52%
+# (language) and 45% (one-hot), a policy trained on that task's 1000 demonstrations alone 5%
+# (Table `ablation-results`, left). App. B then separates two explanations for the 5% in its
+# own simulation: with one fixed scene, 37 demonstrations were enough for 97%; with the
+# objects placed at random, 40 demonstrations gave 56%. So it is the variety of the scenes,
+# not the algorithm, that makes a single task hard.
+#
+# The same experiment here. Every single-task arm is the chapter's recipe (one-hot, which for
+# one task is just a constant, 3,000 steps) on the first 40, 200 or 1000 demonstrations of a
+# collection of that task alone — with 1 distractor, as evaluated; the first 40 are a subset
+# of the first 200 (`--episodes-per-task`, and Exercise 4.3). The "fixed" arm's demos all
+# start from one object layout (`bcz collect --scene-seed 7`); the robots (camera pose,
+# colours, lighting) still vary, as they do in every other collection. Every arm is
+# evaluated on 20 episodes with random layouts, and the fixed arm also on its own scene.
+# The multi-task arms are the shipped policies of this chapter (21 tasks) and of chapter 7
+# (100 tasks), evaluated the same way.
+
+# %%
+def ablation_cell(name):
+    """(rate, std) of the one task in a shipped result file."""
+    cell = json.loads(artifacts.data_path(f"results/{name}.json").read_text())["tasks"][
+        "place the bottle in the ceramic bowl"]
+    assert cell["episodes"] == 20
+    return cell["success"], cell["std"]
+
+
+ablation = [  # (arm, result file, paper row)
+    ("multi-task, 21 tasks x 80 demos, language", "ch4_single_multitask_language", "multi-task, language"),
+    ("multi-task, 21 tasks x 80 demos, one-hot", "ch4_single_multitask_onehot", "multi-task, one-hot"),
+    ("multi-task, 100 tasks x 40 demos, language", "ch4_single_multitask100_language", None),
+    ("multi-task, 100 tasks x 40 demos, one-hot", "ch4_single_multitask100_onehot", None),
+    ("single task, 1000 demos", "ch4_single_random1000", "single-task, 1000 demos"),
+    ("single task, 200 demos", "ch4_single_random200", None),
+    ("single task, 40 demos", "ch4_single_random40", "sim: randomised scenes, 40 demos"),
+    ("single task, 40 demos of one fixed scene", "ch4_single_fixed40", None),
+    ("  the same, evaluated in its fixed scene", "ch4_single_fixed40_fixedscene", "sim: fixed scene, 37 demos"),
+    ("single task, 200 demos of one fixed scene", "ch4_single_fixed200", None),
+    ("  the same, evaluated in its fixed scene", "ch4_single_fixed200_fixedscene", None),
+]
+papers = {**paper.ABLATION_1TASK, **{f"sim: {k}": v for k, v in paper.SIM_SINGLE_TASK.items()}}
+print(f"{'arm':<46} {'ours':>12} {'paper':>12}")
+for arm, name, row in ablation:
+    print(f"{arm:<46} {format_rate(*ablation_cell(name)):>12} {format_rate(*papers[row]) if row else '':>12}  "
+          f"{row or ''}")
+print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are App. B's simulation, the others real robots")
+
+# %% [markdown]
+# **An honest reading.** In this simulation the ablation falls the other way from the
+# paper's robots. A policy of the one task alone beats the shipped multi-task policies on
+# it (20% with 200 demonstrations, against 0% for both 21-task policies), and every arm is
+# far below the paper's. Three things are measured here:
+#
+# * **The scene's variety is what costs, as App. B found.** With one fixed layout, 36
+#   training demonstrations (40 minus the validation episodes) give 45% in that layout
+#   and 0% anywhere else. Even in its own layout the robot decides: each variant (camera
+#   pose, colours, lighting) either succeeds every time or fails every time — robots 1, 4,
+#   8, 10 and 11 of the nine drawn succeed, 2, 6, 7 and 9 fail. With 200 demonstrations of
+#   that layout it is 65% there (now robots 1, 4 and 6 fail every time) and still 0%
+#   elsewhere. App. B's fixed scene had no robot variation and reached 97% with 37.
+#   With random layouts, 40 demonstrations give 5% (App. B: 56%).
+# * **More demonstrations help, up to the step budget.** From 40 to 200 demonstrations
+#   success rises from 5% to 20% and the validation loss falls from 2.95 to 1.84. At 1000
+#   it is 15%, within the noise of 20 episodes: 3,000 steps of 32 states show each of the
+#   49,710 training states less than twice. On this CPU the budget, not the data, binds.
+# * **The multi-task policies see too little of the task.** The shipped 21-task policies
+#   spend about 1/21 of their 12,000 steps on it, some 570 steps' worth, against 3,000
+#   for each single-task arm. The paper's multi-task policy trained for days on 25,877
+#   episodes. On one CPU core the sharing across tasks does not pay for that dilution
+#   yet; the 100-task policies of chapter 7 dilute further (rows 3 and 4). (One
+#   difference besides the data: the shipped 21-task policies were trained on labels from
+#   measured poses, the single-task arms on the commanded-pose labels that are now the
+#   default; on the whole family the two labellings scored within two points of each
+#   other, attempts 3 and 5 above.)
+#
+# One-hot and language are within a few points of each other on this task, as in the
+# paper (52% vs 45%), but here both are at 0%.
 
 # %% [markdown]
 # ## Paper vs ours
@@ -398,3 +474,21 @@ def my_loss(outputs, targets, mask):
 
 
 policy.check_bc_loss(my_loss)
+
+# %% [markdown]
+# **Exercise 4.3 — nested demo counts.** The ablation above trains on "the first 40, 200 or
+# 1000 demonstrations": nested subsets, so the arms differ only in how much data they
+# see, never in which scenes. Write `my_first_per_task(pairs, n)`: `pairs` is a list of
+# `(episode id, task)` in id order; return the ids of the first `n` episodes of every task,
+# in id order. (The library's version, `dataset.first_per_task`, is what
+# `bcz train --episodes-per-task` uses.)
+
+# %%
+def my_first_per_task(pairs, n):
+    # Your code here: return a list of ids.
+    raise NotImplementedError
+
+
+from bcz_lib import dataset
+
+dataset.check_first_per_task(my_first_per_task)

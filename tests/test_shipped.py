@@ -8,7 +8,7 @@ import pytest
 
 from bcz_lib import artifacts, reproduce
 from bcz_lib.policy import load_policy
-from bcz_lib.tasks import train_tasks
+from bcz_lib.tasks import is_heldout, train_tasks
 
 
 def test_data_stays_small():
@@ -50,3 +50,53 @@ def test_shipped_chapter5_evaluations_cover_the_8_task_subset(name):
     doc = json.loads(artifacts.data_path(f"results/ch5_{name}_8task.json").read_text())
     assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task") if t.eight_task}
     assert doc["seed"] == 0 and doc["commit"] and all(c["episodes"] == 10 for c in doc["tasks"].values())
+
+
+@pytest.mark.parametrize("conditioning", ["language", "onehot"])
+def test_shipped_100_task_checkpoint_loads_with_its_provenance(conditioning):
+    loaded = load_policy(artifacts.data_path(f"checkpoints/policy100_{conditioning}.safetensors"))
+    assert loaded.extra["conditioning"] == conditioning and loaded.extra["step"] == reproduce.TRAIN_STEPS_100
+    assert loaded.extra["command"].startswith("bcz train ") and "runs/demos100" in loaded.extra["command"]
+    assert len(loaded.extra["tasks"]) == 100 and not any(is_heldout(t) for t in loaded.extra["tasks"])
+
+
+@pytest.mark.parametrize("name, tasks", [("ch7_heldout_1", "heldout"), ("ch7_heldout_4-5", "heldout"),
+                                         ("ch7_paraphrase_close", "heldout"), ("ch7_paraphrase_far", "heldout"),
+                                         ("ch7_train21_language", "21-task"), ("ch7_train21_onehot", "21-task")])
+def test_shipped_chapter7_evaluations_cover_their_tasks_with_provenance(name, tasks):
+    from bcz_lib.tasks import heldout_tasks
+
+    text = artifacts.data_path(f"results/{name}.json").read_text()
+    doc = json.loads(text)
+    want = heldout_tasks() if tasks == "heldout" else train_tasks(tasks)
+    assert set(doc["tasks"]) == {t.sentence for t in want}
+    assert doc["seed"] == 0 and doc["commit"] and doc["command"].startswith("bcz eval ")
+    assert "policy100_" in doc["checkpoint"] and all(c["episodes"] == 10 for c in doc["tasks"].values())
+    assert ("paraphrase" in doc) == name.startswith("ch7_paraphrase")
+    assert '": "/' not in text  # every path is repo-relative
+
+
+ABLATION_FILES = ["ch4_single_multitask_language", "ch4_single_multitask_onehot", "ch4_single_multitask100_language",
+                  "ch4_single_multitask100_onehot", "ch4_single_random40", "ch4_single_random200",
+                  "ch4_single_random1000", "ch4_single_fixed40", "ch4_single_fixed40_fixedscene",
+                  "ch4_single_fixed200", "ch4_single_fixed200_fixedscene", "ch3_labels_single_n1",
+                  "ch3_labels_single_n3", "ch3_labels_single_multitask_onehot_n1"]
+
+
+@pytest.mark.parametrize("name", ABLATION_FILES)
+def test_shipped_ablation_evaluations_are_the_one_task_with_provenance(name):
+    text = artifacts.data_path(f"results/{name}.json").read_text()
+    doc = json.loads(text)
+    assert list(doc["tasks"]) == [reproduce.ONE_TASK] and doc["tasks"][reproduce.ONE_TASK]["episodes"] == 20
+    assert doc["seed"] == 0 and doc["commit"] and doc["command"].startswith("bcz eval ")
+    assert doc["config"]["distractors"] == 1
+    assert doc["config"]["scene_seed"] == (reproduce.SINGLE_SCENE_SEED if name.endswith("_fixedscene") else None)
+    assert '": "/' not in text  # every path is repo-relative
+
+
+def test_shipped_label_ablation_policy_and_family_result():
+    loaded = load_policy(artifacts.data_path("checkpoints/policy_onehot_n1.safetensors"))
+    assert loaded.extra["step"] == reproduce.TRAIN_STEPS_21 and "--labels fixed --n 1" in loaded.extra["command"]
+    doc = json.loads(artifacts.data_path("results/ch3_labels_21task_onehot_n1.json").read_text())
+    assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
+    assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"]
