@@ -227,6 +227,12 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/ch7_paraphrase_{w}.json",), lambda w=w: [_eval_100_argv("language", "heldout", "1", w)],
             minutes=8)
       for w in ("close", "far")),
+    Stage("eval-21-heldout-1", "chapter 7's attempt 2: chapter 4's 21-task language policy on the 28 held-out tasks, "
+                               "1 distractor, 10 episodes each",
+          ("data/results/ch7_attempt2_21task_heldout_1.json",),
+          lambda: [("eval", "--checkpoint", shipped_checkpoint("language"), "--heldout", "--episodes", "10",
+                    "--distractors", "1", "--seed", "0", "--conditioning", "language", "--n-envs", "4",
+                    "--no-progress", "--out", "data/results/ch7_attempt2_21task_heldout_1.json")], minutes=8),
     *(Stage(f"eval-100-train-{c}", f"chapter 7: the 100-task {c} policy on the 21 family-1 training tasks",
             (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")], minutes=6)
       for c in ("language", "onehot")),

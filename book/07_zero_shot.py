@@ -216,17 +216,29 @@ for t in heldout[:3]:
 # The targets this chapter set itself — held-out mean success of at least 40% with
 # non-zero success on at least 20 of the 28 tasks, and one-hot within 10 points of
 # language on the training tasks — are for the policy to meet; here is what it did, attempt
-# by attempt, as the paper's negative-results appendix would list them.
+# by attempt, as the paper's negative-results appendix would list them. Attempt 2 asks the
+# opposite trade: chapter 4's language policy, trained on only the 21 family-1 tasks but
+# with twice the demonstrations per task and about three times the steps per task, on the same
+# held-out episodes (`bcz reproduce --stage eval-21-heldout-1`).
 
 # %%
-train_means = {c: 100 * train[c]["mean_success"] for c in train}
-attempts = [("1: chapter 4's recipe on 100 tasks x 40 demos, 20,000 steps",
-             100 * ours["1"]["mean_success"], 100 * ours["4-5"]["mean_success"],
-             sum(r["success"] > 0 for r in ours["4-5"]["tasks"].values()), train_means["language"],
-             train_means["onehot"])]
-print(f"{'attempt':<62} {'held-out 1':>10} {'4-5':>6} {'tasks > 0':>9} {'train lang':>10} {'one-hot':>8}")
+def pct(value):
+    return f"{100 * value:.0f}%" if value is not None else "-"
+
+
+second = load("ch7_attempt2_21task_heldout_1")
+train21 = load("ch4_21task_language")
+attempts = [  # (attempt, held-out 1, 4-5, tasks > 0 with 1, training tasks: language, one-hot)
+    ("1: chapter 4's recipe on 100 tasks x 40 demos, 20,000 steps", ours["1"]["mean_success"],
+     ours["4-5"]["mean_success"], sum(r["success"] > 0 for r in ours["1"]["tasks"].values()),
+     train["language"]["mean_success"], train["onehot"]["mean_success"]),
+    ("2: chapter 4's 21-task policy (80 demos each, 12,000 steps)", second["mean_success"], None,
+     sum(r["success"] > 0 for r in second["tasks"].values()), train21["mean_success"],
+     load("ch4_21task_onehot")["mean_success"]),
+]
+print(f"{'attempt':<62} {'held-out 1':>10} {'4-5':>6} {'> 0 (1)':>9} {'train lang':>10} {'one-hot':>8}")
 for name, h1, h45, nonzero, tl, to in attempts:
-    print(f"{name:<62} {h1:>9.0f}% {h45:>5.0f}% {nonzero:>9} {tl:>9.0f}% {to:>7.0f}%")
+    print(f"{name:<62} {pct(h1):>10} {pct(h45):>6} {nonzero:>9} {pct(tl):>10} {pct(to):>8}")
 print("targets: held-out >= 40% and > 0 on >= 20 of 28; |one-hot - language| <= 10 points on training tasks")
 
 # %% [markdown]
@@ -247,6 +259,11 @@ print("targets: held-out >= 40% and > 0 on >= 20 of 28; |one-hot - language| <= 
 # ones do not (0.50). While the policy fails on the original words, the paraphrase rows
 # cannot show more than that: 1 of 280 episodes succeeded with the close rewordings, none
 # with the far ones, against 3 with the original words.
+#
+# Attempt 2 trades tasks for depth and does no better where it matters: chapter 4's 21-task
+# policy, which succeeds 10% on its own tasks, succeeded in 4 of the 280 held-out episodes
+# (1%; once picking up the pepper, three pushes). Neither policy has enough control to
+# transfer.
 #
 # Why the control layer fails here is measured in chapter 4's ablation. The same compute
 # spread over 100 tasks leaves each task about 200 of the 20,000 steps and 40

@@ -76,6 +76,14 @@ def test_shipped_chapter7_evaluations_cover_their_tasks_with_provenance(name, ta
     assert '": "/' not in text  # every path is repo-relative
 
 
+def test_shipped_chapter7_attempt2_is_the_21_task_policy_on_the_heldout_tasks():
+    from bcz_lib.tasks import heldout_tasks
+
+    doc = json.loads(artifacts.data_path("results/ch7_attempt2_21task_heldout_1.json").read_text())
+    assert set(doc["tasks"]) == {t.sentence for t in heldout_tasks()} and doc["config"]["distractors"] == 1
+    assert doc["checkpoint"] == "data/checkpoints/policy_language.safetensors" and doc["command"].startswith("bcz eval ")
+
+
 ABLATION_FILES = ["ch4_single_multitask_language", "ch4_single_multitask_onehot", "ch4_single_multitask100_language",
                   "ch4_single_multitask100_onehot", "ch4_single_random40", "ch4_single_random200",
                   "ch4_single_random1000", "ch4_single_fixed40", "ch4_single_fixed40_fixedscene",
