@@ -501,9 +501,11 @@ print(f"{'arm':<42} {'21-task mean':>13} {'bottle task':>12} {'paper, bottle':>1
 for arm, family, bottle, row in (
         ("21 tasks, one-hot, adaptive N", "ch4_21task_onehot", "ch4_single_multitask_onehot", "multi-task, one-hot"),
         ("21 tasks, one-hot, N = 1", "ch3_labels_21task_onehot_n1", "ch3_labels_single_multitask_onehot_n1",
-         "multi-task, one-hot, N = 1")):
+         "multi-task, one-hot, N = 1"),
+        ("21 tasks, one-hot, N = 3", "ch3_labels_21task_onehot_n3", "ch3_labels_single_multitask_onehot_n3", None)):
     mean = 100 * shipped_result(family)["mean_success"]
-    print(f"{arm:<42} {mean:>12.0f}% {rate(bottle):>12} {format_rate(*paper.ABLATION_1TASK[row]):>14}")
+    theirs = format_rate(*paper.ABLATION_1TASK[row]) if row else ""
+    print(f"{arm:<42} {mean:>12.0f}% {rate(bottle):>12} {theirs:>14}")
 for arm, name in (("1 task, 200 demos, adaptive N", "ch4_single_random200"), ("1 task, 200 demos, N = 1", "ch3_labels_single_n1"),
                   ("1 task, 200 demos, N = 3", "ch3_labels_single_n3")):
     print(f"{arm:<42} {'':>13} {rate(name):>12}")
@@ -536,12 +538,13 @@ plt.show()
 # %% [markdown]
 # **An honest reading.** On the single task the ablation goes the paper's way: with the
 # same 200 demonstrations, model and 3,000 steps, adaptive labels succeed 20%, N = 3 5%
-# and N = 1 0% (the paper: 45% adaptive, 3% with N = 1). On the 21-task family the difference is lost in
-# the floor: 17 of 210 episodes with adaptive labels against 13 of 210 with N = 1 (8% and
-# 6%, p = 0.45), both only on the tasks that need no grasp, and both 0% on the bottle
-# task. These two arms also differ in where the labels come from: the shipped policy's
-# labels are differences of *measured* poses, the N = 1 arm's of the *commanded* poses that
-# are now the default (the retrace section above); in chapter 4 that change alone moved the
+# and N = 1 0% (the paper: 45% adaptive, 3% with N = 1). On the 21-task family the
+# difference is lost in the floor: 17 of 210 episodes with adaptive labels, 13 of 210 with
+# N = 1 (8% and 6%, p = 0.45) and 11 of 210 with N = 3, all on tasks that need
+# no grasp, and all three arms at 0% on the bottle task. The fixed-N family arms also
+# differ from the adaptive one in where the labels come from: the shipped policy's labels
+# are differences of *measured* poses, the fixed-N arms' of the *commanded* poses that are
+# now the default (the retrace section above); in chapter 4 that change alone moved the
 # language policy from 10% to 9%.
 # With 20 episodes per arm the gap between adaptive and N = 1 (4 of 20 against 0 of 20) is
 # significant at the 5% level (two-proportion test, p = 0.035, `stats.two_proportion_p_value`);

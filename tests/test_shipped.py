@@ -88,7 +88,8 @@ ABLATION_FILES = ["ch4_single_multitask_language", "ch4_single_multitask_onehot"
                   "ch4_single_multitask100_onehot", "ch4_single_random40", "ch4_single_random200",
                   "ch4_single_random1000", "ch4_single_fixed40", "ch4_single_fixed40_fixedscene",
                   "ch4_single_fixed200", "ch4_single_fixed200_fixedscene", "ch3_labels_single_n1",
-                  "ch3_labels_single_n3", "ch3_labels_single_multitask_onehot_n1"]
+                  "ch3_labels_single_n3", "ch3_labels_single_multitask_onehot_n1",
+                  "ch3_labels_single_multitask_onehot_n3"]
 
 
 @pytest.mark.parametrize("name", ABLATION_FILES)
@@ -105,6 +106,8 @@ def test_shipped_ablation_evaluations_are_the_one_task_with_provenance(name):
 def test_shipped_label_ablation_policy_and_family_result():
     loaded = load_policy(artifacts.data_path("checkpoints/policy_onehot_n1.safetensors"))
     assert loaded.extra["step"] == reproduce.TRAIN_STEPS_21 and "--labels fixed --n 1" in loaded.extra["command"]
-    doc = json.loads(artifacts.data_path("results/ch3_labels_21task_onehot_n1.json").read_text())
-    assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
-    assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"]
+    for n in (1, 3):
+        doc = json.loads(artifacts.data_path(f"results/ch3_labels_21task_onehot_n{n}.json").read_text())
+        assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
+        assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"]
+        assert f"runs/ch4_onehot_n{n}" in doc["checkpoint"] or f"policy_onehot_n{n}" in doc["checkpoint"]
