@@ -54,6 +54,11 @@ class Stage:
     minutes: int = 0  # measured on the book's 2-core machine
 
 
+def _label_flags(fixed_n: int | None) -> tuple[str, ...]:
+    """``bcz train``'s label flags: adaptive (none), or fixed ``N = fixed_n`` (chapter 3's ablation)."""
+    return ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+
+
 def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None) -> tuple[str, ...]:
     """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
 
@@ -62,7 +67,7 @@ def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None)
     which = (("--catalog", f"{DEMOS_100}/catalog.sqlite") if chapter == 7 else
              ("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task"))
     steps = TRAIN_STEPS_100 if chapter == 7 else TRAIN_STEPS_21
-    labels = ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+    labels = _label_flags(fixed_n)
     return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
             "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
             "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
@@ -92,11 +97,13 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Pa
     return save_policy(dest, loaded.policy, loaded.config, extra, half=True)
 
 
-def _export(conditioning: str, chapter: int = 4) -> Callable[[], None]:
+def _export(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
+            dest: str | None = None) -> Callable[[], None]:
+    """Ship the run of :func:`_train_argv` to ``dest`` (default: the shipped checkpoint of that conditioning)."""
     def run() -> None:
-        dest = data_dir() / Path(shipped_checkpoint(conditioning, chapter)).relative_to("data")
-        export_checkpoint(repo_root() / _run_dir(conditioning, chapter), dest,
-                          "bcz " + shlex.join(_train_argv(conditioning, chapter)))
+        target = data_dir() / Path(dest or shipped_checkpoint(conditioning, chapter)).relative_to("data")
+        export_checkpoint(repo_root() / _run_dir(conditioning, chapter, fixed_n), target,
+                          "bcz " + shlex.join(_train_argv(conditioning, chapter, fixed_n)))
 
     return run
 
@@ -125,11 +132,6 @@ def _demos_100_argv() -> tuple[str, ...]:
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
 
 
-def _export_n1() -> None:
-    export_checkpoint(repo_root() / _run_dir("onehot", 4, 1), data_dir() / Path(N1_CHECKPOINT).relative_to("data"),
-                      "bcz " + shlex.join(_train_argv("onehot", 4, 1)))
-
-
 def _single_demos(scenes: str) -> str:
     return f"{RUNS}/single_bottle_{scenes}"
 
@@ -151,7 +153,7 @@ def _single_result(scenes: str, n: int, fixed_eval: bool) -> str:
 
 def _single_train_argv(scenes: str, n: int, fixed_n: int | None = None) -> tuple[str, ...]:
     """One single-task arm: ``n`` demos; adaptive labels, or fixed ``N = fixed_n`` (chapter 3's ablation)."""
-    labels = ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+    labels = _label_flags(fixed_n)
     # the largest arm takes every successful demo of its collection (998 of the 1000 collected)
     subset = ("--episodes-per-task", str(n)) if n < dict(SINGLE_COLLECTIONS)[scenes] else ()
     return ("train", "--catalog", f"{_single_demos(scenes)}/catalog.sqlite", "--tasks", ONE_TASK,
@@ -265,7 +267,7 @@ STAGES: tuple[Stage, ...] = (
       for k in (1, 3)),
     Stage("train-21-onehot-n1", f"chapter 3's label ablation on the family: the one-hot 21-task recipe "
                                 f"({TRAIN_STEPS_21} steps) with N = 1 labels",
-          (N1_CHECKPOINT,), lambda: [_train_argv("onehot", 4, 1)], after=_export_n1, minutes=35),
+          (N1_CHECKPOINT,), lambda: [_train_argv("onehot", 4, 1)], after=_export("onehot", 4, 1, N1_CHECKPOINT), minutes=35),
     Stage("eval-21-onehot-n1", "that policy on the 21 tasks, 10 episodes each (chapter 4's protocol)",
           ("data/results/ch3_labels_21task_onehot_n1.json",),
           lambda: [_eval_argv("onehot", N1_CHECKPOINT, "data/results/ch3_labels_21task_onehot_n1.json")], minutes=5),
