@@ -1,4 +1,4 @@
-"""The paper's reported numbers, transcribed from its LaTeX source (chapters 4 and 7).
+"""The paper's reported numbers, transcribed from its LaTeX source (chapters 3, 4, 6 and 7).
 
 Success rates are fractions; each comes with the paper's one standard deviation
 of the mean (the number in parentheses), also as a fraction. ``None`` marks a
@@ -86,4 +86,18 @@ ABLATION_1TASK: dict[str, Rate] = {
 SIM_SINGLE_TASK: dict[str, Rate] = {
     "fixed scene, 37 demos": (0.972, 0.007),
     "randomised scenes, 40 demos": (0.56, 0.022),
+}
+
+#: Table video-batch (App. E): video accuracy of the language-loss-only encoder, by batch composition.
+VIDEO_BATCH: dict[str, float] = {"task": 0.84, "50-50": 0.80, "uniform": 0.74}
+
+#: Table rebuttaltasks (App. M): held-out success, video-conditioned BC-Z vs a TecNet embedding (4-5 distractors).
+REBUTTAL: dict[str, dict[str, Rate]] = {
+    "place sponge in tray": {"video": (0.22, 0.022), "tecnet": (0.0, 0.0)},
+    "place grapes in red bowl": {"video": (0.12, 0.078), "tecnet": (0.20, 0.089)},
+    "place apple in paper cup": {"video": (0.14, 0.078), "tecnet": (0.25, 0.097)},
+    "wipe tray with sponge": {"video": (0.28, 0.106), "tecnet": (0.15, 0.080)},
+    "place banana in ceramic bowl": {"video": (0.075, 0.042), "tecnet": (0.0, 0.0)},
+    "pick up bottle": {"video": (0.175, 0.060), "tecnet": (0.0, 0.0)},
+    "push purple bowl across the table": {"video": (0.0, 0.0), "tecnet": (0.0, 0.0)},
 }

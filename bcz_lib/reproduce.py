@@ -59,10 +59,12 @@ def _label_flags(fixed_n: int | None) -> tuple[str, ...]:
     return ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
 
 
-def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None) -> tuple[str, ...]:
+def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
+                out: str | None = None) -> tuple[str, ...]:
     """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
 
-    ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels.
+    ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels; ``out``: another run
+    folder than :func:`_run_dir`'s (the ablation's adaptive arm, retrained beside the shipped policy).
     """
     which = (("--catalog", f"{DEMOS_100}/catalog.sqlite") if chapter == 7 else
              ("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task"))
@@ -71,7 +73,7 @@ def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None)
     return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
             "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
             "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
-            "--out", _run_dir(conditioning, chapter, fixed_n), "--no-progress")
+            "--out", out or _run_dir(conditioning, chapter, fixed_n), "--no-progress")
 
 
 def _run_dir(conditioning: str, chapter: int, fixed_n: int | None = None) -> str:
@@ -130,6 +132,12 @@ def _demos_100_argv() -> tuple[str, ...]:
 
 
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
+_ARM_N = {"n3": 3, "adaptive": None}  # chapter 3's family label arms kept in runs/ (N = 1 is shipped)
+
+
+def _ablation_run(arm: str) -> str:
+    """The run folder of one of chapter 3's family label arms: ``runs/ch4_onehot_<arm>``."""
+    return f"{RUNS}/ch4_onehot_{arm}"
 
 
 def _single_demos(scenes: str) -> str:
@@ -167,6 +175,120 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
     return ("eval", "--checkpoint", checkpoint, "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1",
             *fixed, "--seed", "0", "--conditioning", conditioning, "--n-envs", "4", "--no-progress", "--out",
             f"data/results/{name}.json")
+
+
+# --------------------------------------------------------------------------- chapter 6: human videos, the encoder
+HUMAN = f"{RUNS}/human"
+HUMAN_VIDEOS_PER_TASK = 20  # 10 recordings x 2 webcams; the last 2 recordings of a training task are split val
+VIDEO_STEPS = 4000
+VIDEO_ENCODER = "data/encoders/video_encoder.safetensors"
+VIDEO_ARMS = (("bcz", "task"), ("language", "task"), ("language", "50-50"), ("language", "uniform"),
+              ("tecnet", "task"))  # (loss, batch mode): the paper's encoder, table:video-batch, App. F's TecNet
+
+
+def _vectors(which: str) -> str:
+    """Shipped task vectors: ``train`` / ``heldout`` (the policy's, from the paper's encoder), ``val`` and
+    ``tecnet_val`` (App. F's similarity matrices: held-out videos of training tasks, the paper's and the
+    contrastive encoder)."""
+    return f"data/encoders/task_vectors_{which}.npz"
+
+
+def _encoder_name(loss: str, mode: str) -> str:
+    return loss if mode == "task" and loss != "language" else f"{loss}_{mode}"
+
+
+def _human_argv() -> tuple[str, ...]:
+    return ("human-videos", "--all", "--videos-per-task", str(HUMAN_VIDEOS_PER_TASK), "--val-rollouts", "2",
+            "--workers", "1", "--seed", "0", "--out", HUMAN, "--no-progress")
+
+
+def _encoder_argv(loss: str, mode: str) -> tuple[str, ...]:
+    """One video-encoder run on the 100 training tasks' human videos and robot demos (App. E)."""
+    return ("train-video", "encoder", "--robot-catalog", f"{DEMOS_100}/catalog.sqlite", "--human-catalog",
+            f"{HUMAN}/catalog.sqlite", "--loss", loss, "--batch-mode", mode, "--steps", str(VIDEO_STEPS),
+            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}",
+            "--no-progress")
+
+
+def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
+    """The run's ``result.json``, its loss curve (every 50th step) and accuracy, and the command, into
+    ``data/results/ch6_encoder_<name>.json``; the paper's encoder also to :data:`VIDEO_ENCODER`."""
+    def run() -> None:
+        import shutil
+
+        name = _encoder_name(loss, mode)
+        src = repo_root() / RUNS / f"ch6_encoder_{name}"
+        rows = [json.loads(line) for line in (src / "metrics.jsonl").read_text().splitlines() if line.strip()]
+        curve = [r for r in rows if "loss" in r and (r["step"] % 50 == 0 or r["step"] == 1)]
+        doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(_encoder_argv(loss, mode)),
+               "config": json.loads((src / "config.json").read_text()), "curve": curve}
+        dest = data_dir() / "results" / f"ch6_encoder_{name}.json"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(json.dumps(repo_relative(doc), indent=1))
+        if name == "bcz":
+            target = data_dir() / Path(VIDEO_ENCODER).relative_to("data")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src / "encoder.safetensors", target)
+
+    return run
+
+
+def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
+    """``which``: ``train`` (split train), ``heldout`` (the 28 tasks' videos), ``val`` / ``tecnet_val`` (split val)."""
+    split = ("--heldout",) if which == "heldout" else ("--split", "val") if which.endswith("val") else ()
+    return ("train-video", "vectors", "--encoder", encoder, "--catalog", f"{HUMAN}/catalog.sqlite", *split,
+            "--per-task", "10", "--seed", "0", "--out", _vectors(which))
+
+
+VIDEO_RUN = f"{RUNS}/ch6_video"
+
+
+def _video_policy_argv() -> tuple[str, ...]:
+    """Chapter 4's 21-task recipe on frozen video task vectors (BC-Z's second stage, App. D)."""
+    return (*_train_argv("video", 4, out=VIDEO_RUN), "--task-vectors", _vectors("train"))
+
+
+def _video_eval_argv(which: str) -> tuple[str, ...]:
+    select = (("--heldout", "--distractors", "4-5") if which == "heldout" else
+              ("--family", "21-task", "--distractors", "1-5"))
+    return ("eval", "--checkpoint", "data/checkpoints/policy_video.safetensors", *select, "--episodes", "10",
+            "--seed", "0", "--conditioning", "video", "--task-vectors", _vectors(which if which == "heldout" else "train"),
+            "--n-envs", "4", "--no-progress", "--out", f"data/results/ch6_{'heldout_4-5' if which == 'heldout' else '21task'}_video.json")
+
+
+def _video_stages() -> tuple[Stage, ...]:
+    def ship_policy() -> None:
+        export_checkpoint(repo_root() / VIDEO_RUN, data_dir() / "checkpoints" / "policy_video.safetensors",
+                          "bcz " + shlex.join(_video_policy_argv()))
+
+    return (
+        Stage("human-videos", f"human videos of all 128 tasks, {HUMAN_VIDEOS_PER_TASK} each (a floating hand, 5x "
+                              "faster, 2 webcams per recording, 16 rooms)",
+              (f"{HUMAN}/catalog.sqlite",), lambda: [_human_argv()], minutes=8),
+        *(Stage(f"train-video-{_encoder_name(loss, mode).replace('_', '-')}",
+                f"a video encoder, loss {loss}, batches {mode}, {VIDEO_STEPS} steps (App. E)",
+                (f"data/results/ch6_encoder_{_encoder_name(loss, mode)}.json",
+                 *((VIDEO_ENCODER,) if loss == "bcz" else ())),
+                lambda loss=loss, mode=mode: [_encoder_argv(loss, mode)], after=_ship_encoder_run(loss, mode),
+                minutes=15)
+          for loss, mode in VIDEO_ARMS),
+        Stage("vectors-video", "task vectors of the shipped encoder: the mean of 10 human videos per task, for "
+                               "training tasks, held-out tasks and (App. F) held-out videos of training tasks",
+              tuple(_vectors(w) for w in ("train", "heldout", "val")),
+              lambda: [_vectors_argv(VIDEO_ENCODER, w) for w in ("train", "heldout", "val")], minutes=2),
+        Stage("vectors-tecnet", "the contrastive encoder's mean embeddings of held-out videos of training tasks "
+                                "(App. F's comparison)", (_vectors("tecnet_val"),),
+              lambda: [_vectors_argv(f"{RUNS}/ch6_encoder_tecnet/encoder.safetensors", "tecnet_val")], minutes=1),
+        Stage("train-21-video", f"the video-conditioned policy: chapter 4's 21-task recipe ({TRAIN_STEPS_21} steps) "
+                                "on frozen video task vectors", ("data/checkpoints/policy_video.safetensors",),
+              lambda: [_video_policy_argv()], after=ship_policy, minutes=40),
+        Stage("eval-21-video", "that policy on the 21 tasks, 10 episodes each, conditioned on video task vectors",
+              ("data/results/ch6_21task_video.json",), lambda: [_video_eval_argv("21")], minutes=5),
+        Stage("eval-21-video-heldout", "that policy on the 28 held-out tasks, 4-5 distractors (the paper's video "
+                                       "column), conditioned on held-out videos",
+              ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")], minutes=14),
+    )
+
 
 
 STAGES: tuple[Stage, ...] = (
@@ -275,23 +397,28 @@ STAGES: tuple[Stage, ...] = (
                                          "(the paper's 'no adaptive state-diff' row)",
           ("data/results/ch3_labels_single_multitask_onehot_n1.json",),
           lambda: [_single_eval_argv(N1_CHECKPOINT, "ch3_labels_single_multitask_onehot_n1", False)], minutes=1),
-    Stage("train-21-onehot-n3", f"chapter 3's label ablation, the larger fixed N: the one-hot 21-task recipe "
-                                f"({TRAIN_STEPS_21} steps) with N = 3 labels",
-          (f"{_run_dir('onehot', 4, 3)}/policy.safetensors",), lambda: [_train_argv("onehot", 4, 3)], minutes=35),
-    *(Stage(f"eval-{where}-onehot-n3", f"that policy on {what}",
-            (f"data/results/{name}.json",), lambda where=where, name=name: [
-                _eval_argv("onehot", f"{_run_dir('onehot', 4, 3)}/policy.safetensors", f"data/results/{name}.json")
+    *(Stage(f"train-21-onehot-{arm}", f"chapter 3's label ablation on the family, {what}: the one-hot 21-task "
+                                      f"recipe ({TRAIN_STEPS_21} steps)",
+            (f"{_ablation_run(arm)}/policy.safetensors",),
+            lambda arm=arm: [_train_argv("onehot", 4, _ARM_N[arm], _ablation_run(arm))], minutes=35)
+      for arm, what in (("n3", "the larger fixed N = 3"),
+                        ("adaptive", "the adaptive arm retrained on the current labels (N varies alone)"))),
+    *(Stage(f"eval-{where}-onehot-{arm}", f"that policy on {what}",
+            (f"data/results/{name}_{arm}.json",), lambda where=where, name=name, arm=arm: [
+                _eval_argv("onehot", f"{_ablation_run(arm)}/policy.safetensors", f"data/results/{name}_{arm}.json")
                 if where == "21" else
-                _single_eval_argv(f"{_run_dir('onehot', 4, 3)}/policy.safetensors", name, False)], minutes=5)
-      for where, what, name in (("21", "the 21 tasks, 10 episodes each", "ch3_labels_21task_onehot_n3"),
+                _single_eval_argv(f"{_ablation_run(arm)}/policy.safetensors", f"{name}_{arm}", False)], minutes=5)
+      for arm in ("n3", "adaptive")
+      for where, what, name in (("21", "the 21 tasks, 10 episodes each", "ch3_labels_21task_onehot"),
                                 ("single-multi", "the single task, 20 episodes, 1 distractor",
-                                 "ch3_labels_single_multitask_onehot_n3"))),
+                                 "ch3_labels_single_multitask_onehot"))),
     *(Stage(f"eval-single-multi{tag}-{c}", f"the shipped {tasks} {c} policy on the single task, 20 episodes, "
                                            "1 distractor, random scenes",
             (f"data/results/ch4_single_multitask{tag}_{c}.json",),
             lambda c=c, tag=tag: [_single_eval_argv(shipped_checkpoint(c, 7 if tag else 4),
                                                     f"ch4_single_multitask{tag}_{c}", False, c)], minutes=1)
       for tag, tasks in (("", "21-task"), ("100", "100-task")) for c in ("language", "onehot")),
+    *_video_stages(),
 )
 
 

@@ -24,3 +24,12 @@ def test_ablation_rows_are_the_papers():
     assert paper.ABLATION_1TASK["multi-task, one-hot"] == paper.TRAIN_21["place the bottle in the ceramic bowl"]["onehot"]
     assert paper.ABLATION_1TASK["single-task, 1000 demos"][0] < paper.SIM_SINGLE_TASK["randomised scenes, 40 demos"][0]
     assert paper.SIM_SINGLE_TASK["fixed scene, 37 demos"] == (0.972, 0.007)
+
+
+def test_video_tables_are_the_papers():
+    assert list(paper.VIDEO_BATCH.values()) == [0.84, 0.80, 0.74]  # task-based sampling is best
+    assert set(paper.REBUTTAL) <= set(paper.HELDOUT)
+    for sentence, cells in paper.REBUTTAL.items():
+        assert cells["video"] == paper.HELDOUT[sentence]["video_4_5"]  # the same video-conditioned runs
+    mean = sum(c["tecnet"][0] for c in paper.REBUTTAL.values()) / len(paper.REBUTTAL)
+    assert abs(mean - 0.086) < 0.002  # the table's "Average (held-out)" row, 8.6%
