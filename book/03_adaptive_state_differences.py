@@ -475,11 +475,14 @@ print(f"N = 1 labels that say 'barely move': {100 * np.mean(still):.0f}% on aver
 
 # %% [markdown]
 # Does it matter for a trained policy? The same one-hot recipe as chapter 4's shipped
-# policy (21 tasks, 80 demonstrations each, 12,000 steps), once with adaptive labels (the
-# shipped policy) and once with N = 1 (`bcz reproduce --stage train-21-onehot-n1`), both
-# evaluated with chapter 4's protocol on the family and with 20 episodes (1 distractor) on
-# the paper's ablation task. Below them, the single-task arm of chapter 4's ablation (200
-# demonstrations of that task, 3,000 steps) with adaptive labels, N = 1 and N = 3.
+# policy (21 tasks, 80 demonstrations each, 12,000 steps, seed 0) three times on the same
+# labels, which differ only in N: adaptive (`bcz reproduce --stage train-21-onehot-adaptive`),
+# N = 1 (`train-21-onehot-n1`) and N = 3 (`train-21-onehot-n3`). Each is evaluated with
+# chapter 4's protocol on the family and with 20 episodes (1 distractor) on the paper's
+# ablation task. Chapter 4's shipped one-hot policy is listed too: the same recipe, but its
+# labels are differences of *measured* poses, from before the commanded poses became the
+# default (the retrace section above). Below them, the single-task arm of chapter 4's
+# ablation (200 demonstrations of that task, 3,000 steps) with adaptive labels, N = 1 and N = 3.
 
 # %%
 from bcz_lib import evaluate, paper, policy
@@ -497,18 +500,21 @@ def rate(name, task=ONE_TASK):
     return format_rate(cell["success"], cell["std"])
 
 
-print(f"{'arm':<42} {'21-task mean':>13} {'bottle task':>12} {'paper, bottle':>14}")
+print(f"{'arm':<50} {'21-task mean':>13} {'bottle task':>12} {'paper, bottle':>14}")
 for arm, family, bottle, row in (
-        ("21 tasks, one-hot, adaptive N", "ch4_21task_onehot", "ch4_single_multitask_onehot", "multi-task, one-hot"),
+        ("21 tasks, one-hot, adaptive N", "ch3_labels_21task_onehot_adaptive",
+         "ch3_labels_single_multitask_onehot_adaptive", "multi-task, one-hot"),
         ("21 tasks, one-hot, N = 1", "ch3_labels_21task_onehot_n1", "ch3_labels_single_multitask_onehot_n1",
          "multi-task, one-hot, N = 1"),
-        ("21 tasks, one-hot, N = 3", "ch3_labels_21task_onehot_n3", "ch3_labels_single_multitask_onehot_n3", None)):
+        ("21 tasks, one-hot, N = 3", "ch3_labels_21task_onehot_n3", "ch3_labels_single_multitask_onehot_n3", None),
+        ("  (chapter 4's policy: adaptive N, measured poses)", "ch4_21task_onehot", "ch4_single_multitask_onehot",
+         None)):
     mean = 100 * shipped_result(family)["mean_success"]
     theirs = format_rate(*paper.ABLATION_1TASK[row]) if row else ""
-    print(f"{arm:<42} {mean:>12.0f}% {rate(bottle):>12} {theirs:>14}")
+    print(f"{arm:<50} {mean:>12.0f}% {rate(bottle):>12} {theirs:>14}")
 for arm, name in (("1 task, 200 demos, adaptive N", "ch4_single_random200"), ("1 task, 200 demos, N = 1", "ch3_labels_single_n1"),
                   ("1 task, 200 demos, N = 3", "ch3_labels_single_n3")):
-    print(f"{arm:<42} {'':>13} {rate(name):>12}")
+    print(f"{arm:<50} {'':>13} {rate(name):>12}")
 
 # %% [markdown]
 # A rollout pair: the two 21-task one-hot policies on the same episode of the bottle task
@@ -538,17 +544,20 @@ plt.show()
 # %% [markdown]
 # **An honest reading.** On the single task the ablation goes the paper's way: with the
 # same 200 demonstrations, model and 3,000 steps, adaptive labels succeed 20%, N = 3 5%
-# and N = 1 0% (the paper: 45% adaptive, 3% with N = 1). On the 21-task family the
-# difference is lost in the floor: 17 of 210 episodes with adaptive labels, 13 of 210 with
-# N = 1 (8% and 6%, p = 0.45) and 11 of 210 with N = 3, all on tasks that need
-# no grasp, and all three arms at 0% on the bottle task. The fixed-N family arms also
-# differ from the adaptive one in where the labels come from: the shipped policy's labels
-# are differences of *measured* poses, the fixed-N arms' of the *commanded* poses that are
-# now the default (the retrace section above); in chapter 4 that change alone moved the
-# language policy from 10% to 9%.
-# With 20 episodes per arm the gap between adaptive and N = 1 (4 of 20 against 0 of 20) is
-# significant at the 5% level (two-proportion test, p = 0.035, `stats.two_proportion_p_value`);
-# adaptive against N = 3 (4 against 1) is not (p = 0.15).
+# and N = 1 0% (the paper: 45% adaptive, 3% with N = 1). With 20 episodes per arm the gap
+# between adaptive and N = 1 (4 of 20 against 0 of 20) is significant at the 5% level
+# (two-proportion test, p = 0.035, `stats.two_proportion_p_value`); adaptive against N = 3
+# (4 against 1) is not (p = 0.15).
+#
+# On the 21-task family, where only N varies, the order is the same but the differences are
+# lost in the floor: adaptive 16 of 210 episodes (8%), N = 1 13 of 210 (6%, p = 0.56
+# against adaptive), N = 3 11 of 210 (5%, p = 0.32). Every success of every arm is on a
+# task that needs no grasp (knocking over, pushing, the arm circle), and all three arms
+# score 0 of 20 on the bottle task, where the paper's gap was measured: a policy that does
+# not yet grasp cannot show what labels do to grasping. Chapter 4's shipped policy, on the
+# older measured-pose labels, did about as well (17 of 210). The rollout pair above uses
+# that shipped policy for the adaptive side (the retrained one lives in `runs/`, to keep
+# `data/` small).
 
 # %% [markdown]
 # ## Paper vs ours

@@ -106,8 +106,9 @@ def test_shipped_ablation_evaluations_are_the_one_task_with_provenance(name):
 def test_shipped_label_ablation_policy_and_family_result():
     loaded = load_policy(artifacts.data_path("checkpoints/policy_onehot_n1.safetensors"))
     assert loaded.extra["step"] == reproduce.TRAIN_STEPS_21 and "--labels fixed --n 1" in loaded.extra["command"]
-    for n in (1, 3):
-        doc = json.loads(artifacts.data_path(f"results/ch3_labels_21task_onehot_n{n}.json").read_text())
+    for arm in ("n1", "n3", "adaptive"):
+        doc = json.loads(artifacts.data_path(f"results/ch3_labels_21task_onehot_{arm}.json").read_text())
         assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
         assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"]
-        assert f"runs/ch4_onehot_n{n}" in doc["checkpoint"] or f"policy_onehot_n{n}" in doc["checkpoint"]
+        assert f"runs/ch4_onehot_{arm}" in doc["checkpoint"] or f"policy_onehot_{arm}" in doc["checkpoint"]
+        assert doc["config"]["checkpoint_extra"]["step"] == reproduce.TRAIN_STEPS_21
