@@ -180,7 +180,9 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
 # --------------------------------------------------------------------------- chapter 6: human videos, the encoder
 HUMAN = f"{RUNS}/human"
 HUMAN_VIDEOS_PER_TASK = 20  # 10 recordings x 2 webcams; the last 2 recordings of a training task are split val
-VIDEO_STEPS = 4000
+VIDEO_STEPS = 5000
+VIDEO_BATCH_TASKS = 16
+VIDEO_LR = 1e-3  # attempt 1 (8 tasks, 3e-4, 4,000 steps) stayed at chance: data/results/ch6_attempts/
 VIDEO_ENCODER = "data/encoders/video_encoder.safetensors"
 VIDEO_ARMS = (("bcz", "task"), ("language", "task"), ("language", "50-50"), ("language", "uniform"),
               ("tecnet", "task"))  # (loss, batch mode): the paper's encoder, table:video-batch, App. F's TecNet
@@ -206,6 +208,7 @@ def _encoder_argv(loss: str, mode: str) -> tuple[str, ...]:
     """One video-encoder run on the 100 training tasks' human videos and robot demos (App. E)."""
     return ("train-video", "encoder", "--robot-catalog", f"{DEMOS_100}/catalog.sqlite", "--human-catalog",
             f"{HUMAN}/catalog.sqlite", "--loss", loss, "--batch-mode", mode, "--steps", str(VIDEO_STEPS),
+            "--batch-tasks", str(VIDEO_BATCH_TASKS), "--lr", str(VIDEO_LR),
             "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}",
             "--no-progress")
 
@@ -270,7 +273,7 @@ def _video_stages() -> tuple[Stage, ...]:
                 (f"data/results/ch6_encoder_{_encoder_name(loss, mode)}.json",
                  *((VIDEO_ENCODER,) if loss == "bcz" else ())),
                 lambda loss=loss, mode=mode: [_encoder_argv(loss, mode)], after=_ship_encoder_run(loss, mode),
-                minutes=15)
+                minutes=25 if loss != "language" else 18)
           for loss, mode in VIDEO_ARMS),
         Stage("vectors-video", "task vectors of the shipped encoder: the mean of 10 human videos per task, for "
                                "training tasks, held-out tasks and (App. F) held-out videos of training tasks",

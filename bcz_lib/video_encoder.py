@@ -42,7 +42,8 @@ sentence (§5.1). The video encoder ``q(z | w_h)`` of App. E, read top to bottom
    right when its embedding is closest to its own task's sentence among the
    100 training tasks; ``table:video-batch``) and :func:`similarity_matrix`
    (App. F's task-by-task cosine similarity of mean video embeddings, ordered
-   by :func:`appendix_f_order`).
+   by :func:`appendix_f_order`); :func:`nearest_agreement` says whether a
+   task's nearest neighbour shares its skill or only its family.
 
 Sizes. The paper tiles full-size frames into a full-width ResNet-18 on 18 GPUs.
 The book's default (:class:`VideoEncoderConfig`) tiles 32 px frames (a 128 x
@@ -547,6 +548,36 @@ def video_accuracy(encoder: VideoEncoder | np.ndarray, videos: VideoSet, languag
     right = np.array([p == t for p, t in zip(predicted, videos.tasks)])
     per_task = {s: float(np.mean(right[[i for i, t in enumerate(videos.tasks) if t == s]])) for s in videos.sentences}
     return {"accuracy": float(right.mean()), "videos": int(len(right)), "per_task": per_task, "predicted": predicted}
+
+
+def nearest_agreement(embeddings: Mapping[str, np.ndarray], language: Any = None) -> dict[str, float]:
+    """What a task's mean video embedding is nearest to, and whether it shares the task, skill or family.
+
+    Without ``language``: each task's nearest *other* task among ``embeddings``
+    (App. F's question: are tasks grouped by what is done, or by the objects on
+    the table, i.e. the family?). With ``language`` (a mapping or an encoder):
+    the nearest of the 100 training sentences, as :func:`video_accuracy` does
+    for single videos. Returns the shares ``{"task", "skill", "family"}`` and
+    ``"tasks"``, the number of tasks (``"task"`` is 0 without ``language``).
+    """
+    from bcz_lib.tasks import get_task, train_tasks
+
+    names = list(embeddings)
+    z = np.stack([np.asarray(embeddings[s], np.float64) for s in names])
+    z /= np.linalg.norm(z, axis=1, keepdims=True).clip(1e-12)
+    if language is None:
+        sim = z @ z.T
+        np.fill_diagonal(sim, -np.inf)
+        nearest = [names[j] for j in np.argmax(sim, axis=1)]
+    else:
+        cands = [t.sentence for t in train_tasks()]
+        table = _as_table(language, cands).astype(np.float64)
+        table /= np.linalg.norm(table, axis=1, keepdims=True).clip(1e-12)
+        nearest = [cands[j] for j in np.argmax(z @ table.T, axis=1)]
+    pairs = [(get_task(s), get_task(t)) for s, t in zip(names, nearest)]
+    return {"task": float(np.mean([a.sentence == b.sentence for a, b in pairs])),
+            "skill": float(np.mean([a.skill == b.skill for a, b in pairs])),
+            "family": float(np.mean([a.family == b.family for a, b in pairs])), "tasks": len(names)}
 
 
 def mean_embeddings(encoder: VideoEncoder, videos: VideoSet) -> dict[str, np.ndarray]:
@@ -1133,6 +1164,6 @@ def cli_main(args: argparse.Namespace) -> int:
 __all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "TaskVectors", "VideoEncoder", "VideoEncoderConfig", "VideoSet",
            "VideoTrainConfig", "VideoTrainer", "appendix_f_order", "augment_videos", "check_cosine_loss",
            "check_subsample", "check_tile", "clips_of", "compute_task_vectors", "contrastive_loss", "cosine_language_loss",
-           "embed_videos", "forward_ms", "load_training_data", "load_video_encoder", "mean_embeddings",
+           "embed_videos", "forward_ms", "load_training_data", "load_video_encoder", "mean_embeddings", "nearest_agreement",
            "sample_batch", "save_video_encoder", "similarity_matrix", "subsample_indices", "tile_batch",
            "tile_frames", "train_video_encoder", "train_video_policy", "video_accuracy"]

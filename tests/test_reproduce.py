@@ -38,3 +38,24 @@ def test_shipped_files_name_no_machine_paths():
     assert artifacts.repo_relative(doc) == {"policy": "runs/ch5/iter_01/policy.safetensors",
                                              "deployed": "data/checkpoints/p.st", "rows": [{"train_run": "runs/r/data/x"}],
                                              "kept": "runs/already/relative", "n": 3}
+
+
+def _flags(argv):
+    return {argv[i]: argv[i + 1] for i in range(len(argv) - 1) if argv[i].startswith("--")}
+
+
+def test_video_encoder_arms_differ_only_in_loss_and_batch_mode():
+    """Chapter 6's table:video-batch is controlled: same data, steps, lr, batch size and seed in every arm."""
+    base = _flags(reproduce._encoder_argv("bcz", "task"))
+    for loss, mode in reproduce.VIDEO_ARMS:
+        arm = _flags(reproduce._encoder_argv(loss, mode))
+        assert {k for k in base if base[k] != arm[k]} <= {"--loss", "--batch-mode", "--out"}
+        assert arm["--loss"] == loss and arm["--batch-mode"] == mode
+
+
+def test_video_policy_is_chapter_4s_recipe_on_video_vectors():
+    video, onehot = _flags(reproduce._video_policy_argv()), _flags(reproduce._train_argv("onehot"))
+    assert {k for k in onehot if onehot[k] != video.get(k)} == {"--conditioning", "--out"}
+    assert video["--task-vectors"] == reproduce._vectors("train")
+    held = _flags(reproduce._video_eval_argv("heldout"))
+    assert held["--task-vectors"] == reproduce._vectors("heldout") and held["--distractors"] == "4-5"

@@ -271,6 +271,18 @@ def test_video_accuracy_and_similarity_matrix():
     assert m.shape == (5, 5) and np.allclose(np.diag(m), 1, atol=1e-6) and np.allclose(m, m.T)
 
 
+
+def test_nearest_agreement_tells_skill_from_family():
+    language = _language()
+    names = ["knock the eraser over", "knock the bottle over", "pick up the ceramic cup", "place towel in tray"]
+    exact = {s: np.asarray(language[s]) for s in names}
+    assert ve.nearest_agreement(exact, language) == {"task": 1.0, "skill": 1.0, "family": 1.0, "tasks": 4}
+    # the two "knock over" tasks share one vector; the cup and the towel share another (different families)
+    a, b = np.eye(8)[0], np.eye(8)[1]
+    grouped = dict(zip(names, (a, a + 1e-3 * b, b, b + 1e-3 * a)))
+    res = ve.nearest_agreement(grouped)
+    assert res["task"] == 0.0 and res["skill"] == 0.5 and res["family"] == 0.5 and res["tasks"] == 4
+
 # --------------------------------------------------------------------------- exercises
 def test_tile_grader():
     assert ve.check_tile(ve.tile_frames).passed
