@@ -319,6 +319,7 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     vectors = ve.TaskVectors.load(out)
     assert set(vectors) == set(tasks) and vectors.dim == 384
+    assert vectors.info["command"].startswith("bcz train-video vectors --encoder ") and "commit" in vectors.info
     assert main(["train-video"]) == 2
     assert main(["train-video", "vectors", "--encoder", str(enc), "--catalog", str(tmp_path / "human"), "--heldout",
                  "--out", str(tmp_path / "none.npz")]) == 2  # no held-out videos recorded: a clear error
