@@ -82,9 +82,9 @@ print(modes.sizes())
 # | 2 | Teleoperated demonstrations and the episode catalog | §4, App. A, B, G | `teleop`, catalog |
 # | 3 | Adaptive state differences as actions | §5.2, App. C | `labels` |
 # | 4 | The FiLM ResNet-18 policy | §5.2–5.3, App. D | `policy`, `train` |
-# | 5 | Shared autonomy and HG-DAgger | §4, §6.3, App. K | `hgdagger` |
-# | 6 | Video and language task encoders | §5.1, App. E, F, M | `encoders`, `human` |
-# | 7 | Zero-shot evaluation on held-out tasks | §6.2 | `evaluate` |
+# | 5 | Shared autonomy and HG-DAgger | §4, §6.3, App. K | `dagger` |
+# | 6 | Telling the robot with a video: human videos and the video encoder | §5.1, App. E, F, M | `human_videos`, `video_encoder` |
+# | 7 | Zero-shot evaluation on held-out tasks | §6.2 | `evaluate`, `zeroshot` |
 #
 # Every algorithm lives once in `bcz_lib`, with a docstring naming its chapter and paper
 # section; a chapter imports it and shows it working. The command line `bcz` exposes the

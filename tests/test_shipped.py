@@ -1,9 +1,10 @@
-"""What data/ ships is small, loads safely and carries its provenance (chapters 4 and 7)."""
+"""What data/ ships is small, loads safely and carries its provenance (chapters 3-7)."""
 
 from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from bcz_lib import artifacts, reproduce
@@ -13,7 +14,7 @@ from bcz_lib.tasks import is_heldout, train_tasks
 
 def test_data_stays_small():
     total = sum(p.stat().st_size for p in artifacts.data_dir().rglob("*") if p.is_file())
-    assert total < 50 * 2**20, f"data/ holds {total / 2**20:.1f} MB; keep it to tens of MB"
+    assert total < 64 * 2**20, f"data/ holds {total / 2**20:.1f} MB; keep it to tens of MB"
 
 
 @pytest.mark.parametrize("conditioning", ["language", "onehot"])
@@ -112,3 +113,42 @@ def test_shipped_label_ablation_policy_and_family_result():
         assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"]
         assert f"runs/ch4_onehot_{arm}" in doc["checkpoint"] or f"policy_onehot_{arm}" in doc["checkpoint"]
         assert doc["config"]["checkpoint_extra"]["step"] == reproduce.TRAIN_STEPS_21
+
+
+def test_shipped_video_encoder_and_vectors_carry_their_provenance():
+    from bcz_lib.video_encoder import TaskVectors, load_video_encoder
+
+    encoder, extra = load_video_encoder(artifacts.data_path("encoders/video_encoder.safetensors"))
+    assert extra["loss"] == "bcz" and extra["step"] == reproduce.VIDEO_STEPS and extra["commit"]
+    assert len(extra["tasks"]) == 100 and not any(is_heldout(t) for t in extra["tasks"])
+    train = TaskVectors.load(artifacts.data_path("encoders/task_vectors_train.npz"))
+    heldout = TaskVectors.load(artifacts.data_path("encoders/task_vectors_heldout.npz"))
+    assert set(train) == {t.sentence for t in train_tasks()} and all(v == 10 for v in train.info["videos"].values())
+    assert len(heldout) == 28 and all(is_heldout(t) for t in heldout)  # held-out videos only condition at test time
+    for vectors in (train, heldout):
+        assert abs(float(np.linalg.norm(next(iter(vectors.values())))) - 1) < 1e-5
+        assert not vectors.info["encoder"].startswith("/") and vectors.info["encoder"].endswith("video_encoder.safetensors")
+        assert vectors.info["command"].startswith("bcz train-video vectors ") and vectors.info["commit"]
+
+
+@pytest.mark.parametrize("name", ["bcz", "language_task", "language_50-50", "language_uniform", "tecnet"])
+def test_shipped_encoder_runs_carry_command_config_and_accuracy(name):
+    text = artifacts.data_path(f"results/ch6_encoder_{name}.json").read_text()
+    doc = json.loads(text)
+    assert doc["command"].startswith("bcz train-video encoder ") and doc["commit"] and doc["seed"] == 0
+    assert doc["config"]["steps"] == reproduce.VIDEO_STEPS == doc["step"] and doc["val_videos"] >= 300
+    assert 0 <= doc["video_accuracy"] <= 1 and doc["curve"][-1]["step"] == reproduce.VIDEO_STEPS
+    assert '": "/' not in text
+
+
+def test_shipped_video_policy_and_its_evaluations():
+    loaded = load_policy(artifacts.data_path("checkpoints/policy_video.safetensors"))
+    assert loaded.extra["conditioning"] == "video" and loaded.extra["step"] == reproduce.TRAIN_STEPS_21
+    assert "--task-vectors data/encoders/task_vectors_train.npz" in loaded.extra["command"]
+    family = json.loads(artifacts.data_path("results/ch6_21task_video.json").read_text())
+    assert set(family["tasks"]) == {t.sentence for t in train_tasks("21-task")}
+    heldout = json.loads(artifacts.data_path("results/ch6_heldout_4-5_video.json").read_text())
+    assert len(heldout["tasks"]) == 28 and all(is_heldout(t) for t in heldout["tasks"])
+    for doc in (family, heldout):
+        assert doc["command"].startswith("bcz eval ") and "--conditioning video" in doc["command"]
+        assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"] and doc["seed"] == 0

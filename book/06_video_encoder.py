@@ -1,0 +1,497 @@
+# ---
+# jupyter:
+#   jupytext:
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#   kernelspec:
+#     display_name: Python 3 (bcz)
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # Chapter 6 — Telling the robot with a video: human videos and the video encoder
+#
+# *Paper: §5.1 ("Task Embedding"), App. E (the encoder, its pseudocode, the batch ablation
+# `table:video-batch`), App. F (the similarity matrices), App. M (`table:rebuttaltasks`), and
+# the video columns of `table:traintasks`, `table:holdouttasks` and `tbl:traintest`.*
+#
+# **After this chapter you can**
+#
+# 1. say how a video of a *person* can tell a *robot* what to do, and what the gap between
+#    the two embodiments is;
+# 2. turn a video into the encoder's input: 20 frames, first and last kept, tiled 4 × 5;
+# 3. train the video encoder with BC-Z's two losses and measure it by video accuracy;
+# 4. read App. F's similarity matrices and say why the language loss matters;
+# 5. condition the policy on videos and compare it with language and one-hot, on training and
+#    held-out tasks.
+
+# %% [markdown]
+# ## Why a video?
+#
+# A sentence is the cheapest way to name a task, but not every task is easy to put in words,
+# and a person can often *show* a task faster than describe it. BC-Z's second task encoder
+# takes a video of a human doing the task and maps it into the same 384-dimensional space as
+# the sentence embeddings (§5.1). The policy does not care where its task vector came from: it
+# is FiLM-conditioned on a vector, as in chapter 4.
+#
+# The difficulty is the gap between the person in the video and the robot that must act. In
+# the paper the humans filmed themselves with webcams at home and in offices, 5–7× faster than
+# the teleoperated robot, with their own hands and their own backgrounds. The simulator's
+# counterpart (`bcz_lib.human_videos`): a floating, skin-coloured hand with no arm,
+# six "people" with their own skin tones, sleeves and styles, 16 rooms (table, floor, walls,
+# light), two webcams per recording at random viewpoints, and a video that keeps one frame in
+# five — a person five times faster than the fastest robot operator.
+
+# %%
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
+
+import json
+import tempfile
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from IPython.display import Image, display
+
+from bcz_lib import artifacts, browse, collect, evaluate, human_videos, language, modes, paper, policy, tasks
+from bcz_lib import video_encoder as ve
+from bcz_lib.stats import format_rate, policies_differ
+
+SIZES = modes.sizes()
+policy.set_threads(1)
+WORK = Path(tempfile.mkdtemp(prefix="bcz_ch06_"))  # nothing is written into book/
+print("mode:", modes.mode())
+
+# %% [markdown]
+# ## A human video, live
+#
+# One recording of "place the bottle in the ceramic bowl": person 1 in room 2, filmed by two
+# webcams at once. Each view is its own video (the paper: "each viewpoint is treated as a
+# different example of the task"). Below each frame is its time at the robot's 10 Hz.
+
+# %%
+TASK = "place the bottle in the ceramic bowl"
+recording = human_videos.record_human_video(TASK, seed=3, room_id=2, human=1, views=2, image_size=64)
+print(f"success {recording.success}; {recording.length + 1} frames per view; the motion took "
+      f"{recording.robot_steps} control steps at the robot's pace (5x faster on video); {recording.wall_s:.1f} s")
+for view in recording.episodes:
+    display(Image(browse.filmstrip_png(view, frames=8)))
+
+# %% [markdown]
+# And the robot doing the same task (a scripted operator of chapter 2),
+# from its own head camera: a different body, a different viewpoint, a slower motion.
+
+# %%
+collect.collect([TASK], 1, WORK / "robot", workers=1, distractors="1-5", image_size=64, seed=3, progress=False)
+from bcz_lib.catalog import Catalog  # noqa: E402
+from bcz_lib.episodes import read_episode  # noqa: E402
+
+with Catalog(WORK / "robot" / "catalog.sqlite", create=False) as cat:
+    robot_demo = read_episode(cat.abspath(cat.query("SELECT path FROM episodes").dicts()[0]["path"]))
+print(f"robot demo: {robot_demo.length + 1} frames, success {robot_demo.success}")
+display(Image(browse.filmstrip_png(robot_demo, frames=8)))
+
+# %% [markdown]
+# ## From a video to one image: 20 frames, tiled 4 × 5
+#
+# The encoder is a 2-D ResNet-18, so the video is made into one image (App. E): 20 frames
+# are sub-sampled, always keeping the first and the last (the start and the end state say
+# most about the task), and tiled row by row into a 4 × 5 grid. "The 2D convolutions in the
+# ResNet [then] perform several layers of temporal convolution." In training the 18 inner
+# frames are drawn at random; at test time at a uniform rate. A short video (this one has
+# about a dozen frames) repeats some.
+
+# %%
+video = recording.episodes[0].images
+idx = ve.subsample_indices(len(video), ve.FRAMES)
+print("test-time frames:", idx.tolist())
+print("a training draw:  ", ve.subsample_indices(len(video), ve.FRAMES, train=True,
+                                                 rng=np.random.default_rng(0)).tolist())
+tile = ve.tile_frames(video[idx])
+fig, ax = plt.subplots(figsize=(5, 4))
+ax.imshow(tile)
+ax.set_title(f"the encoder's input: {tile.shape[0]} x {tile.shape[1]} px (first frame top left, last bottom right)",
+             fontsize=8)
+ax.axis("off")
+plt.show()
+
+# %% [markdown]
+# ## The encoder
+#
+# `VideoEncoder` (App. E): the tile through a pre-activation ResNet-18 (the policy's blocks,
+# without FiLM), mean pool, a 32-unit bottleneck with ReLU ("to restrict the expressivity of
+# the embedding"), a linear layer to the language dimension, L2-normalised. Augmentation is
+# drawn once per video and applied to every frame: the policy's random crop, left-right and
+# up-down reflections, photometric jitter. The paper tiles full-size frames into a full-width
+# ResNet-18 on 18 GPUs; the book's default tiles 32 px frames into a width-16 ResNet-18,
+# which trains on one CPU core.
+
+# %%
+shipped_encoder, encoder_info = ve.load_video_encoder(artifacts.data_path("encoders/video_encoder.safetensors"))
+n_params = sum(p.numel() for p in shipped_encoder.parameters())
+print(f"width {shipped_encoder.config.width}, {shipped_encoder.config.frame_size} px frames, {n_params:,} parameters; "
+      f"a forward pass of one video takes {ve.forward_ms(shipped_encoder.config, iters=5):.1f} ms")
+print(f"trained {encoder_info['step']} steps with the {encoder_info['loss']!r} loss (BC + language), commit "
+      f"{str(encoder_info['commit'])[:10]}")
+
+# %% [markdown]
+# What does the shipped encoder make of the video we just recorded? Its embedding, compared
+# with the sentence embeddings of the 100 training tasks:
+
+# %%
+sentences = language.SentenceEncoder()
+train_sentences = [t.sentence for t in tasks.train_tasks()]
+table = sentences.embed(train_sentences)
+for i, view in enumerate(recording.episodes):
+    z = ve.embed_videos(shipped_encoder, [view.images])[0]
+    cos = table @ z / np.linalg.norm(table, axis=1)
+    best = np.argsort(-cos)[:3]
+    print(f"view {i}: nearest sentences", ", ".join(f"{train_sentences[j]!r} ({cos[j]:.2f})" for j in best))
+
+# %% [markdown]
+# ## Training the encoder (App. E)
+#
+# BC-Z's pseudocode: sample a batch of tasks with replacement; for each, one human video and
+# one robot demonstration. The loss has three terms,
+#
+# $$\mathcal{L} = \mathcal{L}_\text{BC}\big(\pi(a \mid s, z_h)\big) + D_\text{cos}(z_h, z_\ell) + D_\text{cos}(z_r, z_\ell),
+# \qquad D_\text{cos}(a, b) = 1 - \frac{a \cdot b}{\lVert a\rVert\,\lVert b\rVert},$$
+#
+# the behaviour-cloning loss of a policy conditioned on the *human* video's embedding $z_h$
+# (the policy is trained alongside), and the cosine distance of the human and of the robot
+# video embeddings to the task's sentence embedding $z_\ell$. The language terms pull both
+# embodiments' videos to the same point — the sentence — which is what bridges the gap. Then
+# BC-Z discards the co-trained policy: each task's vector is the mean embedding of 10 of its
+# videos, and a fresh policy is trained on these frozen vectors (plus the usual N(0, 0.1) noise).
+#
+# A run you can watch, with the language terms only (no BC, so no labelled states needed), on
+# a few live-recorded videos of three tasks: the same `VideoTrainer` the real runs use.
+
+# %%
+small_tasks = [TASK, "knock the bottle over", "pick up the ceramic cup"]
+human_videos.collect_human_videos(small_tasks, 4, WORK / "human", workers=1, image_size=64, seed=0, progress=False)
+collect.collect(small_tasks, 2, WORK / "robot_small", workers=1, distractors="1-5", image_size=64, seed=0,
+                progress=False)
+small = ve.train_video_encoder({"robot_catalog": str(WORK / "robot_small" / "catalog.sqlite"),
+                                "human_catalog": str(WORK / "human" / "catalog.sqlite"), "loss": "language",
+                                "batch_tasks": 3, "steps": 10 if modes.is_quick() else 200, "checkpoint_every": 0,
+                                "out": str(WORK / "encoder"), "threads": 1, "progress": False}, language=sentences)
+print(f"{small.step} steps in {small.wall_s:.1f} s; loss {small.losses[0]:.3f} -> {small.losses[-1]:.3f}")
+assert np.isfinite(small.losses).all() and small.encoder_path.exists()
+
+# %% [markdown]
+# The shipped encoder is the same code at full size (`bcz reproduce --stage train-video-bcz`):
+# the human videos of the 100 training tasks (16 per task; 4 more per task are held out for
+# accuracy), the 3,972 successful robot demonstrations of chapter 7 (40 per task were
+# recorded), the BC term through a width-16 FiLM policy, 16 tasks per batch, learning rate
+# 1e-3, 5,000 steps. Its loss curve, term by term (every 50th step), and the cosine term an
+# encoder would reach by embedding every video as the average of the 100 sentences:
+
+# %%
+def load(name):
+    return json.loads(artifacts.data_path(f"results/{name}.json").read_text())
+
+
+runs = {name: load(f"ch6_encoder_{name}") for name in
+        ("bcz", "language_task", "language_50-50", "language_uniform", "tecnet")}
+bcz_run = runs["bcz"]
+print("made by:", bcz_run["command"])
+print(f"{bcz_run['human_videos']} human and {bcz_run['robot_videos']} robot videos, {bcz_run['wall_s'] / 60:.0f} min")
+fig, ax = plt.subplots(figsize=(6, 3))
+steps = [r["step"] for r in bcz_run["curve"]]
+for part in ("bc", "lang_human", "lang_robot"):
+    ax.plot(steps, [r[part] for r in bcz_run["curve"]], label=part)
+unit = table / np.linalg.norm(table, axis=1, keepdims=True)
+average = unit.mean(axis=0) / np.linalg.norm(unit.mean(axis=0))
+baseline = float(1 - (unit @ average).mean())  # a cosine term when every video is embedded as the average sentence
+ax.axhline(baseline, ls="--", color="gray", label=f"the average sentence ({baseline:.2f})")
+ax.set_xlabel("step")
+ax.set_ylabel("loss term")
+ax.set_yscale("log")
+ax.legend(fontsize=8)
+plt.show()
+
+# %% [markdown]
+# ## Video accuracy and the batch ablation (`table:video-batch`)
+#
+# Video accuracy: a held-out video of a training task is right when its embedding is closer
+# to its own task's sentence than to any other of the 100 (chance: 1%). The paper's ablation
+# drops the BC term and changes only how a batch is drawn: tasks first, then one human and
+# one robot video each (the baseline); 50% human and 50% robot videos drawn from all tasks;
+# or videos drawn uniformly. Each row here is one 5,000-step run, the same seed and data
+# (`train-video-language-*`); the accuracy is over the 394 held-out videos whose recording
+# succeeded.
+
+# %%
+print(f"{'encoder':<44}{'ours':>8}{'paper':>8}")
+rows = [("BC + language (BC-Z), tasks then 1 + 1", "bcz", None),
+        ("language only, tasks then 1 + 1", "language_task", paper.VIDEO_BATCH["task"]),
+        ("language only, 50% human + 50% robot", "language_50-50", paper.VIDEO_BATCH["50-50"]),
+        ("language only, uniform over videos", "language_uniform", paper.VIDEO_BATCH["uniform"]),
+        ("BC + contrastive (TecNet), no language", "tecnet", None)]
+for label, name, ref in rows:
+    acc = runs[name]["video_accuracy"]
+    print(f"{label:<44}{100 * acc:>7.1f}%{'' if ref is None else f'{100 * ref:.0f}%':>8}")
+n_val, p_val = runs["bcz"]["val_videos"], runs["language_task"]["video_accuracy"]
+print(f"({n_val} held-out videos: at {100 * p_val:.0f}% one std of an accuracy is "
+      f"{100 * np.sqrt(p_val * (1 - p_val) / n_val):.1f} points)")
+
+# %% [markdown]
+# ## What the embeddings group together (App. F)
+#
+# For each training task, the mean embedding of its held-out videos; entry $(i, j)$ is the
+# cosine similarity of tasks $i$ and $j$. The 21-task family comes first (the white lines),
+# the 79 others follow alphabetically, so tasks sharing a verb and object sit together. The
+# paper's finding: the contrastive encoder groups videos by *which objects are on the table*
+# (the two families use different object sets), while the language loss makes it group by
+# *what is done*.
+
+# %%
+mats, vals = {}, {}
+for name, file in (("BC + contrastive (TecNet)", "tecnet_val"), ("BC + language (BC-Z)", "val")):
+    vals[name] = ve.TaskVectors.load(artifacts.data_path(f"encoders/task_vectors_{file}.npz"))
+    mats[name], order = ve.similarity_matrix(vals[name])
+family = np.array([tasks.get_task(s).family == "21-task" for s in order])
+fig, axes = plt.subplots(1, 2, figsize=(12, 5))
+for ax, (name, m) in zip(axes, mats.items()):
+    im = ax.imshow(m, cmap="viridis", vmin=float(np.percentile(m, 2)), vmax=1)  # each on its own scale
+    ax.axhline(family.sum() - 0.5, color="w", lw=1)
+    ax.axvline(family.sum() - 0.5, color="w", lw=1)
+    ax.set_title(f"{name}: cosine {m.min():.2f} to 1", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.046)
+plt.show()
+off = ~np.eye(len(order), dtype=bool)
+same = off & (family[:, None] == family[None, :])
+for name, m in mats.items():
+    near = ve.nearest_agreement(vals[name])
+    print(f"{name:<28} mean cosine within a family {m[same].mean():+.2f}, across {m[~same & off].mean():+.2f}; "
+          f"a task's nearest other task shares its skill {100 * near['skill']:.0f}%, its family "
+          f"{100 * near['family']:.0f}% of the time")
+near = ve.nearest_agreement(vals["BC + language (BC-Z)"], sentences)
+print(f"BC-Z's mean embedding of a task's held-out videos is nearest to its own sentence for {100 * near['task']:.0f}% "
+      f"of the {near['tasks']} tasks, to a sentence of its skill {100 * near['skill']:.0f}%, of its family "
+      f"{100 * near['family']:.0f}%")
+
+# %% [markdown]
+# ## The video-conditioned policy
+#
+# BC-Z's second stage (App. D pseudocode): the task vector of each training task is the mean
+# embedding of 10 of its training videos, L2-normalised (`bcz reproduce --stage vectors-video`);
+# a fresh policy is trained on these frozen vectors with chapter 4's 21-task recipe
+# (`train-21-video`: the same demonstrations, labels, architecture, steps and seed as the
+# language and one-hot policies it is compared with below — only the task vector differs). At test time a held-out task
+# is named by the mean embedding of 10 of *its* human videos, which the encoder never saw.
+
+# %%
+video_policy = policy.load_policy(artifacts.data_path("checkpoints/policy_video.safetensors"))
+train_vectors = ve.TaskVectors.load(artifacts.data_path("encoders/task_vectors_train.npz"))
+heldout_vectors = ve.TaskVectors.load(artifacts.data_path("encoders/task_vectors_heldout.npz"))
+print("made by:", video_policy.extra.get("command"))
+print(f"trained in {video_policy.extra['wall_s'] / 60:.0f} min; validation loss {video_policy.extra['val_loss']:.2f}; "
+      f"{len(train_vectors)} training and {len(heldout_vectors)} held-out task vectors")
+family21 = [t.sentence for t in tasks.train_tasks("21-task")]
+for name, z in (("video task vectors", np.stack([train_vectors[s] for s in family21])),
+                ("sentence embeddings", sentences.embed(family21))):
+    z = z / np.linalg.norm(z, axis=1, keepdims=True)
+    dist = np.linalg.norm(z[:, None] - z[None], axis=-1)[~np.eye(len(z), dtype=bool)]
+    print(f"{name:<20} of the 21 tasks: distance between two tasks {dist.mean():.2f} on average, "
+          f"{dist.min():.3f} at the closest (training noise: 0.1 along any direction)")
+live = ["knock the bottle over", "push the ceramic bowl across the table"]
+result = evaluate.evaluate_policy(video_policy, live, episodes=SIZES.episodes_per_task, distractors=1, seed=7,
+                                  conditioning="video", embeddings=train_vectors, n_envs=2, record=1,
+                                  max_steps=40 if modes.is_quick() else None)
+print(result.table())
+result.recordings[0].plot_filmstrip()
+plt.show()
+
+# %%
+result.recordings[0].meshcat_iframe()
+
+# %% [markdown]
+# ## The video columns of the paper's tables
+#
+# The 21 training tasks (chapter 4's protocol: 10 episodes each, 1–5 distractors) with video
+# task vectors, beside a language and a one-hot policy trained with exactly the same recipe
+# and labels (adaptive N on commanded poses: chapter 4's attempt 5 and chapter 3's
+# `train-21-onehot-adaptive`) and the paper's real-robot numbers (`table:traintasks`):
+
+# %%
+ours_video = load("ch6_21task_video")
+ch4 = {"language": load("ch4_attempts/5_commanded_pose_adaptive_language"),
+       "onehot": load("ch3_labels_21task_onehot_adaptive")}
+print(f"{'task':<44}{'video':>12}{'paper':>12}{'language':>10}{'one-hot':>10}")
+for sentence, cells in paper.TRAIN_21.items():
+    r = ours_video["tasks"][sentence]
+    print(f"{sentence:<44}{format_rate(r['success'], r['std']):>12}{format_rate(*cells['video']):>12}"
+          f"{100 * ch4['language']['tasks'][sentence]['success']:>9.0f}%"
+          f"{100 * ch4['onehot']['tasks'][sentence]['success']:>9.0f}%")
+k = {c: sum(e["success"] for e in doc["episodes"]) for c, doc in (("video", ours_video), *ch4.items())}
+n = {c: len(doc["episodes"]) for c, doc in (("video", ours_video), *ch4.items())}
+print(f"{'overall':<44}{100 * k['video'] / n['video']:>11.1f}%{100 * paper.TRAIN_21_OVERALL['video']:>11.0f}%"
+      f"{100 * k['language'] / n['language']:>9.1f}%{100 * k['onehot'] / n['onehot']:>9.1f}%")
+print("video and language differ significantly:", policies_differ(k["video"], n["video"], k["language"], n["language"]))
+
+# %% [markdown]
+# The held-out tasks (`table:holdouttasks`' video column, 4–5 distractors, 10 episodes each),
+# conditioned on held-out tasks' human videos; beside them chapter 7's language rows and,
+# for the 7 tasks of `table:rebuttaltasks`, the paper's TecNet-embedding policy:
+
+# %%
+ours_heldout = load("ch6_heldout_4-5_video")
+lang_heldout = load("ch7_heldout_4-5")
+print(f"{'held-out task':<36}{'video':>12}{'paper':>12}{'TecNet':>12}{'language':>10}")
+for sentence, cells in paper.HELDOUT.items():
+    r = ours_heldout["tasks"][sentence]
+    tec = paper.REBUTTAL.get(sentence, {}).get("tecnet")
+    print(f"{sentence:<36}{format_rate(r['success'], r['std']):>12}{format_rate(*cells['video_4_5']):>12}"
+          f"{format_rate(*tec) if tec else '':>12}{100 * lang_heldout['tasks'][sentence]['success']:>9.0f}%")
+rates = [r["success"] for r in ours_heldout["tasks"].values()]
+print(f"overall: video {100 * np.mean(rates):.1f}% (non-zero on {sum(r > 0 for r in rates)} of 28), paper "
+      f"{100 * paper.HELDOUT_OVERALL['video_4_5']:.0f}%; language (chapter 7) "
+      f"{100 * lang_heldout['mean_success']:.1f}%")
+
+# %% [markdown]
+# `tbl:traintest`, all in one place: train vs held-out, by conditioning.
+
+# %%
+print(f"{'setting':<10}{'conditioning':<28}{'ours':>8}{'paper':>8}")
+for setting, cond, ours, ref in (
+        ("train", "one-hot (21-task policy)", k["onehot"] / n["onehot"], paper.TRAIN_21_OVERALL["onehot"]),
+        ("train", "language (21-task policy)", k["language"] / n["language"], paper.TRAIN_21_OVERALL["language"]),
+        ("train", "video (21-task policy)", k["video"] / n["video"], paper.TRAIN_21_OVERALL["video"]),
+        ("held-out", "language (100-task policy)", lang_heldout["mean_success"], paper.HELDOUT_OVERALL["language_4_5"]),
+        ("held-out", "video (21-task policy)", ours_heldout["mean_success"], paper.HELDOUT_OVERALL["video_4_5"])):
+    print(f"{setting:<10}{cond:<28}{100 * ours:>7.1f}%{100 * ref:>7.0f}%")
+
+# %% [markdown]
+# ## Paper vs ours, and what we tried
+#
+# | | paper | this book |
+# |---|---|---|
+# | human videos | 18,726 webcam videos of the 100 training tasks (about 190 per task), homes and offices, 5–7× faster than the robot | 2,560 simulated videos: 20 per task of all 128 (16 train + 4 held-out per training task; 20 per held-out task), a floating hand, 16 rooms, 2 random webcams per recording, 5× faster |
+# | robot videos | the 25,877 robot episodes | chapter 7's 3,972 successful scripted demonstrations (about 40 per task) |
+# | encoder | full-width ResNet-18 on full-size frames | width 16, 32 px frames (one 128 × 160 tile) |
+# | training | 18 GPUs, batches of 28 tasks | one CPU core, 16 tasks per batch, 5,000 steps (about 20 minutes) |
+# | video accuracy (language loss only, task batches) | 84% | in the table above |
+# | video-conditioned success, train / held-out | 24% / 4% | in the tables above |
+#
+# Every encoder here is far from the paper's accuracy; the runs below are all we tried.
+# Attempt 1 was the library's default recipe (8 tasks per batch, learning rate 3e-4, 4,000
+# steps): its video accuracy stayed at chance (1.5%), and the mean embeddings of two tasks'
+# held-out videos had a cosine of 0.99 on average. Its cosine terms ended at 0.34, about what
+# the average sentence embedding of each *family* gives (0.33 for the 21-task family, 0.38
+# for the other): the encoder had learned the family, not the task.
+# Attempt 2 (the shipped stages) doubled the batch, raised the learning rate to 1e-3 and ran 5,000
+# steps. No video policy was trained on attempt 1's vectors.
+
+# %%
+first = load("ch6_attempts/encoder_bcz_attempt1")
+print(f"{'attempt':<58}{'BC-Z accuracy':>14}{'language only':>14}")
+print(f"{'1: 8 tasks per batch, lr 3e-4, 4,000 steps':<58}{100 * first['video_accuracy']:>13.1f}%{'-':>14}")
+print(f"{'2: 16 tasks per batch, lr 1e-3, 5,000 steps (shipped)':<58}{100 * runs['bcz']['video_accuracy']:>13.1f}%"
+      f"{100 * runs['language_task']['video_accuracy']:>13.1f}%")
+print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}% (language only)")
+
+# %% [markdown]
+# **An honest reading.** The chain runs end to end, and each link is the paper's: human
+# videos through the catalog, the tile, the encoder with its two losses, task vectors, a
+# policy on frozen vectors, closed-loop evaluation. But the encoder is far from the paper's.
+# Only 4.1% of the held-out videos of training tasks land nearest their own sentence among
+# the 100, four times chance and a twentieth of the paper's 84%. What it did learn shows in
+# App. F's matrix: the 21-task family is a block of its own, a task's nearest other task is
+# of its family 91% of the time, and a task's mean held-out embedding is nearest a sentence
+# of the right family for 91% of the tasks and of the right skill for 78%, but of the right
+# task for 5%. The encoder reads which table it sees and roughly what the hand does, not
+# which objects it moves: the live video above, the bottle placed in the ceramic bowl, lands
+# nearest "place the ceramic cup in the ceramic bowl", the right verb and container, the
+# wrong object. At 32 px, filmed by a random webcam, the object in the hand is a few pixels.
+#
+# The contrastive (TecNet) encoder collapsed: every pair of tasks sits at cosine 0.99, and
+# its accuracy is chance (1.0%, as it must be for an encoder never shown a sentence). The
+# paper, too, saw one of its two TecNet runs collapse. So App. F's contrast holds here in
+# its weakest form: with the language loss the tasks separate by family and skill, without
+# it they do not separate at all.
+#
+# The batch ablation cannot rank its arms: task batches 5.3%, 50-50 6.1%, uniform 6.6%,
+# each over 394 videos. The order is the reverse of the paper's 84 / 80 / 74, but the whole
+# spread, 1.3 points, is about one standard deviation (1.1 points at 5%), so at this
+# accuracy the ablation neither confirms nor refutes the paper's ordering.
+#
+# The video policy cannot tell the 21 tasks apart. Their video task vectors are 0.12 apart
+# on average (0.011 for the closest pair), about the size of the N(0, 0.1) noise the policy
+# sees on them in training, where the sentence embeddings are 1.05 apart. It succeeded in 1
+# of 210 episodes on its own training tasks (0.5%, knocking the bottle over), against 18 and
+# 16 of 210 for the language and one-hot policies of the same recipe and labels (p < 0.001
+# for both), and its validation loss ended at 4.0 against their 2.9. On the held-out tasks,
+# with 4–5 distractors, it succeeded in 1 of 280 episodes (0.4%, picking up the apple once;
+# the paper: 4%), where chapter 7's language policy succeeded in none.
+#
+# **What is missing, plainly**: the paper's video results. Its video accuracy is 84%; ours
+# is 4%. Its video-conditioned success is 24% on training tasks and 4% on held-out ones;
+# ours is 0.5% and 0.4%. The measurements above place the gap in the encoder, not in
+# the policy: the same policy recipe reaches about 8% on these tasks when it is given vectors
+# that differ (sentences, one-hot ids). The encoder does learn, slowly: from attempt 1 to
+# attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
+# when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
+# What the next attempt would change: many more steps (hours, not minutes), larger frames so
+# that objects are more than a few pixels, and more human videos per task (16 here, about
+# 190 in the paper; each costs about 0.2 s to record in this simulator).
+
+# %% [markdown]
+# ## Summary
+#
+# * A video names a task once the encoder maps it next to the task's sentence: BC-Z's
+#   language loss is what makes a person's video and a robot's video of one task land together.
+# * The encoder's input is one image: 20 frames, first and last kept, tiled 4 × 5.
+# * Video accuracy (nearest sentence among the 100) measures the encoder without a robot;
+#   closed-loop success measures the whole chain.
+# * The policy on video vectors is trained like the language policy, on frozen vectors:
+#   where the vectors of two tasks coincide, the policy cannot tell the tasks apart.
+
+# %% [markdown]
+# ## Exercises
+#
+# **Exercise 6.1 — the cosine language loss.** Write `my_cosine_loss(video_emb, lang_emb)`:
+# two `(B, D)` tensors; return the mean over the batch of $1 - \cos(v_i, \ell_i)$ (a scalar
+# tensor). It is 0 when every video embedding points where its sentence does, and 2 when it
+# points the opposite way. Do not assume the inputs are unit vectors.
+
+# %%
+def my_cosine_loss(video_emb, lang_emb):
+    # Your code here.
+    raise NotImplementedError
+
+
+ve.check_cosine_loss(my_cosine_loss)
+
+# %% [markdown]
+# **Exercise 6.2 — which frames.** Write `my_subsample(n, k, train, rng)`: `k` sorted frame
+# indices of an `n`-frame video that always include the first (0) and the last (`n - 1`). At
+# test time (`train=False`) a uniform frame rate, `round(linspace(0, n - 1, k))`; in training,
+# the `k - 2` inner frames drawn at random with `rng` (without repeats when the video has
+# enough inner frames).
+
+# %%
+def my_subsample(n, k=20, train=False, rng=None):
+    # Your code here.
+    raise NotImplementedError
+
+
+ve.check_subsample(my_subsample)
+
+# %% [markdown]
+# **Exercise 6.3 — the tile.** Write `my_tile(frames)`: 20 frames of shape `(20, H, W, 3)` into
+# one `(4H, 5W, 3)` image, row by row — frame `i` in grid row `i // 5`, column `i % 5`, so the
+# first frame is top left and the last bottom right.
+
+# %%
+def my_tile(frames):
+    # Your code here.
+    raise NotImplementedError
+
+
+ve.check_tile(my_tile)
