@@ -283,8 +283,9 @@ print(f"BC-Z's mean embedding of a task's held-out videos is nearest to its own 
 # embedding of 10 of its training videos, L2-normalised (`bcz reproduce --stage vectors-video`);
 # a fresh policy is trained on these frozen vectors with chapter 4's 21-task recipe
 # (`train-21-video`: the same demonstrations, labels, architecture, steps and seed as the
-# language and one-hot policies it is compared with below — only the task vector differs). At test time a held-out task
-# is named by the mean embedding of 10 of *its* human videos, which the encoder never saw.
+# language and one-hot policies it is compared with below — only the task vector differs).
+# At test time a held-out task is named by the mean embedding of 10 of *its* human videos,
+# which the encoder never saw.
 
 # %%
 video_policy = policy.load_policy(artifacts.data_path("checkpoints/policy_video.safetensors"))
