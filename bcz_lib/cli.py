@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import shlex
 import sys
 
 #: (subcommand, module, one-line help), in chapter order.
@@ -47,13 +48,18 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
+def command_line(args: argparse.Namespace) -> str:
+    """The ``bcz ...`` command line that produced ``args`` (what result files record as their ``command``)."""
+    return "bcz " + shlex.join(getattr(args, "_argv", None) or sys.argv[1:])
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bcz`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command)
     args = parser.parse_args(argv)
-    args._argv = argv  # the command line as given, for the result files' provenance (`bcz eval --out`)
+    args._argv = argv  # the command line as given, for the result files' provenance (:func:`command_line`)
     if not getattr(args, "_module", None):
         parser.print_help()
         return 0

@@ -40,7 +40,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import shlex
 import subprocess
 import sys
 import time
@@ -690,6 +689,7 @@ def _selected_tasks(args: argparse.Namespace) -> list[Task]:
 
 def cli_main(args: argparse.Namespace) -> int:
     """``bcz eval``: evaluate a checkpoint, print the table (and JSON), write the result file."""
+    from bcz_lib.cli import command_line
     from bcz_lib.sim.env import parse_distractors
 
     tasks = _selected_tasks(args)
@@ -747,7 +747,7 @@ def cli_main(args: argparse.Namespace) -> int:
             print(path)
     if args.out is not None:
         doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
-               "command": "bcz " + shlex.join(getattr(args, "_argv", None) or ["eval", *sys.argv[2:]])}
+               "command": command_line(args)}
         doc["config"]["checkpoint_extra"] = loaded.extra
         if args.paraphrase is not None:
             from bcz_lib.zeroshot import PARAPHRASES

@@ -58,7 +58,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shlex
 import sys
 import time
 from collections.abc import Mapping, Sequence
@@ -1138,11 +1137,11 @@ def cli_main(args: argparse.Namespace) -> int:
                       f"`bcz human-videos`", file=sys.stderr)
                 return 2
             vectors = compute_task_vectors(encoder, videos, per_task=args.per_task, seed=args.seed)
+            from bcz_lib.cli import command_line
             from bcz_lib.train import git_commit
 
             vectors.info.update(encoder=str(args.encoder), catalog=str(args.catalog), split=split,
-                                commit=git_commit()[0], command="bcz " + shlex.join(
-                                    getattr(args, "_argv", None) or ["train-video", *sys.argv[2:]]))
+                                commit=git_commit()[0], command=command_line(args))
             path = vectors.save(args.out)
             print(f"{len(vectors)} task vectors ({min(vectors.info['videos'].values())}-"
                   f"{max(vectors.info['videos'].values())} videos each) -> {path}")
