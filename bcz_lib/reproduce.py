@@ -99,15 +99,20 @@ def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Pa
     return save_policy(dest, loaded.policy, loaded.config, extra, half=True)
 
 
+def _ship(train_argv: Callable[[], tuple[str, ...]], dest: str) -> Callable[[], None]:
+    """A stage's ``after``: export the run that ``train_argv()`` writes (its ``--out``) to ``dest`` in ``data/``."""
+    def run() -> None:
+        argv = train_argv()
+        export_checkpoint(repo_root() / argv[argv.index("--out") + 1], data_dir() / Path(dest).relative_to("data"),
+                          "bcz " + shlex.join(argv))
+
+    return run
+
+
 def _export(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
             dest: str | None = None) -> Callable[[], None]:
     """Ship the run of :func:`_train_argv` to ``dest`` (default: the shipped checkpoint of that conditioning)."""
-    def run() -> None:
-        target = data_dir() / Path(dest or shipped_checkpoint(conditioning, chapter)).relative_to("data")
-        export_checkpoint(repo_root() / _run_dir(conditioning, chapter, fixed_n), target,
-                          "bcz " + shlex.join(_train_argv(conditioning, chapter, fixed_n)))
-
-    return run
+    return _ship(lambda: _train_argv(conditioning, chapter, fixed_n), dest or shipped_checkpoint(conditioning, chapter))
 
 
 def _eval_argv(conditioning: str, checkpoint: str | None = None, out: str | None = None) -> tuple[str, ...]:
@@ -244,6 +249,7 @@ def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
 
 
 VIDEO_RUN = f"{RUNS}/ch6_video"
+VIDEO_POLICY = "data/checkpoints/policy_video.safetensors"
 
 
 def _video_policy_argv() -> tuple[str, ...]:
@@ -252,18 +258,15 @@ def _video_policy_argv() -> tuple[str, ...]:
 
 
 def _video_eval_argv(which: str) -> tuple[str, ...]:
-    select = (("--heldout", "--distractors", "4-5") if which == "heldout" else
-              ("--family", "21-task", "--distractors", "1-5"))
-    return ("eval", "--checkpoint", "data/checkpoints/policy_video.safetensors", *select, "--episodes", "10",
-            "--seed", "0", "--conditioning", "video", "--task-vectors", _vectors(which if which == "heldout" else "train"),
-            "--n-envs", "4", "--no-progress", "--out", f"data/results/ch6_{'heldout_4-5' if which == 'heldout' else '21task'}_video.json")
+    """The video policy on its 21 training tasks (``which="21"``) or on the held-out tasks (``"heldout"``)."""
+    heldout = which == "heldout"
+    select = ("--heldout", "--distractors", "4-5") if heldout else ("--family", "21-task", "--distractors", "1-5")
+    return ("eval", "--checkpoint", VIDEO_POLICY, *select, "--episodes", "10", "--seed", "0",
+            "--conditioning", "video", "--task-vectors", _vectors("heldout" if heldout else "train"), "--n-envs", "4",
+            "--no-progress", "--out", f"data/results/ch6_{'heldout_4-5' if heldout else '21task'}_video.json")
 
 
 def _video_stages() -> tuple[Stage, ...]:
-    def ship_policy() -> None:
-        export_checkpoint(repo_root() / VIDEO_RUN, data_dir() / "checkpoints" / "policy_video.safetensors",
-                          "bcz " + shlex.join(_video_policy_argv()))
-
     return (
         Stage("human-videos", f"human videos of all 128 tasks, {HUMAN_VIDEOS_PER_TASK} each (a floating hand, 5x "
                               "faster, 2 webcams per recording, 16 rooms)",
@@ -283,8 +286,8 @@ def _video_stages() -> tuple[Stage, ...]:
                                 "(App. F's comparison)", (_vectors("tecnet_val"),),
               lambda: [_vectors_argv(f"{RUNS}/ch6_encoder_tecnet/encoder.safetensors", "tecnet_val")], minutes=1),
         Stage("train-21-video", f"the video-conditioned policy: chapter 4's 21-task recipe ({TRAIN_STEPS_21} steps) "
-                                "on frozen video task vectors", ("data/checkpoints/policy_video.safetensors",),
-              lambda: [_video_policy_argv()], after=ship_policy, minutes=40),
+                                "on frozen video task vectors", (VIDEO_POLICY,),
+              lambda: [_video_policy_argv()], after=_ship(_video_policy_argv, VIDEO_POLICY), minutes=40),
         Stage("eval-21-video", "that policy on the 21 tasks, 10 episodes each, conditioned on video task vectors",
               ("data/results/ch6_21task_video.json",), lambda: [_video_eval_argv("21")], minutes=5),
         Stage("eval-21-video-heldout", "that policy on the 28 held-out tasks, 4-5 distractors (the paper's video "
