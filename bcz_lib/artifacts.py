@@ -62,6 +62,13 @@ def data_path(relative: str, *, must_exist: bool = True) -> Path:
     return path
 
 
+def load_result(name: str) -> Any:
+    """``data/results/<name>.json``, parsed: a shipped result table (:func:`data_path` names its stage if missing)."""
+    import json
+
+    return json.loads(data_path(f"results/{name}.json").read_text())
+
+
 def repo_relative(value: Any) -> Any:
     """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
     if isinstance(value, dict):

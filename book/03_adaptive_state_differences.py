@@ -272,15 +272,13 @@ print(f"N ranges over {sorted(set(lab.horizons.tolist()))}; {int(lab.keep.sum())
 # label is, likewise, the commanded closure (chapter 4 tells that story).
 
 # %%
-import json
-
 from bcz_lib import artifacts, replay
 
 LABELLINGS = {name: replay.LABELLINGS[name] for name in
               ("recorded commands", "measured poses, adaptive N", "commanded poses, adaptive N",
                "commanded poses, N = 1")}
 ours = replay.retrace_table([recorded[i] for i in episode_ids], LABELLINGS)
-shipped = json.loads(artifacts.data_path("results/ch3_label_retrace.json").read_text())
+shipped = artifacts.load_result("ch3_label_retrace")
 print(f"{'labels replayed':<30}{'this run':>14}{'shipped (' + str(len(shipped['episode_ids'])) + ' demos)':>24}"
       f"{'final error':>14}")
 for name in LABELLINGS:
@@ -491,12 +489,8 @@ from bcz_lib.stats import format_rate
 ONE_TASK = "place the bottle in the ceramic bowl"
 
 
-def shipped_result(name):
-    return json.loads(artifacts.data_path(f"results/{name}.json").read_text())
-
-
 def rate(name, task=ONE_TASK):
-    cell = shipped_result(name)["tasks"][task]
+    cell = artifacts.load_result(name)["tasks"][task]
     return format_rate(cell["success"], cell["std"])
 
 
@@ -509,7 +503,7 @@ for arm, family, bottle, row in (
         ("21 tasks, one-hot, N = 3", "ch3_labels_21task_onehot_n3", "ch3_labels_single_multitask_onehot_n3", None),
         ("  (chapter 4's policy: adaptive N, measured poses)", "ch4_21task_onehot", "ch4_single_multitask_onehot",
          None)):
-    mean = 100 * shipped_result(family)["mean_success"]
+    mean = 100 * artifacts.load_result(family)["mean_success"]
     theirs = format_rate(*paper.ABLATION_1TASK[row]) if row else ""
     print(f"{arm:<50} {mean:>12.0f}% {rate(bottle):>12} {theirs:>14}")
 for arm, name in (("1 task, 200 demos, adaptive N", "ch4_single_random200"), ("1 task, 200 demos, N = 1", "ch3_labels_single_n1"),

@@ -229,7 +229,7 @@ recording.meshcat_iframe()
 # cell is a success rate with one standard deviation of the mean in parentheses.
 
 # %%
-results = {c: json.loads(artifacts.data_path(f"results/ch4_21task_{c}.json").read_text()) for c in ("language", "onehot")}
+results = {c: artifacts.load_result(f"ch4_21task_{c}") for c in ("language", "onehot")}
 n_episodes = results["language"]["tasks"][live_tasks[0]]["episodes"]
 print(f"{'task':<44} {'ours one-hot':>14} {'ours language':>14} {'paper one-hot':>14} {'paper language':>15}")
 for sentence, cells in paper.TRAIN_21.items():
@@ -354,7 +354,7 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 # %%
 def ablation_cell(name):
     """(rate, std) of the one task in a shipped result file."""
-    cell = json.loads(artifacts.data_path(f"results/{name}.json").read_text())["tasks"][
+    cell = artifacts.load_result(f"{name}")["tasks"][
         "place the bottle in the ceramic bowl"]
     assert cell["episodes"] == 20
     return cell["success"], cell["std"]

@@ -137,7 +137,7 @@ env.close()
 # paper's 8-task subset, starting from 40 expert demonstrations per task.
 
 # %%
-doc = json.loads(artifacts.data_path("results/ch5_dagger_8task.json").read_text())
+doc = artifacts.load_result("ch5_dagger_8task")
 rows = doc["iterations"]
 k = [r["iteration"] for r in rows]
 fig, ax = plt.subplots(1, 2, figsize=(10, 3.2))
@@ -182,14 +182,14 @@ for r in rows:
 # (iteration, task): its intervention rate while collecting, its success alone.
 
 # %%
-live = json.loads(artifacts.data_path("results/ch5_dagger_live.json").read_text())
+live = artifacts.load_result("ch5_dagger_live")
 
 
 def cells(run, stem):
     """(intervention rate, evaluated success) of every (iteration, task) of a run."""
     out = []
     for r in run["iterations"]:
-        ev = json.loads(artifacts.data_path(f"results/{stem.format(k=r['iteration'])}.json").read_text())
+        ev = artifacts.load_result(f"{stem.format(k=r['iteration'])}")
         out += [(c["intervention_rate"], ev["tasks"][t]["success"]) for t, c in r["per_task"].items()]
     return np.array(out)
 
@@ -209,12 +209,12 @@ live_xy = points["live run"]
 print(f"r over all cells: {r_all:.2f}; over the live run's {len(live_xy)}: "
       f"{dagger.intervention_success_correlation(live_xy[:, 0], live_xy[:, 1]):.2f}")
 for r in live["iterations"]:
-    ev = json.loads(artifacts.data_path(f"results/ch5_live_iteration{r['iteration']}.json").read_text())
+    ev = artifacts.load_result(f"ch5_live_iteration{r['iteration']}")
     print(f"live run, iteration {r['iteration']}: {r['intervention_rate']:.2f} interventions/episode, success alone "
           f"{100 * ev['mean_success']:.0f}%, during collection without any intervention "
           f"{100 * r['autonomous_success']:.0f}%")
 for r in rows:
-    ev = json.loads(artifacts.data_path(f"results/ch5_iteration{r['iteration']}_8task.json").read_text())
+    ev = artifacts.load_result(f"ch5_iteration{r['iteration']}_8task")
     print(f"8-task run, iteration {r['iteration']}: {r['intervention_rate']:.2f} interventions/episode, success alone "
           f"{100 * ev['mean_success']:.0f}%")
 
@@ -246,7 +246,7 @@ print(f"{'dataset':<30}{'ours 1-task':>14}{'paper':>12}{'ours 8-task':>14}{'pape
 for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-DAgger")):
     cells = []
     for setting in ("1task", "8task"):
-        ev = json.loads(artifacts.data_path(f"results/ch5_ablation_{arm}_{setting}.json").read_text())
+        ev = artifacts.load_result(f"ch5_ablation_{arm}_{setting}")
         outcomes = [e["success"] for e in ev["episodes"]]
         mean = float(np.mean(outcomes))
         cells.append(f"{format_rate(mean, np.sqrt(mean * (1 - mean) / len(outcomes))):>14}"

@@ -49,7 +49,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
 
-import json
 import tempfile
 from pathlib import Path
 
@@ -192,11 +191,7 @@ assert np.isfinite(small.losses).all() and small.encoder_path.exists()
 # encoder would reach by embedding every video as the average of the 100 sentences:
 
 # %%
-def load(name):
-    return json.loads(artifacts.data_path(f"results/{name}.json").read_text())
-
-
-runs = {name: load(f"ch6_encoder_{name}") for name in
+runs = {name: artifacts.load_result(f"ch6_encoder_{name}") for name in
         ("bcz", "language_task", "language_50-50", "language_uniform", "tecnet")}
 bcz_run = runs["bcz"]
 print("made by:", bcz_run["command"])
@@ -321,9 +316,9 @@ result.recordings[0].meshcat_iframe()
 # `train-21-onehot-adaptive`) and the paper's real-robot numbers (`table:traintasks`):
 
 # %%
-ours_video = load("ch6_21task_video")
-ch4 = {"language": load("ch4_attempts/5_commanded_pose_adaptive_language"),
-       "onehot": load("ch3_labels_21task_onehot_adaptive")}
+ours_video = artifacts.load_result("ch6_21task_video")
+ch4 = {"language": artifacts.load_result("ch4_attempts/5_commanded_pose_adaptive_language"),
+       "onehot": artifacts.load_result("ch3_labels_21task_onehot_adaptive")}
 print(f"{'task':<44}{'video':>12}{'paper':>12}{'language':>10}{'one-hot':>10}")
 for sentence, cells in paper.TRAIN_21.items():
     r = ours_video["tasks"][sentence]
@@ -342,8 +337,8 @@ print("video and language differ significantly:", policies_differ(k["video"], n[
 # for the 7 tasks of `table:rebuttaltasks`, the paper's TecNet-embedding policy:
 
 # %%
-ours_heldout = load("ch6_heldout_4-5_video")
-lang_heldout = load("ch7_heldout_4-5")
+ours_heldout = artifacts.load_result("ch6_heldout_4-5_video")
+lang_heldout = artifacts.load_result("ch7_heldout_4-5")
 print(f"{'held-out task':<36}{'video':>12}{'paper':>12}{'TecNet':>12}{'language':>10}")
 for sentence, cells in paper.HELDOUT.items():
     r = ours_heldout["tasks"][sentence]
@@ -390,7 +385,7 @@ for setting, cond, ours, ref in (
 # steps. No video policy was trained on attempt 1's vectors.
 
 # %%
-first = load("ch6_attempts/encoder_bcz_attempt1")
+first = artifacts.load_result("ch6_attempts/encoder_bcz_attempt1")
 print(f"{'attempt':<58}{'BC-Z accuracy':>14}{'language only':>14}")
 print(f"{'1: 8 tasks per batch, lr 3e-4, 4,000 steps':<58}{100 * first['video_accuracy']:>13.1f}%{'-':>14}")
 print(f"{'2: 16 tasks per batch, lr 1e-3, 5,000 steps (shipped)':<58}{100 * runs['bcz']['video_accuracy']:>13.1f}%"

@@ -47,8 +47,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless offscreen rendering; set before mujoco starts
 
-import json
-
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -105,11 +103,7 @@ recording.meshcat_iframe()
 # mean); the paper's real-robot numbers in the next columns.
 
 # %%
-def load(name):
-    return json.loads(artifacts.data_path(f"results/{name}.json").read_text())
-
-
-ours = {"1": load("ch7_heldout_1"), "4-5": load("ch7_heldout_4-5")}
+ours = {"1": artifacts.load_result("ch7_heldout_1"), "4-5": artifacts.load_result("ch7_heldout_4-5")}
 print(f"{'held-out task':<36} {'ours 1':>12} {'paper 1':>12} {'ours 4-5':>12} {'paper 4-5':>12}")
 for sentence, cells in paper.HELDOUT.items():
     row = [ours["1"]["tasks"][sentence], ours["4-5"]["tasks"][sentence]]
@@ -148,7 +142,7 @@ for skill, counts in zeroshot.failure_table(ours["4-5"]["episodes"]).items():
 # tasks (1–5 distractors, chapter 4's protocol):
 
 # %%
-train = {c: load(f"ch7_train21_{c}") for c in ("onehot", "language")}
+train = {c: artifacts.load_result(f"ch7_train21_{c}") for c in ("onehot", "language")}
 k = {c: sum(e["success"] for e in train[c]["episodes"]) for c in train}
 n = {c: len(train[c]["episodes"]) for c in train}
 print(f"{'setting':<10}{'conditioning':<14}{'ours':>12}{'paper':>8}")
@@ -170,7 +164,7 @@ print("one-hot and language differ significantly:", policies_differ(k["onehot"],
 
 # %%
 encoder = language.SentenceEncoder()
-para = {"original": ours["1"], "close": load("ch7_paraphrase_close"), "far": load("ch7_paraphrase_far")}
+para = {"original": ours["1"], "close": artifacts.load_result("ch7_paraphrase_close"), "far": artifacts.load_result("ch7_paraphrase_far")}
 originals = [t.sentence for t in heldout]
 sims = {w: np.array([zeroshot.cosine_similarity(encoder.embed([s, zeroshot.PARAPHRASES[s][i]]))[0, 1]
                      for s in originals]) for i, w in enumerate(("close", "far"))}
@@ -226,15 +220,15 @@ def pct(value):
     return f"{100 * value:.0f}%" if value is not None else "-"
 
 
-second = load("ch7_attempt2_21task_heldout_1")
-train21 = load("ch4_21task_language")
+second = artifacts.load_result("ch7_attempt2_21task_heldout_1")
+train21 = artifacts.load_result("ch4_21task_language")
 attempts = [  # (attempt, held-out 1, 4-5, tasks > 0 with 1, training tasks: language, one-hot)
     ("1: chapter 4's recipe on 100 tasks x 40 demos, 20,000 steps", ours["1"]["mean_success"],
      ours["4-5"]["mean_success"], sum(r["success"] > 0 for r in ours["1"]["tasks"].values()),
      train["language"]["mean_success"], train["onehot"]["mean_success"]),
     ("2: chapter 4's 21-task policy (80 demos each, 12,000 steps)", second["mean_success"], None,
      sum(r["success"] > 0 for r in second["tasks"].values()), train21["mean_success"],
-     load("ch4_21task_onehot")["mean_success"]),
+     artifacts.load_result("ch4_21task_onehot")["mean_success"]),
 ]
 print(f"{'attempt':<62} {'held-out 1':>10} {'4-5':>6} {'> 0 (1)':>9} {'train lang':>10} {'one-hot':>8}")
 for name, h1, h45, nonzero, tl, to in attempts:

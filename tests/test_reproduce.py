@@ -59,3 +59,15 @@ def test_video_policy_is_chapter_4s_recipe_on_video_vectors():
     assert video["--task-vectors"] == reproduce._vectors("train")
     held = _flags(reproduce._video_eval_argv("heldout"))
     assert held["--task-vectors"] == reproduce._vectors("heldout") and held["--distractors"] == "4-5"
+
+
+def test_load_result_reads_a_shipped_table_and_names_the_stage_of_a_missing_one(tmp_path, monkeypatch):
+    doc = artifacts.load_result("ch6_21task_video")
+    assert doc["command"].startswith("bcz eval ") and len(doc["tasks"]) == 21
+    monkeypatch.setenv("BCZ_DATA", str(tmp_path))
+    try:
+        artifacts.load_result("ch6_21task_video")
+    except artifacts.MissingArtifactError as error:
+        assert "bcz reproduce --stage eval-21-video" in str(error)
+    else:
+        raise AssertionError("expected MissingArtifactError")
