@@ -29,6 +29,10 @@ DEMOS_21 = f"{RUNS}/demos21x80"
 DEMOS_PER_TASK_21 = 80
 TRAIN_STEPS_21 = 12000
 WARMUP_STEPS_21 = 500
+DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, with the steps to match
+DEMOS_PER_TASK_21_MORE = 200
+TRAIN_STEPS_21_MORE = 32000
+ATTEMPT_7 = "ch4_attempts/7_200demos_32k"  # + _<conditioning>.json
 DEMOS_100 = f"{RUNS}/demos100"
 DEMOS_PER_TASK_100 = 40
 TRAIN_STEPS_100 = 20000
@@ -60,19 +64,21 @@ def _label_flags(fixed_n: int | None) -> tuple[str, ...]:
 
 
 def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
-                out: str | None = None) -> tuple[str, ...]:
+                out: str | None = None, *, demos: str = DEMOS_21, steps: int = TRAIN_STEPS_21,
+                threads: int = 1) -> tuple[str, ...]:
     """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
 
     ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels; ``out``: another run
-    folder than :func:`_run_dir`'s (the ablation's adaptive arm, retrained beside the shipped policy).
+    folder than :func:`_run_dir`'s (the ablation's adaptive arm, retrained beside the shipped policy);
+    ``demos``, ``steps``: chapter 4's attempt 7, the same recipe on more demonstrations for longer.
     """
     which = (("--catalog", f"{DEMOS_100}/catalog.sqlite") if chapter == 7 else
-             ("--catalog", f"{DEMOS_21}/catalog.sqlite", "--family", "21-task"))
-    steps = TRAIN_STEPS_100 if chapter == 7 else TRAIN_STEPS_21
+             ("--catalog", f"{demos}/catalog.sqlite", "--family", "21-task"))
+    steps = TRAIN_STEPS_100 if chapter == 7 else steps
     labels = _label_flags(fixed_n)
     return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
             "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
-            "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
+            "--checkpoint-every", "500", "--threads", str(threads), "--seed", "0",
             "--out", out or _run_dir(conditioning, chapter, fixed_n), "--no-progress")
 
 
@@ -123,12 +129,21 @@ def _eval_argv(conditioning: str, checkpoint: str | None = None, out: str | None
             "--out", out or f"data/results/ch4_21task_{conditioning}.json")
 
 
-def _demos_argv() -> tuple[str, ...]:
+def _demos_argv(per_task: int = DEMOS_PER_TASK_21, out: str = DEMOS_21) -> tuple[str, ...]:
     from bcz_lib.tasks import train_tasks
 
-    return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", str(DEMOS_PER_TASK_21),
-            "--workers", "2", "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_21,
+    return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", str(per_task),
+            "--workers", "2", "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", out,
             "--no-progress")
+
+
+def _attempt7_argv(conditioning: str) -> tuple[str, ...]:
+    """Chapter 4's attempt 7: the shipped recipe on 200 demos per task (2.5x), for 32,000 steps (2.7x)."""
+    return _train_argv(conditioning, out=_attempt7_run(conditioning), demos=DEMOS_21_MORE, steps=TRAIN_STEPS_21_MORE)
+
+
+def _attempt7_run(conditioning: str) -> str:
+    return f"{RUNS}/ch4_{conditioning}_x200"
 
 
 def _demos_100_argv() -> tuple[str, ...]:
@@ -310,6 +325,18 @@ STAGES: tuple[Stage, ...] = (
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}", f"closed-loop success of the shipped {c} policy on the 21 tasks, 10 episodes each",
             (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=5)
+      for c in ("language", "onehot")),
+    Stage("demos-21x200", f"chapter 4's attempt 7: {DEMOS_PER_TASK_21_MORE} expert demonstrations per task of the "
+                          "21-task family, otherwise as demos-21",
+          (f"{DEMOS_21_MORE}/catalog.sqlite",), lambda: [_demos_argv(DEMOS_PER_TASK_21_MORE, DEMOS_21_MORE)],
+          minutes=16),
+    *(Stage(f"train-21-{c}-x200", f"attempt 7: the {c} recipe on those demos, {TRAIN_STEPS_21_MORE} steps",
+            (f"{_attempt7_run(c)}/policy.safetensors",), lambda c=c: [_attempt7_argv(c)], minutes=85)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}-x200", "that policy on the 21 tasks, chapter 4's protocol",
+            (f"data/results/{ATTEMPT_7}_{c}.json",),
+            lambda c=c: [_eval_argv(c, f"{_attempt7_run(c)}/policy.safetensors",
+                                    f"data/results/{ATTEMPT_7}_{c}.json")], minutes=5)
       for c in ("language", "onehot")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",

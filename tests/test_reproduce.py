@@ -71,3 +71,15 @@ def test_load_result_reads_a_shipped_table_and_names_the_stage_of_a_missing_one(
         assert "bcz reproduce --stage eval-21-video" in str(error)
     else:
         raise AssertionError("expected MissingArtifactError")
+
+
+def test_attempt_7_is_the_shipped_recipe_on_more_demos_for_longer():
+    """Chapter 4's attempt 7 varies the data and the steps alone (its comparator: attempt 5 / chapter 3's arm)."""
+    for conditioning in ("language", "onehot"):
+        more, base = _flags(reproduce._attempt7_argv(conditioning)), _flags(reproduce._train_argv(conditioning))
+        assert {k for k in base if base[k] != more[k]} == {"--catalog", "--steps", "--out"}
+        assert more["--catalog"] == f"{reproduce.DEMOS_21_MORE}/catalog.sqlite"
+        assert int(more["--steps"]) > int(base["--steps"])
+    collect = _flags(reproduce._demos_argv(reproduce.DEMOS_PER_TASK_21_MORE, reproduce.DEMOS_21_MORE))
+    assert {k for k, v in _flags(reproduce._demos_argv()).items() if collect[k] != v} == {"--episodes-per-task",
+                                                                                         "--out"}
