@@ -637,6 +637,18 @@ def default_checkpoint() -> Path:
             "`--checkpoint <run>/...safetensors`.") from err
 
 
+def run_train_config(checkpoint: str | Path) -> dict[str, Any] | None:
+    """The training config of the run a checkpoint came from (its folder's ``config.json``), or None.
+
+    A policy exported into ``data/`` records its ``bcz train`` command; one evaluated straight from its run
+    folder (``runs/<name>/policy.safetensors``) has only this, so ``bcz eval --out`` copies it (chapter 4).
+    """
+    path = Path(checkpoint).parent / "config.json"
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text()).get("train")
+
+
 def infer_conditioning(config: Any, extra: Mapping[str, Any]) -> Conditioning:
     """The conditioning a checkpoint was trained with: ``extra["conditioning"]``, else from its embedding size."""
     stated = extra.get("conditioning") if isinstance(extra, Mapping) else None
@@ -749,6 +761,7 @@ def cli_main(args: argparse.Namespace) -> int:
         doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
                "command": command_line(args)}
         doc["config"]["checkpoint_extra"] = loaded.extra
+        doc["config"]["train_config"] = run_train_config(checkpoint)
         if args.paraphrase is not None:
             from bcz_lib.zeroshot import PARAPHRASES
 

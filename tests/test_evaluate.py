@@ -213,6 +213,15 @@ def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
     assert doc["command"].startswith("bcz eval --checkpoint ") and "--seed 5" in doc["command"]
     assert doc["config"]["conditioning"] == "onehot" and doc["config"]["episodes"] == 2
     assert len(doc["episodes"]) == 2
+    assert doc["config"]["train_config"] is None  # not a run folder's policy: no training config beside it
+
+
+def test_cli_result_file_carries_the_training_config_of_a_run_folder_policy(checkpoint, tmp_path):
+    (tmp_path / "config.json").write_text(json.dumps({"policy": {}, "train": {"steps": 7, "catalog": "runs/d"}}))
+    out = tmp_path / "results.json"
+    assert cli.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "1",
+                     "--max-steps", "2", "--n-envs", "1", "--out", str(out), "--no-progress"]) == 0
+    assert json.loads(out.read_text())["config"]["train_config"] == {"steps": 7, "catalog": "runs/d"}
 
 
 def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch, capsys):
