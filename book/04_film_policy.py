@@ -260,6 +260,7 @@ attempts = {
     "4: policies of 3, gripper executed 0/1 (--gripper binary)": "ch4_attempts/4_binary_gripper",
     "5: as 3, labels from commanded poses, adaptive N": "ch4_attempts/5_commanded_pose_adaptive",
     "6: as 3, labels from commanded poses, N = 1": "ch4_attempts/6_commanded_pose_n1",
+    "7: as 5, 200 demos/task, 32k steps": "ch4_attempts/7_200demos_32k",
 }
 
 
@@ -321,9 +322,24 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    gripper half closed (a predicted closure near 0.7), unable to tell from 64 pixels
 #    whether its fingers are around the rim yet.
 #
+# 5. **More demonstrations, and the steps to match** (attempt 7: attempt 5's recipe on
+#    200 demonstrations per task instead of 80, for 32,000 steps instead of 12,000, both
+#    conditionings; `bcz reproduce --stage demos-21x200`, `train-21-*-x200`,
+#    `eval-21-*-x200`). Nothing else changed (a test checks the commands). The validation
+#    loss (each on its own held-out episodes) fell from 2.89 to 2.28 (language) and from
+#    2.94 to 2.31 (one-hot; its 80-demo counterpart is chapter 3's adaptive arm, 16 of
+#    210). Success rose from 18 to 27 of 210 (language, p = 0.16) and from 16 to 36 of 210
+#    (one-hot, 17%, p = 0.003), and for the first time the policies pick and place: the
+#    pepper into the bowl (4 of 10 one-hot, 3 language), the eraser onto the sponge, the
+#    pepper into the cup. Dragging the bowl in a circle, the wipe, standing the bottle up,
+#    picking up the bowl and every placement of the cup or the bottle are still at zero,
+#    and the language policy's arm circle fell (9 of 10 to 2).
+#    Each policy took 105 minutes here, the two side by side on the two cores; this is the
+#    lever that moved, and it is priced in CPU hours.
+#
 # So the gap to the paper is now precision, not a bug we know of. The levers left: more
-# pixels on the workspace (a larger image or a tighter camera), more demonstrations per
-# task and the steps to match them,
+# pixels on the workspace (a larger image or a tighter camera), still more demonstrations
+# per task and the steps to match them (attempt 7 shows the slope),
 # and — the paper's own answer to compounding closed-loop errors — HG-DAgger corrections.
 # Chapter 5 measures four iterations of those on the 8-task subset: they did not lift this
 # policy (0–1% alone). The ablation section below measures the second lever on one task:
@@ -420,8 +436,8 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 # | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
 # | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
 # | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
-# | data | 25,877 human demos and interventions, 100 tasks | 80 scripted demos per task, 21 tasks |
-# | training | days on accelerators | 29 minutes per policy on one CPU core |
+# | data | 25,877 human demos and interventions, 100 tasks | 80 scripted demos per task, 21 tasks (attempt 7: 200) |
+# | training | days on accelerators | 29 minutes per policy on one CPU core (attempt 7: 105) |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
 #
 # **An honest reading of the table.** The shipped policies are far below the paper's: about
@@ -430,8 +446,10 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 # the bowl pushed 50%, the arm circle 60% (language) — and they barely ever grasp. One-hot
 # and language are within a few points of each other, as in the paper, where the two were
 # 2 points apart. The 10-step plans above head the right way; in closed loop the errors of
-# a few centimetres at the object decide the episode. Closing that gap is the open problem
-# the "what we tried" list ends on.
+# a few centimetres at the object decide the episode. Attempt 7 above narrows the gap with
+# 2.5 times the demonstrations (17% one-hot, 13% language, the first pick-and-place
+# successes) and does not close it; closing it is the open problem the "what we tried"
+# list ends on.
 
 # %% [markdown]
 # ## Summary

@@ -152,3 +152,16 @@ def test_shipped_video_policy_and_its_evaluations():
     for doc in (family, heldout):
         assert doc["command"].startswith("bcz eval ") and "--conditioning video" in doc["command"]
         assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["commit"] and doc["seed"] == 0
+
+
+@pytest.mark.parametrize("conditioning", ["language", "onehot"])
+def test_chapter4_attempt7_results_are_its_stages_recipe(conditioning):
+    """Attempt 7's files: the family under chapter 4's protocol, from a policy of the attempt-7 stage's recipe."""
+    doc = artifacts.load_result(f"{reproduce.ATTEMPT_7}_{conditioning}")
+    assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")} and doc["seed"] == 0 and doc["commit"]
+    assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["config"]["distractors"] == "1-5"
+    assert doc["checkpoint"] == f"{reproduce._attempt7_run(conditioning)}/policy.safetensors"
+    train = doc["config"]["train_config"]
+    assert train["catalog"] == f"{reproduce.DEMOS_21_MORE}/catalog.sqlite" and train["conditioning"] == conditioning
+    assert train["steps"] == reproduce.TRAIN_STEPS_21_MORE == doc["config"]["checkpoint_extra"]["step"]
+    assert train["labels"] == "adaptive" and train["seed"] == 0
