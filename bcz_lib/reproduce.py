@@ -64,8 +64,7 @@ def _label_flags(fixed_n: int | None) -> tuple[str, ...]:
 
 
 def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
-                out: str | None = None, *, demos: str = DEMOS_21, steps: int = TRAIN_STEPS_21,
-                threads: int = 1) -> tuple[str, ...]:
+                out: str | None = None, *, demos: str = DEMOS_21, steps: int = TRAIN_STEPS_21) -> tuple[str, ...]:
     """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
 
     ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels; ``out``: another run
@@ -78,7 +77,7 @@ def _train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
     labels = _label_flags(fixed_n)
     return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
             "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
-            "--checkpoint-every", "500", "--threads", str(threads), "--seed", "0",
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
             "--out", out or _run_dir(conditioning, chapter, fixed_n), "--no-progress")
 
 
