@@ -33,6 +33,11 @@ DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, 
 DEMOS_PER_TASK_21_MORE = 200
 TRAIN_STEPS_21_MORE = 32000
 ATTEMPT_7 = "ch4_attempts/7_200demos_32k"  # + _<conditioning>.json
+DEMOS_21_MOST = f"{RUNS}/demos21x400"  # attempt 8: twice attempt 7's demos, continuing attempt 7's policy
+DEMOS_PER_TASK_21_MOST = 400
+TRAIN_STEPS_21_WARM = 24000
+LR_21_WARM = 5e-4  # a warm restart at half the peak rate: the policy starts trained
+ATTEMPT_8 = "ch4_21task_400demos"  # + _<conditioning>.json: chapter 4's headline table
 DEMOS_100 = f"{RUNS}/demos100"
 DEMOS_PER_TASK_100 = 40
 TRAIN_STEPS_100 = 20000
@@ -143,6 +148,25 @@ def _attempt7_argv(conditioning: str) -> tuple[str, ...]:
 
 def _attempt7_run(conditioning: str) -> str:
     return f"{RUNS}/ch4_{conditioning}_x200"
+
+
+def _attempt8_argv(conditioning: str) -> tuple[str, ...]:
+    """Chapter 4's attempt 8: attempt 7's policy trained on, on 400 demos per task, 24,000 more steps at half the rate."""
+    return (*_train_argv(conditioning, out=_attempt8_run(conditioning), demos=DEMOS_21_MOST, steps=TRAIN_STEPS_21_WARM),
+            "--init-from", f"{_attempt7_run(conditioning)}/policy.safetensors", "--lr", str(LR_21_WARM))
+
+
+def _attempt8_run(conditioning: str) -> str:
+    return f"{RUNS}/ch4_{conditioning}_x400"
+
+
+def attempt8_checkpoint(conditioning: str) -> str:
+    """Chapter 4's best policy, attempt 8, as shipped: ``data/checkpoints/policy_<conditioning>_400demos.safetensors``.
+
+    Chapter 4's first shipped policies (attempt 3, :func:`shipped_checkpoint`) stay beside it: chapters 3, 5
+    and 7 start from them or compare with them.
+    """
+    return f"data/checkpoints/policy_{conditioning}_400demos.safetensors"
 
 
 def _demos_100_argv() -> tuple[str, ...]:
@@ -337,6 +361,19 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/{ATTEMPT_7}_{c}.json",),
             lambda c=c: [_eval_argv(c, f"{_attempt7_run(c)}/policy.safetensors",
                                     f"data/results/{ATTEMPT_7}_{c}.json")], minutes=5)
+      for c in ("language", "onehot")),
+    Stage("demos-21x400", f"chapter 4's attempt 8: {DEMOS_PER_TASK_21_MOST} expert demonstrations per task of the "
+                          "21-task family, otherwise as demos-21",
+          (f"{DEMOS_21_MOST}/catalog.sqlite",), lambda: [_demos_argv(DEMOS_PER_TASK_21_MOST, DEMOS_21_MOST)],
+          minutes=27),
+    *(Stage(f"train-21-{c}-x400", f"attempt 8: attempt 7's {c} policy trained on those demos, "
+                                  f"{TRAIN_STEPS_21_WARM} more steps (needs train-21-{c}-x200); shipped",
+            (attempt8_checkpoint(c),), lambda c=c: [_attempt8_argv(c)],
+            after=_ship(lambda c=c: _attempt8_argv(c), attempt8_checkpoint(c)), minutes=80)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}-x400", "that shipped policy on the 21 tasks, chapter 4's protocol",
+            (f"data/results/{ATTEMPT_8}_{c}.json",),
+            lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}.json")], minutes=5)
       for c in ("language", "onehot")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",

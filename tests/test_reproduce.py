@@ -41,7 +41,9 @@ def test_shipped_files_name_no_machine_paths():
 
 
 def _flags(argv):
-    return {argv[i]: argv[i + 1] for i in range(len(argv) - 1) if argv[i].startswith("--")}
+    """``--flag value`` pairs of a command line; a switch (a flag without a value) maps to ``True``."""
+    return {a: (True if i + 1 == len(argv) or argv[i + 1].startswith("--") else argv[i + 1])
+            for i, a in enumerate(argv) if a.startswith("--")}
 
 
 def test_video_encoder_arms_differ_only_in_loss_and_batch_mode():
@@ -83,3 +85,16 @@ def test_attempt_7_is_the_shipped_recipe_on_more_demos_for_longer():
     collect = _flags(reproduce._demos_argv(reproduce.DEMOS_PER_TASK_21_MORE, reproduce.DEMOS_21_MORE))
     assert {k for k, v in _flags(reproduce._demos_argv()).items() if collect[k] != v} == {"--episodes-per-task",
                                                                                          "--out"}
+
+
+def test_attempt_8_continues_attempt_7_on_twice_its_demos():
+    """Attempt 8 starts from attempt 7's policy and changes only the data, the steps and the rate."""
+    for conditioning in ("language", "onehot"):
+        warm, before = _flags(reproduce._attempt8_argv(conditioning)), _flags(reproduce._attempt7_argv(conditioning))
+        assert {k for k in warm if before.get(k) != warm[k]} == {"--catalog", "--steps", "--out", "--init-from",
+                                                                  "--lr"}
+        assert warm["--init-from"] == f"{reproduce._attempt7_run(conditioning)}/policy.safetensors"
+        assert warm["--catalog"] == f"{reproduce.DEMOS_21_MOST}/catalog.sqlite"
+        assert float(warm["--lr"]) < 1e-3 and warm["--out"] != before["--out"]
+    collect = _flags(reproduce._demos_argv(reproduce.DEMOS_PER_TASK_21_MOST, reproduce.DEMOS_21_MOST))
+    assert collect["--episodes-per-task"] == "400" and collect["--seed"] == "0"
