@@ -488,6 +488,12 @@ STAGES: tuple[Stage, ...] = (
             lambda c=c, tag=tag: [_single_eval_argv(shipped_checkpoint(c, 7 if tag else 4),
                                                     f"ch4_single_multitask{tag}_{c}", False, c)], minutes=1)
       for tag, tasks in (("", "21-task"), ("100", "100-task")) for c in ("language", "onehot")),
+    *(Stage(f"eval-single-multi-{c}-x400", f"chapter 4's attempt-8 {c} policy (400 demos per task) on the single "
+                                          "task, 20 episodes, 1 distractor, random scenes",
+            (f"data/results/ch4_single_multitask_400demos_{c}.json",),
+            lambda c=c: [_single_eval_argv(attempt8_checkpoint(c), f"ch4_single_multitask_400demos_{c}", False, c)],
+            minutes=1)
+      for c in ("language", "onehot")),
     *_video_stages(),
 )
 
