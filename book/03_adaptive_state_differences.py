@@ -472,12 +472,12 @@ print(f"N = 1 labels that say 'barely move': {100 * np.mean(still):.0f}% on aver
       f"({100 * min(still):.0f}-{100 * max(still):.0f}% per demonstration); adaptive N lifts every one of them")
 
 # %% [markdown]
-# Does it matter for a trained policy? The same one-hot recipe as chapter 4's shipped
+# Does it matter for a trained policy? The same one-hot recipe as chapter 4's first shipped
 # policy (21 tasks, 80 demonstrations each, 12,000 steps, seed 0) three times on the same
 # labels, which differ only in N: adaptive (`bcz reproduce --stage train-21-onehot-adaptive`),
 # N = 1 (`train-21-onehot-n1`) and N = 3 (`train-21-onehot-n3`). Each is evaluated with
 # chapter 4's protocol on the family and with 20 episodes (1 distractor) on the paper's
-# ablation task. Chapter 4's shipped one-hot policy is listed too: the same recipe, but its
+# ablation task. Chapter 4's first shipped one-hot policy is listed too: the same recipe, but its
 # labels are differences of *measured* poses, from before the commanded poses became the
 # default (the retrace section above). Below them, the single-task arm of chapter 4's
 # ablation (200 demonstrations of that task, 3,000 steps) with adaptive labels, N = 1 and N = 3.
@@ -548,7 +548,7 @@ plt.show()
 # against adaptive), N = 3 11 of 210 (5%, p = 0.32). Every success of every arm is on a
 # task that needs no grasp (knocking over, pushing, the arm circle), and all three arms
 # score 0 of 20 on the bottle task, where the paper's gap was measured: a policy that does
-# not yet grasp cannot show what labels do to grasping. Chapter 4's shipped policy, on the
+# not yet grasp cannot show what labels do to grasping. Chapter 4's first shipped policy, on the
 # older measured-pose labels, did about as well (17 of 210). The rollout pair above uses
 # that shipped policy for the adaptive side (the retrained one lives in `runs/`, to keep
 # `data/` small).

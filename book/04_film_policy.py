@@ -149,24 +149,30 @@ assert np.isfinite(run.losses).all() and run.policy_path.exists()
 # %% [markdown]
 # ## The shipped policies
 #
-# Training for real takes longer than a chapter should: the book ships two policies trained
-# on the 21-task family (demonstrations by the scripted operators of chapter 2, 80 per task,
-# 1–5 distractors; 12,000 steps of batch 32 with a cosine learning-rate decay, about 29
-# minutes each on one CPU core), one conditioned on language, one on one-hot task ids. Each checkpoint
-# records its training config, seed and commit; the commands that made them are printed
-# below, and `bcz reproduce` reruns them.
+# Training for real takes longer than a chapter should, so the book ships its best policies
+# for the 21-task family, one conditioned on language, one on one-hot task ids. They are
+# attempt 8 of "what we tried" below: 32,000 steps of batch 32 on 200 scripted
+# demonstrations per task (chapter 2's operators, 1–5 distractors), then 24,000 more at
+# half the peak learning rate on 400 per task, each leg with a cosine decay — about three
+# hours per policy on one CPU core. Beside them ship the chapter's first policies (attempt
+# 3: 80 demonstrations per task, 12,000 steps, 29 minutes each), which chapters 3, 5 and 7
+# start from or compare with. Each checkpoint records its training command, config, seed
+# and commit, printed below; `bcz reproduce` reruns them.
 
 # %%
+SHIPPED = {"best (attempt 8)": "policy_{}_400demos", "first (attempt 3)": "policy_{}"}
 shipped = {}
-for conditioning in ("language", "onehot"):
-    loaded = policy.load_policy(artifacts.data_path(f"checkpoints/policy_{conditioning}.safetensors"))
-    shipped[conditioning] = loaded
-    extra = loaded.extra
-    print(f"{conditioning:>8}: width {loaded.config.width}, {loaded.config.image_size} px, trained "
-          f"{extra.get('step', '?')} steps on {extra.get('dataset', {}).get('train_states', '?')} states of "
-          f"{extra.get('dataset', {}).get('train_episodes', '?')} demonstrations; "
-          f"commit {str(extra.get('commit', '?'))[:10]}")
-    print(f"          made by: {extra.get('command', 'see data/README.md')}")
+for which, stem in SHIPPED.items():
+    for conditioning in ("language", "onehot"):
+        loaded = policy.load_policy(artifacts.data_path(f"checkpoints/{stem.format(conditioning)}.safetensors"))
+        shipped[which, conditioning] = loaded
+        extra = loaded.extra
+        print(f"{which}, {conditioning}: width {loaded.config.width}, {loaded.config.image_size} px, trained "
+              f"{extra.get('step', '?')} steps on {extra.get('dataset', {}).get('train_states', '?')} states of "
+              f"{extra.get('dataset', {}).get('train_episodes', '?')} demonstrations"
+              + (f" starting from {extra['init_from']}" if extra.get("init_from") else "")
+              + f"; commit {str(extra.get('commit', '?'))[:10]}")
+        print(f"    made by: {extra.get('command', 'see data/README.md')}")
 
 # %% [markdown]
 # ## Open-loop predictions
@@ -181,7 +187,7 @@ from bcz_lib.catalog import Catalog
 
 demo_catalog = Catalog(WORK / "demos" / "catalog.sqlite")
 encoder = language.SentenceEncoder()
-lang = shipped["language"]
+lang = shipped["best (attempt 8)", "language"]
 fig, axes = plt.subplots(1, 2, figsize=(10, 4))
 for ax, (episode_id, sentence) in zip(axes, demo_catalog.query(
         "SELECT MIN(id), task FROM episodes WHERE success = 1 GROUP BY task ORDER BY task")):
@@ -197,7 +203,7 @@ for ax, (episode_id, sentence) in zip(axes, demo_catalog.query(
     ax.set_xlabel("x (m)")
 axes[0].set_ylabel("y (m)")
 axes[0].legend(fontsize=7)
-plt.suptitle("10-step plans of the shipped language policy (coloured, from six states) vs the demonstration (black)")
+plt.suptitle("10-step plans of the best language policy (coloured, from six states) vs the demonstration (black)")
 plt.show()
 
 # %% [markdown]
@@ -229,7 +235,7 @@ recording.meshcat_iframe()
 # cell is a success rate with one standard deviation of the mean in parentheses.
 
 # %%
-results = {c: artifacts.load_result(f"ch4_21task_{c}") for c in ("language", "onehot")}
+results = {c: artifacts.load_result(f"ch4_21task_400demos_{c}") for c in ("language", "onehot")}
 n_episodes = results["language"]["tasks"][live_tasks[0]]["episodes"]
 print(f"{'task':<44} {'ours one-hot':>14} {'ours language':>14} {'paper one-hot':>14} {'paper language':>15}")
 for sentence, cells in paper.TRAIN_21.items():
@@ -239,7 +245,7 @@ for sentence, cells in paper.TRAIN_21.items():
 means = {c: np.mean([r["success"] for r in results[c]["tasks"].values()]) for c in ("onehot", "language")}
 print(f"{'overall':<44} {100 * means['onehot']:>13.0f}% {100 * means['language']:>13.0f}% "
       f"{100 * paper.TRAIN_21_OVERALL['onehot']:>13.0f}% {100 * paper.TRAIN_21_OVERALL['language']:>14.0f}%")
-print(f"\n{n_episodes} episodes per task and conditioning; config, seed and commit in data/results/ch4_21task_*.json")
+print(f"\n{n_episodes} episodes per task and conditioning; config, seed and commit in data/results/ch4_21task_400demos_*.json")
 
 # %% [markdown]
 # ## What we tried
@@ -247,8 +253,10 @@ print(f"\n{n_episodes} episodes per task and conditioning; config, seed and comm
 # The paper reports one recipe; on two CPU cores the book had to find its own, and the
 # first ones fell short. Like the paper's negative-results appendix, here is every attempt,
 # each evaluated with the same protocol (10 episodes per task, 1–5 distractors, seed 0):
-# attempts 1 and 2 from their unchanged result files in `data/results/ch4_attempts/`, the
-# shipped policy last. Each file names the training command and commit of its policy.
+# every file unchanged since its attempt was measured, in `data/results/ch4_attempts/`
+# except the chapter's first shipped policy (attempt 3, `ch4_21task_*`) and its best, which
+# is shipped now (attempt 8, `ch4_21task_400demos_*`). Each file names the training command
+# and commit of its policy.
 
 # %%
 from bcz_lib import zeroshot
@@ -256,18 +264,17 @@ from bcz_lib import zeroshot
 attempts = {
     "1: 40 demos/task, 4k steps, constant lr": "ch4_attempts/1_40demos_4k_constant_measured",
     "2: 80 demos/task, 18k steps, cosine lr": "ch4_attempts/2_80demos_18k_cosine_measured",
-    "3: as 2, 12k steps, commanded gripper label (shipped)": None,
+    "3: as 2, 12k steps, commanded gripper (first shipped)": "ch4_21task",
     "4: policies of 3, gripper executed 0/1 (--gripper binary)": "ch4_attempts/4_binary_gripper",
     "5: as 3, labels from commanded poses, adaptive N": "ch4_attempts/5_commanded_pose_adaptive",
     "6: as 3, labels from commanded poses, N = 1": "ch4_attempts/6_commanded_pose_n1",
     "7: as 5, 200 demos/task, 32k steps": "ch4_attempts/7_200demos_32k",
+    "8: 7 trained on, 400 demos/task, 24k steps (shipped)": "ch4_21task_400demos",
 }
 
 
 def attempt_file(stem, conditioning):
     """An attempt's evaluation, or None where that attempt trained one conditioning only."""
-    if stem is None:
-        return results[conditioning]
     path = artifacts.data_dir() / f"results/{stem}_{conditioning}.json"
     return json.loads(path.read_text()) if path.exists() else None
 
@@ -279,9 +286,10 @@ for label, stem in attempts.items():
     print(f"{label:<56} {val:>9.2f} " + " ".join(
         f"{100 * docs[c]['mean_success']:>8.0f}%" if docs[c] else f"{'-':>9}" for c in ("language", "onehot")))
 
-print("\nwhy the shipped language policy failed, per skill (from the recorded episodes):")
-for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).items():
-    print(f"  {skill:<14}", ", ".join(f"{k} {v}" for k, v in counts.items() if v))
+for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt 8)", "ch4_21task_400demos")):
+    print(f"\nwhy the {label} language policy failed, per skill (from the recorded episodes):")
+    for skill, counts in zeroshot.failure_table(attempt_file(stem, "language")["episodes"]).items():
+        print(f"  {skill:<14}", ", ".join(f"{k} {v}" for k, v in counts.items() if v))
 
 # %% [markdown]
 # What each attempt taught:
@@ -297,7 +305,7 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    Labelling the commanded closure (`bcz_lib.labels.commanded_closure`) cut the
 #    gripper's validation loss by a third (0.40 to 0.26) — but closed-loop success stayed
 #    where it was.
-#    The failure table above says why: in most grasp and pick-place episodes the policy
+#    The first failure table above says why: in most grasp and pick-place episodes the policy
 #    reaches the object and shoves it without securing it ("moved, not finished", the
 #    largest class), stops a few centimetres short ("last-centimetre miss", "never
 #    reached"), or disturbs a neighbour ("wrong object"). At 64 px a cup is five pixels
@@ -336,10 +344,26 @@ for skill, counts in zeroshot.failure_table(results["language"]["episodes"]).ite
 #    and the language policy's arm circle fell (9 of 10 to 2).
 #    Each policy took 105 minutes here, the two side by side on the two cores; this is the
 #    lever that moved, and it is priced in CPU hours.
+6. **Twice the demonstrations again, training on** (attempt 8, shipped: attempt 7's
+#    policies trained on with `bcz train --init-from`, 24,000 more steps at half the peak
+#    rate, on a new collection of 400 demonstrations per task; `bcz reproduce --stage
+#    demos-21x400`, `train-21-*-x400`, `eval-21-*-x400`). Training on instead of starting
+#    over keeps the 32,000 steps attempt 7 paid for; a test checks that the command differs
+#    from attempt 7's only in the data, the steps, the rate and the starting weights. The
+#    validation loss (on the new collection's held-out episodes) fell to 2.08 (one-hot) and
+#    2.12 (language). Success rose to 47 of 210 (one-hot, 22%) and 37 of 210 (language,
+#    18%): p = 0.18 for each against attempt 7, and against the first shipped policies
+#    (17 and 21 of 210) p < 0.001 (one-hot) and p = 0.02 (language). Most
+#    pick-and-place tasks gained a little — the pepper into the cup 5 and 4 of 10, the pepper
+#    onto the sponge, the first cup into the bowl and the first bottle into the bowl — and
+#    the bowl pushed across the table reached 8 of 10. The wipe, standing the bottle up,
+#    picking up the bowl and the cup over the eraser are still at zero. Each policy took 93
+#    minutes here for this leg (the two side by side), so about 3.3 hours in all.
 #
 # So the gap to the paper is now precision, not a bug we know of. The levers left: more
 # pixels on the workspace (a larger image or a tighter camera), still more demonstrations
-# per task and the steps to match them (attempt 7 shows the slope),
+# per task and the steps to match them (attempts 7 and 8 show the slope: each doubling of
+# the demonstrations, with the steps to match, added about five points),
 # and — the paper's own answer to compounding closed-loop errors — HG-DAgger corrections.
 # Chapter 5 measures four iterations of those on the 8-task subset: they did not lift this
 # policy (0–1% alone). The ablation section below measures the second lever on one task:
@@ -379,6 +403,8 @@ def ablation_cell(name):
 ablation = [  # (arm, result file, paper row)
     ("multi-task, 21 tasks x 80 demos, language", "ch4_single_multitask_language", "multi-task, language"),
     ("multi-task, 21 tasks x 80 demos, one-hot", "ch4_single_multitask_onehot", "multi-task, one-hot"),
+    ("multi-task, 21 tasks x 400 demos, language", "ch4_single_multitask_400demos_language", None),
+    ("multi-task, 21 tasks x 400 demos, one-hot", "ch4_single_multitask_400demos_onehot", None),
     ("multi-task, 100 tasks x 40 demos, language", "ch4_single_multitask100_language", None),
     ("multi-task, 100 tasks x 40 demos, one-hot", "ch4_single_multitask100_onehot", None),
     ("single task, 1000 demos", "ch4_single_random1000", "single-task, 1000 demos"),
@@ -398,9 +424,10 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 
 # %% [markdown]
 # **An honest reading.** In this simulation the ablation falls the other way from the
-# paper's robots. A policy of the one task alone beats the shipped multi-task policies on
-# it (20% with 200 demonstrations, against 0% for both 21-task policies), and every arm is
-# far below the paper's. Three things are measured here:
+# paper's robots. A policy of the one task alone beats the multi-task policies on it (20%
+# with 200 demonstrations, against 0% for both first 21-task policies, and 15% language and
+# 5% one-hot for the best ones, trained on 400 demonstrations of each task), and every arm
+# is far below the paper's. Three things are measured here:
 #
 # * **The scene's variety is what costs, as App. B found.** With one fixed layout, 36
 #   training demonstrations (40 minus the validation episodes) give 45% in that layout
@@ -414,7 +441,7 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 #   success rises from 5% to 20% and the validation loss falls from 2.95 to 1.84. At 1000
 #   it is 15%, within the noise of 20 episodes: 3,000 steps of 32 states show each of the
 #   49,710 training states less than twice. On this CPU the budget, not the data, binds.
-# * **The multi-task policies see too little of the task.** The shipped 21-task policies
+# * **The multi-task policies see too little of the task.** The first 21-task policies
 #   spend about 1/21 of their 12,000 steps on it, some 570 steps' worth, against 3,000
 #   for each single-task arm. The paper's multi-task policy trained for days on 25,877
 #   episodes. On one CPU core the sharing across tasks does not pay for that dilution
@@ -425,7 +452,7 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 #   other, attempts 3 and 5 above.)
 #
 # One-hot and language are within a few points of each other on this task, as in the
-# paper (52% vs 45%), but here both are at 0%.
+# paper (52% vs 45%), but here at 0% (the first policies) and 5% and 15% (the best ones).
 
 # %% [markdown]
 # ## Paper vs ours
@@ -436,20 +463,22 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 # | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
 # | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
 # | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
-# | data | 25,877 human demos and interventions, 100 tasks | 80 scripted demos per task, 21 tasks (attempt 7: 200) |
-# | training | days on accelerators | 29 minutes per policy on one CPU core (attempt 7: 105) |
+# | data | 25,877 human demos and interventions, 100 tasks | 400 scripted demos per task, 21 tasks (first policies: 80) |
+# | training | days on accelerators | about 3.3 hours per policy on one CPU core, in two legs (first policies: 29 minutes) |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
 #
-# **An honest reading of the table.** The shipped policies are far below the paper's: about
-# 10% (language) and 8% (one-hot) averaged over the 21 tasks, against the paper's 40% and
-# 42%. Where no grasp is needed they work part of the time — the bottle knocked over 60%,
-# the bowl pushed 50%, the arm circle 60% (language) — and they barely ever grasp. One-hot
-# and language are within a few points of each other, as in the paper, where the two were
-# 2 points apart. The 10-step plans above head the right way; in closed loop the errors of
-# a few centimetres at the object decide the episode. Attempt 7 above narrows the gap with
-# 2.5 times the demonstrations (17% one-hot, 13% language, the first pick-and-place
-# successes) and does not close it; closing it is the open problem the "what we tried"
-# list ends on.
+# **An honest reading of the table.** The shipped policies reach 22% (one-hot) and 18%
+# (language) averaged over the 21 tasks, about half the paper's 42% and 40%, and well
+# above the chapter's first policies (8% and 10%). Where no grasp is needed they mostly
+# work — the bottle knocked over 9 of 10 times, the bowl pushed 8 (one-hot) and 7
+# (language) — and they now pick and place some of the time: the pepper into the bowl or
+# the cup about half the time, the pepper onto the sponge, a few cups and bottles into the
+# bowl. Picking up the bowl, the wipe, standing the bottle up and the cup over the eraser
+# never succeed. One-hot and language are within 5 points of each other (p = 0.22), as in
+# the paper, where the two were 2 points apart. The 10-step plans above head the right
+# way; in closed loop the errors of a few centimetres at the object decide the episode.
+# The "what we tried" list shows what moved the number here: demonstrations and the
+# steps to learn from them, priced in CPU hours.
 
 # %% [markdown]
 # ## Summary

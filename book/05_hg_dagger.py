@@ -77,7 +77,7 @@ print(json.dumps(asdict(dagger.DEFAULT_RULE), indent=1))
 # %% [markdown]
 # ## One shared-autonomy episode
 #
-# The shipped language policy of chapter 4 drives "place the bottle in the ceramic bowl";
+# Chapter 4's first shipped language policy (attempt 3: 80 demonstrations per task) drives "place the bottle in the ceramic bowl";
 # the supervisor watches. The strip below marks who was in control at each step.
 
 # %%

@@ -211,7 +211,7 @@ for t in heldout[:3]:
 # non-zero success on at least 20 of the 28 tasks, and one-hot within 10 points of
 # language on the training tasks — are for the policy to meet; here is what it did, attempt
 # by attempt, as the paper's negative-results appendix would list them. Attempt 2 asks the
-# opposite trade: chapter 4's language policy, trained on only the 21 family-1 tasks but
+# opposite trade: chapter 4's first language policy (attempt 3), trained on only the 21 family-1 tasks but
 # with twice the demonstrations per task and about three times the steps per task, on the same
 # held-out episodes (`bcz reproduce --stage eval-21-heldout-1`).
 
@@ -241,7 +241,7 @@ print("targets: held-out >= 40% and > 0 on >= 20 of 28; |one-hot - language| <= 
 # pushing a bowl) and in none with 4–5, against the paper's 38% and 32%. The diagnostic of
 # `tbl:traintest` points at the reason: on its own *training* tasks the same policy
 # succeeds about as rarely — 3 of 210 episodes with language, 2 of 210 with one-hot, the
-# two "within 10 points" only because both are near zero — where chapter 4's 21-task
+# two "within 10 points" only because both are near zero — where chapter 4's first 21-task
 # policies reach 10% and 8%. A control layer that cannot do the tasks it was trained on has nothing to
 # transfer, so held-out success says nothing yet about the embedding. The failure classes
 # agree: in most held-out episodes the gripper never came near the named object ("never
@@ -254,7 +254,7 @@ print("targets: held-out >= 40% and > 0 on >= 20 of 28; |one-hot - language| <= 
 # cannot show more than that: 1 of 280 episodes succeeded with the close rewordings, none
 # with the far ones, against 3 with the original words.
 #
-# Attempt 2 trades tasks for depth and does no better where it matters: chapter 4's 21-task
+# Attempt 2 trades tasks for depth and does no better where it matters: chapter 4's first 21-task
 # policy, which succeeds 10% on its own tasks, succeeded in 4 of the 280 held-out episodes
 # (1%; once picking up the pepper, three pushes). Neither policy has enough control to
 # transfer.
