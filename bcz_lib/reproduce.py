@@ -365,11 +365,12 @@ STAGES: tuple[Stage, ...] = (
     Stage("demos-21x400", f"chapter 4's attempt 8: {DEMOS_PER_TASK_21_MOST} expert demonstrations per task of the "
                           "21-task family, otherwise as demos-21",
           (f"{DEMOS_21_MOST}/catalog.sqlite",), lambda: [_demos_argv(DEMOS_PER_TASK_21_MOST, DEMOS_21_MOST)],
-          minutes=27),
+          minutes=28),  # measured: 28 min, 4.87 episodes/s
     *(Stage(f"train-21-{c}-x400", f"attempt 8: attempt 7's {c} policy trained on those demos, "
                                   f"{TRAIN_STEPS_21_WARM} more steps (needs train-21-{c}-x200); shipped",
             (attempt8_checkpoint(c),), lambda c=c: [_attempt8_argv(c)],
-            after=_ship(lambda c=c: _attempt8_argv(c), attempt8_checkpoint(c)), minutes=80)
+            after=_ship(lambda c=c: _attempt8_argv(c), attempt8_checkpoint(c)),
+            minutes=93)  # measured: 93 min each with the two arms side by side on the 2 cores
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}-x400", "that shipped policy on the 21 tasks, chapter 4's protocol",
             (f"data/results/{ATTEMPT_8}_{c}.json",),
