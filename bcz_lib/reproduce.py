@@ -355,7 +355,7 @@ STAGES: tuple[Stage, ...] = (
           minutes=16),
     *(Stage(f"train-21-{c}-x200", f"attempt 7: the {c} recipe on those demos, {TRAIN_STEPS_21_MORE} steps",
             (f"{_attempt7_run(c)}/policy.safetensors",), lambda c=c: [_attempt7_argv(c)],
-            minutes=80)  # measured: 105 and 107 min with the two arms side by side on the 2 cores
+            minutes=106)  # measured: 105 and 107 min with the two arms side by side on the 2 cores
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}-x200", "that policy on the 21 tasks, chapter 4's protocol",
             (f"data/results/{ATTEMPT_7}_{c}.json",),
