@@ -34,6 +34,12 @@ yours there):
   ``ratio_to_synthetic``, target >= 0.9 (chapter 3, see
   :func:`bcz_lib.dataset.bench_loader`).
 
+* ``bcz bench learn --seed S`` -- App. B's single-task check end to end
+  (:mod:`bcz_lib.single_task`): oracle-labelled DART demonstrations, DAgger
+  rounds with the scripted supervisor, training, and evaluation on fresh
+  layouts; per arm ``success``, ``wilson_low``/``wilson_high``, ``demos``,
+  ``corrective_states``, ``train_s``, ``eval_s`` (chapter 4).
+
 Torch benchmarks run on ``--threads`` intra-op threads (default
 ``$BCZ_TORCH_THREADS``, else 2; :func:`bcz_lib.policy.set_threads`).
 """
@@ -380,6 +386,48 @@ def _labels_main(args: argparse.Namespace) -> dict:
     return bench_main(args)
 
 
+def _learn_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.single_task import Recipe
+
+    r = Recipe()
+    p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
+    p.add_argument("--arms", default="state", help="comma-separated arms; built so far: state")
+    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
+    p.add_argument("--iterations", type=int, default=r.iterations, help="DAgger rounds after the demonstrations")
+    p.add_argument("--dagger-episodes", type=int, default=r.dagger_episodes, help="episodes per DAgger round")
+    p.add_argument("--steps", type=int, default=r.steps, help="training steps per fit")
+    p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
+    p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
+
+
+def _learn_main(args: argparse.Namespace) -> dict:
+    _setup_gl()
+    from bcz_lib.single_task import Recipe, run_state_arm
+
+    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
+    unknown = [a for a in arms if a != "state"]
+    if unknown:
+        raise SystemExit(f"bcz bench learn: arm(s) {', '.join(unknown)} not built yet; the arms built so far: state")
+    recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
+                    steps=args.steps, episodes=args.episodes)
+    result = {arm: run_state_arm(args.seed, recipe) for arm in arms}
+    for arm, r in result.items():
+        print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
+              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
+              f"{r['corrective_states']} corrective states, train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s")
+    if args.out:
+        from bcz_lib.cli import command_line
+        from bcz_lib.evaluate import git_commit
+
+        record = {**result, "command": command_line(args), "commit": git_commit()}
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        tmp = args.out + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(record, f, indent=1)
+        os.replace(tmp, args.out)
+    return result
+
+
 #: name -> (add arguments, run and return a JSON-able dict, help)
 BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "env": (_env_args, _env_main, "env control steps/s with rendering vs the physics+render ceiling"),
@@ -390,6 +438,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "experts": (_experts_args, _experts_main, "scripted experts: success rate and length per task (ch 2)"),
     "labels": (_labels_args, _labels_main, "demos replayed from their labels: success per labelling (ch 3)"),
     "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
+    "learn": (_learn_args, _learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
 }
 
 

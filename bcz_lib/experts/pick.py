@@ -279,6 +279,7 @@ class PickPlaceExpert(Expert):
         self.held_local: np.ndarray | None = None
         self.last_grip: np.ndarray | None = None
         self.stall = 0
+        self.reactive = False  # set by resume(): smooth funnel laws instead of the recorder's switches
 
     # ------------------------------------------------------------- episode
     def reset(self, env) -> None:  # noqa: ANN001 - a BCZEnv
@@ -378,11 +379,12 @@ class PickPlaceExpert(Expert):
                     best, best_score = xy, score
         return best
 
-    def _placed(self, state: WorldState) -> bool:
-        """The current placement holds (object released, resting where it should be)."""
+    def _placed(self, state: WorldState, settled: bool = True) -> bool:
+        """The current placement holds (object released, resting where it should be; ``settled=False``:
+        released where it should be, still settling)."""
         p = self.placement
         obj = state.objects[p.obj]
-        if state.touching(p.obj, "gripper") or not at_rest(obj):
+        if state.touching(p.obj, "gripper") or (settled and not at_rest(obj)):
             return False
         if p.relation == "table":
             return float(np.linalg.norm(_xy(obj.pos) - self._start_xy)) > 0.11 and state.touching(p.obj, "table")
@@ -409,6 +411,85 @@ class PickPlaceExpert(Expert):
                 best, best_score = yaw_now + turn, score
         return float((best + math.pi / 2) % math.pi - math.pi / 2)
 
+    # ------------------------------------------------------------- resuming from any state
+    def grasped(self, env, state: WorldState) -> bool:  # noqa: ANN001
+        """The current placement's object sits closed between the fingers (read off the world alone)."""
+        name = self.placement.obj
+        obj = state.objects[name]
+        if not state.touching(name, "gripper"):
+            return False
+        width = _width_along(obj, self.finger_axis(env))
+        near = float(np.linalg.norm(_xy(self.grip_pos(env)) - _xy(self._com(env, name)))) < SLIP + footprint_radius(obj)
+        return near and self.opening(env) < width + 0.006
+
+    def _at_goal(self, state: WorldState, obj: ObjectState) -> bool:
+        """The carried object has come down onto its goal (where :meth:`_lower` hands over to ``release``)."""
+        p = self.placement
+        _, _, release = self._goal_of(state, obj)
+        down = lowest_z(obj) <= release + 0.01 or (p.target is not None and state.touching(p.obj, p.target))
+        if p.relation == "table":
+            return down and state.touching(p.obj, "table") and \
+                float(np.linalg.norm(_xy(obj.pos) - self._start_xy)) > 0.11
+        target = state.objects[p.target]
+        if p.relation == "in":
+            tol = STACK_RIM_TOLERANCE if self.task.skill == "stack" else 0.01
+            return down and inside(obj, target, rim_tolerance=tol)
+        return down and state.touching(p.obj, p.target) and on_top_of(obj, target)
+
+    def resume(self, env) -> None:  # noqa: ANN001 - a BCZEnv
+        """Re-enter the state machine from the current world state alone (chapter 3's oracle; App. C).
+
+        A teleoperator who looks at the scene knows what to do next without
+        remembering what happened before; this method gives the machine that
+        property. It forgets every memory of the episode (phase, timers, the
+        grasp plan and its random offset) and infers the phase from the world:
+        placed -> ``retreat``; the object closed in the hand -> ``lower`` over
+        the goal, ``carry`` at cruise height, else ``lift``; the hand at the
+        grasp point -> ``close``; above it -> ``descend``; else ``approach``.
+        The same state therefore always gets the same next action, which is
+        what makes the labels of :class:`bcz_lib.oracle.Oracle` a function a
+        policy can learn (the recorded machine's labels depend on its hidden
+        phase and timers).
+        """
+        state = env.world_state()
+        self.rng = np.random.default_rng(self.seed)
+        self._pause_left = 0
+        self.reactive = True
+        self.placement = self.next_placement(state)
+        if self.placement is None:
+            self.phase = "done"
+            return
+        self._restart()
+        self.last_grip = None
+        name = self.placement.obj
+        obj = state.objects[name]
+        g = self.grip_pos(env)
+        self.plan = grasp_plan(state, name, self._com(env, name), np.zeros(2), state.table_height)
+        if self.placement.target is not None and not state.touching(name, "gripper") and self._placed(state, settled=False):
+            self._go("retreat")
+            self.timer = 5
+            return
+        if self.placement.target is not None and state.touching(name, "gripper") and self._at_goal(state, obj):
+            self._go("release")  # lowered onto its goal: let go
+            return
+        if self.grasped(env, state):
+            self.held_local = obj.rotation.T @ (g - np.asarray(obj.pos, float))
+            hang = g[2] - lowest_z(obj)
+            self._lift_from = np.r_[_xy(g), state.table_height + min(hang, FINGER_REACH)]
+            if self.placement.target is None:
+                self._go("lift")
+                return
+            xy_goal, _, _ = self._goal_of(state, obj)
+            obstacles = obstacle_top(state, obj.pos, np.r_[xy_goal, 0.0], footprint_radius(obj) + 0.02, (name,))
+            self._cruise = max(obstacles + CLEAR_HELD + hang, self._lift_from[2] + MIN_LIFT)
+            self._carry_yaw = self._carry_turn(env, state, obj)
+            if float(np.linalg.norm(xy_goal - self._reference(env, obj))) < 0.02 or g[2] > self._cruise - 0.02:
+                self._go("carry")
+            else:
+                self._go("lift")
+            return
+        self._go("approach")  # the funnel of _funnel_grasp decides between approaching, centring and closing
+
     # ------------------------------------------------------------- the machine
     def act(self, env) -> np.ndarray:  # noqa: ANN001 - a BCZEnv
         """One 10 Hz action of the state machine (see the class docstring)."""
@@ -421,7 +502,59 @@ class PickPlaceExpert(Expert):
     def _go(self, phase: str) -> None:
         self.phase, self.timer, self.stall, self.last_grip = phase, 0, 0, None
 
+    # ------------------------------------------------------------- the resumed machine's funnels
+    def _funnel_grasp(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        """``approach`` and ``descend`` as one smooth law of the state (the resumed machine, chapter 3).
+
+        The hand heads for the grasp point; the height it may go down to
+        grows with its horizontal error (a funnel), so a hand that is off by a
+        centimetre hovers and centres instead of switching to "rise and
+        re-approach". It closes once within 6 mm of the grasp point.
+        """
+        plan = self._grasp(env, state)
+        obj = state.objects[self.placement.obj]
+        g = self.grip_pos(env)
+        pre = closure_for_opening(plan.opening)
+        err_xy = float(np.linalg.norm(_xy(g) - _xy(plan.point)))
+        if float(np.linalg.norm(g - plan.point)) < 0.006 or (err_xy < 0.006 and self.opening(env) < plan.opening - 0.01
+                                                             and g[2] < plan.point[2] + 0.01):
+            self._go("close")
+            return self.still(1.0)
+        over_top = top_z(obj) + 0.012 + FINGERTIP_BELOW_GRIP  # fingertips clear of the object's top
+        lift = np.clip((err_xy - 0.006) / 0.008, 0.0, 1.0) * max(0.0, over_top - plan.point[2])
+        z = plan.point[2] + lift + min(self.operator.approach_height, 1.5 * max(0.0, err_xy - 0.014))
+        if err_xy > 0.03:  # far: clear the obstacles on the way
+            safe = obstacle_top(state, g, plan.point, 0.05, (self.placement.obj,)) + CLEAR_HAND + FINGERTIP_BELOW_GRIP
+            z = max(z, safe)
+        goal = np.r_[_xy(plan.point), z]
+        near = err_xy < 0.03 and abs(g[2] - plan.point[2]) < 0.05
+        speed = min(self.operator.speed, LOW_SPEED) if near else None
+        if self.opening(env) < plan.opening - 0.01:  # closed on nothing: open first, rising a little
+            goal = np.r_[_xy(g), max(g[2], over_top)]
+        return self.toward(env, goal, pre, speed=speed, rotation=self.turn_to(env, plan.yaw))
+
+    def _funnel_place(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        """``carry`` and ``lower`` as one smooth law: the allowed height falls as the held object centres
+        over its goal; released once it is down on the goal (the resumed machine, chapter 3)."""
+        if not self._holding(env, state):
+            return self._drop_and_retry(env)
+        held = state.objects[self.placement.obj]
+        g = self.grip_pos(env)
+        xy_goal, _, release = self._goal_of(state, held)
+        ref = self._reference(env, held)
+        err = float(np.linalg.norm(xy_goal - ref))
+        if self._at_goal(state, held):
+            self._go("release")
+            return self.still(self._release_closure())
+        z_low = max(g[2] - (lowest_z(held) - release), self._lowest_grip(state, held, g))
+        z = z_low + float(np.clip((err - 0.006) / 0.014, 0.0, 1.0)) * max(0.0, self._cruise - z_low)
+        goal = np.r_[_xy(g) + xy_goal - ref, z]
+        speed = self.operator.speed if err > 0.06 else min(self.operator.speed, LOW_SPEED)
+        return self.toward(env, goal, 1.0, speed=speed, rotation=self.turn_to(env, self._carry_yaw))
+
     def _approach(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.reactive:
+            return self._funnel_grasp(env, state)
         plan = self._grasp(env, state)
         g = self.grip_pos(env)
         pre = closure_for_opening(plan.opening)
@@ -439,6 +572,8 @@ class PickPlaceExpert(Expert):
         return self._free(env, goal, pre, plan.yaw)
 
     def _descend(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.reactive:
+            return self._funnel_grasp(env, state)
         plan = self._grasp(env, state)
         g = self.grip_pos(env)
         pre = closure_for_opening(plan.opening)
@@ -478,10 +613,12 @@ class PickPlaceExpert(Expert):
         if g[2] > cruise - 0.01:
             self._carry_yaw = self._carry_turn(env, state, held)
             self._go("carry")
-        return self._free(env, np.r_[_xy(self._lift_from), cruise + 0.01], 1.0, None,
-                          speed=min(self.operator.speed, 0.8))
+        up_from = _xy(g) if self.reactive else _xy(self._lift_from)  # resumed: straight up from here
+        return self._free(env, np.r_[up_from, cruise + 0.01], 1.0, None, speed=min(self.operator.speed, 0.8))
 
     def _carry(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.reactive and self.placement.target is not None:
+            return self._funnel_place(env, state)
         if not self._holding(env, state):
             return self._drop_and_retry(env)
         held = state.objects[self.placement.obj]
@@ -503,6 +640,8 @@ class PickPlaceExpert(Expert):
         return _xy(held.pos)
 
     def _lower(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        if self.reactive and self.placement.target is not None:
+            return self._funnel_place(env, state)
         if not self._holding(env, state):
             return self._drop_and_retry(env)
         p = self.placement

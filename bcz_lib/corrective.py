@@ -1,0 +1,119 @@
+"""Corrective labels: DART demonstrations and DAgger with the scripted supervisor (chapter 3; paper §4, App. B).
+
+A behaviour-cloned policy is only ever taught on the expert's states; its own
+small errors take it to states no demonstration visits, where nobody told it
+what to do. Two classic cures both need a supervisor that labels *any* state
+(:class:`bcz_lib.oracle.Oracle`):
+
+* **DART** (Laskey et al. 2017): while demonstrating, the operator's executed
+  action is perturbed (here Gaussian noise on the translation, a fresh scale
+  per episode), so the recording wanders off the ideal path and back; every
+  recorded state is labelled with the oracle's clean action, so the data
+  contains the *corrections*.
+* **DAgger** (Ross et al. 2011): the policy drives, the oracle labels the states
+  it visits, the data is aggregated and the policy retrained. A β-mixture lets
+  the oracle drive a share of the steps, which keeps early rollouts near states
+  that can still be recovered. States after the task object has been lost (a
+  pick's object tipped over) are not recorded: they teach nothing about the
+  task and crowd out the states that matter. This is the non-gated cousin of
+  the paper's HG-DAgger (chapter 5), where a human decides when to take over.
+
+:func:`oracle_episode` runs one episode of either kind and returns what it
+recorded: the policy's inputs (state features, or camera images) and the
+oracle's 10-step trajectory labels with their masks.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bcz_lib.labels import TRAJECTORY_LENGTH
+from bcz_lib.oracle import Oracle
+from bcz_lib.sim.env import make_env
+from bcz_lib.state_policy import state_features
+
+LOST_TILT = 0.3  # radians: a picked object tipped this far over is lost (recording stops)
+PICK_SKILLS = ("grasp", "pick-place", "stack")
+
+Driver = Callable[[dict, np.ndarray], np.ndarray]  # (observation, state features) -> action
+
+
+@dataclass
+class Recording:
+    """What one episode recorded: inputs and oracle labels, one row per labelled state."""
+
+    success: bool
+    steps: int
+    features: list[np.ndarray] = field(default_factory=list)  # state features (the state policy's input)
+    images: list[np.ndarray] = field(default_factory=list)  # camera images (the pixel policy's input)
+    trajectories: list[np.ndarray] = field(default_factory=list)  # (10, 7) oracle labels
+    masks: list[np.ndarray] = field(default_factory=list)  # (10,) which rows are valid
+    oracle_steps: int = 0  # steps the oracle drove (all of them in a demonstration)
+
+    @property
+    def labels(self) -> np.ndarray:
+        """(S, 7) step-0 labels."""
+        return np.array([t[0] for t in self.trajectories], np.float32).reshape(-1, 7)
+
+
+def object_lost(env, initial_tilt: float) -> bool:  # noqa: ANN001
+    """True when a pick task's object has tipped over (its tilt grew by more than :data:`LOST_TILT`)."""
+    if env.task.skill not in PICK_SKILLS or not env.task.objects:
+        return False
+    return env.world_state().objects[env.task.objects[0]].tilt - initial_tilt > LOST_TILT
+
+
+def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | str = 1,
+                   driver: Driver | None = None, beta: float = 0.0, noise: float = 0.0,
+                   rng: np.random.Generator | None = None, images: bool = False, image_size: int = 64,
+                   trajectory_length: int = TRAJECTORY_LENGTH, camera=None) -> Recording:  # noqa: ANN001
+    """One episode labelled by the oracle at every state (see the module docstring).
+
+    ``driver=None`` is a demonstration: the oracle's own action is executed,
+    plus N(0, ``noise``) metres on each translation axis (DART). With a
+    ``driver`` (DAgger), the driver's action is executed, except on a
+    ``beta`` share of the steps where the oracle's is. ``images`` records the
+    camera frames at ``image_size`` (for a pixel policy) as well as the state
+    features.
+    """
+    rng = np.random.default_rng(seed) if rng is None else rng
+    env = make_env(task, distractors=distractors, robot=robot, seed=seed, render_images=images,
+                   image_size=image_size, camera=camera)
+    try:
+        obs, _ = env.reset(seed=seed)
+        oracle = Oracle(env)
+        start_tilt = env.world_state().objects[env.task.objects[0]].tilt if env.task.objects else 0.0
+        rec = Recording(False, 0)
+        recording = True
+        for t in range(env.max_steps):
+            traj, mask = oracle.trajectory(env, trajectory_length)
+            feats = state_features(env)
+            recording = recording and not object_lost(env, start_tilt)
+            if recording and mask[0]:
+                rec.features.append(feats)
+                rec.trajectories.append(traj)
+                rec.masks.append(mask)
+                if images:
+                    rec.images.append(obs["image"].copy())
+            expert_action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)
+            if driver is None or rng.random() < beta:
+                action = expert_action.copy()
+                rec.oracle_steps += 1
+            else:
+                action = np.asarray(driver(obs, feats), np.float64).copy()
+            if noise:
+                action[:3] += rng.normal(0.0, noise, 3)
+            obs, _, term, trunc, info = env.step(action)
+            rec.success |= bool(info["success"])
+            if term or trunc:
+                break
+        rec.steps = t + 1
+        return rec
+    finally:
+        env.close()
+
+
+__all__ = ["LOST_TILT", "Recording", "object_lost", "oracle_episode"]

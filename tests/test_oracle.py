@@ -1,0 +1,123 @@
+"""Tests of the oracle that labels any state, DART/DAgger episodes and the state policy (chapter 3-4; App. C).
+
+The oracle's labels are App. C's: on the states of an episode the resumed expert
+drives, they match :func:`bcz_lib.labels.labels_for_episode` on the recording
+(except at the few timer-driven phase switches); executed one step at a time
+they solve the task, also under DART noise; the same state always gets the
+same label (the property a learner needs).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from bcz_lib.corrective import oracle_episode  # noqa: E402
+from bcz_lib.labels import labels_for_episode  # noqa: E402
+from bcz_lib.oracle import Oracle, compose  # noqa: E402
+from bcz_lib.sim.env import make_env  # noqa: E402
+from bcz_lib.state_policy import StatePolicy, state_features, train_state_policy  # noqa: E402
+
+TASK = "place the bottle in the ceramic bowl"
+
+
+def _expert_run(seed: int) -> tuple[dict, list, bool]:
+    """An episode driven by the resumed expert's own machine, its recording and the oracle's label per state."""
+    env = make_env(TASK, distractors=1, robot=0, seed=seed, render_images=False)
+    obs, _ = env.reset(seed=seed)
+    oracle = Oracle(env)
+    expert = copy.copy(oracle.expert)
+    expert.resume(env)
+    rec = {k: [] for k in ("ee_pos", "ee_quat", "gripper", "joints", "actions")}
+    labels, info = [], {"success": False}
+    for _ in range(env.max_steps):
+        labels.append(oracle.label(env))
+        for k in ("ee_pos", "ee_quat", "gripper", "joints"):
+            rec[k].append(np.asarray(obs[k], float))
+        action = expert.act(env)
+        rec["actions"].append(np.asarray(action, float))
+        obs, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+    for k in ("ee_pos", "ee_quat", "gripper", "joints"):
+        rec[k].append(np.asarray(obs[k], float))
+    env.close()
+    episode = {k: np.array(v) for k, v in rec.items()}
+    episode["gripper"] = episode["gripper"][:, 0]
+    return episode, labels, bool(info["success"])
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_oracle_reproduces_the_recorded_labels(seed: int) -> None:
+    episode, labels, success = _expert_run(seed)
+    assert success
+    targets = labels_for_episode(episode)
+    pairs = [(lab, targets.action[i]) for i, lab in enumerate(labels) if lab is not None and targets.keep[i]]
+    assert len(pairs) > 20
+    agree = [np.abs(a[:3] - b[:3]).max() < 1e-3 and abs(a[6] - b[6]) < 1e-3 for a, b in pairs]
+    assert np.mean(agree) >= 0.8, f"only {np.mean(agree):.0%} of the recorded labels reproduced"
+
+
+def test_the_same_state_gets_the_same_label() -> None:
+    env = make_env(TASK, distractors=1, robot=0, seed=3, render_images=False)
+    env.reset(seed=3)
+    oracle = Oracle(env)
+    for _ in range(6):
+        env.step(oracle.label(env))
+    first, again = oracle.trajectory(env), oracle.trajectory(env)
+    np.testing.assert_array_equal(first[0], again[0])
+    np.testing.assert_array_equal(first[1], again[1])
+    assert first[1][0]  # it has something to do
+    env.close()
+
+
+def test_oracle_executed_step_by_step_solves_the_task_under_noise() -> None:
+    wins = [oracle_episode(TASK, s, noise=0.008).success for s in (11, 12, 13)]
+    assert all(wins)
+
+
+def test_dart_episode_records_clean_labels_of_noisy_states() -> None:
+    rec = oracle_episode(TASK, 5, noise=0.01, rng=np.random.default_rng(0))
+    assert rec.success and len(rec.features) == len(rec.trajectories) == len(rec.masks) > 20
+    assert rec.oracle_steps == rec.steps
+    assert np.abs(rec.labels[:, :3]).max() <= 0.1 + 1e-6  # commanded sums of at most two full steps
+
+
+def test_compose_adds_translations_and_keeps_the_last_gripper() -> None:
+    a = np.array([0.01, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0])
+    b = np.array([0.0, 0.02, 0.0, 0.0, 0.0, 0.1, 1.0])
+    out = compose([a, b])
+    np.testing.assert_allclose(out[:3], [0.01, 0.02, 0.0])
+    np.testing.assert_allclose(out[3:6], [0.0, 0.0, 0.2], atol=1e-9)
+    assert out[6] == 1.0
+
+
+def test_state_policy_fits_and_acts_with_an_open_or_closed_gripper() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(256, 5)).astype(np.float32)
+    y = np.zeros((256, 7), np.float32)
+    y[:, 0] = 0.02 * np.tanh(x[:, 0])
+    y[:, 6] = (x[:, 1] > 0).astype(np.float32)
+    fit = train_state_policy(x, y, steps=300, seed=0)
+    assert isinstance(fit.policy, StatePolicy) and fit.final_loss < 0.2
+    acts = np.array([fit.policy.act(v) for v in x[:64]])
+    assert set(np.unique(acts[:, 6])) <= {0.0, 1.0}
+    assert np.mean(acts[:, 6] == y[:64, 6]) > 0.9
+    assert np.corrcoef(acts[:, 0], y[:64, 0])[0, 1] > 0.9
+    with pytest.raises(ValueError, match="features"):
+        train_state_policy(x, y[:10])
+
+
+def test_state_features_have_a_fixed_size_across_layouts() -> None:
+    sizes = set()
+    for seed in (0, 1):
+        env = make_env(TASK, distractors=1, robot=0, seed=seed, render_images=False)
+        env.reset(seed=seed)
+        sizes.add(state_features(env).shape)
+        env.close()
+    assert len(sizes) == 1
