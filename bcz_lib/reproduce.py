@@ -343,6 +343,11 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch3_label_retrace.json",),
           lambda: [("bench", "labels", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--episodes", "42",
                     "--out", "data/results/ch3_label_retrace.json")], minutes=2),
+    Stage("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART demos, "
+                               "4 DAgger rounds, 50 fresh layouts (chapter 4)",
+          ("data/results/ch4_bench_learn_state.json",),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "state",
+                    "--out", "data/results/ch4_bench_learn_state.json")], minutes=15),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)
       for c in ("language", "onehot")),

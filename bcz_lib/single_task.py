@@ -3,23 +3,26 @@
 The paper checked its learner in simulation on one task, "place the bottle in
 the ceramic bowl": 97.2 % with 37 demonstrations in a fixed scene, 56 % with 40
 over random layouts. This module runs that protocol on the book's simulator,
-robot variant 0 and one distractor, from nothing:
+robot variant 0 and one distractor, from nothing, in three arms:
+
+* ``state``: the perception-free policy of :mod:`bcz_lib.state_policy`, random layouts;
+* ``random``: the book's FiLM ResNet-18 on camera images, random layouts;
+* ``fixed``: the same on one layout (App. B's fixed scene).
+
+Each arm:
 
 1. **Demonstrations** (:func:`bcz_lib.corrective.oracle_episode`): ``demos``
-   episodes on layouts drawn from ``seed``, driven by the oracle with DART noise
-   (a fresh scale per episode, uniform in 0..``noise``), every state labelled by
-   the oracle. Failed demonstrations are dropped, as in the paper's collection.
-2. **DAgger iterations**: ``iterations`` rounds of ``dagger_episodes`` episodes in
-   which the latest policy drives (the oracle takes a ``beta`` share of the
-   steps); every visited state before the object is lost is labelled by the
-   oracle and aggregated; the policy is retrained from scratch on the aggregate.
-   The states they add are the ``corrective_states`` of the result.
-3. **Evaluation**: ``episodes`` fresh layouts from a generator disjoint from the
-   training ones, the policy alone; success with its Wilson interval.
-
-The arm built so far is ``state`` (the perception-free policy of
-:mod:`bcz_lib.state_policy`); the pixel arms ``fixed`` and ``random`` of the
-issue are still to come (chapter 4 says so).
+   episodes driven by the oracle with DART noise (a fresh scale per episode,
+   uniform in 0..``noise``), every state labelled by the oracle. Failed
+   demonstrations are dropped, as in the paper's collection.
+2. **DAgger rounds**: ``iterations`` rounds of ``dagger_episodes`` episodes in
+   which the latest policy drives and the oracle takes a share ``beta`` of the
+   steps, shrinking by ``beta_decay`` each round; every visited state before the
+   object is lost is labelled by the oracle and aggregated, and the policy is
+   refitted. The states they add are the ``corrective_states`` of the result.
+3. **Evaluation**: ``episodes`` layouts the training never saw (random arms) or
+   the fixed layout from a jittered arm start (fixed arm), the policy alone
+   driving; success with its Wilson interval and how the failures failed.
 """
 
 from __future__ import annotations
@@ -30,9 +33,9 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from bcz_lib.corrective import Recording, oracle_episode
+from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import wilson_interval
-from bcz_lib.state_policy import StatePolicy, state_features, train_state_policy
+from bcz_lib.state_policy import state_features, train_state_policy
 
 TASK = "place the bottle in the ceramic bowl"
 EVAL_STREAM = 99_999  # evaluation layouts come from this generator, never from a training seed's
@@ -46,8 +49,12 @@ class Recipe:
     noise: float = 0.01  # DART: per-episode std of the executed translation noise is uniform in 0..noise, metres
     iterations: int = 4  # DAgger rounds after the demonstrations
     dagger_episodes: int = 20
-    beta: float = 0.5  # share of DAgger steps the oracle drives
-    steps: int = 4000  # training steps per fit (batch 256)
+    beta: float = 0.5  # share of DAgger steps the oracle drives in the first round
+    beta_decay: float = 0.5  # ... multiplied by this every round (the policy drives more and more alone)
+    steps: int = 4000  # state policy: training steps per fit (batch 256)
+    pixel_steps: int = 4000  # pixel policy: training steps on the demonstrations (batch 32)
+    pixel_finetune_steps: int = 1500  # pixel policy: fine-tuning steps after each DAgger round
+    width: int = 16  # pixel policy: channels of the first ResNet stage
     episodes: int = 50  # evaluation episodes
     robot: int = 0
     distractors: int = 1
@@ -70,66 +77,214 @@ def _stack(recs: list[Recording]) -> tuple[np.ndarray, np.ndarray]:
     return np.array(feats, np.float32), np.array(labels, np.float32)
 
 
-def evaluate_state_policy(policy: StatePolicy, seeds: list[int], recipe: Recipe, task: str = TASK,
-                          progress: bool = True) -> list[bool]:
-    """Closed-loop success of ``policy`` on each layout of ``seeds`` (the policy alone drives)."""
+def failure_kind(lifted: float, tipped: bool) -> str:
+    """How an unsuccessful pick episode failed: ``tipped`` (the object fell over before it was ever lifted),
+    ``dropped`` (lifted, then lost) or ``missed`` (neither: never picked, or placed wrong)."""
+    if tipped and lifted < LIFTED:
+        return "tipped"
+    if lifted >= LIFTED:
+        return "dropped"
+    return "missed"
+
+
+LIFTED = 0.05  # metres: an object raised this far above its start was picked up
+START_JITTER_STEPS = 3  # fixed-scene episodes start after this many random arm moves (else all would be equal)
+START_JITTER = 0.015  # metres, std per axis of each of those moves
+
+
+def jitter_start(env, rng: np.random.Generator) -> None:  # noqa: ANN001
+    """Move the arm a few random steps from home (the fixed arm's episodes differ only by this)."""
+    for _ in range(START_JITTER_STEPS):
+        env.step(np.r_[rng.normal(0.0, START_JITTER, 3), 0.0, 0.0, 0.0, 0.0])
+
+
+def evaluate_arm(act, seeds: list[int], recipe: Recipe, task: str = TASK, *, images: bool = False,  # noqa: ANN001
+                 jitter: bool = False, camera=None, progress: bool = True) -> list[dict]:  # noqa: ANN001
+    """Closed-loop episodes on each layout of ``seeds``, ``act(observation, features)`` alone driving.
+
+    One record per episode: ``success``, and for a failure its :func:`failure_kind`. ``jitter``
+    starts each episode after :func:`jitter_start` (seeded by the episode's index).
+    """
     from bcz_lib.sim.env import make_env
 
-    wins = []
-    for s in tqdm(seeds, desc="evaluate", disable=not progress, leave=False):
-        env = make_env(task, distractors=recipe.distractors, robot=recipe.robot, seed=s, render_images=False)
+    records = []
+    for i, s in enumerate(tqdm(seeds, desc="evaluate", disable=not progress, leave=False)):
+        env = make_env(task, distractors=recipe.distractors, robot=recipe.robot, seed=s, render_images=images,
+                       image_size=RENDER_SIZE, camera=camera)
         try:
-            env.reset(seed=s)
-            ok = False
-            for _ in range(env.max_steps):
-                _, _, term, trunc, info = env.step(policy.act(state_features(env)))
+            obs, _ = env.reset(seed=s)
+            if jitter:
+                jitter_start(env, np.random.default_rng([s, i]))
+                obs = env._obs()
+            name = env.task.objects[0]
+            start = env.world_state().objects[name]
+            ok, lifted, tipped = False, 0.0, False
+            for _ in range(env.max_steps - env.steps):
+                obs, _, term, trunc, info = env.step(act(obs, state_features(env)))
+                now = env.world_state().objects[name]
+                lifted = max(lifted, float(now.pos[2] - start.pos[2]))
+                tipped |= now.tilt - start.tilt > LOST_TILT
                 ok |= bool(info["success"])
                 if term or trunc:
                     break
         finally:
             env.close()
-        wins.append(ok)
-    return wins
+        records.append({"seed": s, "success": ok, "failure": None if ok else failure_kind(lifted, tipped)})
+    return records
 
 
-def run_state_arm(seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True) -> dict:
-    """The ``state`` arm of ``bcz bench learn`` (see the module docstring); a JSON-able result."""
+ARMS = ("fixed", "random", "state")
+
+
+def _inputs(recs: list[Recording], pixels: bool) -> tuple:
+    if pixels:
+        return (np.array([im for r in recs for im in r.images], np.uint8),
+                np.array([t for r in recs for t in r.trajectories], np.float32),
+                np.array([m for r in recs for m in r.masks], bool))
+    return _stack(recs)
+
+
+def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: ANN001, ANN202
+    if arm == "state":
+        return train_state_policy(*data, steps=recipe.steps, seed=seed)
+    steps = recipe.pixel_steps if init is None else recipe.pixel_finetune_steps
+    return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init)
+
+
+def _actor(arm: str, policy):  # noqa: ANN001, ANN202
+    if arm == "state":
+        return lambda obs, feats: policy.act(feats)
+    return lambda obs, feats: pixel_action(policy, obs["image"])
+
+
+def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True) -> dict:
+    """One arm of ``bcz bench learn`` (see the module docstring); a JSON-able result.
+
+    ``state``: the perception-free policy; ``random``: the pixel policy, random layouts; ``fixed``:
+    the pixel policy, every demonstration, DAgger round and evaluation episode on one layout (the
+    episodes differ by DART noise, the oracle's share of DAgger steps, and :func:`jitter_start` in
+    evaluation). The state policy predicts the step-0 action only, so its oracle labels one step
+    per state; the pixel policy learns the 10-step trajectory (§5.3). DAgger retrains the state
+    policy from scratch (a minute) and fine-tunes the pixel policy on the aggregate.
+    """
+    from bcz_lib.sim.render import Camera
+
+    if arm not in ARMS:
+        raise ValueError(f"unknown arm {arm!r}; the arms are {', '.join(ARMS)}")
+    pixels, fixed = arm != "state", arm == "fixed"
+    length = 10 if pixels else 1
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    demos = []
-    for s in tqdm(layout_seeds(seed, recipe.demos), desc="demonstrations", disable=not progress, leave=False):
-        rec = oracle_episode(task, s, robot=recipe.robot, distractors=recipe.distractors,
-                             noise=recipe.noise * float(rng.random()), rng=rng)
-        if rec.success:
-            demos.append(rec)
-    x, y = _stack(demos)
-    demo_states = len(x)
-    fit = train_state_policy(x, y, steps=recipe.steps, seed=seed)
-    history = []
-    dagger_seeds = layout_seeds(seed + 1, recipe.iterations * recipe.dagger_episodes)
-    aggregated: list[Recording] = list(demos)
-    for it in range(recipe.iterations):
-        policy = fit.policy
-        batch = dagger_seeds[it * recipe.dagger_episodes:(it + 1) * recipe.dagger_episodes]
-        recs = [oracle_episode(task, s, robot=recipe.robot, distractors=recipe.distractors,
-                               driver=lambda obs, f: policy.act(f), beta=recipe.beta, rng=rng)
-                for s in tqdm(batch, desc=f"DAgger {it + 1}/{recipe.iterations}", disable=not progress, leave=False)]
-        aggregated += recs
-        history.append({"iteration": it + 1, "states": sum(len(r.features) for r in recs),
-                        "rollout_success": sum(r.success for r in recs), "rollouts": len(recs)})
-        x, y = _stack(aggregated)
-        fit = train_state_policy(x, y, steps=recipe.steps, seed=seed + it + 1)
-    train_s = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    wins = evaluate_state_policy(fit.policy, evaluation_seeds(recipe.episodes), recipe, task, progress)
+    camera = Camera() if pixels else None
+    try:
+        kw = dict(robot=recipe.robot, distractors=recipe.distractors, rng=rng, images=pixels,
+                  image_size=RENDER_SIZE, trajectory_length=length, camera=camera)
+        train_seeds = layout_seeds(seed, 1) * recipe.demos if fixed else layout_seeds(seed, recipe.demos)
+        demos = [r for r in (oracle_episode(task, s, noise=recipe.noise * float(rng.random()), **kw)
+                             for s in tqdm(train_seeds, desc=f"{arm}: demonstrations", disable=not progress,
+                                           leave=False)) if r.success]
+        if not demos:
+            raise RuntimeError(f"no demonstration of {task!r} succeeded; the oracle cannot solve these layouts")
+        demo_states = sum(len(r.trajectories) for r in demos)
+        fit = _fit(arm, _inputs(demos, pixels), recipe, seed)
+        history = []
+        n = recipe.iterations * recipe.dagger_episodes
+        dagger_seeds = layout_seeds(seed, 1) * n if fixed else layout_seeds(seed + 1, n)
+        aggregated: list[Recording] = list(demos)
+        for it in range(recipe.iterations):
+            act = _actor(arm, fit.policy)
+            batch = dagger_seeds[it * recipe.dagger_episodes:(it + 1) * recipe.dagger_episodes]
+            beta = recipe.beta * recipe.beta_decay ** it
+            recs = [oracle_episode(task, s, driver=act, beta=beta, **kw)
+                    for s in tqdm(batch, desc=f"{arm}: DAgger {it + 1}/{recipe.iterations}", disable=not progress,
+                                  leave=False)]
+            aggregated += recs
+            history.append({"iteration": it + 1, "beta": beta, "states": sum(len(r.trajectories) for r in recs),
+                            "rollout_success": sum(r.success for r in recs), "rollouts": len(recs),
+                            "train_loss_before": fit.final_loss})
+            fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
+                       init=fit.policy if pixels else None)
+        train_s = time.perf_counter() - t0
+        t1 = time.perf_counter()
+        eval_seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
+        episodes = evaluate_arm(_actor(arm, fit.policy), eval_seeds, recipe, task, images=pixels, jitter=fixed,
+                                camera=camera, progress=progress)
+    finally:
+        if camera is not None:
+            camera.close()
+    wins = [e["success"] for e in episodes]
+    failures = {kind: sum(e["failure"] == kind for e in episodes) for kind in ("tipped", "dropped", "missed")}
     k = int(sum(wins))
     lo, hi = wilson_interval(k, len(wins))
+    states = sum(len(r.trajectories) for r in aggregated)
     return {"success": k / len(wins), "successes": k, "episodes": len(wins), "wilson_low": lo, "wilson_high": hi,
             "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
-            "corrective_states": len(x) - demo_states, "final_loss": fit.final_loss, "dagger": history,
-            "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
-            "recipe": asdict(recipe), "seed": seed, "task": task}
+            "corrective_states": states - demo_states, "final_loss": fit.final_loss, "dagger": history,
+            "failures": failures, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
+            "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
 
 
-__all__ = ["EVAL_STREAM", "Recipe", "TASK", "evaluate_state_policy", "evaluation_seeds", "layout_seeds",
-           "run_state_arm"]
+# --------------------------------------------------------------------------- the pixel arms
+RENDER_SIZE = 72  # the camera renders at this side for training and evaluation alike (the policy sees 64 px)
+
+
+@dataclass
+class PixelFit:
+    """A trained pixel :class:`~bcz_lib.policy.Policy` for one task and how its training went."""
+
+    policy: object
+    final_loss: float
+    steps: int
+    states: int
+
+
+def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.ndarray, *, steps: int,
+                       width: int = 16, image_size: int = 64, batch: int = 32, lr: float = 1e-3, seed: int = 0,
+                       init: object | None = None) -> PixelFit:
+    """Fit the book's FiLM ResNet-18 (chapter 4) to one task's images and 10-step oracle labels.
+
+    The recipe of chapter 4 (App. D's loss :func:`bcz_lib.policy.bc_loss`, crop and photometric
+    augmentation, Adam with a cosine schedule) with a constant task embedding (one task).
+    ``init``: a policy to continue from (DAgger fine-tunes rather than retraining).
+    """
+    import copy
+
+    import torch
+
+    from bcz_lib.augment import augment_batch
+    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, normalize_actions
+
+    torch.manual_seed(seed)
+    model = copy.deepcopy(init) if init is not None else Policy(PolicyConfig(width=width, image_size=image_size,
+                                                                           embedding_dim=1))
+    model.train()
+    aug = model.config.augment_config()
+    imgs = torch.from_numpy(np.ascontiguousarray(images))
+    targets = torch.from_numpy(normalize_actions(trajectories))
+    valid = torch.from_numpy(np.asarray(masks, bool))
+    opt = torch.optim.Adam(model.parameters(), lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
+    gen = torch.Generator().manual_seed(seed)
+    z = torch.ones(batch, 1)
+    loss = torch.zeros(())
+    for _ in tqdm(range(steps), desc="train", leave=False, mininterval=5):
+        idx = torch.randint(0, len(imgs), (batch,), generator=gen)
+        x = augment_batch(imgs[idx], aug, train=True, generator=gen)
+        loss = bc_loss(model(x, z), targets[idx], valid[idx])["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    model.eval()
+    return PixelFit(model, float(loss.detach()), steps, len(imgs))
+
+
+def pixel_action(policy, image: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    """The pixel policy's executed action: its first predicted step, the gripper closed or open (never half)."""
+    action = policy.act(image, np.ones(1, np.float32)).astype(np.float64)
+    action[6] = 1.0 if action[6] > 0.5 else 0.0
+    return action
+
+
+__all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "evaluate_arm", "evaluation_seeds",
+           "failure_kind", "jitter_start", "layout_seeds", "pixel_action", "run_arm", "train_pixel_policy"]

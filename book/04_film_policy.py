@@ -455,6 +455,86 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 # paper (52% vs 45%), but here at 0% (the first policies) and 5% and 15% (the best ones).
 
 # %% [markdown]
+# ## Why cloning the experts failed, and a supervisor that labels any state (App. B, DART, DAgger)
+#
+# The scripted experts succeed on every task, yet every policy above fails most episodes.
+# Before buying more demonstrations, we measured *what the policy does on its own states
+# against what the expert would do there*. On the expert's states the policy's first step
+# is off by 0.9 cm; once it drives, by 4.2 cm: it drifts to states no demonstration
+# visits. The usual cure is a supervisor that labels those states too, and the project
+# had none: the recording expert is a state machine (approach, descend, close, lift, ...)
+# whose next action depends on its *hidden* phase, timers and memories, not only on what
+# the scene shows. Asked about a state the policy reached, it answered from the phase it
+# happened to be in, so the same state got different labels, and near the grasp its
+# rules switched sharply ("off by 1.2 cm: rise and start over").
+#
+# `bcz_lib.oracle.Oracle` fixes both. It copies the simulator into a shadow copy,
+# *resumes* the expert there from the world state alone
+# (`PickPlaceExpert.resume`: placed, held, at the grasp point, ...), rolls it forward
+# until the arm moves (App. C's adaptive rule) and returns the commanded-pose difference,
+# the same label chapter 3 computes on a recording. The resumed expert grasps and places
+# through *funnels*: the height the hand may go down to grows smoothly with its
+# horizontal error, so a hand that is off by a centimetre hovers and centres instead of
+# switching plans. One state, one label. Executed step by step it solves the task, also
+# with noise on every step:
+
+# %%
+from bcz_lib.corrective import oracle_episode
+
+demo = oracle_episode("place the bottle in the ceramic bowl", seed=11, noise=0.008)
+print(f"oracle, 8 mm of noise per step: success {demo.success} in {demo.steps} steps, "
+      f"{len(demo.features)} labelled states")
+assert demo.success
+
+# %% [markdown]
+# With it, the two classic recipes for corrective data become possible
+# (`bcz_lib.corrective`): **DART** demonstrations, where the executed action is perturbed
+# and every state keeps the oracle's clean label, and **DAgger**, where the policy drives,
+# the oracle labels what it visits (the oracle drives half the steps, β = 0.5), and the
+# policy is retrained on the aggregate. States after the bottle has tipped over are not
+# recorded.
+#
+# To see the control problem without the perception problem, `bcz_lib.state_policy`
+# trains a *perception-free* policy: an MLP on the gripper's and objects' poses, with the
+# same labels, trained in about a minute. `bcz bench learn` runs App. B's protocol on it
+# from nothing: 40 oracle-labelled DART demonstrations, 4 DAgger rounds of 20 episodes,
+# then 50 fresh layouts (robot 0, 1 distractor), and prints the result below.
+#
+# On the way there (the issue's closing note has the measured table), three things
+# mattered, each measured as one change on the same layouts: the resumed expert's funnels,
+# DART noise in the demonstrations, and how DAgger aggregates. DAgger on *every* visited state made the policy worse: most of what a
+# failing policy visits is a tipped bottle, and fitting those states crowded out the ones
+# that matter. Letting the oracle drive half the steps and dropping the states after the
+# bottle tipped turned DAgger from a loss into the largest gain. A bigger network fitted
+# every state to a millimetre and was no better in closed loop: what is left is not a
+# lack of capacity.
+
+# %%
+learn = artifacts.load_result("ch4_bench_learn_state")["state"]
+print(f"bcz bench learn, state arm (seed {learn['seed']}): {learn['successes']}/{learn['episodes']} "
+      f"= {learn['success']:.0%} [{learn['wilson_low']:.0%}, {learn['wilson_high']:.0%}] with "
+      f"{learn['demos']} demonstrations and {learn['corrective_states']} corrective states "
+      f"({learn['train_s'] / 60:.0f} min to collect and train, {learn['eval_s'] / 60:.0f} min to evaluate)")
+for row in learn["dagger"]:
+    print(f"  DAgger round {row['iteration']}: {row['states']} states, "
+          f"{row['rollout_success']}/{row['rollouts']} rollouts succeeded")
+print("regenerate:", artifacts.regenerate_command("data/results/ch4_bench_learn_state.json"))
+
+# %% [markdown]
+# App. B's bar for this protocol is 97% in a fixed scene and 56% over random layouts with
+# about 40 demonstrations; the issue's bar for the perception-free arm is 90%:
+
+# %%
+for name, bar in (("the paper's random layouts", 0.56), ("the perception-free bar", 0.90)):
+    verdict = "meets" if learn["wilson_low"] >= bar else ("reaches" if learn["success"] >= bar else "falls short of")
+    print(f"{learn['success']:.0%} {verdict} {name} ({bar:.0%})")
+
+# %% [markdown]
+# The pixel arms have not yet been rebuilt on the oracle: the policies earlier in this
+# chapter are still trained on the recording expert's demonstrations, and the chapter
+# will be re-measured once they are.
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (App. D) | this book |
