@@ -34,6 +34,9 @@ yours there):
   ``ratio_to_synthetic``, target >= 0.9 (chapter 3, see
   :func:`bcz_lib.dataset.bench_loader`).
 
+* ``bcz bench oracle --episodes 40`` -- the oracle of :mod:`bcz_lib.oracle`
+  executed one label at a time (optionally with ``--noise``): success per
+  task with its Wilson interval (chapter 3; target >= 95 %).
 * ``bcz bench learn --seed S`` -- App. B's single-task check end to end
   (:mod:`bcz_lib.single_task`): oracle-labelled DART demonstrations, DAgger
   rounds with the scripted supervisor, training, and evaluation on fresh
@@ -386,6 +389,68 @@ def _labels_main(args: argparse.Namespace) -> dict:
     return bench_main(args)
 
 
+def bench_oracle(tasks: list[str], episodes: int = 40, noise: float = 0.0, seed: int = 0,
+                 distractors: int | str = 1) -> dict:
+    """The oracle executed one label at a time (chapter 3): success per task over seeded layouts.
+
+    Every step executes only the oracle's App. C label for the current state
+    (plus N(0, ``noise``) metres per translation axis), as a perfect closed-loop
+    learner of those labels would.
+    """
+    _setup_gl()
+    from tqdm.auto import tqdm
+
+    from bcz_lib.corrective import oracle_episode
+    from bcz_lib.evaluate import wilson_interval
+
+    out: dict = {"episodes": episodes, "noise": noise, "seed": seed, "distractors": distractors, "tasks": {}}
+    rng = np.random.default_rng(seed)
+    for task in tasks:
+        seeds = [int(rng.integers(2**31 - 1)) for _ in range(episodes)]
+        t0 = time.perf_counter()
+        recs = [oracle_episode(task, s, robot=s % 12, distractors=distractors, noise=noise, trajectory_length=1)
+                for s in tqdm(seeds, desc=task[:40], leave=False)]
+        k = sum(r.success for r in recs)
+        lo, hi = wilson_interval(k, episodes)
+        out["tasks"][task] = {"success": k / episodes, "successes": k, "wilson_low": lo, "wilson_high": hi,
+                              "mean_steps": float(np.mean([r.steps for r in recs])),
+                              "wall_s": round(time.perf_counter() - t0, 1)}
+        print(f"{task}: {k}/{episodes} [{lo:.0%}, {hi:.0%}]", flush=True)
+    return out
+
+
+def _oracle_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tasks", nargs="+", default=[DEFAULT_TASK], help="task sentences (pick skills)")
+    p.add_argument("--episodes", type=int, default=40)
+    p.add_argument("--noise", type=float, default=0.0, help="std of executed translation noise, metres")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
+
+
+def _oracle_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.tasks import get_task
+
+    tasks = [get_task(t).sentence for t in args.tasks]
+    result = bench_oracle(tasks, args.episodes, args.noise, args.seed)
+    _write_result(args, result)
+    return result
+
+
+def _write_result(args: argparse.Namespace, result: dict) -> None:
+    """Write ``result`` with its command line and commit to ``args.out`` (atomically), if given."""
+    if not getattr(args, "out", None):
+        return
+    from bcz_lib.cli import command_line
+    from bcz_lib.evaluate import git_commit
+
+    record = {**result, "command": command_line(args), "commit": git_commit()}
+    os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+    tmp = args.out + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(record, f, indent=1)
+    os.replace(tmp, args.out)
+
+
 def _learn_args(p: argparse.ArgumentParser) -> None:
     from bcz_lib.single_task import ARMS, Recipe
 
@@ -426,16 +491,7 @@ def _learn_main(args: argparse.Namespace) -> dict:
               f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
               f"{r['corrective_states']} corrective states, failures {r['failures']}, "
               f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
-    if args.out:
-        from bcz_lib.cli import command_line
-        from bcz_lib.evaluate import git_commit
-
-        record = {**result, "command": command_line(args), "commit": git_commit()}
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(record, f, indent=1)
-        os.replace(tmp, args.out)
+    _write_result(args, result)
     return result
 
 
@@ -449,6 +505,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "experts": (_experts_args, _experts_main, "scripted experts: success rate and length per task (ch 2)"),
     "labels": (_labels_args, _labels_main, "demos replayed from their labels: success per labelling (ch 3)"),
     "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
+    "oracle": (_oracle_args, _oracle_main, "the oracle executed one App. C label at a time: success per task (ch 3)"),
     "learn": (_learn_args, _learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
 }
 

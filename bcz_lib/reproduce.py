@@ -343,6 +343,12 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch3_label_retrace.json",),
           lambda: [("bench", "labels", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--episodes", "42",
                     "--out", "data/results/ch3_label_retrace.json")], minutes=2),
+    Stage("oracle", "chapter 3's closed-loop label check: the oracle executed one App. C label per step, 40 "
+                    "episodes on each of three pick tasks",
+          ("data/results/ch3_oracle.json",),
+          lambda: [("bench", "oracle", "--episodes", "40", "--tasks", "place the bottle in the ceramic bowl",
+                    "place the pepper in the ceramic bowl", "pick up the ceramic cup",
+                    "--out", "data/results/ch3_oracle.json")], minutes=3),
     Stage("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART demos, "
                                "4 DAgger rounds, 50 fresh layouts (chapter 4)",
           ("data/results/ch4_bench_learn_state.json",),

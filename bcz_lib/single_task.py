@@ -50,7 +50,7 @@ class Recipe:
     iterations: int = 4  # DAgger rounds after the demonstrations
     dagger_episodes: int = 20
     beta: float = 0.5  # share of DAgger steps the oracle drives in the first round
-    beta_decay: float = 0.5  # ... multiplied by this every round (the policy drives more and more alone)
+    beta_decay: float = 1.0  # ... multiplied by this every round (< 1: the policy drives more and more alone)
     steps: int = 4000  # state policy: training steps per fit (batch 256)
     pixel_steps: int = 4000  # pixel policy: training steps on the demonstrations (batch 32)
     pixel_finetune_steps: int = 1500  # pixel policy: fine-tuning steps after each DAgger round

@@ -79,7 +79,7 @@ class StatePolicy(nn.Module):
         """The 7-D action to execute (metres, radians, closure 0 or 1) for one feature vector."""
         out = self(torch.as_tensor(features, dtype=torch.float32)[None])[0].numpy()
         action = out * ACTION_SCALE
-        action[6] = 1.0 if 1.0 / (1.0 + np.exp(-out[6])) > GRIP_THRESHOLD else 0.0
+        action[6] = 1.0 if out[6] > np.log(GRIP_THRESHOLD / (1.0 - GRIP_THRESHOLD)) else 0.0  # p > threshold
         return action
 
 

@@ -305,6 +305,48 @@ for name in LABELLINGS:
 #   depending on N"). Which labelling trains the better policy is measured in chapter 4.
 
 # %% [markdown]
+# ## Labels closed loop: an oracle that labels any state
+#
+# The replay above executes state $t$'s label at time $t$, *wherever the arm happens to
+# be by then*: once one label overshoots, every later label is applied to a state it was
+# not computed for, and the errors add up. So "about half the demonstrations retraced"
+# measures open-loop drift, not the labels. A policy acts closed loop: it sees the state
+# it is in. The fair test of a labelling is therefore closed loop too: at every step,
+# compute the label *of the current state* and execute only that.
+#
+# That needs a labeller for any state, and `bcz_lib.oracle.Oracle` is one. It copies the
+# simulator into a shadow copy, resumes the scripted expert there from the world state
+# alone (`PickPlaceExpert.resume` infers "placed", "held", "at the grasp point", ... from
+# what the scene shows, so it forgets the recording's hidden phase and timers), rolls it
+# forward until App. C's rule says the arm has moved, and returns the commanded-pose
+# difference: exactly the label `labels_for_episode` computes on a recording. The same
+# state always gets the same label, which is what a learner needs, and chapter 4's
+# corrective data (DART and DAgger) is built on it.
+
+# %%
+from bcz_lib import oracle
+from bcz_lib.sim.env import make_env
+
+env = make_env("place the bottle in the ceramic bowl", distractors=1, seed=11, render_images=False)
+env.reset(seed=11)
+supervisor = oracle.Oracle(env)
+steps = 0
+for steps in range(1, env.max_steps + 1):
+    label = supervisor.label(env)  # App. C's label of the state the arm is in now
+    *_, info = env.step(label)
+    if info["success"]:
+        break
+print(f"one oracle label per step: success {info['success']} after {steps} steps")
+assert info["success"]
+env.close()
+
+shipped_oracle = artifacts.load_result("ch3_oracle")
+for task, cell in shipped_oracle["tasks"].items():
+    print(f"shipped: {task!r}: {cell['successes']}/{shipped_oracle['episodes']} "
+          f"[{100 * cell['wilson_low']:.0f}%, {100 * cell['wilson_high']:.0f}%] closed loop")
+print("regenerate:", artifacts.regenerate_command("data/results/ch3_oracle.json"))
+
+# %% [markdown]
 # ## The 10-step open-loop trajectory
 #
 # Besides the current action the policy predicts the next ten, chained by the same rule

@@ -121,3 +121,37 @@ def test_state_features_have_a_fixed_size_across_layouts() -> None:
         sizes.add(state_features(env).shape)
         env.close()
     assert len(sizes) == 1
+
+
+def test_bench_learn_state_arm_runs_end_to_end_on_tiny_sizes() -> None:
+    from bcz_lib.single_task import Recipe, run_arm
+
+    recipe = Recipe(demos=2, iterations=1, dagger_episodes=1, steps=50, episodes=2)
+    r = run_arm("state", 0, recipe, progress=False)
+    for key in ("success", "wilson_low", "wilson_high", "demos", "corrective_states", "train_s", "eval_s"):
+        assert key in r
+    assert r["episodes"] == 2 and 0.0 <= r["wilson_low"] <= r["success"] <= r["wilson_high"] <= 1.0
+    assert r["demos"] == 2 and r["demo_states"] > 20 and r["corrective_states"] > 0
+    assert sum(r["failures"].values()) == 2 - r["successes"]
+    assert r["dagger"][0]["beta"] == recipe.beta
+
+
+def test_bench_learn_rejects_an_unknown_arm() -> None:
+    from bcz_lib.single_task import run_arm
+
+    with pytest.raises(ValueError, match="unknown arm 'pixels'; the arms are fixed, random, state"):
+        run_arm("pixels", 0)
+
+
+def test_fixed_arm_episodes_differ_only_by_the_jittered_start() -> None:
+    from bcz_lib.single_task import jitter_start
+
+    poses = []
+    for i in range(2):
+        env = make_env(TASK, distractors=1, robot=0, seed=4, render_images=False)
+        env.reset(seed=4)
+        jitter_start(env, np.random.default_rng([4, i]))
+        poses.append((env.data.site_xpos[env.scene.grip_site].copy(), env.world_state().objects["bottle"].pos))
+        env.close()
+    assert np.linalg.norm(poses[0][0] - poses[1][0]) > 0.005  # the arm starts elsewhere
+    np.testing.assert_allclose(poses[0][1], poses[1][1], atol=1e-4)  # the bottle does not

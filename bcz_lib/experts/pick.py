@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bcz_lib.experts.base import MAX_OPENING, Expert, closure_for_opening, yaw_for_axis
+from bcz_lib.sim.controller import MAX_DXYZ
 from bcz_lib.operators import Operator
 from bcz_lib.sim.objects import TABLE_SURFACE, WALL
 from bcz_lib.sim.state import ObjectState, WorldState
@@ -470,7 +471,9 @@ class PickPlaceExpert(Expert):
             self.timer = 5
             return
         if self.placement.target is not None and state.touching(name, "gripper") and self._at_goal(state, obj):
-            self._go("release")  # lowered onto its goal: let go
+            released = self.opening(env) >= self.plan.opening - 0.005
+            self._go("retreat" if released else "release")  # lowered onto its goal: let go, then back off
+            self.timer = 5 if released else 0
             return
         if self.grasped(env, state):
             self.held_local = obj.rotation.T @ (g - np.asarray(obj.pos, float))
@@ -531,7 +534,19 @@ class PickPlaceExpert(Expert):
         speed = min(self.operator.speed, LOW_SPEED) if near else None
         if self.opening(env) < plan.opening - 0.01:  # closed on nothing: open first, rising a little
             goal = np.r_[_xy(g), max(g[2], over_top)]
-        return self.toward(env, goal, pre, speed=speed, rotation=self.turn_to(env, plan.yaw))
+        return self._centre_then_height(env, goal, pre, speed, self.turn_to(env, plan.yaw))
+
+    def _centre_then_height(self, env, goal: np.ndarray, gripper: float, speed: float | None,  # noqa: ANN001
+                            rotation: np.ndarray) -> np.ndarray:
+        """A funnel's step: the horizontal and the vertical error each corrected at up to ``speed`` x the
+        per-step limit (a combined cap would let a big vertical move starve the centring)."""
+        limit = (self.operator.speed if speed is None else speed) * MAX_DXYZ
+        delta = np.asarray(goal, float) - self.grip_pos(env)
+        xy, z = delta[:2], delta[2:]
+        n = float(np.linalg.norm(xy))
+        xy = xy * (limit / n) if n > limit else xy
+        z = np.clip(z, -limit, limit)
+        return np.r_[xy, z, rotation, gripper].astype(np.float32)
 
     def _funnel_place(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         """``carry`` and ``lower`` as one smooth law: the allowed height falls as the held object centres
@@ -550,7 +565,7 @@ class PickPlaceExpert(Expert):
         z = z_low + float(np.clip((err - 0.006) / 0.014, 0.0, 1.0)) * max(0.0, self._cruise - z_low)
         goal = np.r_[_xy(g) + xy_goal - ref, z]
         speed = self.operator.speed if err > 0.06 else min(self.operator.speed, LOW_SPEED)
-        return self.toward(env, goal, 1.0, speed=speed, rotation=self.turn_to(env, self._carry_yaw))
+        return self._centre_then_height(env, goal, 1.0, speed, self.turn_to(env, self._carry_yaw))
 
     def _approach(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         if self.reactive:
