@@ -32,6 +32,7 @@ from bcz_lib.tasks import Task
 
 GRIP_THRESHOLD = 0.5  # executed closure: 1 (closed) when p(closed) > this, else 0 (open)
 HIDDEN = (512, 512, 512)
+INCLUDE_TARGET = True  # read the controller's target (its lead over the measured pose) among the features
 
 
 def feature_objects(task: Task) -> tuple[str, ...]:
@@ -48,7 +49,9 @@ def state_features(env) -> np.ndarray:  # noqa: ANN001 - a BCZEnv
     d, sc = env.data, env.scene
     g = d.site_xpos[sc.grip_site]
     rot = d.site_xmat[sc.grip_site].reshape(3, 3)
-    parts = [g, rot[:, :2].ravel(), [ws.gripper_opening / 0.08], env.controller.target_pos - g]
+    parts = [g, rot[:, :2].ravel(), [ws.gripper_opening / 0.08]]
+    if INCLUDE_TARGET:
+        parts.append(env.controller.target_pos - g)
     objs = [ws.objects[n] for n in feature_objects(env.task)]
     for o in objs:
         parts += [o.pos - g, o.rotation[:, :2].ravel(), [float(ws.touching(o.name, "gripper"))]]
