@@ -421,7 +421,11 @@ class PickPlaceExpert(Expert):
             return False
         width = _width_along(obj, self.finger_axis(env))
         near = float(np.linalg.norm(_xy(self.grip_pos(env)) - _xy(self._com(env, name)))) < SLIP + footprint_radius(obj)
-        return near and self.opening(env) < width + 0.006
+        # Closed *onto* it: narrower than the object's box (+6 mm) and than the open hand of the grasp plan
+        # (-1 cm). A box is wider than a round object along a diagonal; without the second test open
+        # fingers resting on a bottle's top read as a grasp.
+        pre = self.plan.opening if self.plan is not None else MAX_OPENING
+        return near and self.opening(env) < min(width + 0.006, pre - 0.01)
 
     def _at_goal(self, state: WorldState, obj: ObjectState) -> bool:
         """The carried object has come down onto its goal (where :meth:`_lower` hands over to ``release``)."""
@@ -562,10 +566,25 @@ class PickPlaceExpert(Expert):
             self._go("release")
             return self.still(self._release_closure())
         z_low = max(g[2] - (lowest_z(held) - release), self._lowest_grip(state, held, g))
-        z = z_low + float(np.clip((err - 0.006) / 0.014, 0.0, 1.0)) * max(0.0, self._cruise - z_low)
+        tol = self._place_tolerance(state, held)
+        z = z_low + float(np.clip((err - tol) / 0.014, 0.0, 1.0)) * max(0.0, self._cruise - z_low)
         goal = np.r_[_xy(g) + xy_goal - ref, z]
         speed = self.operator.speed if err > 0.06 else min(self.operator.speed, LOW_SPEED)
         return self._centre_then_height(env, goal, 1.0, speed, self.turn_to(env, self._carry_yaw))
+
+    def _place_tolerance(self, state: WorldState, held: ObjectState) -> float:
+        """How far off its goal's centre the held object may come down (the place funnel's full-depth zone).
+
+        6 mm on a support or the table; in a container, what its opening leaves around the object less
+        2 cm, so that the funnel lowers wherever :meth:`_at_goal` would release (else the two disagree
+        near the rim and the label flips between "release" and "rise").
+        """
+        p = self.placement
+        c = state.objects[p.target].container if p.relation == "in" else None
+        if c is None:
+            return 0.006
+        opening = c.inner_radius if c.inner_radius is not None else min(c.inner_half_xy)
+        return float(np.clip(opening - footprint_radius(held) - 0.02, 0.006, 0.03))
 
     def _approach(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         if self.reactive:
