@@ -199,7 +199,8 @@ print(f"adaptive horizons: {100 * np.mean(kept_horizons == 1):.0f}% are N = 1, t
 # step, so most adaptive horizons are N = 1 too (the share is printed above) and the two
 # histograms agree on their right side. People teleoperating at 10 Hz are slower and less
 # even, so on the paper's data the rule changed more labels; what it changes for a policy
-# trained in our simulation is the ablation's question, in a later chapter.
+# trained in our simulation is the ablation's question, answered at the end of this chapter
+# ("The label ablation, trained").
 
 # %% [markdown]
 # ## Where N grows and where it shrinks
@@ -302,7 +303,8 @@ for name in LABELLINGS:
 #   runs ahead. That is App. C's intent — no tiny labels, a policy that does not dither —
 #   and a policy acting *closed loop* sees that it is ahead and continues from there; but
 #   it is a real bias, the one App. C warns of ("introduces bias in the robot trajectory
-#   depending on N"). Which labelling trains the better policy is measured in chapter 4.
+#   depending on N"). Which labelling trains the better policy is measured at the end of this
+#   chapter ("The label ablation, trained").
 
 # %% [markdown]
 # ## Labels closed loop: an oracle that labels any state
@@ -373,15 +375,15 @@ print(f"state {t_show}: the adaptive steps reach state {t_show + reach[t_show]} 
       f"({reach[t_show] / 10:.1f} s ahead), N = 1 reaches {len(waypoints_n1) / 10:.1f} s ahead")
 
 meta = ep.metadata
-replay = bcz_lib.make_env(meta["task"], distractors=meta["distractors"], robot=meta["robot"], seed=meta["seed"],
-                          image_size=meta["image_size"])
-obs, _ = replay.reset(seed=meta["seed"])
-qpos = [replay.data.qpos.copy()]
+replay_env = bcz_lib.make_env(meta["task"], distractors=meta["distractors"], robot=meta["robot"], seed=meta["seed"],
+                              image_size=meta["image_size"])
+obs, _ = replay_env.reset(seed=meta["seed"])
+qpos = [replay_env.data.qpos.copy()]
 for k, action in enumerate(ep.actions):
     if k == t_show:
-        big = replay.render_frame(480)  # the head camera at state t_show, larger
-    obs, *_ = replay.step(action)
-    qpos.append(replay.data.qpos.copy())
+        big = replay_env.render_frame(480)  # the head camera at state t_show, larger
+    obs, *_ = replay_env.step(action)
+    qpos.append(replay_env.data.qpos.copy())
 assert np.allclose(np.array(obs["ee_pos"]), ep.ee_pos[-1], atol=1e-4), "the replay must reproduce the episode"
 
 # %%
@@ -389,12 +391,12 @@ fig, axes = plt.subplots(1, 2, figsize=(11, 5.4))
 for ax, image, zoom in zip(axes, (ep.images[t_show], big), (False, True)):
     size = image.shape[0]
     ax.imshow(image)
-    path = project_points(replay.model, replay.data, ep.ee_pos, size)
+    path = project_points(replay_env.model, replay_env.data, ep.ee_pos, size)
     ax.plot(path.u, path.v, ":", color="cyan", lw=1.2, label="the whole demonstration")
     drawn = []
     for points, colour, marker, name in ((waypoints, "yellow", 7, "10 adaptive steps"),
                                          (waypoints_n1, "tab:red", 4, "10 steps of N = 1")):
-        p = project_points(replay.model, replay.data, np.vstack([ep.ee_pos[t_show], points]), size)
+        p = project_points(replay_env.model, replay_env.data, np.vstack([ep.ee_pos[t_show], points]), size)
         ax.plot(p.u, p.v, "-o", color=colour, ms=marker * size / 480 + 2, lw=1.5, label=name)
         drawn.append(p.uv)
     start = drawn[0][0]
@@ -428,7 +430,7 @@ import meshcat.transformations as mt
 
 from bcz_lib.viewer import MeshcatScene
 
-viewer = MeshcatScene(replay.model, replay.data)
+viewer = MeshcatScene(replay_env.model, replay_env.data)
 viewer.set_camera([1.6, -0.9, 0.9])
 viewer.vis["path"].set_object(mg.Line(mg.PointsGeometry(ep.ee_pos.T.astype(np.float32)),
                                       mg.LineBasicMaterial(color=0xFFFFFF)))
@@ -692,7 +694,7 @@ labels.check_still_fraction(my_still_fraction)
 
 # %%
 viewer.close()
-replay.close()
+replay_env.close()
 loader.close()
 demos.close()
 assert viewer.closed

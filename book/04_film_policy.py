@@ -102,9 +102,9 @@ ax.set_title("BC-Z's policy: a FiLM-conditioned ResNet-18 (§5.3)")
 plt.show()
 
 # %% [markdown]
-# Why the book's default is half width at 64 px: measured on a 2-core laptop CPU (DESIGN
-# §5, `bcz bench train --sweep`), a training step of the paper's full width at 96 px runs
-# about 81 images/s, half width at 64 px about 442. An hour of training then sees about
+# Why the book's default is half width at 64 px: measured on a 2-core laptop CPU (`bcz
+# bench train --sweep`; the table in `bcz_lib.policy`'s docstring), a training step of the
+# paper's full width at 96 px runs about 81 images/s, half width at 64 px about 442. An hour of training then sees about
 # 1.6 M images instead of 0.3 M, and batch-1 inference takes about 5 ms instead of 18 ms
 # (`bcz bench infer`), comfortably inside the 100 ms of a 10 Hz control step. On a CPU,
 # more gradient steps beat a bigger network.
@@ -292,14 +292,14 @@ for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt
         print(f"  {skill:<14}", ", ".join(f"{k} {v}" for k, v in counts.items() if v))
 
 # %% [markdown]
-# What each attempt taught:
+# What each attempt taught (attempt 1 is the starting recipe every later one changes):
 #
-# 1. **More steps and a decaying learning rate** (attempt 1 → 2): the validation loss fell
-#    from 2.25 to 1.60 and flattened after about 11,000 steps, and closed-loop success
+# * **Attempt 2: more steps and a decaying learning rate** (from attempt 1): the validation
+#    loss fell from 2.25 to 1.60 and flattened after about 11,000 steps, and closed-loop success
 #    roughly doubled, but only on tasks that need no grasp: pushing, knocking over, the arm
 #    circle.
-# 2. **The gripper label** (attempt 2 → 3). The recorded episodes showed a bug that looked
-#    like the reason nothing was grasped: the gripper target was the *measured* closure of the next state, and a hand
+# * **Attempt 3: the gripper label** (from attempt 2). The recorded episodes showed a bug
+#    that looked like the reason nothing was grasped: the gripper target was the *measured* closure of the next state, and a hand
 #    closed on the bottle measures 0.23 (the bottle stops the fingers) while the operator
 #    commanded 1.0: a policy imitating the measured value is taught a loose grip.
 #    Labelling the commanded closure (`bcz_lib.labels.commanded_closure`) cut the
@@ -311,14 +311,14 @@ for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt
 #    reached"), or disturbs a neighbour ("wrong object"). At 64 px a cup is five pixels
 #    wide; an error of two pixels is a miss.
 #
-# 3. **Executing the gripper as 0/1** (attempt 4: the same policies, `bcz eval --gripper
-#    binary`). The labels are now the operator's 0/1 commands, so the predicted closure is a
-#    probability; thresholding it at 0.5 instead of executing it as a closure target gave
+# * **Attempt 4: executing the gripper as 0/1** (the same policies as attempt 3, `bcz eval
+#    --gripper binary`). The labels are now the operator's 0/1 commands, so the predicted
+#    closure is a probability; thresholding it at 0.5 instead of executing it as a closure target gave
 #    three more successes (language; two of them placing the bottle in the bowl) and two more
 #    (one-hot) on the same seeds: about a point on the mean, within the noise of 10 episodes
 #    per task. The shipped results use the default.
 #
-# 4. **Labels that retrace the demo** (attempts 5 and 6, language only). Chapter 3's retrace
+# * **Attempts 5 and 6: labels that retrace the demo** (language only). Chapter 3's retrace
 #    check found a second label bug: the position and rotation labels were differences of
 #    *measured* poses, which trail the controller's target by up to 2 cm, so they do not
 #    say what the operator commanded. Labels from the *commanded* poses retrace every
@@ -330,7 +330,7 @@ for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt
 #    gripper half closed (a predicted closure near 0.7), unable to tell from 64 pixels
 #    whether its fingers are around the rim yet.
 #
-# 5. **More demonstrations, and the steps to match** (attempt 7: attempt 5's recipe on
+# * **Attempt 7: more demonstrations, and the steps to match** (attempt 5's recipe on
 #    200 demonstrations per task instead of 80, for 32,000 steps instead of 12,000, both
 #    conditionings; `bcz reproduce --stage demos-21x200`, `train-21-*-x200`,
 #    `eval-21-*-x200`). Nothing else changed (a test checks the commands). The validation
@@ -344,7 +344,8 @@ for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt
 #    and the language policy's arm circle fell (9 of 10 to 2).
 #    Each policy took 105 minutes here, the two side by side on the two cores; this is the
 #    lever that moved, and it is priced in CPU hours.
-6. **Twice the demonstrations again, training on** (attempt 8, shipped: attempt 7's
+#
+# * **Attempt 8: twice the demonstrations again, training on** (shipped: attempt 7's
 #    policies trained on with `bcz train --init-from`, 24,000 more steps at half the peak
 #    rate, on a new collection of 400 demonstrations per task; `bcz reproduce --stage
 #    demos-21x400`, `train-21-*-x400`, `eval-21-*-x400`). Training on instead of starting

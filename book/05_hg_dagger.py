@@ -244,14 +244,14 @@ PAPER = {("1task", "expert"): (0.27, 0.052), ("1task", "hgdagger"): (0.53, 0.058
          ("8task", "expert"): (0.23, 0.042), ("8task", "hgdagger"): (0.47, 0.052)}  # table:ablation-results, right
 print(f"{'dataset':<30}{'ours 1-task':>14}{'paper':>12}{'ours 8-task':>14}{'paper':>12}")
 for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-DAgger")):
-    cells = []
+    row = []
     for setting in ("1task", "8task"):
         ev = artifacts.load_result(f"ch5_ablation_{arm}_{setting}")
         outcomes = [e["success"] for e in ev["episodes"]]
         mean = float(np.mean(outcomes))
-        cells.append(f"{format_rate(mean, np.sqrt(mean * (1 - mean) / len(outcomes))):>14}"
+        row.append(f"{format_rate(mean, np.sqrt(mean * (1 - mean) / len(outcomes))):>14}"
                      f"{format_rate(*PAPER[(setting, arm)]):>12}")
-    print(f"{label:<30}" + "".join(cells))
+    print(f"{label:<30}" + "".join(row))
 
 # %% [markdown]
 # **Reading the ablation.** On the 8-task subset both arms fail every episode: 0 of 80
