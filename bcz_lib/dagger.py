@@ -104,6 +104,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bcz_lib.conditioning import embedding_table, infer_conditioning
+
 if TYPE_CHECKING:
     from bcz_lib.exercises import Grade
     from bcz_lib.tasks import Task
@@ -490,15 +492,6 @@ def policy_function(policy: Any, embedding: np.ndarray) -> Callable[[dict], np.n
     return lambda obs: model.act(obs["image"], z)
 
 
-def task_embeddings(sentences: Sequence[str], conditioning: str, encoder: Any = None) -> dict[str, np.ndarray]:
-    """``{sentence: embedding}`` for a policy's conditioning (``"language"``: the frozen encoder; ``"onehot"``)."""
-    from bcz_lib.evaluate import language_embeddings, onehot_embeddings
-
-    provide = language_embeddings(encoder) if conditioning == "language" else onehot_embeddings()
-    vectors = np.asarray(provide(list(sentences)), np.float32)
-    return {s: v for s, v in zip(sentences, vectors)}
-
-
 @dataclass
 class AutonomySummary:
     """The paper's shared-autonomy numbers over a set of episodes (§4, fig:success-vs-autonomy)."""
@@ -788,7 +781,6 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     from bcz_lib.catalog import Catalog
     from bcz_lib.collect import _init_worker, _warm, schedule
     from bcz_lib.episodes import CorruptEpisodeError, is_temp_file, read_metadata
-    from bcz_lib.evaluate import infer_conditioning
     from bcz_lib.policy import load_policy
 
     root = Path(dataset).resolve()
@@ -800,7 +792,7 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     specs = schedule(tasks, episodes, iteration_seed(seed, iteration))
     if embeddings is None:
         loaded = load_policy(policy)
-        embeddings = task_embeddings(list(tasks), infer_conditioning(loaded.config, loaded.extra))
+        embeddings = dict(zip(tasks, embedding_table(tasks, infer_conditioning(loaded.config, loaded.extra))))
     cfg = {"distractors": distractors, "image_size": int(image_size), "max_steps": max_steps, "rule": asdict(rule),
            "policy": str(Path(policy).resolve()), "embeddings": {s: np.asarray(v).tolist() for s, v in embeddings.items()},
            "threads": 1}  # batch-1 inference gains nothing from a second thread, and oversubscription costs 10x
@@ -1008,7 +1000,6 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     its run folder (``<out>/iter_kk/train``). Collection wall time is summed
     over sessions in ``<out>/iter_kk/state.json``.
     """
-    from bcz_lib.evaluate import infer_conditioning
     from bcz_lib.policy import load_policy
     from bcz_lib.train import git_commit
 
@@ -1022,7 +1013,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     loaded = load_policy(deployed)
     conditioning = infer_conditioning(loaded.config, loaded.extra)
     if embeddings is None:
-        embeddings = task_embeddings(config.tasks, conditioning)
+        embeddings = dict(zip(config.tasks, embedding_table(config.tasks, conditioning)))
     stats = collect_iteration(dataset, k, config.tasks, config.episodes, deployed, seed=config.seed,
                               distractors=config.distractors, image_size=config.image_size,
                               max_steps=config.max_steps, rule=GatingRule(**config.rule), workers=workers,
@@ -1086,7 +1077,6 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
     from bcz_lib.info import ensure_headless_gl
 
     ensure_headless_gl()
-    from bcz_lib.evaluate import infer_conditioning
     from bcz_lib.policy import load_policy
 
     config = replace(config, tasks=resolve_tasks(config.tasks))  # normalised sentences; unknown ones fail here
@@ -1102,7 +1092,7 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
     doc = _load_doc(doc_path, config)
     doc["config"]["iterations"] = int(config.iterations)
     done = {int(r["iteration"]): r for r in doc["iterations"]}
-    embeddings = task_embeddings(config.tasks, infer_conditioning(loaded.config, loaded.extra))
+    embeddings = dict(zip(config.tasks, embedding_table(config.tasks, infer_conditioning(loaded.config, loaded.extra))))
     deployed = Path(config.policy)
     skipped = []
     for k in range(1, int(config.iterations) + 1):
@@ -1124,8 +1114,6 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
 
 def train_final(config: DaggerConfig, loaded: Any, *, progress: bool = True) -> dict[str, Any]:
     """Train one policy from scratch on the final aggregate (the equal-data ablation's policy, §6.3 / App. K)."""
-    from bcz_lib.evaluate import infer_conditioning
-
     out = Path(config.out)
     tcfg = train_config(out / DATASET_DIR, config.tasks, loaded.config, infer_conditioning(loaded.config, loaded.extra),
                         config.final_steps, config.seed, out / "final", fine_tune=False,
@@ -1404,4 +1392,4 @@ __all__ = ["AutonomyOutcome", "AutonomySummary", "CollectStats", "DEFAULT_RULE",
            "iteration_summary", "off_course", "out_of_reach", "plan_phase", "policy_function", "prepare_dataset",
            "recorded_episodes", "replay_gate", "resolve_tasks", "retrain", "run_dagger", "run_iteration",
            "run_shared_autonomy", "should_hand_back", "should_intervene", "stalled", "step_fault",
-           "summarize", "task_embeddings", "train_config", "wrong_grip"]
+           "summarize", "train_config", "wrong_grip"]

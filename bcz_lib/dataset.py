@@ -30,8 +30,9 @@ Read top to bottom:
 3. :meth:`TrainingSet.split` -- train / validation **by episode** (seeded,
    per task), so no validation state has a near-identical neighbour in
    training. Subsets share the image array (no copy).
-4. :func:`embedding_table` -- one embedding per task, precomputed: the frozen
-   sentence encoder (language conditioning) or one-hot task ids.
+4. The task embeddings are a ``(K, D)`` table, one row per sentence, that
+   :func:`bcz_lib.conditioning.embedding_table` builds (one-hot ids, the frozen
+   sentence encoder or video task vectors).
 5. :class:`Loader` -- batches as torch tensors: indices drawn uniformly over
    states, or **task-balanced** (a task uniformly, then one of its states);
    uint8 images gathered by one fancy index and augmented on the whole batch
@@ -59,7 +60,6 @@ from bcz_lib.policy import normalize_actions
 from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode
 from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
 
-Conditioning = Literal["language", "onehot"]
 #: How to make demonstrations when a query finds none (said in every "no data" error).
 COLLECT_HINT = ("make demonstrations with `bcz collect --tasks SENTENCE ... --episodes-per-task N --out DIR` "
                 "(or `bcz collect --all-train ...`) and pass that DIR / its catalog.sqlite")
@@ -395,37 +395,6 @@ class TrainingSet:
         return self.subset(~is_val), self.subset(is_val)
 
 
-# --------------------------------------------------------------------------- 4. task embeddings
-def embedding_table(sentences: Sequence[str], conditioning: Conditioning = "language",
-                    encoder: Any = None) -> np.ndarray:
-    """One task embedding per sentence, ``(K, D)`` float32 (chapter 4; paper §5.2, §6).
-
-    ``"language"``: the frozen sentence encoder (384-d;
-    :class:`bcz_lib.language.SentenceEncoder`, cached per sentence; pass
-    ``encoder`` to reuse one). ``"onehot"``: ``one_hot(task_index)`` over the
-    100 training tasks. ``"video"``: ``encoder`` holds frozen task vectors
-    (:class:`bcz_lib.video_encoder.TaskVectors`, chapter 6). Held-out sentences are refused for one-hot (they have
-    no id) and asserted absent here for both (this table is for training).
-    """
-    heldout = [s for s in sentences if is_heldout(s)]
-    assert not heldout, f"held-out task(s) in a training embedding table: {heldout}"
-    if conditioning == "onehot":
-        from bcz_lib.language import one_hot
-
-        return one_hot(np.asarray([task_index(s) for s in sentences], np.int64))
-    if conditioning == "video":
-        if encoder is None:
-            raise DatasetError("video conditioning needs task vectors (bcz_lib.video_encoder.TaskVectors) as encoder")
-        return np.asarray(encoder.embed(list(sentences)), np.float32)
-    if conditioning == "language":
-        if encoder is None:
-            from bcz_lib.language import SentenceEncoder
-
-            encoder = SentenceEncoder()
-        return np.asarray(encoder.embed(list(sentences)), np.float32)
-    raise DatasetError(f"conditioning must be 'language', 'onehot' or 'video', got {conditioning!r}")
-
-
 # --------------------------------------------------------------------------- 5. batches
 @dataclass
 class Batch:
@@ -457,7 +426,7 @@ class Loader:
     Parameters
     ----------
     dataset, embeddings
-        The states and the ``(K, D)`` table of :func:`embedding_table` (row = ``task_slot``).
+        The states and the ``(K, D)`` table of :func:`bcz_lib.conditioning.embedding_table` (row = ``task_slot``).
     batch_size
         States per batch.
     augment
@@ -624,7 +593,7 @@ def _bench_catalog(directory: str, image_size: int, episodes_per_task: int, max_
 
 def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int = 64, batch: int = 32,
                  steps: int = 10, rounds: int = 3, render_size: int = 96, prefetch: int = 2,
-                 threads: int | None = None, conditioning: Conditioning = "onehot",
+                 threads: int | None = None, conditioning: str = "onehot",
                  include_failures: bool = False) -> dict[str, Any]:
     """Samples/s of the full input pipeline and of training fed by it, against synthetic tensors (chapter 3).
 
@@ -641,6 +610,7 @@ def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int
     import tempfile
 
     from bcz_lib.augment import AugmentConfig
+    from bcz_lib.conditioning import embedding_table
     from bcz_lib.policy import Policy, PolicyConfig, bc_loss, set_threads, synthetic_train_throughput
 
     n_threads = set_threads(threads)
@@ -728,5 +698,5 @@ def bench_main(args: Any) -> dict[str, Any]:
 
 
 __all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "bench_loader",
-           "check_first_per_task", "embedding_table", "first_per_task", "resolve_tasks",
+           "check_first_per_task", "first_per_task", "resolve_tasks",
            "select_episodes"]

@@ -46,24 +46,21 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from bcz_lib.artifacts import MissingArtifactError, data_path, repo_root
+from bcz_lib.conditioning import (CONDITIONINGS, Conditioning, EmbeddingSource, TaskVectors, embedding_table,
+                                  infer_conditioning)
 from bcz_lib.sim.objects import TABLE_SURFACE
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.stats import format_rate, success_rate
-from bcz_lib.tasks import Task, all_tasks, get_task, heldout_tasks, task_index, train_tasks
+from bcz_lib.tasks import Task, all_tasks, get_task, heldout_tasks, train_tasks
 
-Conditioning = Literal["language", "onehot", "video"]
-#: Something that turns task sentences into embeddings ``(N, D)``, or a table sentence -> ``(D,)``.
-EmbeddingProvider = Callable[[Sequence[str]], np.ndarray] | Mapping[str, np.ndarray]
 
 #: The shipped language-conditioned policy (``bcz eval`` without ``--checkpoint``).
 DEFAULT_CHECKPOINT = "checkpoints/policy100_language.safetensors"  # chapter 7's policy: all 100 training tasks
-#: One-hot ids cover the 100 training tasks (:func:`bcz_lib.tasks.task_index`).
-N_ONEHOT = 100
 
 _TASK_UID: dict[str, int] = {t.sentence: i for i, t in enumerate(all_tasks())}
 
@@ -327,47 +324,11 @@ class EvalResult:
 
 
 # --------------------------------------------------------------------------- 4. the closed loop
-def language_embeddings(encoder: Any = None) -> Callable[[Sequence[str]], np.ndarray]:
-    """The sentence-embedding provider (frozen MiniLM, cached per sentence; :mod:`bcz_lib.language`)."""
-    if encoder is None:
-        from bcz_lib.language import SentenceEncoder
-
-        encoder = SentenceEncoder()
-    return lambda sentences: np.asarray(encoder.embed(list(sentences)), np.float32)
-
-
-def onehot_embeddings(n: int = N_ONEHOT) -> Callable[[Sequence[str]], np.ndarray]:
-    """The one-hot provider: task id (:func:`bcz_lib.tasks.task_index`) -> ``(n,)``. Held-out tasks have none."""
-    from bcz_lib.language import one_hot
-
-    def provide(sentences: Sequence[str]) -> np.ndarray:
-        return one_hot(np.array([task_index(s) for s in sentences], dtype=int), n)
-
-    return provide
-
-
 def _embedding_table(sentences: Sequence[str], conditioning: Conditioning,
-                     embeddings: EmbeddingProvider | None, dim: int | None) -> dict[str, np.ndarray]:
-    if conditioning not in ("language", "onehot", "video"):
-        raise ValueError(f"conditioning must be 'language', 'onehot' or 'video', got {conditioning!r}")
-    if conditioning == "onehot":
-        held = [s for s in sentences if get_task(s).family == "heldout"]
-        if held:
-            raise ValueError(f"one-hot conditioning has no id for held-out tasks ({held[0]!r}, ...): "
-                             "evaluate held-out tasks with language or video conditioning")
-    if isinstance(embeddings, Mapping):
-        missing = [s for s in sentences if s not in embeddings]
-        if missing:
-            raise KeyError(f"no {conditioning} embedding for {missing[0]!r}")
-        table = {s: np.asarray(embeddings[s], np.float32).ravel() for s in sentences}
-    else:
-        if embeddings is None:
-            if conditioning == "video":
-                raise ValueError("video conditioning needs embeddings=: the averaged human-video embedding of each "
-                                 "task (chapter 6), as a mapping sentence -> vector or a callable")
-            embeddings = language_embeddings() if conditioning == "language" else onehot_embeddings(dim or N_ONEHOT)
-        vectors = np.asarray(embeddings(list(sentences)), np.float32)
-        table = {s: v.ravel() for s, v in zip(sentences, vectors)}
+                     embeddings: EmbeddingSource | None, dim: int | None) -> dict[str, np.ndarray]:
+    """``{sentence: embedding}`` under ``conditioning`` (:func:`bcz_lib.conditioning.embedding_table`), checked against
+    the ``dim`` the policy expects."""
+    table = dict(zip(sentences, embedding_table(sentences, conditioning, embeddings)))
     if dim is not None:
         bad = [s for s, v in table.items() if v.shape != (dim,)]
         if bad:
@@ -481,7 +442,7 @@ class _Running:
 
 def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int = 10, distractors: int | str = 1,
                     seed: int = 0, conditioning: Conditioning = "language",
-                    embeddings: EmbeddingProvider | None = None, image_size: int | None = None, n_envs: int = 4,
+                    embeddings: EmbeddingSource | None = None, image_size: int | None = None, n_envs: int = 4,
                     record: int = 0, max_steps: int | Mapping[str, int] | None = None,
                     progress: bool = False, gripper: str = "probability",
                     scene_seed: int | None = None) -> EvalResult:
@@ -649,14 +610,6 @@ def run_train_config(checkpoint: str | Path) -> dict[str, Any] | None:
     return json.loads(path.read_text()).get("train")
 
 
-def infer_conditioning(config: Any, extra: Mapping[str, Any]) -> Conditioning:
-    """The conditioning a checkpoint was trained with: ``extra["conditioning"]``, else from its embedding size."""
-    stated = extra.get("conditioning") if isinstance(extra, Mapping) else None
-    if stated in ("language", "onehot", "video"):
-        return stated
-    return "onehot" if getattr(config, "embedding_dim", None) == N_ONEHOT else "language"
-
-
 # --------------------------------------------------------------------------- 6. CLI: `bcz eval`
 def cli_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``bcz eval``."""
@@ -669,7 +622,7 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=10, help="episodes per task (default 10)")
     parser.add_argument("--distractors", default="1", help="1, 4-5, or an int 0-5 (default 1)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--conditioning", choices=("language", "onehot", "video"), default=None,
+    parser.add_argument("--conditioning", choices=CONDITIONINGS, default=None,
                         help="default: what the checkpoint was trained with (video needs --task-vectors)")
     parser.add_argument("--task-vectors", type=Path, default=None,
                         help="video conditioning: task vectors of `bcz train-video vectors` (ch 6)")
@@ -724,8 +677,6 @@ def cli_main(args: argparse.Namespace) -> int:
     conditioning = args.conditioning or infer_conditioning(loaded.config, loaded.extra)
     embeddings = None
     if args.task_vectors is not None:
-        from bcz_lib.video_encoder import TaskVectors
-
         if not args.task_vectors.exists():
             print(f"bcz eval: error: no task vectors file {str(args.task_vectors)!r}; make it with "
                   f"`bcz train-video vectors`", file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Task embeddings: a frozen sentence encoder with a per-sentence cache, one-hot ids, and training noise (chapter 4; paper §5.2, App. D).
+"""Language task embeddings: a frozen sentence encoder with a per-sentence cache, and training noise (chapter 4; paper §5.2, App. D).
 
 BC-Z conditions its policy on a task embedding ``z``. For language commands
 the paper uses a frozen, pretrained multilingual Universal Sentence Encoder
@@ -13,9 +13,11 @@ Read top to bottom:
    sentence is embedded once: an in-memory dict backed by one ``.npz`` per
    cache folder; a sentence not seen before is embedded on the fly and added.
    The model itself is loaded lazily, so a fully cached run never loads it.
-2. :func:`one_hot` -- the one-hot task-id conditioning of the paper's ablation.
-3. :func:`noisy` -- ``z + N(0, 0.1)`` during training (App. D: "critical to
+2. :func:`noisy` -- ``z + N(0, 0.1)`` during training (App. D: "critical to
    getting the model to predict actions based on the task embedding").
+
+The other conditionings (one-hot ids, video task vectors) and the table of
+embeddings a policy reads are :mod:`bcz_lib.conditioning`'s.
 
 Nothing is downloaded (``HF_HUB_OFFLINE=1`` is set before transformers loads)
 and nothing is written into the package: the cache goes to the folder you
@@ -168,18 +170,7 @@ class SentenceEncoder:
         return self.embed(sentences)
 
 
-# --------------------------------------------------------------------------- 2. one-hot ids
-def one_hot(task_index: int | Sequence[int] | np.ndarray, n: int = 100) -> np.ndarray:
-    """One-hot task conditioning: ``(n,)`` float32 for one index, ``(N, n)`` for several (paper §6, one-hot rows)."""
-    idx = np.asarray(task_index)
-    if not np.issubdtype(idx.dtype, np.integer):
-        raise TypeError(f"task_index must be integer(s), got dtype {idx.dtype}")
-    if idx.size and (idx.min() < 0 or idx.max() >= n):
-        raise ValueError(f"task_index must lie in [0, {n}), got {task_index!r}")
-    return np.eye(n, dtype=np.float32)[idx]
-
-
-# --------------------------------------------------------------------------- 3. training noise
+# --------------------------------------------------------------------------- 2. training noise
 def noisy(embedding: torch.Tensor | np.ndarray, std: float = 0.1,
           generator: torch.Generator | None = None) -> torch.Tensor:
     """``embedding + N(0, std^2)`` per component, as a float32 tensor (App. D: std 0.1, training only).

@@ -58,7 +58,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet, embedding_table
+from bcz_lib.conditioning import CONDITIONINGS, TaskVectors, check_conditioning, embedding_table
+from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet
 
 TRAINER_FORMAT = "bcz-trainer/1"
 #: Fields that may change when a run is resumed (they do not change the numbers it computes).
@@ -95,7 +96,7 @@ class TrainConfig:
     Initialisation and task vectors: ``init_from`` (a policy checkpoint whose
     weights start the run instead of random ones: HG-DAgger's fine-tuning,
     chapter 5; the architecture must match), ``task_vectors`` (a
-    :class:`~bcz_lib.video_encoder.TaskVectors` file: the policy trains on
+    :class:`~bcz_lib.conditioning.TaskVectors` file: the policy trains on
     these frozen video-derived vectors, ``conditioning="video"``, chapter 6).
 
     Bookkeeping: ``val_every`` / ``val_samples`` (validation loss every so many
@@ -138,8 +139,10 @@ class TrainConfig:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        if self.conditioning not in ("language", "onehot", "video"):
-            raise TrainError(f"conditioning must be 'language', 'onehot' or 'video', got {self.conditioning!r}")
+        try:
+            check_conditioning(self.conditioning)
+        except ValueError as err:
+            raise TrainError(str(err)) from None
         if (self.conditioning == "video") != (self.task_vectors is not None):
             raise TrainError("video conditioning needs task vectors and task vectors need conditioning='video' "
                              "(`bcz train --conditioning video --task-vectors FILE`; make FILE with "
@@ -461,10 +464,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     augment_size = config.policy_config(1).augment_config().resize_to
     train_set, val_set = _dataset(config, augment_size)
     if config.task_vectors is not None and encoder is None:
-        from bcz_lib.video_encoder import TaskVectors
-
         encoder = TaskVectors.load(config.task_vectors)
-    table = embedding_table(train_set.sentences, config.conditioning, encoder)  # type: ignore[arg-type]
+    table = embedding_table(train_set.sentences, config.conditioning, encoder)
     policy_config = config.policy_config(table.shape[1])
     augment = policy_config.augment_config()
     model = Policy(policy_config).train()
@@ -576,7 +577,7 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="task sentences")
     which.add_argument("--family", choices=("21-task", "79-task"), default=None, help="a task family")
-    parser.add_argument("--conditioning", choices=("language", "onehot", "video"), default=None,
+    parser.add_argument("--conditioning", choices=CONDITIONINGS, default=None,
                         help=f"task embedding (default {d.conditioning}; video needs --task-vectors)")
     parser.add_argument("--task-vectors", default=None, help="task vectors file of `bcz train-video vectors` (ch 6)")
     parser.add_argument("--init-from", default=None, help="start from this policy checkpoint's weights (ch 5)")

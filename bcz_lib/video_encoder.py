@@ -35,9 +35,10 @@ sentence (§5.1). The video encoder ``q(z | w_h)`` of App. E, read top to bottom
    :func:`compute_task_vectors` averages the embeddings of 10 videos per task
    and L2-normalises them; a policy is then trained on these frozen vectors
    (plus the usual N(0, 0.1) noise, :mod:`bcz_lib.train`), see
-   :func:`train_video_policy`. A :class:`TaskVectors` is both a mapping
-   sentence -> vector (``embeddings=`` of :func:`bcz_lib.evaluate.evaluate_policy`)
-   and an ``encoder=`` for :func:`bcz_lib.train.train`.
+   :func:`train_video_policy`. They are a :class:`bcz_lib.conditioning.TaskVectors`
+   (which owns their file format): both a mapping sentence -> vector
+   (``embeddings=`` of :func:`bcz_lib.evaluate.evaluate_policy`) and an
+   ``encoder=`` for :func:`bcz_lib.train.train`.
 7. **Metrics**: :func:`video_accuracy` (a held-out video of a training task is
    right when its embedding is closest to its own task's sentence among the
    100 training tasks; ``table:video-batch``) and :func:`similarity_matrix`
@@ -71,6 +72,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from bcz_lib.augment import AugmentConfig, crop, photometric, resize, to_float_chw
+from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.language import EMBEDDING_DIM
 from bcz_lib.policy import BLOCKS_PER_STAGE, FiLMBlock
 
@@ -80,7 +82,6 @@ if TYPE_CHECKING:
 FRAMES = 20
 ROWS, COLS = 4, 5
 ENCODER_FORMAT = "bcz-video-encoder/1"
-VECTORS_FORMAT = "bcz-task-vectors/1"
 LOSSES: tuple[str, ...] = ("bcz", "language", "tecnet", "bc")
 BATCH_MODES: tuple[str, ...] = ("task", "50-50", "uniform")
 
@@ -428,54 +429,6 @@ class VideoSet:
 
 
 # --------------------------------------------------------------------------- 6. task vectors
-class TaskVectors(dict):
-    """Task sentence -> ``(D,)`` float32 unit vector (BC-Z's ``taskToVec``, App. E second pseudocode).
-
-    A mapping, so it is ``embeddings=`` of :func:`bcz_lib.evaluate.evaluate_policy`
-    (``conditioning="video"``); its :meth:`embed` makes it an ``encoder=`` of
-    :func:`bcz_lib.train.train` (the policy then trains on these frozen vectors,
-    with the loader's N(0, 0.1) noise). ``info`` says how they were made.
-    """
-
-    def __init__(self, vectors: Mapping[str, np.ndarray] | None = None, info: dict[str, Any] | None = None) -> None:
-        super().__init__({k: np.asarray(v, np.float32).ravel() for k, v in (vectors or {}).items()})
-        self.info = dict(info or {})
-
-    @property
-    def dim(self) -> int:
-        return len(next(iter(self.values()))) if self else 0
-
-    def embed(self, sentences: str | Sequence[str]) -> np.ndarray:
-        """``(N, D)`` vectors of ``sentences`` (a ``KeyError`` names a task without one)."""
-        sentences = [sentences] if isinstance(sentences, str) else list(sentences)
-        missing = [s for s in sentences if s not in self]
-        if missing:
-            raise KeyError(f"no task vector for {missing[0]!r} ({len(missing)} missing); compute them with "
-                           f"`bcz train-video vectors` over videos of these tasks")
-        return np.stack([self[s] for s in sentences]).astype(np.float32) if sentences else np.zeros((0, self.dim),
-                                                                                                     np.float32)
-
-    __call__ = embed
-
-    def save(self, path: str | os.PathLike) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        keys = list(self)
-        tmp = path.with_name(f"{path.stem}.tmp{os.getpid()}.npz")
-        np.savez(tmp, sentences=np.array(keys, dtype=str), vectors=np.stack([self[k] for k in keys]),
-                 info=np.array(json.dumps({"format": VECTORS_FORMAT, **self.info})))
-        os.replace(tmp, path)
-        return path
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> "TaskVectors":
-        with np.load(Path(path), allow_pickle=False) as f:
-            info = json.loads(str(f["info"]))
-            if info.get("format") != VECTORS_FORMAT:
-                raise ValueError(f"{path} is not a task-vector file (format {info.get('format')!r})")
-            return cls(dict(zip((str(s) for s in f["sentences"]), f["vectors"])), info)
-
-
 def compute_task_vectors(encoder: VideoEncoder, videos: VideoSet, *, per_task: int = 10, seed: int = 0,
                          tasks: Sequence[str] | None = None) -> TaskVectors:
     """Average the test-time embeddings of ``per_task`` videos of each task, L2-normalised (App. D, E).
@@ -511,14 +464,6 @@ def train_video_policy(task_vectors: str | os.PathLike, config: Any) -> Any:
 
 
 # --------------------------------------------------------------------------- 7. metrics
-def _as_table(language: Any, sentences: Sequence[str]) -> np.ndarray:
-    if isinstance(language, Mapping):
-        return np.stack([np.asarray(language[s], np.float32).ravel() for s in sentences])
-    if hasattr(language, "embed"):
-        return np.asarray(language.embed(list(sentences)), np.float32)
-    return np.asarray(language(list(sentences)), np.float32)
-
-
 def video_accuracy(encoder: VideoEncoder | np.ndarray, videos: VideoSet, language: Any = None,
                    candidates: Sequence[str] | None = None) -> dict[str, Any]:
     """Share of videos whose embedding is closest (cosine) to their own task's sentence among ``candidates``.
@@ -532,11 +477,7 @@ def video_accuracy(encoder: VideoEncoder | np.ndarray, videos: VideoSet, languag
     from bcz_lib.tasks import train_tasks
 
     cands = list(candidates) if candidates is not None else [t.sentence for t in train_tasks()]
-    if language is None:
-        from bcz_lib.language import SentenceEncoder
-
-        language = SentenceEncoder()
-    table = _as_table(language, cands)
+    table = embedding_table(cands, "language", language)
     table = table / np.linalg.norm(table, axis=1, keepdims=True).clip(1e-12)
     z = encoder if isinstance(encoder, np.ndarray) else embed_videos(encoder, videos.videos)
     outside = sorted({t for t in videos.tasks if t not in cands})
@@ -571,7 +512,7 @@ def nearest_agreement(embeddings: Mapping[str, np.ndarray], language: Any = None
         nearest = [names[j] for j in np.argmax(sim, axis=1)]
     else:
         cands = [t.sentence for t in train_tasks()]
-        table = _as_table(language, cands).astype(np.float64)
+        table = embedding_table(cands, "language", language).astype(np.float64)
         table /= np.linalg.norm(table, axis=1, keepdims=True).clip(1e-12)
         nearest = [cands[j] for j in np.argmax(z @ table.T, axis=1)]
     pairs = [(get_task(s), get_task(t)) for s, t in zip(names, nearest)]
@@ -721,7 +662,7 @@ class VideoTrainer:
         self.human, self.robot = human, robot
         self.human_task = np.array([slot[t] for t in human.tasks], np.int64)
         self.robot_task = np.array([slot[t] for t in robot.tasks], np.int64)
-        self.language = torch.as_tensor(_as_table(language, sentences))
+        self.language = torch.as_tensor(embedding_table(sentences, "language", language))
         torch.manual_seed(config.seed)
         self.encoder = VideoEncoder(config.encoder_config()).train()
         params = list(self.encoder.parameters())
@@ -1165,7 +1106,7 @@ def cli_main(args: argparse.Namespace) -> int:
         return 2
 
 
-__all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "TaskVectors", "VideoEncoder", "VideoEncoderConfig", "VideoSet",
+__all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "VideoEncoder", "VideoEncoderConfig", "VideoSet",
            "VideoTrainConfig", "VideoTrainer", "appendix_f_order", "augment_videos", "check_cosine_loss",
            "check_subsample", "check_tile", "clips_of", "compute_task_vectors", "contrastive_loss", "cosine_language_loss",
            "embed_videos", "forward_ms", "load_training_data", "load_video_encoder", "mean_embeddings", "nearest_agreement",

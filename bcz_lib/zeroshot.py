@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bcz_lib.conditioning import embedding_table
 from bcz_lib.tasks import Task, all_tasks, get_task, heldout_tasks
 
 #: Held-out command -> (a close rewording, a farther one). Written for the book,
@@ -96,8 +97,7 @@ def paraphrase_embeddings(encoder: Any, which: int = 0,
     missing = [s for s in sentences if s not in PARAPHRASES]
     if missing:
         raise KeyError(f"no paraphrase of {missing}: PARAPHRASES covers the 28 held-out tasks")
-    vectors = encoder.embed([PARAPHRASES[s][which] for s in sentences])
-    return {s: np.asarray(v, np.float32) for s, v in zip(sentences, vectors)}
+    return dict(zip(sentences, embedding_table([PARAPHRASES[s][which] for s in sentences], "language", encoder)))
 
 
 def similarity_order() -> list[Task]:

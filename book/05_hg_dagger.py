@@ -53,7 +53,7 @@ from dataclasses import asdict
 import matplotlib.pyplot as plt
 import numpy as np
 
-from bcz_lib import artifacts, dagger, modes, paper, policy, teleop
+from bcz_lib import artifacts, conditioning, dagger, modes, paper, policy, teleop
 from bcz_lib.sim.env import make_env
 from bcz_lib.stats import format_rate
 
@@ -83,7 +83,7 @@ print(json.dumps(asdict(dagger.DEFAULT_RULE), indent=1))
 # %%
 loaded = policy.load_policy(artifacts.data_path("checkpoints/policy_language.safetensors"))
 TASK = "place the bottle in the ceramic bowl"
-embedding = dagger.task_embeddings([TASK], "language")[TASK]
+embedding = conditioning.embedding_table([TASK], "language")[0]
 env = make_env(TASK, distractors=1, seed=5, image_size=loaded.config.image_size)
 session = teleop.TeleopSession(env, operator="supervisor", kind="hgdagger")
 supervisor = dagger.Supervisor(TASK, operator="ada", seed=5)

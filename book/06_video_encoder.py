@@ -56,7 +56,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, display
 
-from bcz_lib import artifacts, browse, collect, evaluate, human_videos, language, modes, paper, policy, tasks
+from bcz_lib import (artifacts, browse, collect, conditioning, evaluate, human_videos, language, modes, paper, policy,
+                     tasks)
 from bcz_lib import video_encoder as ve
 from bcz_lib.stats import format_rate, policies_differ
 
@@ -248,7 +249,7 @@ print(f"({n_val} held-out videos: at {100 * p_val:.0f}% one std of an accuracy i
 # %%
 mats, vals = {}, {}
 for name, file in (("BC + contrastive (TecNet)", "tecnet_val"), ("BC + language (BC-Z)", "val")):
-    vals[name] = ve.TaskVectors.load(artifacts.data_path(f"encoders/task_vectors_{file}.npz"))
+    vals[name] = conditioning.TaskVectors.load(artifacts.data_path(f"encoders/task_vectors_{file}.npz"))
     mats[name], order = ve.similarity_matrix(vals[name])
 family = np.array([tasks.get_task(s).family == "21-task" for s in order])
 fig, axes = plt.subplots(1, 2, figsize=(12, 5))
@@ -284,8 +285,8 @@ print(f"BC-Z's mean embedding of a task's held-out videos is nearest to its own 
 
 # %%
 video_policy = policy.load_policy(artifacts.data_path("checkpoints/policy_video.safetensors"))
-train_vectors = ve.TaskVectors.load(artifacts.data_path("encoders/task_vectors_train.npz"))
-heldout_vectors = ve.TaskVectors.load(artifacts.data_path("encoders/task_vectors_heldout.npz"))
+train_vectors = conditioning.TaskVectors.load(artifacts.data_path("encoders/task_vectors_train.npz"))
+heldout_vectors = conditioning.TaskVectors.load(artifacts.data_path("encoders/task_vectors_heldout.npz"))
 print("made by:", video_policy.extra.get("command"))
 print(f"trained in {video_policy.extra['wall_s'] / 60:.0f} min; validation loss {video_policy.extra['val_loss']:.2f}; "
       f"{len(train_vectors)} training and {len(heldout_vectors)} held-out task vectors")

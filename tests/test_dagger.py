@@ -22,6 +22,7 @@ from bcz_lib import dagger  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
 from bcz_lib.cli import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
+from bcz_lib.conditioning import embedding_table  # noqa: E402
 from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
 from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402
 from bcz_lib.policy import Policy, PolicyConfig, load_policy, save_policy, set_threads  # noqa: E402
@@ -120,7 +121,7 @@ def test_experts_take_over_from_mid_episode_states():
 
 def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path):
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     cat = Catalog(tmp_path / "data")
     outcomes = []
     for seed in (0, 1):
@@ -147,7 +148,7 @@ def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path)
 
 def test_a_custom_gate_drives_the_supervisor(tiny_policy, tmp_path):
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     seen = []
 
     def never(recent):
@@ -179,7 +180,7 @@ def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_pol
     from bcz_lib.dataset import TrainingSet
 
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, dagger.task_embeddings([EASY], "onehot")[EASY])
+    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     cat = Catalog(tmp_path / "data")
     env = make_env(EASY, distractors=1, seed=0, image_size=32)
     out = dagger.run_shared_autonomy(TeleopSession(env, cat, operator="ben", kind="hgdagger"), policy,

@@ -21,8 +21,8 @@ from bcz_lib.policy import normalize_actions
 from bcz_lib.augment import AugmentConfig  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
-from bcz_lib.dataset import (DatasetError, HeldoutTaskError, Loader, TrainingSet, embedding_table,  # noqa: E402
-                             resolve_tasks)
+from bcz_lib.conditioning import embedding_table  # noqa: E402
+from bcz_lib.dataset import DatasetError, HeldoutTaskError, Loader, TrainingSet, resolve_tasks  # noqa: E402
 from bcz_lib.labels import labels_for_episode  # noqa: E402
 from bcz_lib.tasks import heldout_tasks, is_heldout, task_index  # noqa: E402
 
@@ -89,8 +89,8 @@ def test_heldout_tasks_never_enter_a_training_set(catalog_dir, data):
         TrainingSet.from_catalog(catalog_dir, success=None, split=None)  # any split: the held-out rows are refused
     with pytest.raises(HeldoutTaskError):
         resolve_tasks(HELDOUT)
-    with pytest.raises(AssertionError, match="held-out"):
-        embedding_table([T1, HELDOUT], "language", encoder=_StubEncoder())
+    with pytest.raises(ValueError, match="held-out"):  # a held-out task has no one-hot id
+        embedding_table([T1, HELDOUT], "onehot")
     with pytest.raises(AssertionError, match="held-out"):  # even a hand-made set cannot hold one
         TrainingSet(**{**data.__dict__, "sentences": (T1, HELDOUT)})
 
@@ -144,7 +144,7 @@ class _StubEncoder:
 def test_embedding_tables(data):
     onehot = embedding_table(data.sentences, "onehot")
     assert onehot.shape == (2, 100) and onehot[0, task_index(data.sentences[0])] == 1 and onehot.sum() == 2
-    lang = embedding_table(data.sentences, "language", encoder=_StubEncoder())
+    lang = embedding_table(data.sentences, "language", _StubEncoder())
     assert lang.shape == (2, 16) and lang.dtype == np.float32
 
 

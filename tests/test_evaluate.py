@@ -15,8 +15,8 @@ import pytest
 import torch
 
 from bcz_lib import cli
-from bcz_lib.evaluate import (EvalResult, episode_schedule, evaluate_policy, git_commit, onehot_embeddings,
-                              wilson_interval)
+from bcz_lib.conditioning import embedding_table
+from bcz_lib.evaluate import EvalResult, episode_schedule, evaluate_policy, git_commit, wilson_interval
 from bcz_lib.policy import Policy, PolicyConfig, save_policy
 
 TINY = PolicyConfig(width=4, image_size=32, embedding_dim=100)  # one-hot conditioned
@@ -183,7 +183,7 @@ def test_video_provider_and_act_only_policy(tiny_policy):
         def act(self, image, embedding):
             return tiny_policy.act(image, embedding)
 
-    table = dict(zip(TASKS, onehot_embeddings()(TASKS)))
+    table = dict(zip(TASKS, embedding_table(TASKS, "onehot")))
     a = evaluate_policy(ActOnly(), TASKS[:1], episodes=1, conditioning="video", embeddings=table,
                         image_size=32, max_steps=3, n_envs=1)
     b = evaluate_policy(tiny_policy, TASKS[:1], episodes=1, conditioning="onehot", image_size=32, max_steps=3,

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from bcz_lib.language import EMBEDDING_DIM, SentenceEncoder, one_hot, noisy
+from bcz_lib.conditioning import one_hot
+from bcz_lib.language import EMBEDDING_DIM, SentenceEncoder, noisy
 
 SENTENCES = ["place the bottle in the ceramic bowl", "put the bottle into the ceramic bowl",
              "what a lovely sunny afternoon", "knock the bottle over"]

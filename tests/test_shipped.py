@@ -116,7 +116,8 @@ def test_shipped_label_ablation_policy_and_family_result():
 
 
 def test_shipped_video_encoder_and_vectors_carry_their_provenance():
-    from bcz_lib.video_encoder import TaskVectors, load_video_encoder
+    from bcz_lib.conditioning import TaskVectors
+    from bcz_lib.video_encoder import load_video_encoder
 
     encoder, extra = load_video_encoder(artifacts.data_path("encoders/video_encoder.safetensors"))
     assert extra["loss"] == "bcz" and extra["step"] == reproduce.VIDEO_STEPS and extra["commit"]

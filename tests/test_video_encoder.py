@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from bcz_lib import video_encoder as ve
+from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.dataset import TrainingSet
 from bcz_lib.tasks import train_tasks
 
@@ -247,13 +248,11 @@ def test_task_vectors(tmp_path):
     assert isinstance(vectors, Mapping)  # evaluate_policy(embeddings=vectors)
     table = vectors.embed(list(TASKS))  # bcz_lib.train.train(encoder=vectors)
     assert table.shape == (3, 384)
-    loaded = ve.TaskVectors.load(vectors.save(tmp_path / "vectors.npz"))
+    loaded = TaskVectors.load(vectors.save(tmp_path / "vectors.npz"))
     assert all(np.allclose(loaded[s], vectors[s]) for s in TASKS) and loaded.info["per_task"] == 2
     with pytest.raises(KeyError, match="no task vector"):
         vectors.embed(["stand the bottle upright"])
-    from bcz_lib.evaluate import _embedding_table
-
-    assert np.allclose(_embedding_table(list(TASKS), "video", vectors, 384)[TASKS[0]], vectors[TASKS[0]])
+    assert np.allclose(embedding_table(list(TASKS), "video", vectors)[0], vectors[TASKS[0]])
 
 
 def test_video_accuracy_and_similarity_matrix():
@@ -317,7 +316,7 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
     out = tmp_path / "vectors.npz"
     rc = main(["train-video", "vectors", "--encoder", str(enc), "--catalog", str(tmp_path / "human"), "--out", str(out)])
     assert rc == 0, capsys.readouterr().err
-    vectors = ve.TaskVectors.load(out)
+    vectors = TaskVectors.load(out)
     assert set(vectors) == set(tasks) and vectors.dim == 384
     assert vectors.info["command"].startswith("bcz train-video vectors --encoder ") and "commit" in vectors.info
     assert main(["train-video"]) == 2
