@@ -12,6 +12,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from bcz_lib.runs import repo_relative, repo_root  # noqa: F401  (re-exported: reproduce and tests read them here)
+
 #: Which command regenerates which part of ``data/`` (longest prefix wins).
 REGENERATE: dict[str, str] = {
     "": "bcz reproduce",
@@ -20,11 +22,6 @@ REGENERATE: dict[str, str] = {
 
 class MissingArtifactError(FileNotFoundError):
     """A file under ``data/`` is missing; the message names how to regenerate it."""
-
-
-def repo_root() -> Path:
-    """The repository root (the folder holding ``bcz_lib/`` and ``data/``)."""
-    return Path(__file__).resolve().parent.parent
 
 
 def data_dir() -> Path:
@@ -67,17 +64,3 @@ def load_result(name: str) -> Any:
     import json
 
     return json.loads(data_path(f"results/{name}.json").read_text())
-
-
-def repo_relative(value: Any) -> Any:
-    """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
-    if isinstance(value, dict):
-        return {k: repo_relative(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [repo_relative(v) for v in value]
-    if isinstance(value, str) and value.startswith("/"):
-        hits = [(value.find(f"/{top}/"), top) for top in ("runs", "data") if f"/{top}/" in value]
-        if hits:
-            at, top = min(hits)
-            return value[at + 1:]
-    return value

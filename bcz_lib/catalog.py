@@ -70,11 +70,11 @@ import sqlite3
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
 
 from bcz_lib.episodes import SUFFIX, CorruptEpisodeError, Episode, is_temp_file, read_episode
+from bcz_lib.runs import now
 from bcz_lib.tasks import get_task
 
 if TYPE_CHECKING:
@@ -155,10 +155,6 @@ class QueryTimeoutError(RuntimeError):
 
 class EditConflictError(RuntimeError):
     """``undo_last_edit(expect=N)`` when the most recent edit is no longer N (someone edited meanwhile)."""
-
-
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
 
 
 class Rows(list):
@@ -309,7 +305,7 @@ class Catalog:
         return (task.sentence, task.family, task.skill, meta["kind"], meta.get("operator"), meta.get("robot"),
                 meta.get("seed"), None if meta.get("distractors") is None else str(meta.get("distractors")),
                 meta.get("image_size"), int(bool(meta["success"])), episode.length,
-                int(meta.get("interventions", 0)), split, meta.get("created_at") or _now(), rel, notes)
+                int(meta.get("interventions", 0)), split, meta.get("created_at") or now(), rel, notes)
 
     _INSERT = ("INSERT INTO episodes(task, family, skill, kind, operator, robot, seed, distractors, image_size, "
                "success, length, interventions, split, created_at, path, notes) "
@@ -365,7 +361,7 @@ class Catalog:
                 raise HeldoutSplitError(f"episode {episode_id} is of a held-out task: it can never be in 'train'")
             self._db.execute(f"UPDATE episodes SET {field_name} = ? WHERE id = ?", (value, int(episode_id)))
             cur = self._db.execute("INSERT INTO edits(episode_id, field, old_value, new_value, edited_at) "
-                                   "VALUES (?, ?, ?, ?, ?)", (int(episode_id), field_name, old, value, _now()))
+                                   "VALUES (?, ?, ?, ?, ?)", (int(episode_id), field_name, old, value, now()))
             return int(cur.lastrowid)
 
     def relabel(self, episode_id: int, success: bool | int) -> int:

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import shlex
 import sys
+
+from bcz_lib.runs import command_line, invocation  # noqa: F401  (command_line: bcz_lib.bench reads it here)
 
 #: (subcommand, module, one-line help), in chapter order.
 COMMANDS: list[tuple[str, str, str]] = [
@@ -48,18 +49,13 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     return parser
 
 
-def command_line(args: argparse.Namespace) -> str:
-    """The ``bcz ...`` command line that produced ``args`` (what result files record as their ``command``)."""
-    return "bcz " + shlex.join(getattr(args, "_argv", None) or sys.argv[1:])
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``bcz`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
     command = next((a for a in argv if not a.startswith("-")), None)
     parser = build_parser(command)
     args = parser.parse_args(argv)
-    args._argv = argv  # the command line as given, for the result files' provenance (:func:`command_line`)
+    args._argv = argv  # the command line as given, for the result files' provenance (bcz_lib.runs.command_line)
     if not getattr(args, "_module", None):
         parser.print_help()
         return 0
@@ -67,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     from bcz_lib.tasks import UnknownTaskError
 
     try:
-        return int(importlib.import_module(args._module).cli_main(args) or 0)
+        with invocation(argv):  # what bcz_lib.runs.stamp records as the command
+            return int(importlib.import_module(args._module).cli_main(args) or 0)
     except BrokenPipeError:  # `bcz tasks | head`: the reader has seen enough
         sys.stderr.close()
         return 0

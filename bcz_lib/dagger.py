@@ -98,13 +98,13 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from bcz_lib.conditioning import embedding_table, infer_conditioning
+from bcz_lib.runs import git_commit, now, stamp, write_json
 
 if TYPE_CHECKING:
     from bcz_lib.exercises import Grade
@@ -568,16 +568,6 @@ def iteration_points(doc: dict[str, Any] | str | os.PathLike, *,
 
 
 # =========================================================================== 5. iterations: data
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
 def open_source_catalog(catalog: str | os.PathLike) -> Any:
     """The expert data's :class:`~bcz_lib.catalog.Catalog` (read), or :class:`DaggerError` naming the fix."""
     from bcz_lib.catalog import Catalog
@@ -679,8 +669,8 @@ def prepare_dataset(source: str | os.PathLike, dest: str | os.PathLike, tasks: S
     finally:
         cat.close()
     info = {"source": source_path, "expert_episodes_per_task": dict(per_task), "expert_episodes": len(chosen),
-            "limit_per_task": expert_episodes, "created_at": _now()}
-    _write_json(marker, info)
+            "limit_per_task": expert_episodes, "created_at": now()}
+    write_json(marker, info, sort_keys=True)
     return info
 
 
@@ -985,7 +975,7 @@ def _check_manifest(config: DaggerConfig, out: Path) -> None:
                               f"another --out")
         return
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(path, given)
+    write_json(path, given, sort_keys=True)
 
 
 def _iteration_dir(out: Path, k: int) -> Path:
@@ -1001,7 +991,6 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     over sessions in ``<out>/iter_kk/state.json``.
     """
     from bcz_lib.policy import load_policy
-    from bcz_lib.train import git_commit
 
     out = Path(config.out)
     dataset = out / DATASET_DIR
@@ -1009,7 +998,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     folder.mkdir(parents=True, exist_ok=True)
     state_path = folder / "state.json"
     state = json.loads(state_path.read_text()) if state_path.exists() else {"collect_wall_s": 0.0, "collected": 0,
-                                                                             "started_at": _now()}
+                                                                             "started_at": now()}
     loaded = load_policy(deployed)
     conditioning = infer_conditioning(loaded.config, loaded.extra)
     if embeddings is None:
@@ -1020,7 +1009,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
                               embeddings=embeddings, progress=progress)
     state["collect_wall_s"] = round(state["collect_wall_s"] + stats.wall_s, 3)
     state["collected"] += stats.collected
-    _write_json(state_path, state)
+    write_json(state_path, state, sort_keys=True)
     summary, per_task = iteration_summary(dataset, k)
 
     fine_tune = config.init == "previous"
@@ -1039,7 +1028,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
         "wall_s": round(state["collect_wall_s"] + float(run_info.get("wall_s") or 0.0), 3),
         "train_this_session_s": round(time.perf_counter() - t0, 3),
         "dataset": dataset_counts(dataset), "train_states": run_info.get("dataset", {}).get("train_states"),
-        "commit": commit, "dirty": dirty, "finished_at": _now(),
+        "commit": commit, "dirty": dirty, "finished_at": now(),
     }
 
 
@@ -1061,11 +1050,8 @@ class DaggerResult:
 def _load_doc(path: Path, config: DaggerConfig) -> dict[str, Any]:
     if path.exists():
         return json.loads(path.read_text())
-    from bcz_lib.train import git_commit
-
-    commit, dirty = git_commit()
-    return {"config": json.loads(json.dumps(asdict(config))), "seed": config.seed, "commit": commit, "dirty": dirty,
-            "started_at": _now(), "iterations": []}
+    return stamp({"config": json.loads(json.dumps(asdict(config))), "seed": config.seed, "started_at": now(),
+                  "iterations": []})
 
 
 def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True) -> DaggerResult:
@@ -1102,13 +1088,13 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
             continue
         row = run_iteration(config, k, deployed, workers=workers, embeddings=embeddings, progress=progress)
         doc["iterations"].append(row)
-        doc["updated_at"] = _now()
-        _write_json(doc_path, doc)
+        doc["updated_at"] = now()
+        write_json(doc_path, stamp(doc), sort_keys=True)
         deployed = Path(row["policy_trained"])
     final = doc.get("final")
     if config.final_steps and not final:
         final = doc["final"] = train_final(config, loaded, progress=progress)
-    _write_json(doc_path, doc)
+    write_json(doc_path, stamp(doc), sort_keys=True)
     return DaggerResult(out, doc["iterations"], Path(final["policy"]) if final else deployed, final, skipped)
 
 
@@ -1122,7 +1108,7 @@ def train_final(config: DaggerConfig, loaded: Any, *, progress: bool = True) -> 
     run_info = json.loads((out / "final" / "run.json").read_text())
     return {"policy": str(policy), "train_run": str(out / "final"), "steps": int(config.final_steps),
             "dataset": dataset_counts(out / DATASET_DIR), "train_states": run_info.get("dataset", {}).get("train_states"),
-            "wall_s": run_info.get("wall_s"), "finished_at": _now()}
+            "wall_s": run_info.get("wall_s"), "finished_at": now()}
 
 
 # =========================================================================== 6. CLI: bcz dagger

@@ -40,7 +40,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import subprocess
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -50,7 +49,8 @@ from typing import Any
 
 import numpy as np
 
-from bcz_lib.artifacts import MissingArtifactError, data_path, repo_root
+from bcz_lib import runs
+from bcz_lib.artifacts import MissingArtifactError, data_path
 from bcz_lib.conditioning import (CONDITIONINGS, Conditioning, EmbeddingSource, TaskVectors, embedding_table,
                                   infer_conditioning)
 from bcz_lib.sim.objects import TABLE_SURFACE
@@ -571,15 +571,10 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
     return EvalResult(results, records, recordings, cfg, wall, env_steps)
 
 
-# --------------------------------------------------------------------------- 5. provenance and checkpoints
+# --------------------------------------------------------------------------- 5. checkpoints
 def git_commit() -> str:
-    """``git rev-parse HEAD`` of the checkout, or ``"unknown"`` (not a git checkout, no git)."""
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo_root(), capture_output=True, text=True,
-                             timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+    """The commit alone, for ``bcz bench`` until it stamps its records (:func:`bcz_lib.runs.stamp`)."""
+    return runs.git_commit()[0]
 
 
 def default_checkpoint() -> Path:
@@ -654,7 +649,6 @@ def _selected_tasks(args: argparse.Namespace) -> list[Task]:
 
 def cli_main(args: argparse.Namespace) -> int:
     """``bcz eval``: evaluate a checkpoint, print the table (and JSON), write the result file."""
-    from bcz_lib.cli import command_line
     from bcz_lib.sim.env import parse_distractors
 
     tasks = _selected_tasks(args)
@@ -709,8 +703,7 @@ def cli_main(args: argparse.Namespace) -> int:
         for path in rec.write(args.record_dir):
             print(path)
     if args.out is not None:
-        doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed), "commit": git_commit(),
-               "command": command_line(args)}
+        doc = {**result.to_dict(), "checkpoint": str(checkpoint), "seed": int(args.seed)}
         doc["config"]["checkpoint_extra"] = loaded.extra
         doc["config"]["train_config"] = run_train_config(checkpoint)
         if args.paraphrase is not None:
@@ -719,10 +712,7 @@ def cli_main(args: argparse.Namespace) -> int:
             which = ("close", "far").index(args.paraphrase)
             doc["paraphrase"] = {"which": args.paraphrase,
                                  "commands": {t.sentence: PARAPHRASES[t.sentence][which] for t in tasks}}
-        from bcz_lib.artifacts import repo_relative
-
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(repo_relative(doc), indent=1))  # result files name no machine paths
+        runs.write_json(args.out, runs.repo_relative(runs.stamp(doc)))  # result files name no machine paths
         print(f"wrote {args.out}")
     if args.json:
         print(json.dumps(result.summary()))

@@ -67,13 +67,13 @@ import sys
 import time
 from collections import OrderedDict
 from dataclasses import asdict, dataclass
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from bcz_lib.operators import Operator
+from bcz_lib.runs import now
 from bcz_lib.tasks import Task, get_task, heldout_tasks, train_tasks
 
 #: Frames kept per control step of the motion: the person is this many times faster than the robot.
@@ -380,7 +380,7 @@ def record_human_video(task: Task | str, *, seed: int = 0, room_id: int = 0, hum
             "success": bool(success), "detector_success": bool(success), "embodiment": "floating hand",
             "room": int(room_id), "views": len(viewpoints), "speedup": int(speedup), "robot_steps": int(steps),
             "objects": objects, "has_actions": False, "rollout": None if rollout is None else int(rollout),
-            "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds")}
+            "created_at": now()}
     episodes = []
     for k in chosen:
         episodes.append(Episode(

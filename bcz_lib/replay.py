@@ -158,13 +158,12 @@ def bench_arguments(p: Any) -> None:
 
 def bench_main(args: Any) -> dict:
     """Replay ``--episodes`` demos under every labelling of :data:`LABELLINGS`; print and return the table."""
-    import json
     import time
 
     from bcz_lib.catalog import Catalog
     from bcz_lib.dataset import select_episodes
     from bcz_lib.episodes import read_episode
-    from bcz_lib.evaluate import git_commit
+    from bcz_lib.runs import stamp, write_json
 
     if not os.path.exists(args.catalog):
         raise SystemExit(f"no catalog at {args.catalog}: collect demos first (bcz reproduce --stage demos-21)")
@@ -183,12 +182,11 @@ def bench_main(args: Any) -> dict:
     print(f"{'labels replayed':<{width}}  success        final error")
     for name, r in table.items():
         print(f"{name:<{width}}  {100 * r['success']:5.1f}% ± {100 * r['std']:4.1f}  {100 * r['final_error_m']:6.2f} cm")
-    doc = {"command": "bcz bench labels " + " ".join(f"--{k} {v}" for k, v in
-                                                      (("catalog", args.catalog), ("episodes", args.episodes))),
-           "catalog": args.catalog, "episode_ids": [int(rows[i]["id"]) for i in pick], "labellings": LABELLINGS,
-           "results": table, "commit": git_commit(), "wall_time_s": round(time.perf_counter() - t0, 1)}
+    doc = stamp({"command": "bcz bench labels " + " ".join(f"--{k} {v}" for k, v in
+                                                            (("catalog", args.catalog), ("episodes", args.episodes))),
+                 "catalog": args.catalog, "episode_ids": [int(rows[i]["id"]) for i in pick], "labellings": LABELLINGS,
+                 "results": table, "wall_time_s": round(time.perf_counter() - t0, 1)})
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(doc, f, indent=1)
+        write_json(args.out, doc)
         print(f"wrote {args.out}")
     return doc

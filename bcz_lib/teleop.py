@@ -44,6 +44,7 @@ from typing import Any, Callable
 import numpy as np
 
 from bcz_lib.episodes import KINDS, Episode, count_interventions, write_episode
+from bcz_lib.runs import now
 from bcz_lib.sim.controller import CONTROL_DT
 
 Policy = Callable[[dict], np.ndarray]
@@ -257,7 +258,7 @@ class TeleopSession:
             "robot": int(getattr(env, "robot", 0)), "seed": self.seed,
             "distractors": None if lo is None else (str(lo) if lo == hi else f"{lo}-{hi}"),
             "success": bool(success), "detector_success": bool(self._detector_success),
-            "created_at": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "created_at": now(),
         }
         return Episode(
             images=stack("image").astype(np.uint8), ee_pos=stack("ee_pos").astype(np.float32),

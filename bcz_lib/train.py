@@ -33,8 +33,9 @@ The run folder::
     config.json        the TrainConfig and the PolicyConfig
     metrics.jsonl      one JSON object per step ({"step", "loss", "xyz", ...})
                        and per validation ({"step", "val_loss", ...})
-    run.json           commit (``git rev-parse HEAD`` or "unknown"), dirty flag,
-                       dataset summary, wall time (summed over sessions), status
+    run.json           the provenance of :func:`bcz_lib.runs.stamp` (commit,
+                       dirty flag, command, written_at), dataset summary, wall
+                       time (summed over sessions), status
     checkpoint.json    the latest checkpoint
     checkpoints/       step_NNNNNN.safetensors + step_NNNNNN.trainer.safetensors
     policy.safetensors the final policy
@@ -47,11 +48,10 @@ import json
 import math
 import os
 import signal
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass, field, fields
-from datetime import datetime, timezone
+from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
 
@@ -60,6 +60,7 @@ import torch
 
 from bcz_lib.conditioning import CONDITIONINGS, TaskVectors, check_conditioning, embedding_table
 from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet
+from bcz_lib.runs import git_commit, now, stamp, write_json
 
 TRAINER_FORMAT = "bcz-trainer/1"
 #: Fields that may change when a run is resumed (they do not change the numbers it computes).
@@ -223,29 +224,6 @@ def read_metrics(run_dir: str | os.PathLike, kind: str | None = None) -> list[di
 
 
 # --------------------------------------------------------------------------- helpers: the run folder
-def git_commit() -> tuple[str, bool]:
-    """``(git rev-parse HEAD, working tree dirty)`` of the source checkout, or ``("unknown", False)``."""
-    root = Path(__file__).resolve().parent.parent
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                                    capture_output=True, text=True, timeout=10).stdout.strip())
-        return commit or "unknown", dirty
-    except (OSError, subprocess.SubprocessError):
-        return "unknown", False
-
-
-def _write_json(path: Path, obj: Any) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True) + "\n")
-    os.replace(tmp, path)
-
-
-def _now() -> str:
-    return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
 def _truncate_metrics(run_dir: Path, step: int) -> None:
     """Drop metric rows after ``step`` (written after the checkpoint a resumed run starts from)."""
     path = run_dir / "metrics.jsonl"
@@ -283,8 +261,8 @@ def save_checkpoint(run_dir: Path, step: int, model: Any, optimizer: torch.optim
                                            "param_groups": json.dumps(state["param_groups"]),
                                            "scalars": json.dumps(scalars)})
     os.replace(tmp, trainer_path)
-    _write_json(run_dir / "checkpoint.json", {"step": step, "policy": f"checkpoints/{name}.safetensors",
-                                              "trainer": f"checkpoints/{name}.trainer.safetensors"})
+    write_json(run_dir / "checkpoint.json", {"step": step, "policy": f"checkpoints/{name}.safetensors",
+                                             "trainer": f"checkpoints/{name}.trainer.safetensors"}, indent=2, sort_keys=True)
     older = sorted(p for p in ckpt_dir.glob("step_*.safetensors") if not p.name.endswith(".trainer.safetensors"))
     for p in older[:-max(1, keep)]:  # the newest `keep` checkpoints stay
         p.unlink(missing_ok=True)
@@ -475,7 +453,7 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
 
     run_dir.mkdir(parents=True, exist_ok=True)
     start = load_checkpoint(run_dir, model, optimizer) if resuming else 0
-    commit, dirty = git_commit()
+    commit, _ = git_commit()
     run_info_path = run_dir / "run.json"
     previous = json.loads(run_info_path.read_text()) if resuming and run_info_path.exists() else {}
     dataset_info = {"train_states": len(train_set), "train_episodes": train_set.num_episodes,
@@ -485,11 +463,12 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     if resuming:
         _truncate_metrics(run_dir, start)
     else:
-        _write_json(run_dir / "config.json", {"train": config.to_dict(), "policy": policy_config.to_dict()})
-    run_info = {"commit": commit, "dirty": dirty, "started_at": previous.get("started_at", _now()),
-                "sessions": previous.get("sessions", 0) + 1, "dataset": dataset_info, "status": "running",
-                "step": start, "wall_s": previous.get("wall_s", 0.0)}
-    _write_json(run_info_path, run_info)
+        write_json(run_dir / "config.json", {"train": config.to_dict(), "policy": policy_config.to_dict()},
+                   indent=2, sort_keys=True)
+    run_info = stamp({"started_at": previous.get("started_at", now()), "sessions": previous.get("sessions", 0) + 1,
+                      "dataset": dataset_info, "status": "running", "step": start,
+                      "wall_s": previous.get("wall_s", 0.0)})
+    write_json(run_info_path, run_info, indent=2, sort_keys=True)
 
     loader = Loader(train_set, table, config.batch_size, augment=augment, seed=config.seed, start=start,
                     balanced=config.balanced, train=True, noise_std=config.embedding_noise, prefetch=config.prefetch)
@@ -555,8 +534,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
         loader.close()
         elapsed = time.perf_counter() - t0
         run_info.update(status="interrupted" if interrupted else ("finished" if step >= config.steps else "failed"),
-                        step=step, wall_s=round(run_info["wall_s"] + elapsed, 3), updated_at=_now())
-        _write_json(run_info_path, run_info)
+                        step=step, wall_s=round(run_info["wall_s"] + elapsed, 3), updated_at=now())
+        write_json(run_info_path, stamp(run_info), indent=2, sort_keys=True)
     if interrupted:
         print(f"interrupted at step {step}; checkpoint saved. Continue with: bcz train --resume {run_dir}",
               file=sys.stderr)
@@ -647,5 +626,5 @@ def cli_main(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "git_commit", "initialise_from", "learning_rate", "load_checkpoint",
+__all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "initialise_from", "learning_rate", "load_checkpoint",
            "read_metrics", "resume", "save_checkpoint", "train", "validation_loss"]

@@ -75,6 +75,7 @@ from bcz_lib.augment import AugmentConfig, crop, photometric, resize, to_float_c
 from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.language import EMBEDDING_DIM
 from bcz_lib.policy import BLOCKS_PER_STAGE, FiLMBlock
+from bcz_lib.runs import git_commit, stamp, write_json
 
 if TYPE_CHECKING:
     from bcz_lib.exercises import Grade
@@ -804,7 +805,6 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     from tqdm import tqdm
 
     from bcz_lib.policy import save_policy, set_threads
-    from bcz_lib.train import git_commit
 
     config = VideoTrainConfig(**config) if isinstance(config, dict) else config
     set_threads(config.threads)
@@ -819,7 +819,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     human, robot, states = data if data is not None else load_training_data(config, progress=config.progress)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not cfg_path.exists():
-        cfg_path.write_text(json.dumps(stored, indent=1))
+        write_json(cfg_path, stored)
     if language is None:
         from bcz_lib.language import SentenceEncoder
 
@@ -876,9 +876,8 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     if trainer.policy is not None:
         save_policy(run_dir / "policy.safetensors", trainer.policy, extra={**extra, "conditioning": "video"})
     wall = time.perf_counter() - t0
-    (run_dir / "result.json").write_text(json.dumps({**extra, "wall_s": round(wall, 2), "human_videos": len(human),
-                                                     "robot_videos": len(robot),
-                                                     "val_videos": 0 if val is None else len(val)}, indent=1))
+    write_json(run_dir / "result.json", stamp({**extra, "wall_s": round(wall, 2), "human_videos": len(human),
+                                               "robot_videos": len(robot), "val_videos": 0 if val is None else len(val)}))
     return VideoRunResult(run_dir, trainer.step, losses, acc, wall)
 
 
@@ -1078,11 +1077,7 @@ def cli_main(args: argparse.Namespace) -> int:
                       f"`bcz human-videos`", file=sys.stderr)
                 return 2
             vectors = compute_task_vectors(encoder, videos, per_task=args.per_task, seed=args.seed)
-            from bcz_lib.cli import command_line
-            from bcz_lib.train import git_commit
-
-            vectors.info.update(encoder=str(args.encoder), catalog=str(args.catalog), split=split,
-                                commit=git_commit()[0], command=command_line(args))
+            vectors.info.update(stamp({"encoder": str(args.encoder), "catalog": str(args.catalog), "split": split}))
             path = vectors.save(args.out)
             print(f"{len(vectors)} task vectors ({min(vectors.info['videos'].values())}-"
                   f"{max(vectors.info['videos'].values())} videos each) -> {path}")

@@ -72,7 +72,8 @@ def test_video_needs_task_vectors(tmp_path):
     loaded = TaskVectors.load(vectors.save(tmp_path / "vectors.npz"))
     assert loaded.dim == 5 and loaded.info["per_task"] == 10 and loaded.info["format"] == conditioning.VECTORS_FORMAT
     assert all(np.allclose(loaded[s], vectors[s]) for s in TASKS)
-    np.savez(tmp_path / "other.npz", sentences=np.array(TASKS), vectors=np.zeros((3, 5)), info=np.array('{"format": "x"}'))
+    np.savez(tmp_path / "other.npz", sentences=np.array(TASKS), vectors=np.zeros((3, 5)),
+             info=np.array('{"format": "x"}'))
     with pytest.raises(ValueError, match="not a task-vector file"):
         TaskVectors.load(tmp_path / "other.npz")
 

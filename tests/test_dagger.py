@@ -26,6 +26,7 @@ from bcz_lib.conditioning import embedding_table  # noqa: E402
 from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
 from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402
 from bcz_lib.policy import Policy, PolicyConfig, load_policy, save_policy, set_threads  # noqa: E402
+from bcz_lib.runs import PROVENANCE  # noqa: E402
 from bcz_lib.sim.env import make_env  # noqa: E402
 from bcz_lib.teleop import TeleopSession  # noqa: E402
 
@@ -218,7 +219,7 @@ def test_one_iteration_end_to_end_then_skipped(stand_in_catalog, tiny_policy, tm
     for key in ("autonomous_success", "autonomous_success_std", "wall_s", "collect_wall_s", "train_wall_s",
                 "seconds_per_episode", "commit", "seed", "policy_trained", "policy_deployed"):
         assert key in row, key
-    assert doc["config"]["train_steps"] == 10 and doc["seed"] == 0 and "commit" in doc
+    assert doc["config"]["train_steps"] == 10 and doc["seed"] == 0 and set(PROVENANCE) <= set(doc)
     assert row["dataset"]["expert"] == 3 and row["dataset"]["hgdagger"] == 2
     trained = load_policy(row["policy_trained"])
     assert trained.extra["step"] == 10

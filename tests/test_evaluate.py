@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import torch
 
-from bcz_lib import cli
+from bcz_lib import cli, runs
 from bcz_lib.conditioning import embedding_table
-from bcz_lib.evaluate import EvalResult, episode_schedule, evaluate_policy, git_commit, wilson_interval
+from bcz_lib.evaluate import EvalResult, episode_schedule, evaluate_policy, wilson_interval
 from bcz_lib.policy import Policy, PolicyConfig, save_policy
 
 TINY = PolicyConfig(width=4, image_size=32, embedding_dim=100)  # one-hot conditioned
@@ -209,7 +209,8 @@ def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
     assert summary[TASKS[0]]["episodes"] == 2
     assert any("success (std)" in line for line in lines)
     doc = json.loads(out.read_text())
-    assert doc["seed"] == 5 and doc["commit"] == git_commit() and doc["wall_time_s"] > 0
+    assert doc["seed"] == 5 and doc["commit"] == runs.git_commit()[0] and doc["wall_time_s"] > 0
+    assert set(runs.PROVENANCE) <= set(doc)
     assert doc["command"].startswith("bcz eval --checkpoint ") and "--seed 5" in doc["command"]
     assert doc["config"]["conditioning"] == "onehot" and doc["config"]["episodes"] == 2
     assert len(doc["episodes"]) == 2

@@ -19,6 +19,7 @@ from bcz_lib.cli import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.dataset import DatasetError  # noqa: E402
 from bcz_lib.policy import load_policy  # noqa: E402
+from bcz_lib.runs import PROVENANCE  # noqa: E402
 from bcz_lib.train import TrainConfig, TrainError, learning_rate, read_metrics, resume, train  # noqa: E402
 
 T1, T2 = "pick up the ceramic cup", "knock the bottle over"
@@ -57,6 +58,7 @@ def test_run_folder(full_run):
     info = json.loads((d / "run.json").read_text())
     assert info["status"] == "finished" and info["wall_s"] > 0 and info["step"] == 20
     assert info["commit"] == "unknown" or len(info["commit"]) == 40
+    assert set(PROVENANCE) <= set(info) and info["command"] is None  # the Python API, not a `bcz` command
     assert info["dataset"]["val_episodes"] == 2 and info["dataset"]["train_episodes"] == 4
     val = read_metrics(d, "val")
     assert [r["step"] for r in val] == [5, 10, 15, 20] and all(np.isfinite(r["val_loss"]) for r in val)

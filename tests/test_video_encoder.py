@@ -3,6 +3,7 @@ losses, the training step, task vectors, metrics and the exercise graders. Tiny 
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 
 import numpy as np
@@ -11,6 +12,7 @@ import torch
 
 from bcz_lib import video_encoder as ve
 from bcz_lib.conditioning import TaskVectors, embedding_table
+from bcz_lib.runs import PROVENANCE
 from bcz_lib.dataset import TrainingSet
 from bcz_lib.tasks import train_tasks
 
@@ -234,6 +236,7 @@ def test_train_run_writes_encoder_and_accuracy(tmp_path):
     assert res.step == 2 and len(res.losses) == 2 and 0.0 <= res.accuracy <= 1.0
     encoder, extra = ve.load_video_encoder(res.encoder_path)
     assert extra["loss"] == "bcz" and (tmp_path / "run" / "policy.safetensors").is_file()
+    assert set(PROVENANCE) <= set(json.loads((tmp_path / "run" / "result.json").read_text()))
 
 
 # --------------------------------------------------------------------------- task vectors and metrics
@@ -318,7 +321,8 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
     assert rc == 0, capsys.readouterr().err
     vectors = TaskVectors.load(out)
     assert set(vectors) == set(tasks) and vectors.dim == 384
-    assert vectors.info["command"].startswith("bcz train-video vectors --encoder ") and "commit" in vectors.info
+    assert vectors.info["command"].startswith("bcz train-video vectors --encoder ")
+    assert set(PROVENANCE) <= set(vectors.info)
     assert main(["train-video"]) == 2
     assert main(["train-video", "vectors", "--encoder", str(enc), "--catalog", str(tmp_path / "human"), "--heldout",
                  "--out", str(tmp_path / "none.npz")]) == 2  # no held-out videos recorded: a clear error

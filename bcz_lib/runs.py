@@ -1,0 +1,132 @@
+"""Provenance of every result file: the checkout, the commit, the command, atomic JSON, one stamp (README "Where results come from").
+
+Every number the book shows comes from a file that says what produced it. This
+module is that convention, written once:
+
+1. :func:`repo_root` and :func:`repo_relative` -- the checkout, and paths into
+   its ``runs/`` or ``data/`` rewritten relative to it (a shipped file names no
+   machine).
+2. :func:`git_commit` -- ``(commit, dirty)`` of the checkout.
+3. :func:`command_line` -- the ``bcz ...`` command that is running
+   (:func:`bcz_lib.cli.main` declares it with :func:`invocation`).
+4. :func:`now` -- a UTC timestamp, to the second.
+5. :func:`write_json` -- an atomic write: a temp file in the same folder, then
+   ``os.replace``, so a reader never sees half a file.
+6. :func:`stamp` -- the provenance fields every result carries
+   (:data:`PROVENANCE`): ``commit``, ``dirty``, ``command`` and ``written_at``.
+
+Nothing here imports the rest of ``bcz_lib``: any module may use it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import subprocess
+import sys
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+#: The fields :func:`stamp` adds to a result.
+PROVENANCE: tuple[str, ...] = ("commit", "dirty", "command", "written_at")
+
+_invocation: list[str] | None = None  # the argv of the `bcz` command running in this process, if any
+
+
+# --------------------------------------------------------------------------- 1. the checkout
+def repo_root() -> Path:
+    """The repository root (the folder holding ``bcz_lib/`` and ``data/``)."""
+    return Path(__file__).resolve().parent.parent
+
+
+def repo_relative(value: Any) -> Any:
+    """``value`` with every absolute path into ``runs/`` or ``data/`` rewritten repo-relative (shipped files name no machine)."""
+    if isinstance(value, dict):
+        return {k: repo_relative(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [repo_relative(v) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        hits = [(value.find(f"/{top}/"), top) for top in ("runs", "data") if f"/{top}/" in value]
+        if hits:
+            at, top = min(hits)
+            return value[at + 1:]
+    return value
+
+
+# --------------------------------------------------------------------------- 2. the commit
+def git_commit() -> tuple[str, bool]:
+    """``(git rev-parse HEAD, working tree dirty)`` of the source checkout, or ``("unknown", False)``."""
+    root = repo_root()
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+        return commit or "unknown", dirty
+    except (OSError, subprocess.SubprocessError):
+        return "unknown", False
+
+
+# --------------------------------------------------------------------------- 3. the command
+@contextmanager
+def invocation(argv: Sequence[str]) -> Iterator[None]:
+    """While the ``bcz`` command ``argv`` runs, :func:`command_line` (and so :func:`stamp`) names it."""
+    global _invocation
+    previous, _invocation = _invocation, list(argv)
+    try:
+        yield
+    finally:
+        _invocation = previous
+
+
+def command_line(args: argparse.Namespace | None = None) -> str | None:
+    """The ``bcz ...`` command line that produced ``args``, or without ``args`` the one running now.
+
+    ``None`` when no ``bcz`` command runs (a chapter calling the library directly).
+    """
+    if args is not None:
+        argv = getattr(args, "_argv", None) or sys.argv[1:]
+    elif _invocation is not None:
+        argv = _invocation
+    else:
+        return None
+    return "bcz " + shlex.join(argv)
+
+
+# --------------------------------------------------------------------------- 4-5. time and files
+def now() -> str:
+    """The current UTC time, ISO 8601 to the second (``2026-12-18T09:30:00+00:00``)."""
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1, sort_keys: bool = False) -> Path:
+    """Write ``obj`` as JSON to ``path`` atomically (a temp file beside it, then ``os.replace``); make its folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(obj, indent=indent, sort_keys=sort_keys) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+# --------------------------------------------------------------------------- 6. the stamp
+def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
+    """``result`` with the provenance fields of :data:`PROVENANCE` (a new dict; ``result`` is not changed).
+
+    ``commit`` and ``dirty`` (:func:`git_commit`) and ``command``
+    (:func:`command_line`) are this process's unless ``result`` already states
+    them (a resumed document keeps those it was started with); ``written_at`` is
+    always now.
+    """
+    commit, dirty = git_commit()
+    given = {"commit": commit, "dirty": dirty, "command": command_line()}
+    return {**result, **{k: v for k, v in given.items() if result.get(k) is None}, "written_at": now()}
+
+
+__all__ = ["PROVENANCE", "command_line", "git_commit", "invocation", "now", "repo_relative", "repo_root", "stamp",
+           "write_json"]
