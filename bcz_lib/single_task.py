@@ -214,7 +214,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         if camera is not None:
             camera.close()
     if keep is not None:
-        keep += [fit.policy, episodes]
+        keep += [fit.policy, episodes, aggregated]
     wins = [e["success"] for e in episodes]
     failures = {kind: sum(e["failure"] == kind for e in episodes) for kind in ("tipped", "dropped", "missed")}
     k = int(sum(wins))

@@ -8,14 +8,18 @@ control side of the learning problem can be debugged on its own (chapter 4,
 "the perception-free arm").
 
 Its input, :func:`state_features`, is what a teleoperator reads off the scene,
-in the gripper's frame of reference: the grip point, its orientation, the
-finger opening, where the controller is driving the arm (its target, which
-leads the measured pose by up to 2 cm), and for every object of the task its
-position relative to the grip point, its orientation and whether the fingers
-touch it, plus the goal's position relative to the object. Its output is the
-step-0 action of App. C (the first row of the 10-step trajectory), in units of
-the per-step limits; the gripper is a logit, executed closed or open (never
-half-closed: :data:`GRIP_THRESHOLD`).
+in the gripper's frame of reference: the grip point's height above the table, its
+orientation, the finger opening, where the controller is driving the arm (its
+target, which leads the measured pose by up to 2 cm), and for every object of the
+task its position relative to the grip point, which way its axis points (tilt),
+its yaw where its footprint is not round, and whether the fingers touch it, plus
+the goal's position relative to the object. Nothing else: not where on the table
+the scene is, not which way a bottle or a bowl happens to be turned. Those are
+nuisances the task does not depend on, and with 40 demonstrations a network that
+sees them memorises them and stalls in states that differ from its training states
+only in them (chapter 4, "what the policy is allowed to see"). Its output is the step-0 action of App. C (the first row of the
+10-step trajectory), in units of the per-step limits; the gripper is a logit,
+executed closed or open (never half-closed: :data:`GRIP_THRESHOLD`).
 """
 
 from __future__ import annotations
@@ -28,11 +32,12 @@ from torch import nn
 
 from bcz_lib.policy import ACTION_SCALE
 from bcz_lib.sim.objects import TABLE_SURFACE
+from bcz_lib.sim.state import ObjectState
 from bcz_lib.tasks import Task
 
 GRIP_THRESHOLD = 0.5  # executed closure: 1 (closed) when p(closed) > this, else 0 (open)
 HIDDEN = (512, 512, 512)
-INCLUDE_TARGET = True  # read the controller's target (its lead over the measured pose) among the features
+ROUND = 1e-3  # metres: a footprint whose half extents differ by less than this is round (its yaw is no feature)
 
 
 def feature_objects(task: Task) -> tuple[str, ...]:
@@ -43,18 +48,25 @@ def feature_objects(task: Task) -> tuple[str, ...]:
     return tuple(names)
 
 
+def object_features(obj: ObjectState, grip: np.ndarray) -> list[np.ndarray]:
+    """One object's part of :func:`state_features`: position from the grip point, axis, yaw unless round."""
+    r = obj.rotation
+    parts = [np.asarray(obj.pos) - grip, r[:, 2]]
+    if abs(float(obj.half_size[0]) - float(obj.half_size[1])) >= ROUND:
+        parts.append(r[:2, 0])  # which way its long side points (a box's, not a bottle's)
+    return parts
+
+
 def state_features(env) -> np.ndarray:  # noqa: ANN001 - a BCZEnv
     """The state policy's input at the current step of ``env`` (see the module docstring)."""
     ws = env.world_state()
     d, sc = env.data, env.scene
     g = d.site_xpos[sc.grip_site]
     rot = d.site_xmat[sc.grip_site].reshape(3, 3)
-    parts = [g, rot[:, :2].ravel(), [ws.gripper_opening / 0.08]]
-    if INCLUDE_TARGET:
-        parts.append(env.controller.target_pos - g)
+    parts = [[g[2] - ws.table_height], rot[:, :2].ravel(), [ws.gripper_opening / 0.08], env.controller.target_pos - g]
     objs = [ws.objects[n] for n in feature_objects(env.task)]
     for o in objs:
-        parts += [o.pos - g, o.rotation[:, :2].ravel(), [float(ws.touching(o.name, "gripper"))]]
+        parts += object_features(o, g) + [[float(ws.touching(o.name, "gripper"))]]
     if len(objs) > 1:
         parts.append(objs[-1].pos - objs[0].pos)
     return np.concatenate([np.asarray(p, np.float64).ravel() for p in parts]).astype(np.float32)
@@ -136,5 +148,5 @@ def train_state_policy(features: np.ndarray, labels: np.ndarray, *, steps: int =
     return StateFit(model, float(loss.detach()), steps, len(x))
 
 
-__all__ = ["GRIP_THRESHOLD", "StateFit", "StatePolicy", "feature_objects", "state_features", "state_loss",
-           "train_state_policy"]
+__all__ = ["GRIP_THRESHOLD", "ROUND", "StateFit", "StatePolicy", "feature_objects", "object_features", "state_features",
+           "state_loss", "train_state_policy"]

@@ -501,14 +501,33 @@ assert demo.success
 # from nothing: 40 oracle-labelled DART demonstrations, 4 DAgger rounds of 20 episodes,
 # then 50 fresh layouts (robot 0, 1 distractor), and prints the result below.
 #
-# On the way there (the closing note has the measured table), three things
-# mattered, each measured as one change on the same layouts: the resumed expert's funnels,
-# DART noise in the demonstrations, and how DAgger aggregates. DAgger on *every* visited state made the policy worse: most of what a
-# failing policy visits is a tipped bottle, and fitting those states crowded out the ones
-# that matter. Letting the oracle drive half the steps and dropping the states after the
-# bottle tipped turned DAgger from a loss into the largest gain. A bigger network fitted
-# every state to a millimetre and was no better in closed loop: what is left is not a
-# lack of capacity.
+# On the way there, each change measured on the same layouts, five things mattered:
+#
+# 1. **The resumed expert's funnels** (above): a hand off by a centimetre hovers and
+#    centres instead of switching plans.
+# 2. **DART noise** in the demonstrations, so that they contain corrections.
+# 3. **How DAgger aggregates.** DAgger on *every* visited state made the policy worse:
+#    most of what a failing policy visits is a tipped bottle, and fitting those states
+#    crowded out the ones that matter. Letting the oracle drive half the steps and dropping
+#    the states after the bottle tipped turned DAgger from a loss into the largest gain.
+# 4. **Two wrong labels in the oracle**, found by tracing the policy's failed episodes
+#    against the oracle step by step. Open fingers resting on the bottle's top read as a
+#    grasp (a bounding box is wider than a round bottle along a diagonal), so the oracle
+#    said "lift" to a hand holding nothing; and near the bowl the place funnel asked to
+#    rise where the release rule already said "let go", so the label flipped between the
+#    two from one step to the next. A policy fitted to both sides of such a flip averages
+#    them and hovers.
+# 5. **What the policy is allowed to see.** The trained network fitted its 5,000 training
+#    states to a tenth of a millimetre, and still hovered over some bottles: the states it
+#    stalled in were far from every training state, *in the directions of features the
+#    task does not depend on*: where on the table the scene is, and which way the round
+#    bottle and bowl happen to be turned. With 40 demonstrations a network that sees such
+#    nuisances memorises them. `state_features` now reads only what a teleoperator uses:
+#    heights, positions relative to the hand, an object's tilt, and its yaw only where its
+#    footprint is not round.
+#
+# A bigger network (512 x 3 against 256 x 2) or twice the training steps fitted every
+# state more exactly and were no better closed loop: what was left was never capacity.
 
 # %%
 learn = artifacts.load_result("ch4_bench_learn_state")["state"]

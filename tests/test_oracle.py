@@ -124,6 +124,25 @@ def test_state_features_have_a_fixed_size_across_layouts() -> None:
     assert len(sizes) == 1
 
 
+def test_state_features_ignore_a_round_objects_yaw_but_not_its_position() -> None:
+    import mujoco
+
+    env = make_env(TASK, distractors=1, robot=0, seed=3, render_images=False)
+    env.reset(seed=3)
+    before = state_features(env)
+    body = env.model.body("bottle")
+    adr = env.model.jnt_qposadr[body.jntadr[0]]
+    turned = np.zeros(4)
+    mujoco.mju_mulQuat(turned, np.array([np.cos(0.6), 0.0, 0.0, np.sin(0.6)]), env.data.qpos[adr + 3:adr + 7].copy())
+    env.data.qpos[adr + 3:adr + 7] = turned  # the bottle turned 69 degrees about its axis
+    mujoco.mj_forward(env.model, env.data)
+    np.testing.assert_allclose(state_features(env), before, atol=1e-4)
+    env.data.qpos[adr] += 0.02  # ... and moved 2 cm
+    mujoco.mj_forward(env.model, env.data)
+    assert np.abs(state_features(env) - before).max() > 0.019
+    env.close()
+
+
 def test_bench_learn_state_arm_runs_end_to_end_on_tiny_sizes() -> None:
     from bcz_lib.single_task import Recipe, run_arm
 
