@@ -445,6 +445,50 @@ def _write_result(args: argparse.Namespace, result: dict) -> None:
     runs.write_json(args.out, runs.stamp({**result, "command": runs.command_line(args)}))
 
 
+def _learn_args(p: argparse.ArgumentParser) -> None:
+    from bcz_lib.single_task import ARMS, Recipe
+
+    r = Recipe()
+    p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
+    p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated arms of {', '.join(ARMS)}")
+    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
+    p.add_argument("--iterations", type=int, default=r.iterations, help="DAgger rounds after the demonstrations")
+    p.add_argument("--dagger-episodes", type=int, default=r.dagger_episodes, help="episodes per DAgger round")
+    p.add_argument("--steps", type=int, default=r.steps, help="state policy: training steps per fit")
+    p.add_argument("--pixel-steps", type=int, default=r.pixel_steps, help="pixel policy: steps on the demos")
+    p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
+                   help="pixel policy: fine-tuning steps per DAgger round")
+    p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
+    p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
+    p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
+    p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
+
+
+def _learn_main(args: argparse.Namespace) -> dict:
+    _setup_gl()
+    from bcz_lib.policy import set_threads
+    from bcz_lib.single_task import ARMS, Recipe, run_arm
+
+    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
+    unknown = [a for a in arms if a not in ARMS]
+    if unknown:
+        raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
+    set_threads(args.threads)
+    recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
+                    steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
+                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay)
+    result = {}
+    for arm in arms:
+        r = result[arm] = run_arm(arm, args.seed, recipe)
+        print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
+              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
+              f"{r['corrective_states']} corrective states, failures {r['failures']}, "
+              f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
+    _write_result(args, result)
+    return result
+
+
 #: name -> (add arguments, run and return a JSON-able dict, help)
 BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "env": (_env_args, _env_main, "env control steps/s with rendering vs the physics+render ceiling"),
