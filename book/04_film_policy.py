@@ -550,9 +550,32 @@ for name, bar in (("the paper's random layouts", 0.56), ("the perception-free ba
     print(f"{learn['success']:.0%} {verdict} {name} ({bar:.0%})")
 
 # %% [markdown]
-# The pixel arms have not yet been rebuilt on the oracle: the policies earlier in this
-# chapter are still trained on the recording expert's demonstrations, and the chapter
-# will be re-measured once they are.
+# The same protocol with pixels: the chapter's FiLM ResNet (width 16) on the 72 px head
+# camera, learning the oracle's 10-step trajectories, fine-tuned after each DAgger round;
+# `fixed` puts every demonstration, DAgger round and test episode on one layout (App. B's
+# fixed scene; the test episodes differ by a jittered start of the arm), `random` uses
+# fresh layouts as the state arm does.
+
+# %%
+pixels = artifacts.load_result("ch4_bench_learn_pixels")
+rows = [("state", learn, "90%")] + [(arm, pixels[arm], bar) for arm, bar in (("fixed", "97% (paper), 90% (bar)"),
+                                                                              ("random", "56% (paper)"))]
+for arm, r, bar in rows:
+    print(f"{arm:>6}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
+          f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  "
+          f"bar {bar}")
+print("regenerate:", artifacts.regenerate_command("data/results/ch4_bench_learn_pixels.json"))
+
+# %% [markdown]
+# Read the rows together. Control is no longer the problem: without perception the same
+# labels, DART and DAgger reach 88%, a whisker under the bar. With pixels the policy is
+# far behind, and most of its failures are a tipped bottle: the hand comes down a
+# centimetre or two off and knocks it over, an error the state policy, which *reads*
+# where the bottle is, does not make. In the fixed scene every DAgger rollout succeeds
+# while the oracle drives half the steps, yet the policy alone fails half the time: the
+# mixture hides the errors the policy makes when nobody helps. What perception costs
+# here, and what buys it back (the camera's framing and resolution, a spatial-softmax
+# head, the loss weights of App. D, a β that decays), is the open work of this chapter.
 
 # %% [markdown]
 # ## Paper vs ours
