@@ -350,14 +350,14 @@ STAGES: tuple[Stage, ...] = (
                     "place the pepper in the ceramic bowl", "pick up the ceramic cup",
                     "--out", "data/results/ch3_oracle.json")], minutes=3),
     Stage("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART demos, "
-                               "4 DAgger rounds, 50 fresh layouts (chapter 4)",
+                               "6 DAgger rounds, 50 fresh layouts (chapter 4)",
           ("data/results/ch4_bench_learn_state.json",),
           lambda: [("bench", "learn", "--seed", "1", "--arms", "state", "--threads", "1",
                     "--out", "data/results/ch4_bench_learn_state.json")], minutes=10),
     Stage("bench-learn-pixels", "App. B's single-task check, pixel arms: the FiLM ResNet on 72 px head-camera "
                                 "images, one layout (fixed) and random layouts, otherwise as bench-learn-state",
           ("data/results/ch4_bench_learn_pixels.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed,random", "--threads", "1",
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed,random", "--threads", "1", "--iterations", "4",
                     "--out", "data/results/ch4_bench_learn_pixels.json")], minutes=45),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)

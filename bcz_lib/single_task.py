@@ -47,7 +47,7 @@ class Recipe:
 
     demos: int = 40
     noise: float = 0.01  # DART: per-episode std of the executed translation noise is uniform in 0..noise, metres
-    iterations: int = 4  # DAgger rounds after the demonstrations
+    iterations: int = 6  # DAgger rounds after the demonstrations (state arm, seed 1: 4 rounds 44/50, 6 rounds 47/50)
     dagger_episodes: int = 20
     beta: float = 0.5  # share of DAgger steps the oracle drives in the first round
     beta_decay: float = 1.0  # ... multiplied by this every round (< 1: the policy drives more and more alone)

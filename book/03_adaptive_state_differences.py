@@ -346,7 +346,7 @@ shipped_oracle = artifacts.load_result("ch3_oracle")
 for task, cell in shipped_oracle["tasks"].items():
     print(f"shipped: {task!r}: {cell['successes']}/{shipped_oracle['episodes']} "
           f"[{100 * cell['wilson_low']:.0f}%, {100 * cell['wilson_high']:.0f}%] closed loop")
-print("regenerate:", artifacts.regenerate_command("data/results/ch3_oracle.json"))
+print("regenerate:", artifacts.regenerate_command("results/ch3_oracle.json"))
 
 # %% [markdown]
 # ## The 10-step open-loop trajectory

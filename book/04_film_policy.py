@@ -498,7 +498,7 @@ assert demo.success
 # To see the control problem without the perception problem, `bcz_lib.state_policy`
 # trains a *perception-free* policy: an MLP on the gripper's and objects' poses, with the
 # same labels, trained in about a minute. `bcz bench learn` runs App. B's protocol on it
-# from nothing: 40 oracle-labelled DART demonstrations, 4 DAgger rounds of 20 episodes,
+# from nothing: 40 oracle-labelled DART demonstrations, 6 DAgger rounds of 20 episodes,
 # then 50 fresh layouts (robot 0, 1 distractor), and prints the result below.
 #
 # On the way there, each change measured on the same layouts, five things mattered:
@@ -538,7 +538,7 @@ print(f"bcz bench learn, state arm (seed {learn['seed']}): {learn['successes']}/
 for row in learn["dagger"]:
     print(f"  DAgger round {row['iteration']}: {row['states']} states, "
           f"{row['rollout_success']}/{row['rollouts']} rollouts succeeded")
-print("regenerate:", artifacts.regenerate_command("data/results/ch4_bench_learn_state.json"))
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_state.json"))
 
 # %% [markdown]
 # App. B's bar for this protocol is 97% in a fixed scene and 56% over random layouts with
@@ -564,7 +564,7 @@ for arm, r, bar in rows:
     print(f"{arm:>6}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
           f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  "
           f"bar {bar}")
-print("regenerate:", artifacts.regenerate_command("data/results/ch4_bench_learn_pixels.json"))
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_pixels.json"))
 
 # %% [markdown]
 # Read the rows together. Control is no longer the problem: without perception the same
