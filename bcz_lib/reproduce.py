@@ -354,6 +354,11 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch4_bench_learn_state.json",),
           lambda: [("bench", "learn", "--seed", "1", "--arms", "state", "--threads", "1",
                     "--out", "data/results/ch4_bench_learn_state.json")], minutes=10),
+    Stage("bench-learn-state-seed2", "bench-learn-state on another seed (other demos, DAgger rounds and networks; "
+                                     "the same 50 test layouts)",
+          ("data/results/ch4_bench_learn_state_seed2.json",),
+          lambda: [("bench", "learn", "--seed", "2", "--arms", "state", "--threads", "1",
+                    "--out", "data/results/ch4_bench_learn_state_seed2.json")], minutes=10),
     Stage("bench-learn-pixels", "App. B's single-task check, pixel arms: the FiLM ResNet on 72 px head-camera "
                                 "images, one layout (fixed) and random layouts, otherwise as bench-learn-state",
           ("data/results/ch4_bench_learn_pixels.json",),

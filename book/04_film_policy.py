@@ -558,20 +558,21 @@ for name, bar in (("the paper's random layouts", 0.56), ("the perception-free ba
 
 # %%
 pixels = artifacts.load_result("ch4_bench_learn_pixels")
-rows = [("state", learn, "90%")] + [(arm, pixels[arm], bar) for arm, bar in (("fixed", "97% (paper), 90% (bar)"),
-                                                                              ("random", "56% (paper)"))]
+learn2 = artifacts.load_result("ch4_bench_learn_state_seed2")["state"]
+rows = [("state", learn, "90%"), ("state, seed 2", learn2, "90%")] + [
+    (arm, pixels[arm], bar) for arm, bar in (("fixed", "97% (paper), 90% (bar)"), ("random", "56% (paper)"))]
 for arm, r, bar in rows:
-    print(f"{arm:>6}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
+    print(f"{arm:>13}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
           f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  "
           f"bar {bar}")
 print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_pixels.json"))
 
 # %% [markdown]
 # Read the rows together. Control is no longer the problem: without perception the same
-# labels, DART and DAgger reach 88%, a whisker under the bar. With pixels the policy is
-# far behind, and most of its failures are a tipped bottle: the hand comes down a
-# centimetre or two off and knocks it over, an error the state policy, which *reads*
-# where the bottle is, does not make. In the fixed scene every DAgger rollout succeeds
+# labels, DART and DAgger reach the bar on both seeds (94% and 90%). With pixels, and
+# only 4 DAgger rounds so far, the policy is far behind. In the fixed scene half of its
+# failures are a tipped bottle: the hand comes down a centimetre or two off and knocks it
+# over, an error the state policy, which *reads* where the bottle is, does not make. In the fixed scene every DAgger rollout succeeds
 # while the oracle drives half the steps, yet the policy alone fails half the time: the
 # mixture hides the errors the policy makes when nobody helps. What perception costs
 # here, and what buys it back (the camera's framing and resolution, a spatial-softmax
