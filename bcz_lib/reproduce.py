@@ -364,6 +364,11 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch4_bench_learn_pixels.json",),
           lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed,random", "--threads", "1", "--iterations", "4",
                     "--out", "data/results/ch4_bench_learn_pixels.json")], minutes=45),
+    Stage("bench-learn-fixed-beta-decay", "bench-learn-pixels' fixed arm with the oracle's share of DAgger steps "
+                                          "halved every round (0.5, 0.25, 0.125, 0.0625): an A/B row of chapter 4",
+          ("data/results/ch4_bench_learn_fixed_beta_decay.json",),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--iterations", "4", "--beta-decay", "0.5",
+                    "--threads", "1", "--out", "data/results/ch4_bench_learn_fixed_beta_decay.json")], minutes=25),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)
       for c in ("language", "onehot")),
