@@ -157,8 +157,7 @@ def _actor(arm: str, policy):  # noqa: ANN001, ANN202
     return lambda obs, feats: pixel_action(policy, obs["image"])
 
 
-def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True,
-            keep: list | None = None) -> dict:
+def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True) -> dict:
     """One arm of ``bcz bench learn`` (see the module docstring); a JSON-able result.
 
     ``state``: the perception-free policy; ``random``: the pixel policy, random layouts; ``fixed``:
@@ -213,8 +212,6 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     finally:
         if camera is not None:
             camera.close()
-    if keep is not None:
-        keep += [fit.policy, episodes, aggregated]
     wins = [e["success"] for e in episodes]
     failures = {kind: sum(e["failure"] == kind for e in episodes) for kind in ("tipped", "dropped", "missed")}
     k = int(sum(wins))
