@@ -69,7 +69,8 @@ def object_lost(env, initial_tilt: float) -> bool:  # noqa: ANN001
 def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | str = 1,
                    driver: Driver | None = None, beta: float = 0.0, noise: float = 0.0,
                    rng: np.random.Generator | None = None, images: bool = False, image_size: int = 64,
-                   trajectory_length: int = TRAJECTORY_LENGTH, camera=None) -> Recording:  # noqa: ANN001
+                   trajectory_length: int = TRAJECTORY_LENGTH, camera=None,  # noqa: ANN001
+                   start: Callable | None = None) -> Recording:
     """One episode labelled by the oracle at every state (see the module docstring).
 
     ``driver=None`` is a demonstration: the oracle's own action is executed,
@@ -77,13 +78,17 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
     ``driver`` (DAgger), the driver's action is executed, except on a
     ``beta`` share of the steps where the oracle's is. ``images`` records the
     camera frames at ``image_size`` (for a pixel policy) as well as the state
-    features.
+    features. ``start(env)``, if given, moves the arm after the reset and before the first
+    recorded state (the fixed arm's jittered start, :func:`bcz_lib.single_task.jitter_start`).
     """
     rng = np.random.default_rng(seed) if rng is None else rng
     env = make_env(task, distractors=distractors, robot=robot, seed=seed, render_images=images,
                    image_size=image_size, camera=camera)
     try:
         obs, _ = env.reset(seed=seed)
+        if start is not None:
+            start(env)
+            obs = env._obs()
         oracle = Oracle(env)
         start_tilt = env.world_state().objects[env.task.objects[0]].tilt if env.task.objects else 0.0
         rec = Recording(False, 0)

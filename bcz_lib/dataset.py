@@ -289,7 +289,7 @@ class TrainingSet:
         capacity = sum(int(r["length"]) for r in rows)
         images_all: np.ndarray | None = None
         filled = 0
-        traj, masks, eps, steps, ep_ids, ep_slots = [], [], [], [], [], []
+        traj, masks, eps, steps, ep_ids, ep_slots, sides = [], [], [], [], [], [], []
         for e, row in enumerate(tqdm(rows, desc="load episodes", unit="ep", disable=not progress)):
             episode = read_episode(row["abspath"])
             targets = labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
@@ -297,6 +297,7 @@ class TrainingSet:
             if row["kind"] == "hgdagger" and hgdagger_steps == "interventions":
                 kept = kept[np.asarray(episode.interventions, bool)[kept]]  # the supervisor's steps only
             images = episode.images[kept]
+            sides.append(int(images.shape[1]))
             if image_size is not None:
                 images = _resize_frames(images, int(image_size))
             if images_all is None:
@@ -323,7 +324,8 @@ class TrainingSet:
         task_ids = np.asarray([task_index(s) for s in sentences], np.int64)
         info = {"catalog_query": {"tasks": None if tasks is None else list(sentences), "kind": kind,
                                   "success": success, "split": split},
-                "labels": labels, "n": n, "episodes": len(rows), "states": n_states}
+                "labels": labels, "n": n, "episodes": len(rows), "states": n_states,
+                "render_size": int(np.bincount(sides).argmax())}  # the side most frames were rendered at
         return cls(images=images_all[:n_states], image_index=np.arange(n_states, dtype=np.int64),
                    task_slot=task_slot, task_id=task_ids[task_slot], trajectory=np.concatenate(traj),
                    mask=np.concatenate(masks), episode=episode, step=np.concatenate(steps), sentences=sentences,

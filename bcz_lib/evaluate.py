@@ -467,7 +467,8 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         ``sentences -> (N, D)`` or a mapping ``sentence -> (D,)``.
     image_size
         Side of the rendered camera image; default the policy's
-        ``config.image_size`` (the policy resizes and centre-crops it as in training).
+        ``config.render_side`` (the render size of its demonstrations, recorded in the
+        checkpoint; the policy resizes and centre-crops it as in training).
     n_envs
         Environments stepped in lockstep, their images batched into one forward pass.
     record
@@ -505,7 +506,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
     dim = getattr(config, "embedding_dim", None) if uses_film else None
     sentences = [t.sentence for t in resolved]
     table = _embedding_table(sentences, conditioning, embeddings, dim)
-    size = int(image_size or getattr(config, "image_size", 64))
+    size = int(image_size or getattr(config, "render_side", None) or getattr(config, "image_size", 64))
     schedule = episode_schedule(resolved, episodes, seed, distractors, scene_seed)
     by_sentence = {t.sentence: t for t in resolved}
 

@@ -132,6 +132,18 @@ class PolicyConfig:
     crop_fraction
         Framing of the eval-time centre crop in :meth:`Policy.act`; it must match
         the training augmentation (:class:`bcz_lib.augment.AugmentConfig`).
+    keypoints
+        0 (the paper's network): the heads see the mean-pooled torso only. ``K > 0``
+        adds a spatial softmax (Levine et al. 2016) of ``K`` keypoints on the output
+        of stage ``keypoint_stage``: ``2K`` image coordinates beside the mean pool
+        (:class:`SpatialSoftmax`; chapter 4, "where the bottle is").
+    keypoint_stage
+        Which stage (1-4) the keypoints read; stage ``i`` has side ``image_size / 2**(i+1)``.
+    render_size
+        Side of the camera frames the policy was trained on (its demonstrations'
+        render size, recorded by ``bcz train``); closed-loop evaluation renders at
+        it, so the policy sees frames made as its training frames were. ``None``
+        (checkpoints older than the field): ``image_size``.
     """
 
     width: int = 32
@@ -141,13 +153,24 @@ class PolicyConfig:
     head_hidden: int = 256
     film: bool = True
     crop_fraction: float = 0.9
+    keypoints: int = 0
+    keypoint_stage: int = 2
+    render_size: int | None = None
 
     def __post_init__(self) -> None:
         for name in ("width", "image_size", "embedding_dim", "trajectory_length", "head_hidden"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PolicyConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if self.keypoints < 0 or not 1 <= self.keypoint_stage <= len(BLOCKS_PER_STAGE):
+            raise ValueError(f"PolicyConfig.keypoints must be >= 0 and keypoint_stage in 1..{len(BLOCKS_PER_STAGE)}, "
+                             f"got {self.keypoints} and {self.keypoint_stage}")
         if self.image_size < 32:
             raise ValueError(f"PolicyConfig.image_size must be >= 32 pixels (5 stride-2 stages), got {self.image_size}")
+
+    @property
+    def render_side(self) -> int:
+        """The side to render camera frames at for this policy: :attr:`render_size`, else :attr:`image_size`."""
+        return int(self.render_size or self.image_size)
 
     @property
     def stage_channels(self) -> tuple[int, ...]:
@@ -206,6 +229,31 @@ class FiLMBlock(nn.Module):
         return h + shortcut
 
 
+class SpatialSoftmax(nn.Module):
+    """Feature map ``(B, C, H, W)`` -> ``(B, 2K)`` keypoints: where each of ``K`` learned detectors fires.
+
+    A 1x1 convolution makes ``K`` score maps; a softmax over each map's pixels
+    (with a learned temperature) weights the pixel coordinates in [-1, 1], giving
+    the expected ``(x, y)`` of each detector (Levine et al. 2016, "Deep spatial
+    autoencoders"; Finn et al. 2016). Unlike a mean pool it keeps *where* things
+    are, to a fraction of a pixel.
+    """
+
+    def __init__(self, channels: int, keypoints: int) -> None:
+        super().__init__()
+        self.score = nn.Conv2d(channels, keypoints, 1)
+        self.log_temperature = nn.Parameter(torch.zeros(()))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, _, h, w = x.shape
+        logits = self.score(x).flatten(2) / self.log_temperature.exp()  # (B, K, H*W)
+        weights = torch.softmax(logits, dim=-1)
+        ys, xs = torch.meshgrid(torch.linspace(-1, 1, h, device=x.device, dtype=x.dtype),
+                                torch.linspace(-1, 1, w, device=x.device, dtype=x.dtype), indexing="ij")
+        grid = torch.stack([xs.flatten(), ys.flatten()], dim=-1)  # (H*W, 2)
+        return (weights @ grid).flatten(1)  # (B, 2K): x0, y0, x1, y1, ...
+
+
 # --------------------------------------------------------------------------- 3. the policy
 class Policy(nn.Module):
     """FiLM ResNet-18 torso + one MLP head per action part (chapter 4; paper §5.3, App. D).
@@ -230,8 +278,11 @@ class Policy(nn.Module):
                 self.film_generators.append(nn.Linear(config.embedding_dim, n_blocks * 2 * c))
             in_c = c
         self.final_bn = nn.BatchNorm2d(in_c)
+        self.keypoints = (SpatialSoftmax(channels[config.keypoint_stage - 1], config.keypoints)
+                          if config.keypoints else None)
+        head_in = in_c + 2 * config.keypoints
         self.heads = nn.ModuleDict({
-            part: nn.Sequential(nn.Linear(in_c, config.head_hidden), nn.ReLU(),
+            part: nn.Sequential(nn.Linear(head_in, config.head_hidden), nn.ReLU(),
                                 nn.Linear(config.head_hidden, config.head_hidden), nn.ReLU(),
                                 nn.Linear(config.head_hidden, config.trajectory_length * size))
             for part, size in ACTION_PARTS.items()})
@@ -262,12 +313,15 @@ class Policy(nn.Module):
 
     # -- the network
     def features(self, images: torch.Tensor, embedding: torch.Tensor | None) -> torch.Tensor:
-        """The torso: ``(B, 8 * width)`` mean-pooled features."""
+        """The torso: ``(B, 8 * width)`` mean-pooled features, then ``2 * keypoints`` keypoint coordinates."""
         x = self.pool(self.stem(self.preprocess(images)))
-        for stage, params in zip(self.stages, self.film_parameters(embedding)):
+        points = []
+        for i, (stage, params) in enumerate(zip(self.stages, self.film_parameters(embedding)), start=1):
             for block, gamma_beta in zip(stage, params):
                 x = block(x, gamma_beta)
-        return F.relu(self.final_bn(x)).mean(dim=(2, 3))
+            if self.keypoints is not None and i == self.config.keypoint_stage:
+                points.append(self.keypoints(x))
+        return torch.cat([F.relu(self.final_bn(x)).mean(dim=(2, 3)), *points], dim=1)
 
     def forward(self, images: torch.Tensor, embedding: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """``{"xyz": (B, L, 3), "axis_angle": (B, L, 3), "gripper": (B, L, 1) logits}``; step 0 = current action."""

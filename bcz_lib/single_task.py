@@ -177,8 +177,11 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     rng = np.random.default_rng(seed)
     camera = Camera() if pixels else None
     try:
+        # Fixed scene: every episode starts from a jittered arm, in training as in evaluation (episodes
+        # that all began at the exact home pose taught nothing about the starts evaluation draws).
+        start = (lambda env: jitter_start(env, rng)) if fixed else None
         kw = dict(robot=recipe.robot, distractors=recipe.distractors, rng=rng, images=pixels,
-                  image_size=RENDER_SIZE, trajectory_length=length, camera=camera)
+                  image_size=RENDER_SIZE, trajectory_length=length, camera=camera, start=start)
         train_seeds = layout_seeds(seed, 1) * recipe.demos if fixed else layout_seeds(seed, recipe.demos)
         demos = [r for r in (oracle_episode(task, s, noise=recipe.noise * float(rng.random()), **kw)
                              for s in tqdm(train_seeds, desc=f"{arm}: demonstrations", disable=not progress,

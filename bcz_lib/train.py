@@ -181,10 +181,12 @@ class TrainConfig:
         d = d.get("train", d)  # a run's config.json holds {"train": ..., "policy": ...}
         return cls.from_dict({**d, **{k: v for k, v in overrides.items() if v is not None}})
 
-    def policy_config(self, embedding_dim: int) -> Any:
+    def policy_config(self, embedding_dim: int, render_size: int | None = None) -> Any:
+        """The policy this config trains; ``render_size``: the side its demonstrations were rendered at."""
         from bcz_lib.policy import PolicyConfig
 
-        return PolicyConfig(width=self.width, image_size=self.image_size, embedding_dim=int(embedding_dim))
+        return PolicyConfig(width=self.width, image_size=self.image_size, embedding_dim=int(embedding_dim),
+                            render_size=render_size)
 
 
 @dataclass
@@ -444,7 +446,7 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     if config.task_vectors is not None and encoder is None:
         encoder = TaskVectors.load(config.task_vectors)
     table = embedding_table(train_set.sentences, config.conditioning, encoder)
-    policy_config = config.policy_config(table.shape[1])
+    policy_config = config.policy_config(table.shape[1], train_set.info.get("render_size"))
     augment = policy_config.augment_config()
     model = Policy(policy_config).train()
     if config.init_from is not None and not resuming:

@@ -191,6 +191,23 @@ def test_video_provider_and_act_only_policy(tiny_policy):
     assert a.episodes[0].to_dict() == b.episodes[0].to_dict()
 
 
+def test_evaluation_renders_at_the_policys_training_render_size():
+    import dataclasses
+
+    class Rendered48:  # a policy whose demonstrations were rendered at 48 px, seen at 32
+        config = dataclasses.replace(TINY, render_size=48)
+        sides: list[int] = []
+
+        def act(self, image, embedding):
+            self.sides.append(image.shape[0])
+            return np.zeros(7, np.float32)
+
+    policy = Rendered48()
+    res = evaluate_policy(policy, TASKS[:1], episodes=1, conditioning="onehot", max_steps=2, n_envs=1)
+    assert res.config["image_size"] == 48 and set(policy.sides) == {48}
+    assert PolicyConfig(width=4, image_size=32).render_side == 32  # older checkpoints: the model's own size
+
+
 # --------------------------------------------------------------------------- CLI
 @pytest.fixture
 def checkpoint(tiny_policy, tmp_path):

@@ -262,3 +262,42 @@ def test_parameter_counts():
     full = count_parameters(Policy(PolicyConfig(width=64)))
     half = count_parameters(Policy(PolicyConfig(width=32)))
     assert 12e6 < full < 14e6 and 3e6 < half < 5e6
+
+
+# --------------------------------------------------------------------------- the keypoint head
+def test_spatial_softmax_finds_the_hot_pixel():
+    from bcz_lib.policy import SpatialSoftmax
+
+    layer = SpatialSoftmax(channels=1, keypoints=1)
+    with torch.no_grad():
+        layer.score.weight.fill_(1.0)
+        layer.score.bias.zero_()
+        layer.log_temperature.fill_(-3.0)  # sharp: the expectation sits on the maximum
+    x = torch.zeros(2, 1, 8, 8)
+    x[0, 0, 0, 7] = 10.0  # top right
+    x[1, 0, 7, 0] = 10.0  # bottom left
+    xy = layer(x)
+    assert xy.shape == (2, 2)
+    assert torch.allclose(xy, torch.tensor([[1.0, -1.0], [-1.0, 1.0]]), atol=1e-3)
+
+
+def test_keypoints_widen_the_heads_and_still_train():
+    config = PolicyConfig(width=8, image_size=64, embedding_dim=16, keypoints=4, keypoint_stage=2)
+    model = _model(config).train()
+    images, z, targets = _batch(config, b=4)
+    assert model.features(images, z).shape == (4, 8 * 8 + 2 * 4)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    before = float(bc_loss(model(images, z), targets)["loss"])
+    for _ in range(5):
+        loss = bc_loss(model(images, z), targets)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss) < before
+    assert model.keypoints.score.weight.grad.abs().sum() > 0
+
+
+@pytest.mark.parametrize("bad", [dict(keypoints=-1), dict(keypoint_stage=0), dict(keypoint_stage=5)])
+def test_keypoint_settings_are_checked(bad):
+    with pytest.raises(ValueError, match="keypoint"):
+        PolicyConfig(**bad)

@@ -66,6 +66,7 @@ def test_run_folder(full_run):
     assert np.all(np.isfinite(full_run.losses))
     policy, config, extra = load_policy(d / "policy.safetensors")
     assert config.width == 8 and extra["step"] == 20 and extra["conditioning"] == "onehot"
+    assert config.render_size == 32 == config.render_side  # the catalog's render size, for evaluation to match
     assert len(list((d / "checkpoints").glob("step_*.trainer.safetensors"))) == 2  # keep_checkpoints
 
 
