@@ -71,14 +71,11 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from bcz_lib.episodes import SUFFIX, CorruptEpisodeError, Episode, is_temp_file, read_episode
 from bcz_lib.runs import now
 from bcz_lib.tasks import get_task
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 SCHEMA_VERSION = 1
 DEFAULT_NAME = "catalog.sqlite"
@@ -644,39 +641,7 @@ def cli_main(args: argparse.Namespace) -> int:
         return 0 if report.ok else 1
 
 
-# --------------------------------------------------------------------------- chapter 2 exercises
-#: Reference answer of exercise 2.1: success rate and episode count per operator, best first.
-SUCCESS_BY_OPERATOR_SQL = """
-SELECT operator, COUNT(*) AS episodes, AVG(success) AS success_rate
-FROM episodes WHERE kind = 'expert'
-GROUP BY operator ORDER BY success_rate DESC, operator
-"""
-
-
-def check_success_by_operator(catalog: Catalog, sql: str) -> "Grade":
-    """Grade a reader's SQL for "success rate and episode count per operator, best first" (exercise 2.1)."""
-    from bcz_lib.exercises import Grade
-
-    name = "SQL: success per operator"
-    if not sql or not sql.strip():
-        return Grade(name, False, "not attempted yet: write your query in the string.")
-    try:
-        got = catalog.query(sql)
-    except Exception as error:  # a reader's SQL error is reported, never raised
-        return Grade(name, False, f"the query failed: {error}")
-    expected = catalog.query(SUCCESS_BY_OPERATOR_SQL)
-    rows = [tuple(round(v, 6) if isinstance(v, float) else v for v in r[:3]) for r in got]
-    want = [tuple(round(v, 6) if isinstance(v, float) else v for v in r) for r in expected]
-    if len(got.columns) < 3:
-        return Grade(name, False, f"return three columns (operator, episodes, success rate); you return {got.columns}.")
-    if sorted(rows, key=str) != sorted(want, key=str):
-        return Grade(name, False, f"your rows {rows[:3]}... differ from the expected {want[:3]}... "
-                                  "Hint: GROUP BY operator, COUNT(*), AVG(success), expert episodes only.")
-    if rows != want:
-        return Grade(name, False, "right numbers, wrong order: best success rate first (ties by operator name).")
-    return Grade(name, True, f"{len(rows)} operators, in the right order.")
-
-
+# --------------------------------------------------------------------------- labels the detector disputes
 def mislabelled_episodes(catalog: Catalog) -> list[int]:
     """Ids of episodes whose catalog label disagrees with the simulator's success detector (App. G).
 
@@ -692,13 +657,3 @@ def mislabelled_episodes(catalog: Catalog) -> list[int]:
         if verdict is not None and bool(verdict) != bool(label):
             ids.append(int(episode_id))
     return ids
-
-
-def check_mislabelled(catalog: Catalog, answer: Any) -> "Grade":
-    """Grade a reader's ``find_mislabelled(catalog) -> list of ids`` (exercise 2.2)."""
-    from bcz_lib.exercises import grade
-
-    return grade("finding the mislabelled episodes", lambda c: sorted(int(i) for i in answer(c)),
-                 mislabelled_episodes, [(catalog,)], describe=lambda c: "the chapter's catalog",
-                 hint="compare each episode's catalog `success` with `detector_success` in its file's metadata "
-                      "(bcz_lib.episodes.read_metadata).")

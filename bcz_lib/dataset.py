@@ -174,31 +174,6 @@ def first_per_task(rows: list[dict[str, Any]], per_task: int, source: str = "the
     return kept
 
 
-def _first_ids(pairs: Sequence[tuple[int, str]], n: int) -> list[int]:
-    """:func:`first_per_task` on ``(id, task)`` pairs: the ids kept, in order (the exercise's reference)."""
-    return [r["id"] for r in first_per_task([{"id": i, "task": t} for i, t in sorted(pairs)], n)]
-
-
-def check_first_per_task(answer: Any) -> Any:
-    """Chapter 4's demo-count exercise: grade a reader's ``first_per_task(pairs, n) -> ids``.
-
-    ``pairs`` are ``(episode id, task)`` in id order; the answer keeps the
-    first ``n`` ids of every task, in id order, so that 40 demos are a subset
-    of 200 (the ablation then varies only the count).
-    """
-    from bcz_lib.exercises import grade
-
-    rng = np.random.default_rng(4)
-    cases: list[tuple[Any, ...]] = [([(0, "a"), (1, "b"), (2, "a"), (3, "a")], 1),
-                                    ([(0, "a"), (1, "b"), (2, "a"), (3, "b")], 2),
-                                    ([(5, "a"), (7, "a"), (9, "a")], 3)]
-    for n in (2, 5, 10):  # shuffled episodes, every task with a few more than n
-        tasks = rng.permutation(np.repeat(["cup", "bowl", "bottle"], [n + 1, n + 3, n + 6]))
-        cases.append(([(i, str(t)) for i, t in enumerate(tasks)], n))
-    return grade("first_per_task", answer, _first_ids, cases,
-                 hint="walk the pairs in order, counting per task, and keep an id while its task's count is below n.")
-
-
 # --------------------------------------------------------------------------- 2. the training set
 def _resize_frames(images: np.ndarray, size: int) -> np.ndarray:
     """uint8 ``(F, H, W, 3)`` -> uint8 ``(F, size, size, 3)``, antialiased bilinear (no-op at the same size)."""
@@ -700,5 +675,5 @@ def bench_main(args: Any) -> dict[str, Any]:
 
 
 __all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "bench_loader",
-           "check_first_per_task", "first_per_task", "resolve_tasks",
+           "first_per_task", "resolve_tasks",
            "select_episodes"]

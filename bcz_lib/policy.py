@@ -89,7 +89,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -97,9 +97,6 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from bcz_lib.augment import AugmentConfig, augment_batch, to_float_chw
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 #: Output size of each action head per trajectory step, in action order.
 ACTION_PARTS: dict[str, int] = {"xyz": 3, "axis_angle": 3, "gripper": 1}
@@ -571,53 +568,7 @@ def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int
     return batch * steps / (time.perf_counter() - t0)
 
 
-# --------------------------------------------------------------------------- 7. chapter 4 exercises
-def _film_cases() -> list[tuple[torch.Tensor, torch.Tensor]]:
-    g = torch.Generator().manual_seed(4)
-    cases = [(torch.randn(2, 3, 4, 4, generator=g), torch.zeros(2, 6))]  # gamma = beta = 0: identity
-    cases += [(torch.randn(b, c, 3, 5, generator=g), torch.randn(b, 2 * c, generator=g)) for b, c in ((1, 2), (3, 4))]
-    return cases
-
-
-def check_film(answer: Any) -> "Grade":
-    """Grade a reader's ``film(h, gamma_beta)`` (chapter 4 exercise 4.1) against :func:`film`.
-
-    ``h`` is ``(B, C, H, W)``, ``gamma_beta`` is ``(B, 2C)`` with gamma first.
-    """
-    from bcz_lib.exercises import grade
-
-    return grade("a FiLM layer", lambda h, gb: answer(h, gb).detach().numpy(), lambda h, gb: film(h, gb).numpy(),
-                 _film_cases(), atol=1e-5,
-                 describe=lambda h, gb: f"(h of shape {tuple(h.shape)}, gamma_beta of shape {tuple(gb.shape)})",
-                 hint="split gamma_beta into gamma (first C) and beta (last C), reshape each to (B, C, 1, 1), "
-                      "and return (1 + gamma) * h + beta.")
-
-
+# --------------------------------------------------------------------------- 7. App. D's weighted total
 def weighted_bc_loss(xyz: float, axis_angle: float, gripper: float) -> float:
     """The total of App. D's weighted loss from its three parts: 100 xyz + 10 axis-angle + 0.5 gripper."""
     return LOSS_WEIGHTS["xyz"] * xyz + LOSS_WEIGHTS["axis_angle"] * axis_angle + LOSS_WEIGHTS["gripper"] * gripper
-
-
-def _loss_cases() -> list[tuple[dict[str, torch.Tensor], torch.Tensor, torch.Tensor]]:
-    g = torch.Generator().manual_seed(5)
-    cases = []
-    for b, length in ((2, 3), (4, 10)):
-        outputs = {"xyz": torch.randn(b, 10, 3, generator=g) * 2, "axis_angle": torch.randn(b, 10, 3, generator=g),
-                   "gripper": torch.randn(b, 10, 1, generator=g)}
-        targets = torch.cat([torch.randn(b, length, 6, generator=g), torch.rand(b, length, 1, generator=g)], -1)
-        mask = torch.rand(b, length, generator=g) > 0.3
-        mask[:, 0] = True
-        cases.append((outputs, targets, mask))
-    return cases
-
-
-def check_bc_loss(answer: Any) -> "Grade":
-    """Grade a reader's ``loss(outputs, targets, mask) -> scalar`` (chapter 4 exercise 4.2) against :func:`bc_loss`."""
-    from bcz_lib.exercises import grade
-
-    return grade("the weighted BC loss", lambda o, t, m: float(answer(o, t, m)), lambda o, t, m: float(bc_loss(o, t, m)["loss"]),
-                 _loss_cases(), atol=1e-4,
-                 describe=lambda o, t, m: f"(a batch of {t.shape[0]} with {t.shape[1]} trajectory steps, "
-                                          f"{int(m.sum())} unmasked)",
-                 hint="Huber (delta 1) averaged over the 3 xyz and the 3 axis-angle components, BCE-with-logits "
-                      "on the gripper, each averaged over unmasked (sample, step) pairs, weighted 100 / 10 / 0.5.")

@@ -9,12 +9,8 @@ example 83% (6.8) is what 25 successes out of 30 episodes give.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 
 def success_rate(outcomes: Sequence[bool] | np.ndarray) -> tuple[float, float]:
@@ -47,36 +43,6 @@ def episodes_behind(mean: float, std: float) -> int:
     return int(round(mean * (1.0 - mean) / std**2))
 
 
-_RATE_CASES = [
-    ([True, False, True, True],),
-    ([False] * 5,),
-    ([True] * 3,),
-    ([True] * 25 + [False] * 5,),
-    ([True, False] * 10,),
-]
-_EPISODE_CASES = [(0.83, 0.068), (0.45, 0.053), (0.5, 0.158), (0.3, 0.145)]
-
-
-def check_success_rate(answer) -> "Grade":  # noqa: ANN001 - any callable
-    """Grade a reader's ``success_rate(outcomes) -> (mean, std_of_mean)`` (ch 0 exercise 1)."""
-    from bcz_lib.exercises import grade
-
-    return grade(
-        "success rate with std of the mean", answer, success_rate, _RATE_CASES, atol=1e-9,
-        hint="the std of a mean of N Bernoulli trials is sqrt(p (1 - p) / N), not the std of the outcomes.",
-    )
-
-
-def check_episodes_behind(answer) -> "Grade":  # noqa: ANN001 - any callable
-    """Grade a reader's ``episodes_behind(mean, std) -> int`` (ch 0 exercise 2)."""
-    from bcz_lib.exercises import grade
-
-    return grade(
-        "episodes behind a reported rate", answer, episodes_behind, _EPISODE_CASES,
-        hint="solve std = sqrt(p (1 - p) / N) for N and round to the nearest integer.",
-    )
-
-
 def two_proportion_p_value(k1: int, n1: int, k2: int, n2: int) -> float:
     """Two-sided p-value that two success rates ``k1/n1`` and ``k2/n2`` are equal (chapter 7).
 
@@ -100,18 +66,3 @@ def two_proportion_p_value(k1: int, n1: int, k2: int, n2: int) -> float:
 def policies_differ(k1: int, n1: int, k2: int, n2: int, alpha: float = 0.05) -> bool:
     """True when the two success rates differ at level ``alpha`` (:func:`two_proportion_p_value`; chapter 7)."""
     return two_proportion_p_value(k1, n1, k2, n2) < alpha
-
-
-_DIFFER_CASES = [(21, 210, 8, 210), (30, 100, 26, 100), (0, 10, 0, 10), (9, 10, 3, 10), (40, 280, 30, 280),
-                 (55, 280, 30, 280), (10, 10, 10, 10)]
-
-
-def check_policies_differ(answer) -> "Grade":  # noqa: ANN001 - any callable
-    """Grade a reader's ``policies_differ(k1, n1, k2, n2) -> bool`` at the 5% level (ch 7 exercise 2)."""
-    from bcz_lib.exercises import grade
-
-    return grade(
-        "do two policies differ?", answer, policies_differ, _DIFFER_CASES,
-        hint="pool the two rates, p = (k1 + k2) / (n1 + n2); z = (p1 - p2) / sqrt(p (1 - p) (1/n1 + 1/n2)); "
-             "they differ when the two-sided p-value erfc(|z| / sqrt 2) is below 0.05.",
-    )

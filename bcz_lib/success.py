@@ -86,16 +86,12 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Iterable
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bcz_lib.sim.objects import TABLE_SURFACE
 from bcz_lib.sim.state import ObjectState, WorldState
 from bcz_lib.tasks import SKILLS, Task, get_task
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 LIFT_HEIGHT = 0.05
 REST_SPEED = 0.05
@@ -713,31 +709,3 @@ __all__ = [
     "on_top_of",
     "at_rest",
 ]
-
-
-def _tilted(name: str, degrees: float, about: str = "x") -> ObjectState:
-    """An object tilted by ``degrees`` about a horizontal axis (for exercise cases)."""
-    half = math.radians(degrees) / 2
-    axis = {"x": (1.0, 0.0), "y": (0.0, 1.0)}[about]
-    quat = np.array([math.cos(half), axis[0] * math.sin(half), axis[1] * math.sin(half), 0.0])
-    return ObjectState(name, np.zeros(3), quat, np.zeros(3), np.array([0.03, 0.03, 0.1]))
-
-
-def check_knocked_over(answer) -> "Grade":  # noqa: ANN001 - any callable (start, now) -> bool
-    """Grade a reader's ``knocked_over(start, now) -> bool`` (chapter 1 exercise 1.1)."""
-    from bcz_lib.exercises import grade
-
-    cases = [
-        (_tilted("bottle", 0), _tilted("bottle", 90)),  # upright -> lying: knocked over
-        (_tilted("bottle", 0), _tilted("bottle", 30, "y")),  # rocking, not over
-        (_tilted("eraser", 0), _tilted("eraser", 61, "y")),  # just past the tipping threshold
-        (_tilted("eraser", 0), _tilted("eraser", 59)),  # just short of it
-        (_tilted("bottle", 80), _tilted("bottle", 95)),  # started lying: not knocked over by us
-        (_tilted("bottle", 10), _tilted("bottle", 170)),  # upside down counts
-        (_tilted("bottle", 20), _tilted("bottle", 64, "y")),  # tilt grew by only 44 degrees
-    ]
-    return grade("knock-over detector", answer, knocked_over, cases,
-                 hint="compare ObjectState.tilt (radians) with 60 degrees, and require a growth of 45 "
-                      "degrees since the start.",
-                 describe=lambda start, now: f"(start tilt {math.degrees(start.tilt):.0f} deg, "
-                                             f"now tilt {math.degrees(now.tilt):.0f} deg)")

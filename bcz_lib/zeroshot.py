@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -76,9 +76,6 @@ FAMILY_ORDER: tuple[str, ...] = ("21-task", "79-task", "heldout")
 #: Failure categories of :func:`classify_failure`, in the order of the chapter's table.
 FAILURES: tuple[str, ...] = ("success", "never reached", "last-centimetre miss", "wrong object",
                              "moved, not finished", "arm only", "unstable")
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 REACH_M = 0.06  # the grip came this close to the object centre: it "reached" it
 MOVED_M = 0.01  # an object displaced this much was touched (resting objects drift < 1 mm)
@@ -152,31 +149,5 @@ def failure_table(records: Sequence[Any]) -> dict[str, dict[str, int]]:
     return {skill: {c: int(counts.get(c, 0)) for c in FAILURES} for skill, counts in sorted(out.items())}
 
 
-def check_new_command(sentence: str, task: str, encoder: Any) -> "Grade":
-    """Grade a reader's own wording of a held-out ``task`` (chapter 7 exercise 1).
-
-    Passes when ``sentence`` is none of the 128 task sentences (a new command) and
-    its embedding is closer to ``task``'s than to any other task's: then the
-    policy, which only ever reads the embedding, is being asked for that task.
-    """
-    from bcz_lib.exercises import Grade
-    from bcz_lib.tasks import all_tasks
-
-    name = "a new command for a held-out task"
-    if not isinstance(sentence, str) or not sentence.strip():
-        return Grade(name, False, "not attempted yet: set `my_command` to a sentence of your own.")
-    target = get_task(task).sentence
-    sentences = [t.sentence for t in all_tasks()]
-    if " ".join(sentence.lower().split()) in sentences:
-        return Grade(name, False, f"{sentence!r} is one of the 128 task sentences; reword it.")
-    vectors = np.asarray(encoder.embed([sentence, *sentences]), np.float64)
-    sims = cosine_similarity(vectors)[0, 1:]
-    nearest = sentences[int(np.argmax(sims))]
-    if nearest != target:
-        return Grade(name, False, f"the encoder reads {sentence!r} as {nearest!r} (cosine {sims.max():.2f}), "
-                                  f"not {target!r} ({sims[sentences.index(target)]:.2f}); keep its objects and verb.")
-    return Grade(name, True, f"{sentence!r} is closest to {target!r} (cosine {sims.max():.2f}).")
-
-
-__all__ = ["FAILURES", "check_new_command", "FAMILY_ORDER", "PARAPHRASES", "classify_failure", "cosine_similarity", "failure_table",
+__all__ = ["FAILURES", "FAMILY_ORDER", "PARAPHRASES", "classify_failure", "cosine_similarity", "failure_table",
            "nearest_training_tasks", "paraphrase_embeddings", "similarity_order"]

@@ -68,6 +68,7 @@ import matplotlib.pyplot as plt
 
 import bcz_lib
 from bcz_lib import artifacts, info, modes, stats, tasks
+from bcz_lib.exercises import ch0 as exercises
 
 print("bcz_lib", bcz_lib.__version__, "| mode:", modes.mode())
 print(modes.sizes())
@@ -222,7 +223,7 @@ def my_success_rate(outcomes):
     raise NotImplementedError
 
 
-stats.check_success_rate(my_success_rate)
+exercises.check_success_rate(my_success_rate)
 
 # %% [markdown]
 # **Exercise 0.2 — how many episodes?** The paper reports `45% (5.3)` for one-hot
@@ -236,4 +237,4 @@ def my_episodes_behind(mean, std):
     raise NotImplementedError
 
 
-stats.check_episodes_behind(my_episodes_behind)
+exercises.check_episodes_behind(my_episodes_behind)

@@ -50,6 +50,7 @@ import numpy as np
 
 import bcz_lib
 from bcz_lib import modes, success, tasks
+from bcz_lib.exercises import ch1 as exercises
 from bcz_lib.sim import motion, objects, render, scene, variation
 
 SIZES = modes.sizes()
@@ -154,7 +155,7 @@ except tasks.UnknownTaskError as error:
 reach_env = bcz_lib.make_env("move the arm in a circular motion", distractors=0, seed=0, image_size=64)
 reach_env.reset(seed=0)
 trace, errors = [], []
-for target in motion.REACH_TARGETS:
+for target in exercises.REACH_TARGETS:
     target = np.array(target)
     for _ in motion.move_to(reach_env, target, 0.0):
         position = reach_env.data.site_xpos[reach_env.scene.grip_site].copy()
@@ -342,7 +343,7 @@ def my_knocked_over(start, now):
     raise NotImplementedError
 
 
-success.check_knocked_over(my_knocked_over)
+exercises.check_knocked_over(my_knocked_over)
 
 # %% [markdown]
 # **Exercise 1.2 — reach a target with the IK controller.** Write `my_reach(env,
@@ -357,7 +358,7 @@ def my_reach(env, target):
     raise NotImplementedError
 
 
-motion.check_reach(my_reach)
+exercises.check_reach(my_reach)
 
 # %% [markdown]
 # **Exercise 1.3 (open).** Change `distractors="4-5"` to `1` in the first cell and

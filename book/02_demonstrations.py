@@ -50,6 +50,7 @@ import numpy as np
 import bcz_lib
 from bcz_lib import catalog as catalogs
 from bcz_lib import collect, episodes, modes, operators, teleop
+from bcz_lib.exercises import ch2 as exercises
 from bcz_lib.experts import expert_for
 
 SIZES = modes.sizes()
@@ -331,7 +332,7 @@ viewer.display_inline(height=400)
 my_sql = """
 -- your query here
 """
-catalogs.check_success_by_operator(demos, my_sql)
+exercises.check_success_by_operator(demos, my_sql)
 
 # %% [markdown]
 # **Exercise 2.2 — find the mislabelled episodes.** `collect` above pressed the wrong
@@ -346,7 +347,7 @@ def my_find_mislabelled(catalog):
     raise NotImplementedError
 
 
-catalogs.check_mislabelled(demos, my_find_mislabelled)
+exercises.check_mislabelled(demos, my_find_mislabelled)
 
 # %%
 viewer.close()

@@ -60,6 +60,7 @@ import bcz_lib
 from bcz_lib import catalog as catalogs
 from bcz_lib import collect, conditioning, dataset, labels, modes, operators, tasks
 from bcz_lib.camera_projection import project_points
+from bcz_lib.exercises import ch3 as exercises
 
 SIZES = modes.sizes()
 WORK = Path(tempfile.mkdtemp(prefix="bcz_ch03_"))  # this chapter's demonstrations; nothing is written into book/
@@ -643,7 +644,7 @@ def my_adaptive_horizons(joint_positions, gripper, joint_threshold=0.05, gripper
     raise NotImplementedError
 
 
-labels.check_adaptive_horizons(my_adaptive_horizons)
+exercises.check_adaptive_horizons(my_adaptive_horizons)
 
 # %% [markdown]
 # **Exercise 3.2 — the targets of one state.** Write
@@ -659,7 +660,7 @@ def my_state_difference(ee_pos, ee_quat, gripper, t, t_next):
     raise NotImplementedError
 
 
-labels.check_state_difference(my_state_difference)
+exercises.check_state_difference(my_state_difference)
 
 # %% [markdown]
 # **Exercise 3.3 — the open-loop trajectory (optional).** Write
@@ -675,7 +676,7 @@ def my_action_targets(ee_pos, ee_quat, gripper, horizons, trajectory_length=10):
     raise NotImplementedError
 
 
-labels.check_action_targets(my_action_targets)
+exercises.check_action_targets(my_action_targets)
 
 # %% [markdown]
 # **Exercise 3.4 — the labels that say "barely move".** Write
@@ -690,7 +691,7 @@ def my_still_fraction(joint_positions, gripper, joint_threshold=0.05, gripper_th
     raise NotImplementedError
 
 
-labels.check_still_fraction(my_still_fraction)
+exercises.check_still_fraction(my_still_fraction)
 
 # %%
 viewer.close()

@@ -56,6 +56,7 @@ import torch
 
 import bcz_lib
 from bcz_lib import artifacts, collect, evaluate, language, modes, paper, policy, train
+from bcz_lib.exercises import ch4 as exercises
 from bcz_lib.stats import format_rate
 
 SIZES = modes.sizes()
@@ -627,7 +628,7 @@ def my_film(h, gamma_beta):
     raise NotImplementedError
 
 
-policy.check_film(my_film)
+exercises.check_film(my_film)
 
 # %% [markdown]
 # **Exercise 4.2 — the weighted BC loss.** Write `my_loss(outputs, targets, mask)`.
@@ -644,7 +645,7 @@ def my_loss(outputs, targets, mask):
     raise NotImplementedError
 
 
-policy.check_bc_loss(my_loss)
+exercises.check_bc_loss(my_loss)
 
 # %% [markdown]
 # **Exercise 4.3 — nested demo counts.** The ablation above trains on "the first 40, 200 or
@@ -660,6 +661,4 @@ def my_first_per_task(pairs, n):
     raise NotImplementedError
 
 
-from bcz_lib import dataset
-
-dataset.check_first_per_task(my_first_per_task)
+exercises.check_first_per_task(my_first_per_task)

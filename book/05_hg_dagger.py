@@ -54,6 +54,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bcz_lib import artifacts, conditioning, dagger, modes, paper, policy, teleop
+from bcz_lib.exercises import ch5 as exercises
 from bcz_lib.sim.env import make_env
 from bcz_lib.stats import format_rate
 
@@ -288,7 +289,7 @@ def my_gate(recent):
     raise NotImplementedError
 
 
-dagger.check_gating_rule(my_gate)
+exercises.check_gating_rule(my_gate)
 
 # %% [markdown]
 # **Exercise 5.2 — intervention rate and false alarms.** Write
@@ -304,4 +305,4 @@ def my_stats(flags, failing):
     raise NotImplementedError
 
 
-dagger.check_intervention_stats(my_stats)
+exercises.check_intervention_stats(my_stats)

@@ -59,6 +59,7 @@ from IPython.display import Image, display
 from bcz_lib import (artifacts, browse, collect, conditioning, evaluate, human_videos, language, modes, paper, policy,
                      tasks)
 from bcz_lib import video_encoder as ve
+from bcz_lib.exercises import ch6 as exercises
 from bcz_lib.stats import format_rate, policies_differ
 
 SIZES = modes.sizes()
@@ -463,7 +464,7 @@ def my_cosine_loss(video_emb, lang_emb):
     raise NotImplementedError
 
 
-ve.check_cosine_loss(my_cosine_loss)
+exercises.check_cosine_loss(my_cosine_loss)
 
 # %% [markdown]
 # **Exercise 6.2 — which frames.** Write `my_subsample(n, k, train, rng)`: `k` sorted frame
@@ -478,7 +479,7 @@ def my_subsample(n, k=20, train=False, rng=None):
     raise NotImplementedError
 
 
-ve.check_subsample(my_subsample)
+exercises.check_subsample(my_subsample)
 
 # %% [markdown]
 # **Exercise 6.3 — the tile.** Write `my_tile(frames)`: 20 frames of shape `(20, H, W, 3)` into
@@ -491,4 +492,4 @@ def my_tile(frames):
     raise NotImplementedError
 
 
-ve.check_tile(my_tile)
+exercises.check_tile(my_tile)

@@ -51,6 +51,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from bcz_lib import artifacts, evaluate, language, modes, paper, policy, tasks, zeroshot
+from bcz_lib.exercises import ch7 as exercises
 from bcz_lib.stats import format_rate, policies_differ
 
 SIZES = modes.sizes()
@@ -287,7 +288,7 @@ print("targets: held-out >= 40% and > 0 on >= 20 of 28; |one-hot - language| <= 
 # %%
 my_command = ""  # Your sentence here.
 
-grade = zeroshot.check_new_command(my_command, "place banana in ceramic bowl", encoder)
+grade = exercises.check_new_command(my_command, "place banana in ceramic bowl", encoder)
 print(grade)
 if grade.passed:
     mine = evaluate.evaluate_policy(loaded, ["place banana in ceramic bowl"], episodes=2, distractors=1, seed=3,
@@ -306,6 +307,4 @@ def my_differ(k1, n1, k2, n2):
     raise NotImplementedError
 
 
-from bcz_lib.stats import check_policies_differ
-
-check_policies_differ(my_differ)
+exercises.check_policies_differ(my_differ)

@@ -25,6 +25,7 @@ from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.conditioning import embedding_table  # noqa: E402
 from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
 from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402
+from bcz_lib.exercises import ch5  # noqa: E402
 from bcz_lib.policy import Policy, PolicyConfig, load_policy, save_policy, set_threads  # noqa: E402
 from bcz_lib.runs import PROVENANCE  # noqa: E402
 from bcz_lib.sim.env import make_env  # noqa: E402
@@ -95,7 +96,7 @@ def test_hand_back_rule_and_trust_backoff():
 
 
 def test_the_reference_rule_gets_every_recorded_case_right():
-    for situations, failing in dagger.gating_cases():
+    for situations, failing in ch5.gating_cases():
         assert dagger.should_intervene(situations) == failing, situations[-1].note
 
 
@@ -326,22 +327,22 @@ def test_cli_refuses_heldout_tasks(stand_in_catalog, tiny_policy, tmp_path, caps
 
 # --------------------------------------------------------------------------- 6. the exercises
 def test_gating_rule_exercise():
-    assert dagger.check_gating_rule(dagger.should_intervene).passed
-    assert "not attempted" in dagger.check_gating_rule(stub).message
-    impatient = dagger.check_gating_rule(dagger._twitchy)
+    assert ch5.check_gating_rule(dagger.should_intervene).passed
+    assert "not attempted" in ch5.check_gating_rule(stub).message
+    impatient = ch5.check_gating_rule(ch5.twitchy)
     assert not impatient.passed and "Hint" in impatient.message
-    never = dagger.check_gating_rule(lambda recent: False)
+    never = ch5.check_gating_rule(lambda recent: False)
     assert not never.passed
 
 
 def test_intervention_stats_exercise():
-    assert dagger.check_intervention_stats(dagger.intervention_stats).passed
-    assert "not attempted" in dagger.check_intervention_stats(stub).message
+    assert ch5.check_intervention_stats(dagger.intervention_stats).passed
+    assert "not attempted" in ch5.check_intervention_stats(stub).message
 
     def steps_not_runs(flags, failing):
         return sum(int(np.sum(f)) for f in flags) / len(flags), 0
 
-    grade = dagger.check_intervention_stats(steps_not_runs)
+    grade = ch5.check_intervention_stats(steps_not_runs)
     assert not grade.passed and "runs" in grade.message
     flags = [np.array([0, 1, 1, 0, 1], bool)]
     assert dagger.intervention_stats(flags, [np.array([0, 1, 1, 0, 0], bool)]) == (2.0, 1)

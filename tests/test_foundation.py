@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from bcz_lib import artifacts, cli, exercises, modes, stats
+from bcz_lib.exercises import ch0, ch7
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -106,9 +107,9 @@ def test_exercise_grading_reference_passes_and_stub_fails():
     def stub(*_):
         raise NotImplementedError
 
-    assert stats.check_success_rate(stats.success_rate).passed
-    assert stats.check_episodes_behind(stats.episodes_behind).passed
-    for check in (stats.check_success_rate, stats.check_episodes_behind):
+    assert ch0.check_success_rate(stats.success_rate).passed
+    assert ch0.check_episodes_behind(stats.episodes_behind).passed
+    for check in (ch0.check_success_rate, ch0.check_episodes_behind):
         grade = check(stub)
         assert not grade.passed and "NotImplementedError" in grade.message
 
@@ -120,7 +121,7 @@ def test_wrong_answer_gets_a_useful_message():
         values = np.asarray(outcomes, float)
         return values.mean(), values.std()
 
-    grade = stats.check_success_rate(population_std)
+    grade = ch0.check_success_rate(population_std)
     assert not grade.passed and "expected" in grade.message and "sqrt" in grade.message
     crashing = exercises.grade("x", lambda v: 1 / 0, lambda v: v, [(1,)])
     assert not crashing.passed and "ZeroDivisionError" in crashing.message
@@ -136,5 +137,5 @@ def test_two_proportion_test_matches_known_values():
     assert abs(stats.two_proportion_p_value(10, 20, 4, 20) - stats.two_proportion_p_value(4, 20, 10, 20)) < 1e-12
     with pytest.raises(ValueError, match="0 <= k <= n"):
         stats.two_proportion_p_value(11, 10, 0, 10)
-    assert stats.check_policies_differ(stats.policies_differ).passed
-    assert not stats.check_policies_differ(lambda k1, n1, k2, n2: k1 / n1 > k2 / n2).passed
+    assert ch7.check_policies_differ(stats.policies_differ).passed
+    assert not ch7.check_policies_differ(lambda k1, n1, k2, n2: k1 / n1 > k2 / n2).passed

@@ -20,8 +20,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bcz_lib import labels
-from bcz_lib.labels import (ActionTargets, action_targets, adaptive_horizons, check_action_targets,
-                            check_adaptive_horizons, check_state_difference, delta_axis_angle, fixed_horizons,
+from bcz_lib.exercises import ch3
+from bcz_lib.exercises.ch3 import check_action_targets, check_adaptive_horizons, check_state_difference
+from bcz_lib.labels import (ActionTargets, action_targets, adaptive_horizons, delta_axis_angle, fixed_horizons,
                             labels_for_episode, state_difference)
 from bcz_lib.sim.controller import _rotvec_to_mat, rotation_error
 
@@ -122,7 +123,7 @@ def test_adaptive_horizons_validates_inputs():
 
 
 def test_adaptive_horizons_is_fast_for_an_episode():
-    ep = labels._synthetic_episode(np.random.default_rng(0), 500)
+    ep = ch3.synthetic_episode(np.random.default_rng(0), 500)
     started = time.perf_counter()
     adaptive_horizons(ep["joints"], ep["gripper"])
     assert time.perf_counter() - started < 0.5
@@ -229,7 +230,7 @@ def test_tiny_and_zero_rotations():
 @SETTINGS
 @given(st.integers(0, 2**31 - 1), st.integers(2, 40), st.integers(1, 10))
 def test_trajectory_steps_chain_back_to_the_recorded_poses(seed, T, length):
-    ep = labels._synthetic_episode(np.random.default_rng(seed), T)
+    ep = ch3.synthetic_episode(np.random.default_rng(seed), T)
     out = labels_for_episode(ep, trajectory_length=length)
     mask, index = out.trajectory_mask, out.trajectory_index
     assert out.trajectory.shape == (T, length, 7) and mask.shape == (T, length)
@@ -248,7 +249,7 @@ def test_trajectory_steps_chain_back_to_the_recorded_poses(seed, T, length):
 
 
 def test_labels_for_a_recorded_episode():
-    ep = labels._synthetic_episode(np.random.default_rng(1), 25)
+    ep = ch3.synthetic_episode(np.random.default_rng(1), 25)
     recorded = {k: v.astype(np.float32) for k, v in ep.items()}
     recorded["gripper"] = recorded["gripper"][:, None]  # the env records a (1,) gripper per step
     adaptive = labels_for_episode(recorded)
@@ -346,7 +347,7 @@ def test_a_dict_answer_with_other_values_under_the_mask_passes():
 
 def test_the_gripper_label_is_the_commanded_closure():
     """A hand closed on an object measures less than 1 (the object stops the fingers); the label must say 'close'."""
-    ep = labels._synthetic_episode(np.random.default_rng(3), 30)
+    ep = ch3.synthetic_episode(np.random.default_rng(3), 30)
     T = ep["ee_pos"].shape[0] - 1
     command = (np.arange(T) >= 12).astype(np.float64)  # close at step 12
     ep["actions"] = np.c_[np.zeros((T, 6)), command]

@@ -12,6 +12,7 @@ import torch
 
 from bcz_lib import video_encoder as ve
 from bcz_lib.conditioning import TaskVectors, embedding_table
+from bcz_lib.exercises import ch6
 from bcz_lib.runs import PROVENANCE
 from bcz_lib.dataset import TrainingSet
 from bcz_lib.tasks import train_tasks
@@ -287,23 +288,23 @@ def test_nearest_agreement_tells_skill_from_family():
 
 # --------------------------------------------------------------------------- exercises
 def test_tile_grader():
-    assert ve.check_tile(ve.tile_frames).passed
-    grade = ve.check_tile(stub)
+    assert ch6.check_tile(ve.tile_frames).passed
+    grade = ch6.check_tile(stub)
     assert not grade.passed and "not attempted" in grade.message
-    wrong = ve.check_tile(lambda f: f.reshape(4 * f.shape[1], 5 * f.shape[2], 3))  # no transpose
+    wrong = ch6.check_tile(lambda f: f.reshape(4 * f.shape[1], 5 * f.shape[2], 3))  # no transpose
     assert not wrong.passed and "Hint" in wrong.message
-    column_major = ve.check_tile(lambda f: ve.tile_frames(f.reshape(5, 4, *f.shape[1:]).swapaxes(0, 1)
+    column_major = ch6.check_tile(lambda f: ve.tile_frames(f.reshape(5, 4, *f.shape[1:]).swapaxes(0, 1)
                                                           .reshape(f.shape)))
     assert not column_major.passed and "row by row" in column_major.message
 
 
 def test_cosine_loss_grader():
-    assert ve.check_cosine_loss(ve.cosine_language_loss).passed
-    grade = ve.check_cosine_loss(stub)
+    assert ch6.check_cosine_loss(ve.cosine_language_loss).passed
+    grade = ch6.check_cosine_loss(stub)
     assert not grade.passed and "not attempted" in grade.message
-    unnormalised = ve.check_cosine_loss(lambda v, l: (1 - (v * l).sum(-1)).mean())
+    unnormalised = ch6.check_cosine_loss(lambda v, l: (1 - (v * l).sum(-1)).mean())
     assert not unnormalised.passed and "Hint" in unnormalised.message
-    similarity = ve.check_cosine_loss(lambda v, l: torch.nn.functional.cosine_similarity(v, l).mean())
+    similarity = ch6.check_cosine_loss(lambda v, l: torch.nn.functional.cosine_similarity(v, l).mean())
     assert not similarity.passed
 
 
@@ -331,11 +332,11 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
 
 
 def test_subsample_grader():
-    assert ve.check_subsample(ve.subsample_indices).passed
-    grade = ve.check_subsample(stub)
+    assert ch6.check_subsample(ve.subsample_indices).passed
+    grade = ch6.check_subsample(stub)
     assert not grade.passed and "not attempted" in grade.message
-    floor = ve.check_subsample(lambda n, k=20, train=False, rng=None: np.linspace(0, n - 1, k).astype(int))
+    floor = ch6.check_subsample(lambda n, k=20, train=False, rng=None: np.linspace(0, n - 1, k).astype(int))
     assert not floor.passed and "linspace" in floor.message  # truncation instead of rounding
-    no_last = ve.check_subsample(lambda n, k=20, train=False, rng=None: ve.subsample_indices(n, k, False) if not train
+    no_last = ch6.check_subsample(lambda n, k=20, train=False, rng=None: ve.subsample_indices(n, k, False) if not train
                                  else np.sort(np.r_[0, rng.choice(np.arange(1, n), k - 1, replace=n - 1 < k - 1)]))
     assert not no_last.passed and "last frame" in no_last.message

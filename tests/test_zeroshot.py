@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from bcz_lib import zeroshot
+from bcz_lib.exercises import ch7
 from bcz_lib.tasks import UnknownTaskError, get_task, heldout_tasks
 
 
@@ -89,8 +90,8 @@ def test_check_new_command_grades_a_rewording():
     from bcz_lib.language import SentenceEncoder
 
     enc = SentenceEncoder()
-    assert zeroshot.check_new_command("put the grapes into the red bowl", "place grapes in red bowl", enc).passed
-    assert not zeroshot.check_new_command("place grapes in red bowl", "place grapes in red bowl", enc).passed
-    wrong = zeroshot.check_new_command("put the apple in the paper cup", "place grapes in red bowl", enc)
+    assert ch7.check_new_command("put the grapes into the red bowl", "place grapes in red bowl", enc).passed
+    assert not ch7.check_new_command("place grapes in red bowl", "place grapes in red bowl", enc).passed
+    wrong = ch7.check_new_command("put the apple in the paper cup", "place grapes in red bowl", enc)
     assert not wrong.passed and "place apple in paper cup" in wrong.message
-    assert "not attempted" in zeroshot.check_new_command("", "place grapes in red bowl", enc).message
+    assert "not attempted" in ch7.check_new_command("", "place grapes in red bowl", enc).message

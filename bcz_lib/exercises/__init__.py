@@ -1,4 +1,4 @@
-"""Grading a reader's answer to an exercise (every chapter's exercises).
+"""Grading a reader's answer to an exercise: the core every chapter's graders share (chapters 0-7).
 
 An exercise in a chapter gives the reader a stub (a function that raises
 ``NotImplementedError``) and a check call. The reference solution lives in
@@ -7,6 +7,11 @@ function and the reference on the same cases and reports, in words, the first
 case where they disagree. It never raises, so a chapter keeps running while an
 exercise is unsolved; tests assert that the reference passes and the empty stub
 fails.
+
+The graders themselves (``check_*`` and the cases they run) live in one module
+per chapter, :mod:`bcz_lib.exercises.ch0` to :mod:`bcz_lib.exercises.ch7`; a
+chapter imports its own (``from bcz_lib.exercises import ch4 as exercises``).
+This package imports none of them, and no topic module imports this package.
 """
 
 from __future__ import annotations
