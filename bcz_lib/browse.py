@@ -52,17 +52,17 @@ Python API::
     with BrowserServer("data/demos") as server:   # a free port, in a thread
         print(server.url)
 
-CLI: ``bcz browse [--catalog PATH] [--port 8765] [--host 127.0.0.1]``, and
-``bcz browse --screenshots DIR`` (or ``python -m bcz_lib.browse --screenshots
-DIR``) drives headless Chromium through a search, an episode and a
-re-annotation and writes ``search.png``, ``episode.png`` and ``reannotate.png``
-(the README's images in ``docs/browser/``; needs Debian's ``chromium`` and
-``chromium-driver``, see ``.ci/install_chromium.sh``, and ``selenium``).
+CLI (:mod:`bcz_lib.commands.browse`): ``bcz browse [--catalog PATH] [--port
+8765] [--host 127.0.0.1]``, and ``bcz browse --screenshots DIR`` (or ``python
+-m bcz_lib.commands browse --screenshots DIR``) drives headless Chromium
+through a search, an episode and a re-annotation and writes ``search.png``,
+``episode.png`` and ``reannotate.png`` (the README's images in
+``docs/browser/``; needs Debian's ``chromium`` and ``chromium-driver``, see
+``.ci/install_chromium.sh``, and ``selenium``).
 """
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import html
 import io
@@ -70,10 +70,8 @@ import ipaddress
 import os
 import re
 import shutil
-import signal
 import socket
 import sqlite3
-import sys
 import tempfile
 import threading
 import time
@@ -686,7 +684,8 @@ def crash_view(error: Exception) -> tuple[str, int]:
                                           "the server's log has the details"))
 
 
-def _is_loopback(host: str) -> bool:
+def is_loopback(host: str) -> bool:
+    """True for a loopback address (``127.0.0.1``, ``::1``, ``[::1]``) or ``localhost``: this machine only."""
     name = host.strip("[]")
     if name == "localhost":
         return True
@@ -705,7 +704,7 @@ def _host_name(host_header: str) -> str:
 
 def guard_request() -> None:
     """Refuse cross-site form posts and (on loopback) other host names (DNS rebinding)."""
-    if current_app.config["BCZ_LOOPBACK_ONLY"] and not _is_loopback(_host_name(request.host)):
+    if current_app.config["BCZ_LOOPBACK_ONLY"] and not is_loopback(_host_name(request.host)):
         raise Forbidden(f"this browser serves loopback only; refused the host name {request.host[:60]!r}")
     origin = request.headers.get("Origin")
     if request.method == "POST" and origin not in (None, "null") and origin.rstrip("/") != request.host_url.rstrip("/"):
@@ -775,7 +774,7 @@ class BrowserServer:
 
     def __init__(self, catalog: str | os.PathLike, host: str = "127.0.0.1", port: int = 0, *,
                  log_requests: bool = False) -> None:
-        self.app = create_app(catalog, loopback_only=_is_loopback(host))
+        self.app = create_app(catalog, loopback_only=is_loopback(host))
         sock = _listen(host, int(port))  # an OSError here (port in use), not werkzeug's sys.exit
         handler = WSGIRequestHandler if log_requests else _QuietHandler
         try:
@@ -977,69 +976,3 @@ def write_screenshots(out_dir: str | os.PathLike, catalog: str | os.PathLike | N
                 return take_screenshots(driver, server.url, out_dir, wrong[0] if wrong else None)
             finally:
                 driver.quit()
-
-
-# --------------------------------------------------------------------------- CLI
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz browse``."""
-    parser.add_argument("--catalog", "--db", dest="catalog", default=None,
-                        help="catalog file, or the dataset directory holding catalog.sqlite (default data/demos)")
-    parser.add_argument("--host", default="127.0.0.1",
-                        help="address to listen on (default 127.0.0.1: this machine only; anything else is "
-                             "reachable by others and has no authentication)")
-    parser.add_argument("--port", type=int, default=DEFAULT_PORT,
-                        help=f"port (default {DEFAULT_PORT}; 0 picks a free one)")
-    parser.add_argument("--screenshots", metavar="DIR", default=None,
-                        help="instead of serving: drive headless chromium through a search, an episode and a "
-                             "re-annotation and write search.png, episode.png, reannotate.png into DIR "
-                             "(on --catalog if given, else on a freshly collected demo dataset)")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz browse``: serve the episode browser until Ctrl-C (exit 2 on a bad catalog, host or port)."""
-    if args.screenshots is not None:
-        try:
-            paths = write_screenshots(args.screenshots, args.catalog)
-        except (RuntimeError, FileNotFoundError) as e:
-            print(f"error: {e}", file=sys.stderr)
-            return 2
-        for p in paths:
-            print(f"wrote {p} ({p.stat().st_size // 1024} KiB)")
-        return 0
-    if not 0 <= args.port <= 65535:
-        print(f"error: --port must be in 0..65535, got {args.port}", file=sys.stderr)
-        return 2
-    try:
-        server = BrowserServer(args.catalog or "data/demos", host=args.host, port=args.port, log_requests=True)
-    except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:  # port in use, address not available
-        print(f"error: cannot listen on {args.host}:{args.port}: {e.strerror or e}", file=sys.stderr)
-        return 2
-    if not _is_loopback(args.host):
-        print(f"warning: listening on {args.host}, not loopback: anyone who can reach this machine can read "
-              "and re-annotate the catalog (there is no authentication)", file=sys.stderr)
-    print(f"bcz browse: {server.app.config['BCZ_CATALOG']} at {server.url}  (Ctrl-C stops it)", flush=True)
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _interrupt) if main_thread else None  # `kill PID` = Ctrl-C
-    try:
-        server.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
-        server.close()
-    print("bcz browse: stopped", flush=True)
-    return 0
-
-
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
-
-
-if __name__ == "__main__":
-    from bcz_lib.cli import main
-
-    sys.exit(main(["browse", *sys.argv[1:]]))

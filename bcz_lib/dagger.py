@@ -63,11 +63,12 @@ Here the person is a scripted supervisor. Read top to bottom:
    ``bcz train`` on it is unchanged. Training on an ``hgdagger`` episode uses
    its **intervention steps only** (HG-DAgger aggregates the supervisor's
    corrections, not the policy's own actions; :mod:`bcz_lib.dataset`).
-6. ``bcz dagger`` (:func:`cli_main`).
-7. **Offline replay** (:func:`replay_gate`, :func:`intervention_stats`): a
+6. **Offline replay** (:func:`replay_gate`, :func:`intervention_stats`): a
    gating rule replayed over a recorded stream of situations, and the
    intervention rate and false alarms of its flags (the references of the
    chapter's exercises, graded in :mod:`bcz_lib.exercises.ch5`).
+
+The command line, ``bcz dagger``, is :mod:`bcz_lib.commands.dagger`.
 
 Retraining: **fine-tuned from the previous policy** by default. Each iteration
 trains on the *aggregated* dataset (all expert and all HG-DAgger episodes so
@@ -90,13 +91,11 @@ HG-DAgger data collection".
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
 import shutil
 import sqlite3
-import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
@@ -1113,107 +1112,7 @@ def train_final(config: DaggerConfig, loaded: Any, *, progress: bool = True) -> 
             "wall_s": run_info.get("wall_s"), "finished_at": now()}
 
 
-# =========================================================================== 6. CLI: bcz dagger
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz dagger``."""
-    from bcz_lib.reproduce import DEMOS_21
-
-    parser.add_argument("--catalog", default=DEMOS_21, help=f"the expert demonstrations (default {DEMOS_21}); "
-                                                              "never modified: the run keeps its own dataset")
-    which = parser.add_mutually_exclusive_group(required=True)
-    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", help="task sentences (quote each one)")
-    which.add_argument("--family", choices=FAMILIES, help="a task family; 8-task = the starred subset (App. K)")
-    parser.add_argument("--policy", default=None, help="the initial policy to deploy (default: the shipped "
-                                                       "data/checkpoints/policy_language.safetensors)")
-    parser.add_argument("--iterations", type=int, default=4, help="HG-DAgger iterations (default 4)")
-    parser.add_argument("--episodes", type=int, default=10, help="shared-autonomy episodes per task per iteration")
-    parser.add_argument("--out", default="runs/ch5_dagger", help="run folder: dataset/, iter_kk/, iterations.json")
-    parser.add_argument("--seed", type=int, default=0, help="seeds the scenes, operators and training")
-    parser.add_argument("--train-steps", type=int, default=2000, help="training steps per iteration (default 2000)")
-    parser.add_argument("--init", choices=INITS, default="previous",
-                        help="retrain each iteration fine-tuned from the deployed policy (previous) or from scratch")
-    parser.add_argument("--expert-episodes", type=int, default=None,
-                        help="expert episodes per task to aggregate with (default: all in the catalog)")
-    parser.add_argument("--final-steps", type=int, default=0,
-                        help="then train one policy from scratch on the final aggregate (the ablation; 0 = no)")
-    parser.add_argument("--workers", type=int, default=1, help="worker processes collecting episodes")
-    parser.add_argument("--distractors", default=None, help="1, 4-5 or 1-5 (default: as the catalog was collected)")
-    parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: as the catalog)")
-    parser.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode (default: per skill)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bars")
-    parser.add_argument("--json", action="store_true", help="print the iterations as one JSON object (last line)")
-
-
-def _default_policy() -> str:
-    from bcz_lib.artifacts import data_path
-
-    # chapter 4's 21-task policy; MissingArtifactError (exit 2 in bcz_lib.cli) names the stage that makes it
-    return str(data_path("checkpoints/policy_language.safetensors"))
-
-
-def config_from_args(args: argparse.Namespace) -> DaggerConfig:
-    """A :class:`DaggerConfig` from ``bcz dagger``'s arguments; :class:`DaggerError` for bad ones."""
-    from bcz_lib.sim.env import parse_distractors
-
-    tasks = resolve_tasks(args.tasks, args.family)
-    defaults = catalog_defaults(args.catalog)
-    distractors = args.distractors or defaults.get("distractors", "1-5")
-    try:
-        lo, hi = parse_distractors(int(distractors) if str(distractors).isdigit() else distractors)
-    except ValueError as e:
-        raise DaggerError(str(e)) from None
-    policy = str(Path(args.policy).resolve()) if args.policy else _default_policy()
-    return DaggerConfig(catalog=str(Path(args.catalog).resolve()), tasks=tasks, out=str(Path(args.out).resolve()),
-                        policy=policy, iterations=args.iterations, episodes=args.episodes, seed=args.seed,
-                        train_steps=args.train_steps, init=args.init, expert_episodes=args.expert_episodes,
-                        final_steps=args.final_steps, distractors=str(lo) if lo == hi else f"{lo}-{hi}",
-                        image_size=int(args.image_size or defaults.get("image_size", 64)), max_steps=args.max_steps)
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz dagger``: run or continue HG-DAgger iterations; exit 2 on bad input, before any work."""
-    from bcz_lib.info import ensure_headless_gl
-
-    ensure_headless_gl()  # before anything imports mujoco
-    from bcz_lib.dataset import DatasetError
-    from bcz_lib.policy import CheckpointError
-    from bcz_lib.tasks import UnknownTaskError
-    from bcz_lib.train import TrainError
-
-    try:
-        config = config_from_args(args)
-        if not Path(config.policy).is_file():
-            raise DaggerError(f"policy checkpoint {config.policy} does not exist; train one with `bcz train` (or "
-                              f"`bcz reproduce --stage train-21-language`) and pass --policy RUN/policy.safetensors")
-        open_source_catalog(config.catalog).close()
-        result = run_dagger(config, workers=args.workers, progress=not args.no_progress)
-    except UnknownTaskError as e:
-        print(f"bcz dagger: error: {e}", file=sys.stderr)
-        return 2
-    except (DaggerError, DatasetError, CheckpointError, TrainError) as e:
-        print(f"bcz dagger: error: {e}", file=sys.stderr)
-        return 2
-    except RuntimeError as e:  # an episode failed; the finished ones are catalogued
-        print(f"bcz dagger: error: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("bcz dagger: interrupted; finished episodes and checkpoints are kept: rerun the same command to "
-              "continue", file=sys.stderr)
-        return 130
-    for row in result.iterations:
-        print(f"iteration {row['iteration']}: {row['episodes']} episodes, {row['intervention_rate']:.2f} interventions "
-              f"per episode, autonomous success {100 * row['autonomous_success']:.0f}% "
-              f"({100 * row['autonomous_success_std']:.1f}), with help {100 * row['success']:.0f}%"
-              + (" (done earlier)" if row["iteration"] in result.skipped else ""))
-    print(f"policy: {result.policy}")
-    print(f"wrote {result.out / ITERATIONS}")
-    if args.json:
-        print(json.dumps({"out": str(result.out), "policy": str(result.policy), "final": result.final,
-                          "iterations": [{k: v for k, v in r.items() if k != "per_task"} for r in result.iterations]}))
-    return 0
-
-
-# =========================================================================== 7. offline replay of a gate
+# =========================================================================== 6. offline replay of a gate
 def replay_gate(stream: Sequence[Situation], decide: Callable[[Sequence[Situation]], bool],
                 rule: GatingRule = DEFAULT_RULE) -> np.ndarray:
     """Per-step intervention flags of a gating rule replayed over a recorded stream (offline, exercise 5.2).

@@ -40,16 +40,17 @@ Read top to bottom:
    plus N(0, 0.1) noise during training (App. D). Batch ``k`` is a pure
    function of ``(seed, k)``, so a resumed run sees exactly the batches an
    uninterrupted one would, and a background thread can prefetch safely.
-6. :func:`bench_loader` -- ``bcz bench loader``: samples/s of this pipeline,
-   and training steps/s fed by it against the same model on in-memory
-   synthetic tensors (:func:`bcz_lib.policy.synthetic_train_throughput`).
+
+``bcz bench loader`` (:func:`bcz_lib.commands.train.bench_loader`) measures
+the samples/s of this pipeline, and training steps/s fed by it against the same
+model on in-memory synthetic tensors
+(:func:`bcz_lib.policy.synthetic_train_throughput`).
 """
 
 from __future__ import annotations
 
 import queue
 import threading
-import time
 from dataclasses import dataclass, field, replace
 from typing import Any, Iterator, Literal, Sequence
 
@@ -556,124 +557,5 @@ class Loader:
             pass
 
 
-# --------------------------------------------------------------------------- 6. `bcz bench loader`
-BENCH_TASKS = ("pick up the ceramic cup", "knock the bottle over", "place the pepper in the ceramic bowl")
-
-
-def _bench_catalog(directory: str, image_size: int, episodes_per_task: int, max_steps: int) -> str:
-    from bcz_lib.collect import collect
-
-    collect(list(BENCH_TASKS), episodes_per_task, directory, expert="stand-in", image_size=image_size,
-            max_steps=max_steps, progress=False, seed=0)
-    return directory
-
-
-def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int = 64, batch: int = 32,
-                 steps: int = 10, rounds: int = 3, render_size: int = 96, prefetch: int = 2,
-                 threads: int | None = None, conditioning: str = "onehot",
-                 include_failures: bool = False) -> dict[str, Any]:
-    """Samples/s of the full input pipeline and of training fed by it, against synthetic tensors (chapter 3).
-
-    (a) train steps on :class:`Loader` batches (gather + augmentation +
-    embedding noise, prefetched in a thread) vs (b)
-    :func:`bcz_lib.policy.synthetic_train_throughput` for the same model and
-    batch; ``ratio_to_synthetic = a / b`` (target >= 0.9). (a) and (b) are
-    alternated ``rounds`` times and the best of each kept, so a neighbour's load
-    on a shared machine distorts the ratio less. Without ``catalog`` a small
-    stand-in-expert dataset is collected in a temp dir (3 tasks x 4 episodes,
-    40 steps each). Frames are stored at the augmentation's
-    :attr:`~bcz_lib.augment.AugmentConfig.resize_to`, as ``bcz train`` stores them.
-    """
-    import tempfile
-
-    from bcz_lib.augment import AugmentConfig
-    from bcz_lib.conditioning import embedding_table
-    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, set_threads, synthetic_train_throughput
-
-    n_threads = set_threads(threads)
-    with tempfile.TemporaryDirectory(prefix="bcz-bench-loader-") as tmp:
-        t0 = time.perf_counter()
-        source = catalog or _bench_catalog(tmp, render_size, 4, 40)
-        collect_s = time.perf_counter() - t0
-        augment = PolicyConfig(width=width, image_size=image_size).augment_config()
-        # as `bcz train` does: frames stored at the size the augmentation crops from
-        data = TrainingSet.from_catalog(source, success=None if catalog is None or include_failures else True,
-                                        image_size=augment.resize_to)
-    table = embedding_table(data.sentences, conditioning)
-    config = PolicyConfig(width=width, image_size=image_size, embedding_dim=table.shape[1])
-
-    def pipeline_rate(n: int) -> float:  # the loader alone, no model
-        with Loader(data, table, batch, augment=augment, prefetch=0) as loader:
-            next(loader)
-            t = time.perf_counter()
-            for _ in range(n):
-                next(loader)
-            return batch * n / (time.perf_counter() - t)
-
-    def fed_rate() -> float:  # train steps fed by the loader
-        torch.manual_seed(0)
-        model = Policy(config).train()
-        opt = torch.optim.Adam(model.parameters(), lr=1e-3)
-        with Loader(data, table, batch, augment=augment, prefetch=prefetch) as loader:
-            def step() -> None:
-                b = next(loader)
-                opt.zero_grad(set_to_none=True)
-                bc_loss(model(b.images, b.embedding), b.targets, b.mask)["loss"].backward()
-                opt.step()
-            for _ in range(2):
-                step()
-            t = time.perf_counter()
-            for _ in range(steps):
-                step()
-            return batch * steps / (time.perf_counter() - t)
-
-    pipeline = pipeline_rate(max(steps, 10))
-    fed, synthetic = [], []
-    for _ in range(max(1, rounds)):
-        synthetic.append(synthetic_train_throughput(config, batch, steps))
-        fed.append(fed_rate())
-    ratio = max(fed) / max(synthetic)
-    return {"width": width, "image_size": image_size, "batch": batch, "steps": steps, "rounds": rounds,
-            "threads": n_threads, "prefetch": prefetch, "stored_image_size": int(data.images.shape[1]),
-            "states": len(data), "episodes": data.num_episodes, "dataset_mb": round(data.nbytes / 2**20, 2),
-            "catalog": catalog or f"(temp: {len(BENCH_TASKS)} tasks x 4 stand-in episodes, {render_size} px, "
-                                  f"collected in {collect_s:.1f} s)",
-            "pipeline_samples_per_s": round(pipeline, 1), "train_fed_samples_per_s": round(max(fed), 1),
-            "synthetic_samples_per_s": round(max(synthetic), 1), "fed_rounds": [round(x, 1) for x in fed],
-            "synthetic_rounds": [round(x, 1) for x in synthetic], "ratio_to_synthetic": round(ratio, 3),
-            "target": 0.9, "meets_target": ratio >= 0.9}
-
-
-def bench_arguments(p: Any) -> None:
-    """Arguments of ``bcz bench loader``."""
-    p.add_argument("--catalog", default=None, help="catalog (.sqlite or its dir) to load; default: a small temp "
-                                                   "stand-in-expert dataset")
-    p.add_argument("--include-failures", action="store_true", help="with --catalog: failed episodes too")
-    p.add_argument("--width", type=int, default=32, help="policy base channels (default 32)")
-    p.add_argument("--image-size", type=int, default=64, help="policy input pixels (default 64)")
-    p.add_argument("--render-size", type=int, default=96, help="camera pixels of the temp dataset (default 96)")
-    p.add_argument("--batch", type=int, default=32, help="batch size (default 32)")
-    p.add_argument("--steps", type=int, default=10, help="timed train steps per measurement (default 10)")
-    p.add_argument("--rounds", type=int, default=3, help="alternations of fed / synthetic (default 3)")
-    p.add_argument("--prefetch", type=int, default=2, help="batches prefetched in a thread (0 = none)")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default $BCZ_TORCH_THREADS or 2)")
-
-
-def bench_main(args: Any) -> dict[str, Any]:
-    """Run ``bcz bench loader`` and print a summary (the caller prints the JSON line)."""
-    res = bench_loader(args.catalog, width=args.width, image_size=args.image_size, batch=args.batch,
-                       steps=args.steps, rounds=args.rounds, render_size=args.render_size, prefetch=args.prefetch,
-                       threads=args.threads, include_failures=args.include_failures)
-    print(f"dataset: {res['states']} states of {res['episodes']} episodes at {res['stored_image_size']} px "
-          f"({res['dataset_mb']} MiB); {res['catalog']}")
-    print(f"input pipeline alone (gather + augment + noise): {res['pipeline_samples_per_s']:.0f} samples/s")
-    print(f"train step fed by the loader: {res['train_fed_samples_per_s']:.1f} samples/s; on synthetic tensors: "
-          f"{res['synthetic_samples_per_s']:.1f} samples/s (width {res['width']}, {res['image_size']} px, batch "
-          f"{res['batch']}, {res['threads']} threads)")
-    print(f"ratio to synthetic: {res['ratio_to_synthetic']:.3f} (target >= 0.9)")
-    return res
-
-
-__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "bench_loader",
-           "first_per_task", "resolve_tasks",
-           "select_episodes"]
+__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "first_per_task",
+           "resolve_tasks", "select_episodes"]

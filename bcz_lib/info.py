@@ -1,18 +1,16 @@
 """What is installed and whether offscreen rendering works (chapter 0).
 
-``bcz info`` prints the library version, the active mode, the rendering backend
-and a measured offscreen frame rate, so a reader can tell at once whether their
-machine is ready for the book.
+``bcz info`` (:mod:`bcz_lib.commands.info`) prints the library version, the
+active mode, the rendering backend and a measured offscreen frame rate, so a
+reader can tell at once whether their machine is ready for the book.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import platform
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -91,22 +89,3 @@ def describe() -> dict[str, str]:
         "torch": torch.__version__,
         "MUJOCO_GL": os.environ.get("MUJOCO_GL", "(unset)"),
     }
-
-
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz info``."""
-    parser.add_argument("--json", action="store_true", help="print one JSON object as the last line")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz info``: print the facts and the rendering check; exit 1 if rendering fails."""
-    check, _ = check_offscreen_rendering()
-    facts = describe() | {f"render_{k}": str(v) for k, v in asdict(check).items()}
-    for key, value in facts.items():
-        print(f"{key:>22}: {value}")
-    if args.json:
-        print(json.dumps(facts))
-    if not check.nonblank:
-        print("Offscreen rendering produced a blank frame: see environment.md, 'Troubleshooting'.")
-        return 1
-    return 0

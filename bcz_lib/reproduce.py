@@ -11,11 +11,13 @@ which is not shipped; what the chapters load goes to ``data/``.
     bcz reproduce --list              # the stages and what each writes
     bcz reproduce --stage train-21-language
     bcz reproduce                     # every stage whose outputs are missing
+
+This module declares the stages (:data:`STAGES`); the command line that lists
+and runs them is :mod:`bcz_lib.commands.reproduce`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import shlex
 from collections.abc import Callable
@@ -334,7 +336,6 @@ def _video_stages() -> tuple[Stage, ...]:
     )
 
 
-
 STAGES: tuple[Stage, ...] = (
     Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
                       "72 px",
@@ -629,50 +630,3 @@ def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: 
 def done(stage: Stage) -> bool:
     """True when every output of ``stage`` exists."""
     return all((repo_root() / path).exists() for path in stage.outputs)
-
-
-def run_stage(stage: Stage, *, force: bool = False) -> bool:
-    """Run ``stage`` unless its outputs exist (or ``force``); True if it ran."""
-    from bcz_lib import cli
-
-    if done(stage) and not force:
-        print(f"[{stage.name}] done already: {', '.join(stage.outputs)}")
-        return False
-    for argv in stage.commands():
-        if argv[0] == "train":
-            run_dir = argv[argv.index("--out") + 1]
-            if (repo_root() / run_dir / "policy.safetensors").exists():
-                print(f"[{stage.name}] {run_dir} finished already")
-                continue
-            if (repo_root() / run_dir / "checkpoint.json").exists():
-                argv = ("train", "--resume", run_dir)  # an interrupted run continues
-        print(f"[{stage.name}] bcz {shlex.join(argv)}")
-        status = cli.main(list(argv))
-        if status:
-            raise SystemExit(f"[{stage.name}] failed with exit status {status}; rerun `bcz reproduce --stage {stage.name}`")
-    if stage.after is not None:
-        stage.after()
-    return True
-
-
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz reproduce``."""
-    parser.add_argument("--list", action="store_true", help="list the stages, their outputs and whether they are done")
-    parser.add_argument("--stage", action="append", choices=[s.name for s in STAGES],
-                        help="run only this stage (repeatable); default: every stage not done")
-    parser.add_argument("--force", action="store_true", help="rerun the chosen stages even if their outputs exist")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz reproduce``: list or run stages."""
-    if args.list:
-        for stage in STAGES:
-            mark = "done" if done(stage) else "todo"
-            print(f"{stage.name:<20} [{mark}] ~{stage.minutes} min  {stage.describe}")
-            for path in stage.outputs:
-                print(f"{'':<20}   writes {path}")
-        return 0
-    chosen = [s for s in STAGES if not args.stage or s.name in args.stage]
-    for stage in chosen:
-        run_stage(stage, force=args.force)
-    return 0

@@ -8,7 +8,7 @@ module is that convention, written once:
    machine).
 2. :func:`git_commit` -- ``(commit, dirty)`` of the checkout.
 3. :func:`command_line` -- the ``bcz ...`` command that is running
-   (:func:`bcz_lib.cli.main` declares it with :func:`invocation`).
+   (:func:`bcz_lib.commands.main` declares it with :func:`invocation`).
 4. :func:`now` -- a UTC timestamp, to the second.
 5. :func:`write_json` -- an atomic write: a temp file in the same folder, then
    ``os.replace``, so a reader never sees half a file.

@@ -1,4 +1,4 @@
-"""``bcz train``: behaviour cloning of the FiLM ResNet-18 policy, resumable bit for bit (chapter 4; paper §5.3, App. D).
+"""Behaviour cloning of the FiLM ResNet-18 policy, resumable bit for bit: ``bcz train`` (chapter 4; paper §5.3, App. D).
 
 The recipe of App. D: states of successful demonstrations labelled with
 adaptive state differences (:mod:`bcz_lib.dataset`), random crop, downsample
@@ -9,7 +9,8 @@ embedding, the weighted Huber / log loss over the masked 10-step trajectory
 Read top to bottom:
 
 1. :class:`TrainConfig` -- everything a run depends on (stored as
-   ``config.json``); ``bcz train --config FILE`` and flags fill it.
+   ``config.json``); ``bcz train --config FILE`` and flags fill it
+   (:mod:`bcz_lib.commands.train`).
 2. :func:`train` -- the Python API the chapters use: build the dataset, split
    it by episode, train with a tqdm bar, validate every ``val_every`` steps,
    checkpoint every ``checkpoint_every``; returns a :class:`RunResult`.
@@ -43,7 +44,6 @@ The run folder::
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -58,8 +58,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from bcz_lib.conditioning import CONDITIONINGS, TaskVectors, check_conditioning, embedding_table
-from bcz_lib.dataset import COLLECT_HINT, DatasetError, Loader, TrainingSet
+from bcz_lib.conditioning import TaskVectors, check_conditioning, embedding_table
+from bcz_lib.dataset import COLLECT_HINT, Loader, TrainingSet
 from bcz_lib.runs import git_commit, now, stamp, write_json
 
 TRAINER_FORMAT = "bcz-trainer/1"
@@ -546,86 +546,6 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
                      checkpoint=checkpoint, wall_s=run_info["wall_s"],
                      samples_per_s=done * config.batch_size / elapsed if elapsed > 0 else 0.0,
                      interrupted=interrupted, dataset=dataset_info)
-
-
-# --------------------------------------------------------------------------- CLI
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz train`` (flags override ``--config``; ``--resume`` continues a run)."""
-    d = TrainConfig()
-    parser.add_argument("--config", default=None, help="JSON file with any TrainConfig fields (flags override it)")
-    parser.add_argument("--resume", metavar="RUN_DIR", default=None, help="continue the run in RUN_DIR")
-    parser.add_argument("--catalog", default=None, help=f"catalog .sqlite or its dir (default {d.catalog})")
-    which = parser.add_mutually_exclusive_group()
-    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="task sentences")
-    which.add_argument("--family", choices=("21-task", "79-task"), default=None, help="a task family")
-    parser.add_argument("--conditioning", choices=CONDITIONINGS, default=None,
-                        help=f"task embedding (default {d.conditioning}; video needs --task-vectors)")
-    parser.add_argument("--task-vectors", default=None, help="task vectors file of `bcz train-video vectors` (ch 6)")
-    parser.add_argument("--init-from", default=None, help="start from this policy checkpoint's weights (ch 5)")
-    parser.add_argument("--labels", choices=("adaptive", "fixed"), default=None, help="adaptive (App. C) or fixed N")
-    parser.add_argument("--n", type=int, default=None, help="N of --labels fixed (default 1)")
-    parser.add_argument("--episodes-per-task", type=int, default=None,
-                        help="train on only the first N episodes of each task (default: all)")
-    parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
-    parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
-    for name, typ, help_text in (("width", int, "policy base channels"), ("image-size", int, "policy input pixels"),
-                                 ("batch-size", int, "states per batch"), ("steps", int, "training steps"),
-                                 ("lr", float, "Adam (peak) learning rate"), ("seed", int, "seed of everything"),
-                                 ("warmup-steps", int, "linear warm-up steps of --lr-schedule cosine"),
-                                 ("min-lr-fraction", float, "final rate of the cosine schedule, as a fraction of lr"),
-                                 ("val-every", int, "validation loss every N steps (0 = never)"),
-                                 ("val-fraction", float, "fraction of episodes per task for validation"),
-                                 ("checkpoint-every", int, "checkpoint every N steps (0 = at the end)"),
-                                 ("embedding-noise", float, "std of the noise on the task embedding"),
-                                 ("threads", int, "torch threads"), ("prefetch", int, "batches prefetched")):
-        default = getattr(d, name.replace("-", "_"))
-        parser.add_argument(f"--{name}", type=typ, default=None, help=f"{help_text} (default {default})")
-    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
-                        help=f"learning-rate schedule (default {d.lr_schedule})")
-    parser.add_argument("--out", default=None, help="run folder (default runs/train-<time>)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
-
-
-def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "episodes_per_task", "balanced", "width",
-             "image_size", "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed",
-             "val_every", "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
-             "threads", "prefetch", "out")
-    out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
-    if args.include_failures:
-        out["success"] = None
-    if args.no_progress:
-        out["progress"] = False
-    return out
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz train``: exit 2 on bad arguments or missing data (the message says which command makes it)."""
-    over = _overrides(args)
-    try:
-        if args.resume:
-            res = resume(args.resume, **{k: v for k, v in over.items() if k in RESUMABLE_OVERRIDES})
-            ignored = sorted(k for k in over if k not in RESUMABLE_OVERRIDES)
-            if ignored:
-                print(f"note: {ignored} are taken from the run's config.json when resuming", file=sys.stderr)
-        else:
-            config = (TrainConfig.from_file(args.config, **over) if args.config else TrainConfig(**over))
-            res = train(config)
-    except (DatasetError, TrainError, ValueError) as e:
-        print(f"bcz train: error: {e}", file=sys.stderr)
-        return 2
-    if res.interrupted:
-        return 130
-    val = "n/a" if res.val_loss is None else f"{res.val_loss:.4f}"
-    print(f"trained {res.step}/{res.steps} steps in {res.run_dir} ({res.samples_per_s:.1f} samples/s this "
-          f"session): last loss {res.losses[-1] if res.losses else float('nan'):.4f}, validation loss {val}")
-    print(f"policy: {res.policy_path}")
-    if args.json:
-        print(json.dumps({"run_dir": str(res.run_dir), "step": res.step, "loss": res.losses[-1] if res.losses else None,
-                          "val_loss": res.val_loss, "policy": str(res.policy_path), "wall_s": res.wall_s,
-                          "samples_per_s": round(res.samples_per_s, 2)}))
-    return 0
 
 
 __all__ = ["COLLECT_HINT", "LR_SCHEDULES", "RunResult", "TrainConfig", "TrainError", "initialise_from", "learning_rate", "load_checkpoint",

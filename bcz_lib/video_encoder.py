@@ -51,15 +51,14 @@ The book's default (:class:`VideoEncoderConfig`) tiles 32 px frames (a 128 x
 160 image) into a width-16 ResNet-18: one video costs about as much as two
 64 px policy images at half width, so encoder training fits the 2-core machine.
 
-CLI: ``bcz train-video encoder|vectors|accuracy`` (:func:`cli_main`); the policy on the vectors is ``bcz train --conditioning video --task-vectors FILE``.
+CLI: ``bcz train-video encoder|vectors|accuracy`` (:mod:`bcz_lib.commands.train_video`); the policy on the
+vectors is ``bcz train --conditioning video --task-vectors FILE``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -892,100 +891,6 @@ def forward_ms(config: VideoEncoderConfig = VideoEncoderConfig(), batch: int = 1
             if i >= 3:
                 times.append((time.perf_counter() - t0) * 1e3)
     return float(np.median(times))
-
-
-# --------------------------------------------------------------------------- CLI
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz train-video`` (actions: encoder, vectors, accuracy)."""
-    sub = parser.add_subparsers(dest="video_command", metavar="<action>")
-    d = VideoTrainConfig()
-    e = sub.add_parser("encoder", help="train the video encoder (App. E); a rerun with the same --out resumes")
-    e.add_argument("--robot-catalog", default=d.robot_catalog, help=f"robot demos (default {d.robot_catalog})")
-    e.add_argument("--human-catalog", default=d.human_catalog, help=f"human videos (default {d.human_catalog})")
-    e.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="default: every task with videos")
-    e.add_argument("--loss", choices=LOSSES, default=d.loss, help="bcz (BC + language), language (no BC), "
-                                                                 "tecnet (BC + contrastive), bc")
-    e.add_argument("--batch-mode", choices=BATCH_MODES, default=d.batch_mode,
-                   help="task (pairs per task), 50-50, uniform (the last two with --loss language)")
-    for flag, typ in (("batch-tasks", int), ("steps", int), ("lr", float), ("width", int), ("frame-size", int),
-                      ("max-frames", int), ("policy-width", int), ("image-size", int), ("seed", int),
-                      ("eval-every", int), ("checkpoint-every", int), ("threads", int)):
-        e.add_argument(f"--{flag}", type=typ, default=getattr(d, flag.replace("-", "_")))
-    e.add_argument("--out", default=None, help="run folder (default runs/video-<time>)")
-    e.add_argument("--no-progress", action="store_true")
-    v = sub.add_parser("vectors", help="task vectors: the mean embedding of N videos per task (App. D, E)")
-    v.add_argument("--encoder", required=True, help="encoder.safetensors of a `bcz train-video encoder` run")
-    v.add_argument("--catalog", default="data/human", help="videos (default data/human)")
-    v.add_argument("--split", default=None, help="train / val / heldout-eval (default: train for training tasks, "
-                                                 "heldout-eval for --heldout)")
-    which = v.add_mutually_exclusive_group()
-    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None)
-    which.add_argument("--heldout", action="store_true", help="the 28 held-out tasks")
-    v.add_argument("--per-task", type=int, default=10, help="videos averaged per task (paper: 10)")
-    v.add_argument("--seed", type=int, default=0)
-    v.add_argument("--out", required=True, help="the .npz to write (TaskVectors)")
-    a = sub.add_parser("accuracy", help="video accuracy over held-out videos of training tasks (table:video-batch)")
-    a.add_argument("--encoder", required=True)
-    a.add_argument("--catalog", default="data/human")
-    a.add_argument("--split", default="val")
-    a.add_argument("--json", action="store_true")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz train-video``: exit 2 on bad arguments or missing data."""
-    action = getattr(args, "video_command", None)
-    if action is None:
-        print("usage: bcz train-video {encoder,vectors,accuracy} ... (see --help)", file=sys.stderr)
-        return 2
-    try:
-        if action == "encoder":
-            cfg = VideoTrainConfig(robot_catalog=args.robot_catalog, human_catalog=args.human_catalog,
-                                   tasks=args.tasks, loss=args.loss, batch_mode=args.batch_mode,
-                                   batch_tasks=args.batch_tasks, steps=args.steps, lr=args.lr, width=args.width,
-                                   frame_size=args.frame_size, max_frames=args.max_frames,
-                                   policy_width=args.policy_width, image_size=args.image_size, seed=args.seed,
-                                   eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
-                                   threads=args.threads, out=args.out, progress=not args.no_progress)
-            res = train_video_encoder(cfg)
-            print(f"trained {res.step} steps in {res.run_dir} ({res.wall_s:.0f} s this session): last loss "
-                  f"{res.losses[-1] if res.losses else float('nan'):.4f}, video accuracy {res.accuracy}")
-            print(f"encoder: {res.encoder_path}")
-            return 0
-        if action == "vectors":
-            from bcz_lib.tasks import heldout_tasks
-
-            encoder, _ = load_video_encoder(args.encoder)
-            tasks = [t.sentence for t in heldout_tasks()] if args.heldout else args.tasks
-            split = args.split or ("heldout-eval" if args.heldout else "train")
-            videos = VideoSet.from_catalog(args.catalog, kind="human", tasks=tasks, split=split,
-                                           frame_size=encoder.config.resize_to, progress=True)
-            if not len(videos):
-                print(f"error: no successful human videos in {args.catalog} (split {split}); record them with "
-                      f"`bcz human-videos`", file=sys.stderr)
-                return 2
-            vectors = compute_task_vectors(encoder, videos, per_task=args.per_task, seed=args.seed)
-            vectors.info.update(stamp({"encoder": str(args.encoder), "catalog": str(args.catalog), "split": split}))
-            path = vectors.save(args.out)
-            print(f"{len(vectors)} task vectors ({min(vectors.info['videos'].values())}-"
-                  f"{max(vectors.info['videos'].values())} videos each) -> {path}")
-            return 0
-        if action == "accuracy":
-            encoder, _ = load_video_encoder(args.encoder)
-            videos = VideoSet.from_catalog(args.catalog, kind="human", split=args.split,
-                                           frame_size=encoder.config.resize_to)
-            from bcz_lib.tasks import is_heldout
-
-            videos = videos.subset([i for i, t in enumerate(videos.tasks) if not is_heldout(t)])
-            res = video_accuracy(encoder, videos)
-            print(f"video accuracy {res['accuracy']:.3f} over {res['videos']} videos of {len(res['per_task'])} tasks")
-            if args.json:
-                print(json.dumps({k: v for k, v in res.items() if k != "predicted"}))
-            return 0
-        raise ValueError(f"unknown action {action!r}; the policy on task vectors is "
-                         f"`bcz train --conditioning video --task-vectors FILE`")
-    except (ValueError, KeyError, FileNotFoundError) as e:
-        print(f"bcz train-video {action}: error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
 
 
 __all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "VideoEncoder", "VideoEncoderConfig", "VideoSet", "VideoTrainConfig",

@@ -1,13 +1,13 @@
-"""``bcz view``: look at the world of one task from the shell (chapter 1; paper App. B).
+"""The world of one task as files: camera views and a meshcat page (chapter 1; paper App. B).
 
-Writes the head-camera image and an overview image of the task's first scene as
-one PNG, and the scene as a self-contained meshcat HTML page (opens in any
-browser, no server), so a reader without Jupyter can still see the robot.
+:func:`write_task_views` writes the head-camera image and an overview image of
+the task's first scene as one PNG, and the scene as a self-contained meshcat
+HTML page (opens in any browser, no server), so a reader without Jupyter can
+still see the robot: ``bcz view TASK`` (:mod:`bcz_lib.commands.view`).
 """
 
 from __future__ import annotations
 
-import argparse
 import re
 from pathlib import Path
 
@@ -47,23 +47,3 @@ def write_task_views(sentence: str, out_dir: Path, *, seed: int = 0, robot: int 
         return written
     finally:
         env.close()
-
-
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz view``."""
-    parser.add_argument("task", help='a task sentence, e.g. "place the bottle in the ceramic bowl" (see `bcz tasks`)')
-    parser.add_argument("--out", type=Path, default=Path("build/view"), help="output folder (default: build/view)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--robot", type=int, default=0, help="robot variant 0-11")
-    parser.add_argument("--distractors", default="1", help="1, 4-5, or an int 0-5")
-    parser.add_argument("--image-size", type=int, default=128)
-    parser.add_argument("--no-html", action="store_true", help="skip the meshcat page")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz view TASK``: write the images and the meshcat page, print their paths."""
-    distractors = int(args.distractors) if args.distractors.isdigit() else args.distractors
-    for path in write_task_views(args.task, args.out, seed=args.seed, robot=args.robot, distractors=distractors,
-                                 image_size=args.image_size, html=not args.no_html):
-        print(path)
-    return 0

@@ -291,7 +291,7 @@ plt.show()
 # measurement here:
 
 # %%
-from bcz_lib import bench
+from bcz_lib.commands import bench
 
 speed = bench.bench_env(sizes=(SIZES.image_size,), steps=30 if modes.is_quick() else 200)
 print(speed)

@@ -28,7 +28,7 @@ from PIL import Image, ImageSequence  # noqa: E402
 
 from bcz_lib import browse  # noqa: E402
 from bcz_lib.catalog import Catalog, EditConflictError, QueryTimeoutError, ReadOnlyQueryError  # noqa: E402
-from bcz_lib.cli import main  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.episodes import read_episode  # noqa: E402
 
@@ -126,7 +126,7 @@ def test_query_open_episode_and_flip_label_in_chromium(server, driver, dataset):
     browse.click_and_wait(driver, "add-note", "#banner")
     browse.click_and_wait(driver, "add-flag", "#banner")  # the first flag: hardware fault
     assert "flag: hardware fault" in driver.find_element(By.ID, "notes").text
-    out = subprocess.run([sys.executable, "-m", "bcz_lib.cli", "db", "--catalog", str(dataset), "query",
+    out = subprocess.run([sys.executable, "-m", "bcz_lib.commands", "db", "--catalog", str(dataset), "query",
                           f"SELECT success, notes FROM episodes WHERE id = {episode_id}"],
                          capture_output=True, text=True, timeout=60)
     assert "arm hides the eraser" in out.stdout and "flag: hardware fault" in out.stdout  # bcz db sees it
@@ -355,7 +355,7 @@ def test_catalog_notes_flags_and_guarded_undo(dataset):
 
 # -- the command line ---------------------------------------------------------------------
 def test_cli_serves_until_interrupted(dataset):
-    proc = subprocess.Popen([sys.executable, "-m", "bcz_lib.browse", "--db", str(dataset), "--port", "0"],
+    proc = subprocess.Popen([sys.executable, "-m", "bcz_lib.commands", "browse", "--db", str(dataset), "--port", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         line = proc.stdout.readline()

@@ -8,7 +8,7 @@ import sqlite3
 import pytest
 
 from bcz_lib.catalog import Catalog, HeldoutSplitError, ReadOnlyQueryError
-from bcz_lib.cli import main
+from bcz_lib.commands import main
 from bcz_lib.episodes import CorruptEpisodeError, write_episode
 from bcz_lib.tasks import heldout_tasks
 

@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from bcz_lib.catalog import Catalog  # noqa: E402
-from bcz_lib.cli import main  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import CollectArgumentsError, collect, schedule  # noqa: E402
 from bcz_lib.episodes import read_episode  # noqa: E402
 from bcz_lib.tasks import UnknownTaskError, heldout_tasks  # noqa: E402
@@ -116,7 +116,7 @@ def _count(catalog: Path) -> int:
 
 def test_kill_9_and_resume(tmp_path, capsys):
     out = tmp_path / "demos"
-    cmd = [sys.executable, "-m", "bcz_lib.cli", "collect", "--tasks", T1, T2, "--episodes-per-task", "7",
+    cmd = [sys.executable, "-m", "bcz_lib.commands", "collect", "--tasks", T1, T2, "--episodes-per-task", "7",
            "--workers", "2", "--out", str(out), "--expert", "stand-in", "--max-steps", "6", "--image-size", "32",
            "--seed", "7", "--no-progress"]
     env = {**os.environ, "MUJOCO_GL": "egl", "PYTHONPATH": str(REPO)}

@@ -20,7 +20,7 @@ import torch  # noqa: E402
 
 from bcz_lib import dagger  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
-from bcz_lib.cli import main  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.conditioning import embedding_table  # noqa: E402
 from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402

@@ -125,7 +125,7 @@ def test_pick_up_helper():
 
 
 def test_bench_cli_json(capsys):
-    from bcz_lib.cli import main
+    from bcz_lib.commands import main
 
     assert main(["bench", "env", "--json", "--steps", "5", "--sizes", "64"]) == 0
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

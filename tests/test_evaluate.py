@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from bcz_lib import cli, runs
+from bcz_lib import commands, runs
 from bcz_lib.conditioning import embedding_table
 from bcz_lib.evaluate import EvalResult, episode_schedule, evaluate_policy, wilson_interval
 from bcz_lib.policy import Policy, PolicyConfig, save_policy
@@ -216,7 +216,7 @@ def checkpoint(tiny_policy, tmp_path):
 
 def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
     out = tmp_path / "results.json"
-    rc = cli.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "2",
+    rc = commands.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "2",
                    "--max-steps", "3", "--n-envs", "2", "--seed", "5", "--json", "--out", str(out),
                    "--no-progress"])
     assert rc == 0
@@ -237,27 +237,27 @@ def test_cli_json_last_line_and_result_file(checkpoint, tmp_path, capsys):
 def test_cli_result_file_carries_the_training_config_of_a_run_folder_policy(checkpoint, tmp_path):
     (tmp_path / "config.json").write_text(json.dumps({"policy": {}, "train": {"steps": 7, "catalog": "runs/d"}}))
     out = tmp_path / "results.json"
-    assert cli.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "1",
+    assert commands.main(["eval", "--checkpoint", str(checkpoint), "--tasks", TASKS[0], "--episodes", "1",
                      "--max-steps", "2", "--n-envs", "1", "--out", str(out), "--no-progress"]) == 0
     assert json.loads(out.read_text())["config"]["train_config"] == {"steps": 7, "catalog": "runs/d"}
 
 
 def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("BCZ_DATA", str(tmp_path))
-    assert cli.main(["eval", "--tasks", TASKS[0], "--episodes", "1"]) == 2
+    assert commands.main(["eval", "--tasks", TASKS[0], "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert "policy100_language.safetensors" in err and "bcz reproduce --stage train-100-language" in err
     assert "bcz train" in err
 
 
 def test_cli_missing_explicit_checkpoint(tmp_path, capsys):
-    assert cli.main(["eval", "--checkpoint", str(tmp_path / "nope.safetensors"), "--tasks", TASKS[0]]) == 2
+    assert commands.main(["eval", "--checkpoint", str(tmp_path / "nope.safetensors"), "--tasks", TASKS[0]]) == 2
     assert "bcz train" in capsys.readouterr().err
 
 
 def test_cli_unknown_sentence_before_any_work(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("BCZ_DATA", str(tmp_path))  # no checkpoint either: the task is checked first
-    assert cli.main(["eval", "--tasks", "pick up the unicorn", "--episodes", "1"]) == 2
+    assert commands.main(["eval", "--tasks", "pick up the unicorn", "--episodes", "1"]) == 2
     err = capsys.readouterr().err
     assert "unknown task" in err and "bcz tasks" in err
 
@@ -302,7 +302,7 @@ def test_cli_paraphrase_reads_the_reworded_command(tmp_path, capsys):
                        extra={"conditioning": "language"})
     task = heldout_tasks()[0].sentence
     out = tmp_path / "para.json"
-    rc = cli.main(["eval", "--checkpoint", str(lang), "--tasks", task, "--episodes", "1", "--max-steps", "2",
+    rc = commands.main(["eval", "--checkpoint", str(lang), "--tasks", task, "--episodes", "1", "--max-steps", "2",
                    "--n-envs", "1", "--paraphrase", "close", "--no-progress", "--out", str(out)])
     assert rc == 0
     doc = json.loads(out.read_text())
@@ -310,5 +310,5 @@ def test_cli_paraphrase_reads_the_reworded_command(tmp_path, capsys):
     assert doc["paraphrase"] == {"which": "close", "commands": {task: PARAPHRASES[task][0]}}  # ... its rewording read
     assert PARAPHRASES[task][0] != task
     # a one-hot policy, or a training task, has no paraphrase to read
-    rc = cli.main(["eval", "--checkpoint", str(lang), "--tasks", TASKS[0], "--episodes", "1", "--paraphrase", "far"])
+    rc = commands.main(["eval", "--checkpoint", str(lang), "--tasks", TASKS[0], "--episodes", "1", "--paraphrase", "far"])
     assert rc == 2 and "--paraphrase needs" in capsys.readouterr().err

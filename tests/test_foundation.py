@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from bcz_lib import artifacts, cli, exercises, modes, stats
+from bcz_lib import artifacts, commands, exercises, modes, stats
 from bcz_lib.exercises import ch0, ch7
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -74,10 +74,10 @@ def test_artifact_paths_stay_inside_data():
 
 def test_cli_help_lists_commands(capsys):
     with pytest.raises(SystemExit) as exit_info:
-        cli.main(["--help"])
+        commands.main(["--help"])
     assert exit_info.value.code == 0
     out = capsys.readouterr().out
-    for name, _, _ in cli.COMMANDS:
+    for name, _, _ in commands.COMMANDS:
         assert name in out
 
 
@@ -89,7 +89,7 @@ def test_console_script_is_installed():
 
 
 def test_info_renders_offscreen(capsys):
-    assert cli.main(["info"]) == 0
+    assert commands.main(["info"]) == 0
     assert "render_nonblank: True" in capsys.readouterr().out
 
 

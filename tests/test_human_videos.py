@@ -128,7 +128,7 @@ def test_collection_is_resumable_and_keeps_heldout_out_of_train(tmp_path):
 
 
 def test_cli(tmp_path, capsys):
-    from bcz_lib.cli import main
+    from bcz_lib.commands import main
 
     rc = main(["human-videos", "--tasks", "knock the bottle over", "--videos-per-task", "2", "--views", "2",
                "--image-size", str(SIZE), "--max-steps", "3", "--out", str(tmp_path / "h"), "--no-progress", "--json"])

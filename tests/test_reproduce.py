@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from bcz_lib import artifacts, cli, reproduce
+from bcz_lib import artifacts, commands, reproduce
 
 
 def test_list_names_every_stage_and_output(capsys):
-    assert cli.main(["reproduce", "--list"]) == 0
+    assert commands.main(["reproduce", "--list"]) == 0
     out = capsys.readouterr().out
     for stage in reproduce.STAGES:
         assert stage.name in out
@@ -25,11 +25,11 @@ def test_missing_artifact_names_its_stage(tmp_path, monkeypatch):
 
 
 def test_stage_commands_parse():
-    parser_commands = {name for name, _, _ in cli.COMMANDS}
+    parser_commands = {name for name, _, _ in commands.COMMANDS}
     for stage in reproduce.STAGES:
         for argv in stage.commands():
             assert argv[0] in parser_commands
-            cli.build_parser(argv[0]).parse_args(list(argv))  # every flag exists
+            commands.build_parser(argv[0]).parse_args(list(argv))  # every flag exists
 
 
 def test_shipped_files_name_no_machine_paths():

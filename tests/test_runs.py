@@ -11,7 +11,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import pytest  # noqa: E402
 
 from bcz_lib import runs  # noqa: E402
-from bcz_lib.cli import main  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 
 
 def test_repo_paths():

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from bcz_lib import cli, success, tasks
+from bcz_lib import commands, success, tasks
 from bcz_lib.sim.objects import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE
 
 
@@ -160,7 +160,7 @@ def test_every_skill_has_a_detector():
 
 
 def test_cli_json(capsys):
-    assert cli.main(["tasks", "--json"]) == 0
+    assert commands.main(["tasks", "--json"]) == 0
     last = capsys.readouterr().out.strip().splitlines()[-1]
     data = json.loads(last)
     assert set(data) == {"train", "heldout"}
@@ -173,9 +173,9 @@ def test_cli_json(capsys):
 
 
 def test_cli_table_and_family_filter(capsys):
-    assert cli.main(["tasks"]) == 0
+    assert commands.main(["tasks"]) == 0
     out = capsys.readouterr().out
     assert "place the ceramic cup over the eraser" in out and "pick up the red bowl" in out
-    assert cli.main(["tasks", "--family", "heldout", "--json"]) == 0
+    assert commands.main(["tasks", "--family", "heldout", "--json"]) == 0
     data = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert data["train"] == [] and len(data["heldout"]) == 28

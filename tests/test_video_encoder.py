@@ -310,7 +310,7 @@ def test_cosine_loss_grader():
 
 # --------------------------------------------------------------------------- CLI
 def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
-    from bcz_lib.cli import main
+    from bcz_lib.commands import main
     from bcz_lib.human_videos import collect_human_videos
 
     tasks = ["knock the eraser over", "knock the bottle over"]

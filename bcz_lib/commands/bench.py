@@ -20,7 +20,7 @@ yours there):
   unstable (exploding) states and objects that left the table.
 * ``bcz bench collect`` -- episodes/s and steps/s of ``bcz collect`` with 1
   and 2 workers and their ratio (target >= 1.8; chapter 2, see
-  :func:`bcz_lib.collect.bench_collect`).
+  :func:`bcz_lib.commands.collect.bench_collect`).
 * ``bcz bench infer`` -- batch-1 latency (ms) of :meth:`bcz_lib.policy.Policy.act`
   for the default policy (``--json`` keys ``latency_ms``, ``p90_ms``, ...);
   target <= 10 ms (chapter 4; 10x headroom over the 10 Hz control loop).
@@ -32,7 +32,7 @@ yours there):
   (gather + augmentation + embedding noise) and train-step samples/s fed by
   it, against the same model on synthetic tensors; ``--json`` key
   ``ratio_to_synthetic``, target >= 0.9 (chapter 3, see
-  :func:`bcz_lib.dataset.bench_loader`).
+  :func:`bcz_lib.commands.train.bench_loader`).
 
 * ``bcz bench oracle --episodes 40`` -- the oracle of :mod:`bcz_lib.oracle`
   executed one label at a time (optionally with ``--noise``): success per
@@ -287,13 +287,13 @@ def _stability_main(args: argparse.Namespace) -> dict:
 
 
 def _collect_args(p: argparse.ArgumentParser) -> None:
-    from bcz_lib.collect import bench_arguments  # chapter 2's benchmark lives with `bcz collect`
+    from bcz_lib.commands.collect import bench_arguments  # chapter 2's benchmark lives with `bcz collect`
 
     bench_arguments(p)
 
 
 def _collect_main(args: argparse.Namespace) -> dict:
-    from bcz_lib.collect import bench_main
+    from bcz_lib.commands.collect import bench_main
 
     return bench_main(args)
 
@@ -366,27 +366,57 @@ def _train_main(args: argparse.Namespace) -> dict:
 
 
 def _loader_args(p: argparse.ArgumentParser) -> None:
-    from bcz_lib.dataset import bench_arguments  # chapter 3's benchmark lives with the dataset
+    from bcz_lib.commands.train import bench_arguments  # chapter 3's benchmark lives with `bcz train`
 
     bench_arguments(p)
 
 
 def _loader_main(args: argparse.Namespace) -> dict:
-    from bcz_lib.dataset import bench_main
+    from bcz_lib.commands.train import bench_main
 
     return bench_main(args)
 
 
 def _labels_args(p: argparse.ArgumentParser) -> None:
-    from bcz_lib.replay import bench_arguments  # chapter 3's retrace check lives with the replay
-
-    bench_arguments(p)
+    """Flags of ``bcz bench labels`` (chapter 3's retrace check)."""
+    p.add_argument("--catalog", default="runs/demos21x80/catalog.sqlite", help="catalog of recorded demos")
+    p.add_argument("--episodes", type=int, default=42, help="successful expert demos replayed, spread over tasks")
+    p.add_argument("--out", default=None, help="also write the table with its provenance to this JSON file")
 
 
 def _labels_main(args: argparse.Namespace) -> dict:
-    from bcz_lib.replay import bench_main
+    """Replay ``--episodes`` demos under every labelling of :data:`LABELLINGS`; print and return the table."""
+    from bcz_lib.catalog import Catalog
+    from bcz_lib.dataset import select_episodes
+    from bcz_lib.episodes import read_episode
+    from bcz_lib.replay import LABELLINGS, retrace_table
+    from bcz_lib.runs import stamp, write_json
 
-    return bench_main(args)
+    if not os.path.exists(args.catalog):
+        raise SystemExit(f"no catalog at {args.catalog}: collect demos first (bcz reproduce --stage demos-21)")
+    t0 = time.perf_counter()
+    cat = Catalog(args.catalog, create=False)
+    try:
+        rows = select_episodes(cat, kind="expert", success=True, split=None)
+    finally:
+        cat.close()
+    if not rows:
+        raise SystemExit(f"{args.catalog} holds no successful expert demos to replay")
+    pick = np.linspace(0, len(rows) - 1, min(int(args.episodes), len(rows))).round().astype(int)
+    episodes = [read_episode(rows[i]["abspath"]) for i in pick]
+    table = retrace_table(episodes, progress=not args.json)
+    width = max(len(k) for k in table)
+    print(f"{'labels replayed':<{width}}  success        final error")
+    for name, r in table.items():
+        print(f"{name:<{width}}  {100 * r['success']:5.1f}% ± {100 * r['std']:4.1f}  {100 * r['final_error_m']:6.2f} cm")
+    doc = stamp({"command": "bcz bench labels " + " ".join(f"--{k} {v}" for k, v in
+                                                            (("catalog", args.catalog), ("episodes", args.episodes))),
+                 "catalog": args.catalog, "episode_ids": [int(rows[i]["id"]) for i in pick], "labellings": LABELLINGS,
+                 "results": table, "wall_time_s": round(time.perf_counter() - t0, 1)})
+    if args.out:
+        write_json(args.out, doc)
+        print(f"wrote {args.out}")
+    return doc
 
 
 def bench_oracle(tasks: list[str], episodes: int = 40, noise: float = 0.0, seed: int = 0,
@@ -504,7 +534,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
 }
 
 
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
+def arguments(parser: argparse.ArgumentParser) -> None:
     """Sub-commands of ``bcz bench`` (one per entry of :data:`BENCHES`)."""
     sub = parser.add_subparsers(dest="bench", metavar="<benchmark>")
     for name, (add_args, _, help_text) in BENCHES.items():
@@ -513,7 +543,7 @@ def cli_arguments(parser: argparse.ArgumentParser) -> None:
         add_args(p)
 
 
-def cli_main(args: argparse.Namespace) -> int:
+def main(args: argparse.Namespace) -> int:
     """Run the chosen benchmark; with ``--json`` its result is the last line."""
     if not getattr(args, "bench", None):
         print("usage: bcz bench {" + ",".join(BENCHES) + "} [--json] ...")
