@@ -58,7 +58,11 @@ CLI (:mod:`bcz_lib.commands.browse`): ``bcz browse [--catalog PATH] [--port
 through a search, an episode and a re-annotation and writes ``search.png``,
 ``episode.png`` and ``reannotate.png`` (the README's images in
 ``docs/browser/``; needs Debian's ``chromium`` and ``chromium-driver``, see
-``.ci/install_chromium.sh``, and ``selenium``).
+``.ci/install_chromium.sh``, and ``selenium``), with the browser tests' driver
+``tests/browser_driver.py``.
+
+The pages are Jinja templates in ``bcz_lib/templates/`` (:data:`TEMPLATE_DIR`,
+installed with the package).
 """
 
 from __future__ import annotations
@@ -69,20 +73,17 @@ import io
 import ipaddress
 import os
 import re
-import shutil
 import socket
 import sqlite3
-import tempfile
 import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 from flask import Flask, Response, current_app, g, redirect, render_template, request
-from jinja2 import DictLoader
 from werkzeug.exceptions import (BadRequest, Conflict, Forbidden, HTTPException, InternalServerError, NotFound,
                                  UnprocessableEntity)
 from werkzeug.serving import WSGIRequestHandler, make_server
@@ -91,12 +92,8 @@ from bcz_lib.catalog import (FLAGS, MAX_NOTE_CHARS, Catalog, EditConflictError, 
                              ReadOnlyQueryError, Rows)
 from bcz_lib.episodes import CorruptEpisodeError, Episode, read_episode, read_metadata
 
-if TYPE_CHECKING:
-    from selenium.webdriver.chrome.webdriver import WebDriver
-
 __all__ = ["BrowserServer", "create_app", "example_queries", "filmstrip_png", "animation_gif", "signals_png",
-           "replay_html", "run_search", "chromium_driver", "click_and_wait", "wait_for", "wait_for_images",
-           "take_screenshots"]
+           "replay_html", "run_search", "is_loopback"]
 
 ROW_LIMIT = 500  # rows a search shows at most
 TIME_LIMIT_S = 2.0  # a search running longer is stopped
@@ -104,8 +101,9 @@ MAX_SQL_CHARS = 10_000
 DEFAULT_PORT = 8765
 FILMSTRIP_FRAMES = 6
 MIN_FRAME_PX = 128  # frames are scaled up (nearest) to at least this side
+#: The pages' Jinja templates (package data: base.html, search.html, episode.html, error.html).
+TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
 ID_COLUMNS = ("id", "episode_id")  # result columns whose values link to an episode page
-SCREENSHOTS = ("search.png", "episode.png", "reannotate.png")
 _ID = re.compile(r"[0-9]{1,18}")
 _PLOT_LOCK = threading.Lock()  # matplotlib is not thread-safe; the server is
 #: one maker of each kind at a time (a replay costs a meshcat server process and a simulation)
@@ -322,131 +320,6 @@ def replay_html(episode: Episode) -> str:
                "background: rgba(255,255,255,0.85); font: 12px sans-serif; color: #222'>"
                f"{html.escape(caption)}</div>")
     return page.replace("</body>", overlay + "</body>", 1) if "</body>" in page else page + overlay
-
-
-# --------------------------------------------------------------------------- templates
-_BASE = """<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{% block title %}{% endblock %} · BC-Z episode browser</title>
-<style>
- body { font-family: system-ui, sans-serif; margin: 0 1.2em 1.2em; color: #222; font-size: 14px; }
- header { border-bottom: 1px solid #ccc; padding: .5em 0; margin-bottom: .8em; }
- header a { color: #225; text-decoration: none; font-weight: 600; }
- h1 { font-size: 1.25em; margin: .3em 0; } h2 { font-size: 1.05em; margin: 1em 0 .4em; }
- table { border-collapse: collapse; } td, th { border: 1px solid #ddd; padding: 2px 6px; text-align: left;
- vertical-align: top; } th { background: #f3f3f3; } td.num { text-align: right; }
- textarea { width: 100%; font-family: monospace; font-size: 13px; }
- .error { background: #fde8e8; border: 1px solid #d99; padding: .5em; color: #800; white-space: pre-wrap; }
- .banner { background: #e8f6e8; border: 1px solid #9c9; padding: .5em; }
- .muted { color: #666; } .examples a { margin-right: .9em; white-space: nowrap; }
- .cols { display: flex; gap: 1.5em; align-items: flex-start; } .left { flex: 0 0 420px; } .right { flex: 1; }
- .label-1 { color: #060; font-weight: 600; } .label-0 { color: #900; font-weight: 600; }
- form.inline { display: inline; } img { max-width: 100%; image-rendering: pixelated; }
- .results { max-height: 70vh; overflow: auto; display: inline-block; }
- pre.notes { white-space: pre-wrap; margin: 0; font-family: inherit; }
-</style></head><body>
-<header><a href="/">BC-Z episode browser</a> <span class="muted">· {{ catalog_path }}
- · {{ n_episodes }} episodes · paper App. G, book chapter 2</span></header>
-{% block body %}{% endblock %}
-</body></html>"""
-
-_SEARCH = """{% extends "base.html" %}{% block title %}Search{% endblock %}{% block body %}
-<h1>Search the catalog with SQL</h1>
-<form method="get" action="/" id="search-form">
-<textarea name="sql" id="sql" rows="5" spellcheck="false">{{ result.sql }}</textarea><br>
-<button type="submit" id="run">Run (read-only)</button>
-<span class="muted">one statement over <code>episodes</code> and <code>edits</code>; at most {{ row_limit }} rows,
-{{ time_limit }} s; writes are refused</span>
-</form>
-<p class="examples">Examples:
-{% for name, ex in examples.items() %}<a href="/?example={{ name }}" title="{{ ex[1] }}">{{ ex[0] }}</a>{% endfor %}
-</p>
-{% if result.error %}<div class="error" id="error">{{ result.error }}</div>{% endif %}
-{% if result.rows is not none %}
-<p id="summary">{{ result.rows|length }} row{{ '' if result.rows|length == 1 else 's' }}
-{% if result.rows.truncated %}(<b>truncated</b>: more rows matched than the limit of {{ row_limit }}){% endif %}
-in {{ '%.0f'|format(result.elapsed_ms) }} ms.</p>
-<div class="results"><table id="results"><thead><tr>{% for c in result.rows.columns %}<th>{{ c }}</th>{% endfor %}</tr></thead>
-<tbody>{% for row in result.rows %}<tr>{% for v in row %}<td{% if v is number %} class="num"{% endif %}>
-{%- if loop.index0 in result.link_columns and v is integer -%}
-<a class="episode-link" href="/episode/{{ v }}">{{ v }}</a>{%- else -%}{{ cell(v) }}{%- endif -%}
-</td>{% endfor %}</tr>{% endfor %}</tbody></table></div>
-{% endif %}
-<h2>Columns</h2>
-{% for table, cols in schema.items() %}<p><code>{{ table }}</code>: <span class="muted">{{ cols|join(', ') }}</span></p>{% endfor %}
-{% endblock %}"""
-
-_EPISODE = """{% extends "base.html" %}{% block title %}Episode {{ row.id }}{% endblock %}{% block body %}
-<h1>Episode {{ row.id }}: {{ row.task }}</h1>
-{% if message %}<div class="banner" id="banner">{{ message }}</div>{% endif %}
-<div class="cols"><div class="left">
-<h2>Label</h2>
-<p>Catalog label: <span id="label" class="label-{{ row.success }}">{{ 'success' if row.success else 'failure' }}</span>
-{% if detector is not none %} · success detector: <b>{{ 'success' if detector else 'failure' }}</b>
-{% if detector != (row.success == 1) %} <span class="label-0">(they disagree)</span>{% endif %}{% endif %}</p>
-<form method="post" action="/episode/{{ row.id }}/success" class="inline">
-<input type="hidden" name="success" value="{{ 0 if row.success else 1 }}">
-<button type="submit" id="flip-success">Mark as {{ 'failure' if row.success else 'success' }}</button></form>
-<h2>Notes and flags</h2>
-{% if row.notes %}<pre class="notes" id="notes">{{ row.notes }}</pre>{% else %}<p class="muted" id="notes">none</p>{% endif %}
-<form method="post" action="/episode/{{ row.id }}/note">
-<input type="text" name="note" id="note" maxlength="{{ max_note }}" size="40" placeholder="a note, e.g. arm occludes the cup">
-<button type="submit" id="add-note">Add note</button></form>
-<form method="post" action="/episode/{{ row.id }}/flag"><select name="flag" id="flag">
-{% for f in flags %}<option value="{{ f }}">{{ f }}</option>{% endfor %}</select>
-<input type="hidden" name="action" value="set"><button type="submit" id="add-flag">Set flag</button></form>
-{% for f in current_flags %}<form method="post" action="/episode/{{ row.id }}/flag" class="inline">
-<input type="hidden" name="flag" value="{{ f }}"><input type="hidden" name="action" value="clear">
-<button type="submit" class="clear-flag">clear "{{ f }}"</button></form>{% endfor %}
-<h2>Undo</h2>
-{% if last_edit %}<form method="post" action="/undo"><input type="hidden" name="edit_id" value="{{ last_edit.edit_id }}">
-<button type="submit" id="undo">Undo edit {{ last_edit.edit_id }}</button>
-<span class="muted">the catalog's latest: episode {{ last_edit.episode_id }}, {{ last_edit.field }}
-{{ cell(last_edit.old_value) }} → {{ cell(last_edit.new_value) }}</span></form>
-{% else %}<p class="muted">nothing to undo</p>{% endif %}
-<h2>Edit history of this episode</h2>
-{% if history %}<table id="history"><tr><th>edit</th><th>when (UTC)</th><th>field</th><th>old</th><th>new</th><th></th></tr>
-{% for e in history %}<tr><td>{{ e.edit_id }}</td><td>{{ e.edited_at|replace('T', ' ')|replace('+00:00', '') }}</td><td>{{ e.field }}</td>
-<td>{{ cell(e.old_value) }}</td><td>{{ cell(e.new_value) }}</td><td>{{ 'undone' if e.undone else '' }}</td></tr>{% endfor %}
-</table>{% else %}<p class="muted">no edits yet</p>{% endif %}
-<h2>Metadata</h2>
-<table id="metadata">{% for k, v in row.items() %}<tr><th>{{ k }}</th><td>{{ cell(v) }}</td></tr>{% endfor %}
-{% for k, v in file_meta.items() %}<tr><th>{{ k }} <span class="muted">(file)</span></th><td>{{ cell(v) }}</td></tr>{% endfor %}
-</table>
-</div><div class="right">
-{% if file_problem %}<div class="error" id="file-problem">{{ file_problem }}</div>{% else %}
-<h2>Head camera</h2>
-<img id="filmstrip" src="/episode/{{ row.id }}/filmstrip.png" alt="filmstrip of episode {{ row.id }}">
-<div class="cols"><div><h2>Played at 10 frames/s</h2>
-<img id="animation" src="/episode/{{ row.id }}/play.gif" alt="episode {{ row.id }} played at 10 Hz" style="width: 256px">
-</div><div class="right"><details id="replay-box"><summary id="show-replay"><b>Replay in meshcat</b> (3-D; click to
-show or hide, remembered)</summary>
-<iframe id="replay" data-src="/episode/{{ row.id }}/replay.html" style="width: 100%; height: 256px; border: 1px solid #ccc"></iframe>
-</details>
-<p class="muted">The meshcat scene is rebuilt from the recorded seed and the recorded actions are re-simulated
-(episode files keep the robot's states, not the objects'); its caption says how closely the arm matches the recording.</p>
-</div></div>
-<script>
-(function () {
-  const box = document.getElementById("replay-box"), frame = document.getElementById("replay");
-  box.addEventListener("toggle", function () {
-    if (box.open && !frame.getAttribute("src")) frame.setAttribute("src", frame.dataset.src);
-    try { localStorage.setItem("bcz-replay-open", box.open ? "1" : ""); } catch (e) {}
-  });
-  try { if (localStorage.getItem("bcz-replay-open")) box.open = true; } catch (e) {}
-})();
-</script>
-<h2>Actions and gripper</h2>
-<img id="signals" src="/episode/{{ row.id }}/signals.png" alt="actions of episode {{ row.id }}">
-{% endif %}
-</div></div>
-{% endblock %}"""
-
-_ERROR = """{% extends "base.html" %}{% block title %}{{ code }} {{ name }}{% endblock %}{% block body %}
-<h1>{{ code }} {{ name }}</h1><div class="error" id="error">{{ message }}</div>
-<p><a href="/">back to the search</a></p>{% endblock %}"""
-
-TEMPLATES: dict[str, str] = {"base.html": _BASE, "search.html": _SEARCH, "episode.html": _EPISODE,
-                             "error.html": _ERROR}
 
 
 # --------------------------------------------------------------------------- request helpers
@@ -718,8 +591,7 @@ def create_app(catalog: str | os.PathLike, *, loopback_only: bool = True) -> Fla
     """
     with Catalog(catalog, create=False) as cat:
         path = cat.path.resolve()
-    app = Flask(__name__)
-    app.jinja_loader = DictLoader(TEMPLATES)
+    app = Flask(__name__, template_folder=str(TEMPLATE_DIR))
     app.config.update(BCZ_CATALOG=str(path), BCZ_LOOPBACK_ONLY=bool(loopback_only), DEBUG=False,
                       MAX_CONTENT_LENGTH=64 * 1024, PROPAGATE_EXCEPTIONS=False)
     app.before_request(guard_request)
@@ -810,169 +682,3 @@ class BrowserServer:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-# --------------------------------------------------------------------------- a real browser
-CHROMIUM_ARGS: tuple[str, ...] = (
-    "--headless=new", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
-    "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    "--hide-scrollbars")
-
-
-def chromium_driver(width: int = 1280, height: int = 900) -> "WebDriver":
-    """Headless Debian ``chromium`` under ``chromedriver`` through selenium (never downloads a driver).
-
-    ``RuntimeError`` naming the fix when chromium, chromedriver or selenium is missing.
-    """
-    browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    driver = shutil.which("chromedriver")
-    if browser is None or driver is None:
-        raise RuntimeError("headless screenshots need Debian's chromium and chromium-driver: "
-                           "run `bash .ci/install_chromium.sh` (as root)")
-    try:
-        from selenium import webdriver
-        from selenium.webdriver.chrome.service import Service
-    except ImportError:
-        raise RuntimeError("headless screenshots need selenium: `pip install -e '.[dev]'`") from None
-    options = webdriver.ChromeOptions()
-    options.binary_location = browser
-    for arg in (*CHROMIUM_ARGS, f"--window-size={int(width)},{int(height)}"):
-        options.add_argument(arg)
-    return webdriver.Chrome(service=Service(driver), options=options)
-
-
-def wait_for(driver: "WebDriver", css: str, timeout: float = 20.0) -> Any:
-    """The first element matching ``css``, once it is in the page."""
-    from selenium.webdriver.common.by import By
-    from selenium.webdriver.support import expected_conditions as ec
-    from selenium.webdriver.support.ui import WebDriverWait
-
-    return WebDriverWait(driver, timeout).until(ec.presence_of_element_located((By.CSS_SELECTOR, css)))
-
-
-def click_and_wait(driver: "WebDriver", element_id: str, css: str = "body", timeout: float = 20.0) -> Any:
-    """Click the element ``#element_id`` (a form's button), wait for the next page, return its ``css`` element."""
-    from selenium.common.exceptions import StaleElementReferenceException, WebDriverException
-    from selenium.webdriver.common.by import By
-    from selenium.webdriver.support.ui import WebDriverWait
-
-    old = driver.find_element(By.TAG_NAME, "html")
-    driver.find_element(By.ID, element_id).click()
-
-    def page_replaced(_: Any) -> bool:
-        # While the next page replaces the old one Chromium answers either "stale element" or, in a short
-        # window, "Node with given id does not belong to the document" (seen once in CI): both mean it is gone.
-        try:
-            old.is_enabled()
-        except StaleElementReferenceException:
-            return True
-        except WebDriverException as error:
-            if "does not belong to the document" in str(error):
-                return True
-            raise
-        return False
-
-    WebDriverWait(driver, timeout).until(page_replaced)
-    return wait_for(driver, css, timeout)
-
-
-def wait_for_images(driver: "WebDriver", timeout: float = 20.0) -> None:
-    """Wait until every image of the page is loaded and decoded."""
-    from selenium.webdriver.support.ui import WebDriverWait
-
-    WebDriverWait(driver, timeout).until(lambda d: d.execute_script(
-        "return Array.from(document.images).every(i => i.complete && i.naturalWidth > 0)"))
-
-
-def _set_replay_open(driver: "WebDriver", is_open: bool) -> None:
-    from selenium.webdriver.common.by import By
-
-    currently_open = driver.find_element(By.ID, "replay-box").get_attribute("open") is not None
-    if currently_open != is_open:
-        driver.find_element(By.ID, "show-replay").click()
-
-
-def _wait_replay(driver: "WebDriver", timeout: float = 30.0) -> None:
-    from selenium.webdriver.support.ui import WebDriverWait
-
-    WebDriverWait(driver, timeout).until(lambda d: d.execute_script(
-        "const f = document.getElementById('replay'); const doc = f && f.contentDocument;"
-        "return !f || (doc && doc.readyState === 'complete' && doc.body && doc.body.children.length > 0)"))
-    time.sleep(1.5)  # let three.js draw the first frames
-
-
-def _save_small_png(driver: "WebDriver", path: Path) -> Path:
-    """A screenshot as a 256-colour PNG (a third of the size of the full-colour one)."""
-    from PIL import Image
-
-    image = Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB")
-    image.quantize(colors=256).save(path, format="PNG", optimize=True)
-    return path
-
-
-def take_screenshots(driver: "WebDriver", base_url: str, out_dir: str | os.PathLike,
-                     episode_id: int | None = None) -> list[Path]:
-    """Drive the browser through a search, an episode and a re-annotation; write :data:`SCREENSHOTS`.
-
-    ``episode_id``: the episode to open and re-annotate (default: the first one the
-    search lists). The re-annotation (the flag "wrong label", then flipping the
-    label) is undone at the end through the page's Undo button, so the catalog's
-    labels end as they started (its ``edits`` log keeps the undone rows).
-    """
-    from selenium.webdriver.common.by import By
-    from selenium.webdriver.support.ui import Select
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    base = base_url.rstrip("/")
-    driver.set_window_size(1280, 820)
-    driver.get(base + "/?example=longest")
-    wait_for(driver, "#results a.episode-link")
-    paths = [_save_small_png(driver, out / SCREENSHOTS[0])]
-    driver.set_window_size(1280, 1250)
-    first = driver.find_element(By.CSS_SELECTOR, "#results a.episode-link").get_attribute("href")
-    driver.get(first if episode_id is None else f"{base}/episode/{int(episode_id)}")
-    wait_for(driver, "#filmstrip")
-    wait_for_images(driver)
-    _set_replay_open(driver, True)
-    _wait_replay(driver)
-    paths.append(_save_small_png(driver, out / SCREENSHOTS[1]))
-    _set_replay_open(driver, False)
-    Select(driver.find_element(By.ID, "flag")).select_by_visible_text("wrong label")
-    click_and_wait(driver, "add-flag", "#banner")
-    click_and_wait(driver, "flip-success", "#banner")
-    wait_for_images(driver)
-    driver.set_window_size(1280, 820)
-    paths.append(_save_small_png(driver, out / SCREENSHOTS[2]))
-    for _ in range(2):
-        click_and_wait(driver, "undo", "#banner")
-    return paths
-
-
-def collect_demo_catalog(directory: str | os.PathLike, *, expert: str = "scripted", episodes_per_task: int = 2,
-                         max_steps: int | None = None) -> Path:
-    """A small seeded dataset for screenshots and trying the browser (3 tasks, some mislabelled); its catalog."""
-    from bcz_lib.collect import collect
-
-    tasks = ["pick up the ceramic cup", "knock the eraser over", "place the pepper in the ceramic bowl"]
-    res = collect(tasks, episodes_per_task, directory, expert=expert, image_size=64, seed=3, mislabel_rate=0.3,
-                  max_steps=max_steps, progress=False)
-    return Path(res.catalog)
-
-
-def write_screenshots(out_dir: str | os.PathLike, catalog: str | os.PathLike | None = None) -> list[Path]:
-    """Screenshots of the browser on ``catalog`` (default: a fresh demo dataset in a temp dir)."""
-    from bcz_lib.catalog import mislabelled_episodes
-
-    with tempfile.TemporaryDirectory(prefix="bcz-browse-") as tmp:
-        if catalog is None:
-            print("collecting a small demo dataset (3 tasks x 2 episodes) ...", flush=True)
-            catalog = collect_demo_catalog(tmp)
-        with Catalog(catalog, create=False) as cat:  # re-annotate a mislabelled one, if there is one
-            wrong = mislabelled_episodes(cat)
-        with BrowserServer(catalog) as server:
-            driver = chromium_driver()
-            try:
-                return take_screenshots(driver, server.url, out_dir, wrong[0] if wrong else None)
-            finally:
-                driver.quit()

@@ -2,7 +2,8 @@
 
 One small stand-in-expert dataset and one server (a free loopback port, in a
 thread) serve the whole module; Chromium is driven through selenium and
-Debian's chromedriver (installed by .ci/install_chromium.sh). Plain HTTP
+Debian's chromedriver (installed by .ci/install_chromium.sh) by
+tests/browser_driver.py. Plain HTTP
 requests check the status codes and messages of bad input.
 """
 
@@ -28,9 +29,11 @@ from PIL import Image, ImageSequence  # noqa: E402
 
 from bcz_lib import browse  # noqa: E402
 from bcz_lib.catalog import Catalog, EditConflictError, QueryTimeoutError, ReadOnlyQueryError  # noqa: E402
-from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.episodes import read_episode  # noqa: E402
+
+import browser_driver  # noqa: E402  (beside this file: headless Chromium through Selenium)
 
 REPO = Path(__file__).resolve().parents[1]
 TASKS = ["pick up the ceramic cup", "knock the eraser over"]
@@ -61,7 +64,7 @@ def driver():
     if not (shutil.which("chromium") and shutil.which("chromedriver")):
         pytest.fail("chromium / chromedriver are not installed: run `bash .ci/install_chromium.sh` "
                     "(or `apt-get install -y chromium chromium-driver`) and re-run the tests")
-    d = browse.chromium_driver()
+    d = browser_driver.chromium_driver()
     process = d.service.process
     yield d
     d.quit()
@@ -101,21 +104,21 @@ def test_query_open_episode_and_flip_label_in_chromium(server, driver, dataset):
     box = driver.find_element(By.ID, "sql")
     box.clear()
     box.send_keys("SELECT id, task, success FROM episodes WHERE task = 'knock the eraser over' ORDER BY id")
-    browse.click_and_wait(driver, "run", "#results")
+    browser_driver.click_and_wait(driver, "run", "#results")
     rows = driver.find_elements(By.CSS_SELECTOR, "#results tbody tr")
     assert len(rows) == 2 and all("knock the eraser over" in r.text for r in rows)
     link = driver.find_element(By.CSS_SELECTOR, "#results a.episode-link")
     episode_id = int(link.text)
     link.click()
-    browse.wait_for(driver, "#filmstrip")
+    browser_driver.wait_for(driver, "#filmstrip")
     assert driver.find_element(By.TAG_NAME, "h1").text == f"Episode {episode_id}: knock the eraser over"
-    browse.wait_for_images(driver)  # filmstrip, animation and signals all decoded by the browser
+    browser_driver.wait_for_images(driver)  # filmstrip, animation and signals all decoded by the browser
     widths = driver.execute_script("return Array.from(document.images).map(i => i.naturalWidth)")
     assert len(widths) == 3 and min(widths) > 100
 
     with Catalog(dataset) as cat:
         before = cat.get(episode_id)["success"]
-    label = browse.click_and_wait(driver, "flip-success", "#banner")
+    label = browser_driver.click_and_wait(driver, "flip-success", "#banner")
     assert "Saved edit" in label.text
     with Catalog(dataset) as cat:  # written to the catalog at once, logged with its old value
         assert cat.get(episode_id)["success"] == 1 - before
@@ -123,15 +126,15 @@ def test_query_open_episode_and_flip_label_in_chromium(server, driver, dataset):
     assert driver.find_element(By.ID, "label").text == ("success" if before == 0 else "failure")
 
     driver.find_element(By.ID, "note").send_keys("arm hides the eraser")
-    browse.click_and_wait(driver, "add-note", "#banner")
-    browse.click_and_wait(driver, "add-flag", "#banner")  # the first flag: hardware fault
+    browser_driver.click_and_wait(driver, "add-note", "#banner")
+    browser_driver.click_and_wait(driver, "add-flag", "#banner")  # the first flag: hardware fault
     assert "flag: hardware fault" in driver.find_element(By.ID, "notes").text
     out = subprocess.run([sys.executable, "-m", "bcz_lib.commands", "db", "--catalog", str(dataset), "query",
                           f"SELECT success, notes FROM episodes WHERE id = {episode_id}"],
                          capture_output=True, text=True, timeout=60)
     assert "arm hides the eraser" in out.stdout and "flag: hardware fault" in out.stdout  # bcz db sees it
     for _ in range(3):
-        browse.click_and_wait(driver, "undo", "#banner")
+        browser_driver.click_and_wait(driver, "undo", "#banner")
     with Catalog(dataset) as cat:
         assert cat.get(episode_id)["success"] == before and cat.get(episode_id)["notes"] == ""
         assert cat.query("SELECT COUNT(*) FROM edits WHERE episode_id = ? AND undone = 1", (episode_id,)) == [(3,)]
@@ -145,7 +148,7 @@ def test_refused_writes_in_chromium_change_nothing(server, driver, dataset):
     for sql in ("UPDATE episodes SET success = 1", "DROP TABLE episodes", f"ATTACH DATABASE '{attached}' AS x",
                 "SELECT 1; DELETE FROM episodes", "PRAGMA query_only = OFF"):
         driver.get(server.url + "?" + urllib.parse.urlencode({"sql": sql}))
-        error = browse.wait_for(driver, "#error")
+        error = browser_driver.wait_for(driver, "#error")
         assert "refused, nothing was changed" in error.text, (sql, error.text)
         assert not driver.find_elements(By.ID, "results")
     assert _digest(dataset) == digest and not attached.exists()
@@ -156,8 +159,8 @@ def test_refused_writes_in_chromium_change_nothing(server, driver, dataset):
 def test_screenshots(server, driver, dataset, tmp_path):
     with Catalog(dataset) as cat:
         labels = cat.query("SELECT id, success, notes FROM episodes ORDER BY id")
-    paths = browse.take_screenshots(driver, server.url, tmp_path)
-    assert [p.name for p in paths] == list(browse.SCREENSHOTS)
+    paths = browser_driver.take_screenshots(driver, server.url, tmp_path)
+    assert [p.name for p in paths] == list(browser_driver.SCREENSHOTS)
     for p in paths:
         image = Image.open(p)
         assert image.width == 1280 and image.height > 600 and p.stat().st_size < 300_000

@@ -22,8 +22,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from bcz_lib.catalog import Catalog  # noqa: E402
-from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import CollectArgumentsError, collect, schedule  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.episodes import read_episode  # noqa: E402
 from bcz_lib.tasks import UnknownTaskError, heldout_tasks  # noqa: E402
 

@@ -54,3 +54,11 @@ def test_no_topic_module_imports_the_commands_or_the_exercises():
             continue
         offenders += [f"{module} imports {name}" for name in sorted(_imported(path)) if name.startswith(TOP)]
     assert not offenders, offenders
+
+
+def test_browse_screenshots_use_the_browser_tests_driver():
+    from bcz_lib.commands import browse
+
+    driver = browse.browser_driver()  # tests/browser_driver.py of this checkout
+    assert driver.SCREENSHOTS == ("search.png", "episode.png", "reannotate.png")
+    assert callable(driver.chromium_driver) and callable(driver.take_screenshots)

@@ -20,8 +20,8 @@ import torch  # noqa: E402
 
 from bcz_lib import dagger  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
-from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.conditioning import embedding_table  # noqa: E402
 from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
 from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402

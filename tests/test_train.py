@@ -15,8 +15,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
+from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.dataset import DatasetError  # noqa: E402
 from bcz_lib.policy import load_policy  # noqa: E402
 from bcz_lib.runs import PROVENANCE  # noqa: E402

@@ -4,18 +4,26 @@ Serves :class:`bcz_lib.browse.BrowserServer` on ``127.0.0.1`` until Ctrl-C
 (or ``kill PID``); another ``--host`` is allowed with a warning, as there is no
 authentication. ``--screenshots DIR`` instead drives headless Chromium through
 a search, an episode and a re-annotation and writes the README's pictures
-(:func:`bcz_lib.browse.write_screenshots`). Exit status 2 on a bad catalog,
-host or port.
+(:func:`write_screenshots`, with the Selenium driver of the browser tests,
+``tests/browser_driver.py``, so it runs from a checkout). Exit status 2 on a
+bad catalog, host or port.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import os
 import signal
 import sys
+import tempfile
 import threading
+from pathlib import Path
+from types import ModuleType
 
-from bcz_lib.browse import DEFAULT_PORT, BrowserServer, is_loopback, write_screenshots
+from bcz_lib.browse import DEFAULT_PORT, BrowserServer, is_loopback
+from bcz_lib.catalog import Catalog, mislabelled_episodes
+from bcz_lib.runs import repo_root
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,6 +79,53 @@ def main(args: argparse.Namespace) -> int:
         server.close()
     print("bcz browse: stopped", flush=True)
     return 0
+
+
+# --------------------------------------------------------------------------- --screenshots
+DRIVER = Path("tests") / "browser_driver.py"  # in the checkout: the tests' Selenium driver
+
+
+def browser_driver() -> ModuleType:
+    """The checkout's ``tests/browser_driver.py`` (headless Chromium through Selenium), loaded as a module.
+
+    ``RuntimeError`` when this installation has no checkout beside it.
+    """
+    path = repo_root() / DRIVER
+    if not path.is_file():
+        raise RuntimeError(f"--screenshots drives Chromium with the tests' {DRIVER.as_posix()}, which is not at "
+                           f"{path}: run it from a checkout of the repository")
+    spec = importlib.util.spec_from_file_location("browser_driver", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def collect_demo_catalog(directory: str | os.PathLike, *, expert: str = "scripted", episodes_per_task: int = 2,
+                         max_steps: int | None = None) -> Path:
+    """A small seeded dataset for screenshots and trying the browser (3 tasks, some mislabelled); its catalog."""
+    from bcz_lib.collect import collect
+
+    tasks = ["pick up the ceramic cup", "knock the eraser over", "place the pepper in the ceramic bowl"]
+    res = collect(tasks, episodes_per_task, directory, expert=expert, image_size=64, seed=3, mislabel_rate=0.3,
+                  max_steps=max_steps, progress=False)
+    return Path(res.catalog)
+
+
+def write_screenshots(out_dir: str | os.PathLike, catalog: str | os.PathLike | None = None) -> list[Path]:
+    """Screenshots of the browser on ``catalog`` (default: a fresh demo dataset in a temp dir)."""
+    browser = browser_driver()
+    with tempfile.TemporaryDirectory(prefix="bcz-browse-") as tmp:
+        if catalog is None:
+            print("collecting a small demo dataset (3 tasks x 2 episodes) ...", flush=True)
+            catalog = collect_demo_catalog(tmp)
+        with Catalog(catalog, create=False) as cat:  # re-annotate a mislabelled one, if there is one
+            wrong = mislabelled_episodes(cat)
+        with BrowserServer(catalog) as server:
+            driver = browser.chromium_driver()
+            try:
+                return browser.take_screenshots(driver, server.url, out_dir, wrong[0] if wrong else None)
+            finally:
+                driver.quit()
 
 
 def _interrupt(_signum: int, _frame: object) -> None:
