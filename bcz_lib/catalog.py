@@ -58,27 +58,23 @@ hardware fault%'`` finds them). Like every edit they are logged in ``edits`` wit
 their old value and undoable. The episode browser (:mod:`bcz_lib.browse`,
 ``bcz browse``) makes all of this a web page.
 
-CLI: ``bcz db --catalog PATH query "SELECT ..."``, ``bcz db relabel ID --success 0|1``,
-``bcz db undo``, ``bcz db check`` (exit status 1 when there are problems).
+CLI (:mod:`bcz_lib.commands.db`): ``bcz db --catalog PATH query "SELECT ..."``,
+``bcz db relabel ID --success 0|1``, ``bcz db undo``, ``bcz db check`` (exit
+status 1 when there are problems).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import sqlite3
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from bcz_lib.episodes import SUFFIX, CorruptEpisodeError, Episode, is_temp_file, read_episode
 from bcz_lib.runs import now
 from bcz_lib.tasks import get_task
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 SCHEMA_VERSION = 1
 DEFAULT_NAME = "catalog.sqlite"
@@ -578,105 +574,7 @@ class _Tx:
         self.db.execute("COMMIT" if exc_type is None else "ROLLBACK")
 
 
-# --------------------------------------------------------------------------- CLI
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz db`` (sub-commands query, relabel, undo, check)."""
-    parser.add_argument("--catalog", default="data/demos",
-                        help=f"catalog file, or the dataset directory holding {DEFAULT_NAME} (default data/demos)")
-    sub = parser.add_subparsers(dest="db_command", metavar="<action>")
-    q = sub.add_parser("query", help="run one read-only SQL statement and print a table")
-    q.add_argument("sql", help='e.g. "SELECT task, AVG(success), COUNT(*) FROM episodes GROUP BY task"')
-    q.add_argument("--json", action="store_true", help="print the rows as one JSON list of objects")
-    r = sub.add_parser("relabel", help="re-annotate an episode's success label (App. G), undoable")
-    r.add_argument("id", type=int, help="episode id")
-    r.add_argument("--success", type=int, choices=(0, 1), required=True)
-    sub.add_parser("undo", help="revert the most recent relabel / edit")
-    sub.add_parser("check", help="verify that catalog and episode files agree (exit 1 on problems)")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz db``: query / relabel / undo / check the episode catalog."""
-    action = getattr(args, "db_command", None)
-    if action is None:
-        print("usage: bcz db [--catalog PATH] {query,relabel,undo,check} ...", file=sys.stderr)
-        return 2
-    try:
-        cat = Catalog(args.catalog, create=False)
-    except FileNotFoundError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    with cat:
-        if action == "query":
-            try:
-                rows = cat.query(args.sql)
-            except ReadOnlyQueryError as e:
-                print(f"refused: {e}", file=sys.stderr)
-                return 2
-            except sqlite3.Error as e:
-                print(f"SQL error: {e}", file=sys.stderr)
-                return 2
-            if args.json:
-                import json
-
-                print(json.dumps(rows.dicts()))
-            else:
-                print(rows.table())
-            return 0
-        if action == "relabel":
-            try:
-                before = cat.get(args.id)["success"]
-                edit_id = cat.relabel(args.id, args.success)
-            except KeyError as e:
-                print(f"error: {e.args[0]}", file=sys.stderr)
-                return 2
-            print(f"episode {args.id}: success {before} -> {args.success} (edit {edit_id}; `bcz db undo` reverts it)")
-            return 0
-        if action == "undo":
-            done = cat.undo_last_edit()
-            if done is None:
-                print("nothing to undo")
-            else:
-                print(f"undid edit {done['edit_id']}: episode {done['episode_id']} {done['field']} "
-                      f"{done['was']!r} -> {done['restored']!r}")
-            return 0
-        report = cat.check()
-        print(report)
-        return 0 if report.ok else 1
-
-
-# --------------------------------------------------------------------------- chapter 2 exercises
-#: Reference answer of exercise 2.1: success rate and episode count per operator, best first.
-SUCCESS_BY_OPERATOR_SQL = """
-SELECT operator, COUNT(*) AS episodes, AVG(success) AS success_rate
-FROM episodes WHERE kind = 'expert'
-GROUP BY operator ORDER BY success_rate DESC, operator
-"""
-
-
-def check_success_by_operator(catalog: Catalog, sql: str) -> "Grade":
-    """Grade a reader's SQL for "success rate and episode count per operator, best first" (exercise 2.1)."""
-    from bcz_lib.exercises import Grade
-
-    name = "SQL: success per operator"
-    if not sql or not sql.strip():
-        return Grade(name, False, "not attempted yet: write your query in the string.")
-    try:
-        got = catalog.query(sql)
-    except Exception as error:  # a reader's SQL error is reported, never raised
-        return Grade(name, False, f"the query failed: {error}")
-    expected = catalog.query(SUCCESS_BY_OPERATOR_SQL)
-    rows = [tuple(round(v, 6) if isinstance(v, float) else v for v in r[:3]) for r in got]
-    want = [tuple(round(v, 6) if isinstance(v, float) else v for v in r) for r in expected]
-    if len(got.columns) < 3:
-        return Grade(name, False, f"return three columns (operator, episodes, success rate); you return {got.columns}.")
-    if sorted(rows, key=str) != sorted(want, key=str):
-        return Grade(name, False, f"your rows {rows[:3]}... differ from the expected {want[:3]}... "
-                                  "Hint: GROUP BY operator, COUNT(*), AVG(success), expert episodes only.")
-    if rows != want:
-        return Grade(name, False, "right numbers, wrong order: best success rate first (ties by operator name).")
-    return Grade(name, True, f"{len(rows)} operators, in the right order.")
-
-
+# --------------------------------------------------------------------------- labels the detector disputes
 def mislabelled_episodes(catalog: Catalog) -> list[int]:
     """Ids of episodes whose catalog label disagrees with the simulator's success detector (App. G).
 
@@ -692,13 +590,3 @@ def mislabelled_episodes(catalog: Catalog) -> list[int]:
         if verdict is not None and bool(verdict) != bool(label):
             ids.append(int(episode_id))
     return ids
-
-
-def check_mislabelled(catalog: Catalog, answer: Any) -> "Grade":
-    """Grade a reader's ``find_mislabelled(catalog) -> list of ids`` (exercise 2.2)."""
-    from bcz_lib.exercises import grade
-
-    return grade("finding the mislabelled episodes", lambda c: sorted(int(i) for i in answer(c)),
-                 mislabelled_episodes, [(catalog,)], describe=lambda c: "the chapter's catalog",
-                 hint="compare each episode's catalog `success` with `detector_success` in its file's metadata "
-                      "(bcz_lib.episodes.read_metadata).")

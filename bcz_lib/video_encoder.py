@@ -51,20 +51,19 @@ The book's default (:class:`VideoEncoderConfig`) tiles 32 px frames (a 128 x
 160 image) into a width-16 ResNet-18: one video costs about as much as two
 64 px policy images at half width, so encoder training fits the 2-core machine.
 
-CLI: ``bcz train-video encoder|vectors|accuracy`` (:func:`cli_main`); the policy on the vectors is ``bcz train --conditioning video --task-vectors FILE``.
+CLI: ``bcz train-video encoder|vectors|accuracy`` (:mod:`bcz_lib.commands.train_video`); the policy on the
+vectors is ``bcz train --conditioning video --task-vectors FILE``.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
-import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import torch
@@ -76,9 +75,6 @@ from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.language import EMBEDDING_DIM
 from bcz_lib.policy import BLOCKS_PER_STAGE, FiLMBlock
 from bcz_lib.runs import git_commit, stamp, write_json
-
-if TYPE_CHECKING:
-    from bcz_lib.exercises import Grade
 
 FRAMES = 20
 ROWS, COLS = 4, 5
@@ -897,213 +893,9 @@ def forward_ms(config: VideoEncoderConfig = VideoEncoderConfig(), batch: int = 1
     return float(np.median(times))
 
 
-# --------------------------------------------------------------------------- 9. exercises
-def _tile_cases() -> list[tuple[np.ndarray]]:
-    rng = np.random.default_rng(6)
-    cases = []
-    for h, w in ((2, 3), (4, 4)):
-        frames = rng.integers(0, 256, (FRAMES, h, w, 3)).astype(np.uint8)
-        frames[:, 0, 0, 0] = np.arange(FRAMES)  # each frame's top-left pixel is its index
-        cases.append((frames,))
-    return cases
-
-
-def check_tile(answer: Any) -> "Grade":
-    """Grade a reader's ``tile_frames(frames) -> image`` (chapter 6 exercise): 20 frames ``(20, H, W, 3)``
-    laid out 4 rows x 5 columns, row by row, as one ``(4H, 5W, 3)`` image."""
-    from bcz_lib.exercises import Grade
-
-    name = "tiling 20 frames 4 x 5"
-    for (frames,) in _tile_cases():
-        _, h, w, _ = frames.shape
-        try:
-            got = np.asarray(answer(frames.copy()))
-        except NotImplementedError:
-            return Grade(name, False, "not attempted yet: replace the `raise NotImplementedError` in the stub.")
-        except Exception as error:  # noqa: BLE001 - a reader's bug is reported, never raised
-            return Grade(name, False, f"your function raised {type(error).__name__}: {error} on 20 frames of "
-                                      f"{h} x {w} pixels.")
-        want = tile_frames(frames)
-        if got.shape != want.shape:
-            return Grade(name, False, f"for 20 frames of {h} x {w} px you returned shape {got.shape}, expected "
-                                      f"{want.shape} (4 rows of frames, 5 columns). Hint: reshape to (4, 5, H, W, 3) "
-                                      f"and bring the frame-row axis next to the pixel-row axis.")
-        if not np.array_equal(got, want):
-            for i in range(FRAMES):
-                r, c = divmod(i, COLS)
-                if not np.array_equal(got[r * h:(r + 1) * h, c * w:(c + 1) * w], frames[i]):
-                    return Grade(name, False, f"frame {i} should fill grid row {r}, column {c} (pixels "
-                                              f"{r * h}-{(r + 1) * h - 1} down, {c * w}-{(c + 1) * w - 1} across) "
-                                              f"but does not. Hint: frames go row by row: frame i at row i // 5, "
-                                              f"column i % 5 (transpose(0, 2, 1, 3, 4) before the last reshape).")
-            return Grade(name, False, "the frames are in place but some pixels differ.")
-    return Grade(name, True, "every frame lands in its cell, first top left, last bottom right.")
-
-
-def check_subsample(answer: Any) -> "Grade":
-    """Grade a reader's ``subsample_indices(n, k=20, train=False, rng=None)`` (chapter 6 exercise).
-
-    Test time (``train=False``) must equal the reference exactly (a uniform
-    frame rate); training draws are random, so they are checked for what they
-    must be: ``k`` sorted indices in ``0..n-1`` with the first and the last
-    frame, no repeats when the video has at least ``k`` frames, and different
-    draws for different generators.
-    """
-    from bcz_lib.exercises import Grade
-
-    name = "sub-sampling 20 frames"
-    try:
-        for n in (20, 57, 200, 7):
-            got = np.asarray(answer(n, 20, False, None))
-            want = subsample_indices(n, 20, False)
-            if got.shape != want.shape or not np.array_equal(got, want):
-                return Grade(name, False, f"at test time, for a {n}-frame video you returned {got.tolist()}, expected "
-                                          f"{want.tolist()}. Hint: a uniform frame rate is "
-                                          f"np.linspace(0, n - 1, k).round().astype(int).")
-        draws = []
-        for n, seed in ((57, 0), (57, 1), (200, 2), (7, 3)):
-            got = np.asarray(answer(n, 20, True, np.random.default_rng(seed)))
-            problem = (f"{len(got)} indices, not 20" if got.shape != (20,) else
-                       "the first frame (0) is missing" if got[0] != 0 else
-                       f"the last frame ({n - 1}) is missing" if got[-1] != n - 1 else
-                       "they are not sorted" if np.any(np.diff(got) < 0) else
-                       "some lie outside the video" if got.min() < 0 or got.max() > n - 1 else
-                       "frames repeat although the video has enough" if n >= 20 and len(np.unique(got)) < 20 else None)
-            if problem:
-                return Grade(name, False, f"in training, for a {n}-frame video your indices {got.tolist()} are wrong: "
-                                          f"{problem}. Hint: 0, then k - 2 sorted random inner frames, then n - 1.")
-            draws.append(tuple(got))
-        if draws[0] == draws[1]:
-            return Grade(name, False, "two training draws with different generators gave the same frames: draw the "
-                                      "inner frames with the `rng` you are given.")
-    except NotImplementedError:
-        return Grade(name, False, "not attempted yet: replace the `raise NotImplementedError` in the stub.")
-    except Exception as error:  # noqa: BLE001 - a reader's bug is reported, never raised
-        return Grade(name, False, f"your function raised {type(error).__name__}: {error}.")
-    return Grade(name, True, "uniform at test time, random in training, first and last frame always kept.")
-
-
-def _cosine_cases() -> list[tuple[np.ndarray, np.ndarray]]:
-    rng = np.random.default_rng(7)
-    v = rng.normal(size=(4, 8))
-    unit = v / np.linalg.norm(v, axis=1, keepdims=True)
-    other = rng.normal(size=(4, 8))
-    other /= np.linalg.norm(other, axis=1, keepdims=True)
-    return [(unit, unit.copy()), (unit, -unit), (unit, other), (3.0 * unit, other)]
-
-
-def check_cosine_loss(answer: Any) -> "Grade":
-    """Grade a reader's ``cosine_language_loss(video_emb, lang_emb)`` (chapter 6 exercise): the mean over the
-    batch of ``1 - cos(v, l)``; 0 for identical directions, 2 for opposite ones."""
-    from bcz_lib.exercises import grade
-
-    return grade("the cosine language loss", lambda v, lang: float(answer(torch.as_tensor(v, dtype=torch.float32),
-                                                                        torch.as_tensor(lang, dtype=torch.float32))),
-                 lambda v, lang: float(cosine_language_loss(v, lang)), _cosine_cases(), atol=1e-4,
-                 describe=lambda v, lang: f"(a batch of {len(v)} embeddings, norms {np.linalg.norm(v, axis=1).round(2)[:2]}..."
-                                          f" and {np.linalg.norm(lang, axis=1).round(2)[:2]}..., mean cosine "
-                                          f"{float(np.mean(np.sum(v * lang, 1) / np.linalg.norm(v, axis=1) / np.linalg.norm(lang, axis=1))):.2f})",
-                 hint="normalise each row, take the row-wise dot product (the cosine), and average 1 - cosine "
-                      "over the batch.")
-
-
-# --------------------------------------------------------------------------- CLI
-def cli_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz train-video`` (actions: encoder, vectors, accuracy)."""
-    sub = parser.add_subparsers(dest="video_command", metavar="<action>")
-    d = VideoTrainConfig()
-    e = sub.add_parser("encoder", help="train the video encoder (App. E); a rerun with the same --out resumes")
-    e.add_argument("--robot-catalog", default=d.robot_catalog, help=f"robot demos (default {d.robot_catalog})")
-    e.add_argument("--human-catalog", default=d.human_catalog, help=f"human videos (default {d.human_catalog})")
-    e.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="default: every task with videos")
-    e.add_argument("--loss", choices=LOSSES, default=d.loss, help="bcz (BC + language), language (no BC), "
-                                                                 "tecnet (BC + contrastive), bc")
-    e.add_argument("--batch-mode", choices=BATCH_MODES, default=d.batch_mode,
-                   help="task (pairs per task), 50-50, uniform (the last two with --loss language)")
-    for flag, typ in (("batch-tasks", int), ("steps", int), ("lr", float), ("width", int), ("frame-size", int),
-                      ("max-frames", int), ("policy-width", int), ("image-size", int), ("seed", int),
-                      ("eval-every", int), ("checkpoint-every", int), ("threads", int)):
-        e.add_argument(f"--{flag}", type=typ, default=getattr(d, flag.replace("-", "_")))
-    e.add_argument("--out", default=None, help="run folder (default runs/video-<time>)")
-    e.add_argument("--no-progress", action="store_true")
-    v = sub.add_parser("vectors", help="task vectors: the mean embedding of N videos per task (App. D, E)")
-    v.add_argument("--encoder", required=True, help="encoder.safetensors of a `bcz train-video encoder` run")
-    v.add_argument("--catalog", default="data/human", help="videos (default data/human)")
-    v.add_argument("--split", default=None, help="train / val / heldout-eval (default: train for training tasks, "
-                                                 "heldout-eval for --heldout)")
-    which = v.add_mutually_exclusive_group()
-    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None)
-    which.add_argument("--heldout", action="store_true", help="the 28 held-out tasks")
-    v.add_argument("--per-task", type=int, default=10, help="videos averaged per task (paper: 10)")
-    v.add_argument("--seed", type=int, default=0)
-    v.add_argument("--out", required=True, help="the .npz to write (TaskVectors)")
-    a = sub.add_parser("accuracy", help="video accuracy over held-out videos of training tasks (table:video-batch)")
-    a.add_argument("--encoder", required=True)
-    a.add_argument("--catalog", default="data/human")
-    a.add_argument("--split", default="val")
-    a.add_argument("--json", action="store_true")
-
-
-def cli_main(args: argparse.Namespace) -> int:
-    """``bcz train-video``: exit 2 on bad arguments or missing data."""
-    action = getattr(args, "video_command", None)
-    if action is None:
-        print("usage: bcz train-video {encoder,vectors,accuracy} ... (see --help)", file=sys.stderr)
-        return 2
-    try:
-        if action == "encoder":
-            cfg = VideoTrainConfig(robot_catalog=args.robot_catalog, human_catalog=args.human_catalog,
-                                   tasks=args.tasks, loss=args.loss, batch_mode=args.batch_mode,
-                                   batch_tasks=args.batch_tasks, steps=args.steps, lr=args.lr, width=args.width,
-                                   frame_size=args.frame_size, max_frames=args.max_frames,
-                                   policy_width=args.policy_width, image_size=args.image_size, seed=args.seed,
-                                   eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
-                                   threads=args.threads, out=args.out, progress=not args.no_progress)
-            res = train_video_encoder(cfg)
-            print(f"trained {res.step} steps in {res.run_dir} ({res.wall_s:.0f} s this session): last loss "
-                  f"{res.losses[-1] if res.losses else float('nan'):.4f}, video accuracy {res.accuracy}")
-            print(f"encoder: {res.encoder_path}")
-            return 0
-        if action == "vectors":
-            from bcz_lib.tasks import heldout_tasks
-
-            encoder, _ = load_video_encoder(args.encoder)
-            tasks = [t.sentence for t in heldout_tasks()] if args.heldout else args.tasks
-            split = args.split or ("heldout-eval" if args.heldout else "train")
-            videos = VideoSet.from_catalog(args.catalog, kind="human", tasks=tasks, split=split,
-                                           frame_size=encoder.config.resize_to, progress=True)
-            if not len(videos):
-                print(f"error: no successful human videos in {args.catalog} (split {split}); record them with "
-                      f"`bcz human-videos`", file=sys.stderr)
-                return 2
-            vectors = compute_task_vectors(encoder, videos, per_task=args.per_task, seed=args.seed)
-            vectors.info.update(stamp({"encoder": str(args.encoder), "catalog": str(args.catalog), "split": split}))
-            path = vectors.save(args.out)
-            print(f"{len(vectors)} task vectors ({min(vectors.info['videos'].values())}-"
-                  f"{max(vectors.info['videos'].values())} videos each) -> {path}")
-            return 0
-        if action == "accuracy":
-            encoder, _ = load_video_encoder(args.encoder)
-            videos = VideoSet.from_catalog(args.catalog, kind="human", split=args.split,
-                                           frame_size=encoder.config.resize_to)
-            from bcz_lib.tasks import is_heldout
-
-            videos = videos.subset([i for i, t in enumerate(videos.tasks) if not is_heldout(t)])
-            res = video_accuracy(encoder, videos)
-            print(f"video accuracy {res['accuracy']:.3f} over {res['videos']} videos of {len(res['per_task'])} tasks")
-            if args.json:
-                print(json.dumps({k: v for k, v in res.items() if k != "predicted"}))
-            return 0
-        raise ValueError(f"unknown action {action!r}; the policy on task vectors is "
-                         f"`bcz train --conditioning video --task-vectors FILE`")
-    except (ValueError, KeyError, FileNotFoundError) as e:
-        print(f"bcz train-video {action}: error: {e.args[0] if e.args else e}", file=sys.stderr)
-        return 2
-
-
-__all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "VideoEncoder", "VideoEncoderConfig", "VideoSet",
-           "VideoTrainConfig", "VideoTrainer", "appendix_f_order", "augment_videos", "check_cosine_loss",
-           "check_subsample", "check_tile", "clips_of", "compute_task_vectors", "contrastive_loss", "cosine_language_loss",
-           "embed_videos", "forward_ms", "load_training_data", "load_video_encoder", "mean_embeddings", "nearest_agreement",
-           "sample_batch", "save_video_encoder", "similarity_matrix", "subsample_indices", "tile_batch",
-           "tile_frames", "train_video_encoder", "train_video_policy", "video_accuracy"]
+__all__ = ["BATCH_MODES", "FRAMES", "LOSSES", "VideoEncoder", "VideoEncoderConfig", "VideoSet", "VideoTrainConfig",
+           "VideoTrainer", "appendix_f_order", "augment_videos", "clips_of", "compute_task_vectors",
+           "contrastive_loss", "cosine_language_loss", "embed_videos", "forward_ms", "load_training_data",
+           "load_video_encoder", "mean_embeddings", "nearest_agreement", "sample_batch", "save_video_encoder",
+           "similarity_matrix", "subsample_indices", "tile_batch", "tile_frames", "train_video_encoder",
+           "train_video_policy", "video_accuracy"]
