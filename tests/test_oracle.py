@@ -156,6 +156,23 @@ def test_bench_learn_state_arm_runs_end_to_end_on_tiny_sizes() -> None:
     assert r["dagger"][0]["beta"] == recipe.beta
 
 
+def test_bench_learn_workers_give_the_result_of_a_run_in_turn(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+
+    tiny = ["bench", "learn", "--json", "--arms", "state", "--seed", "3", "--demos", "1", "--iterations", "0",
+            "--steps", "30", "--episodes", "1"]
+    results = []
+    for extra in (["--threads", "1"], ["--workers", "2"]):  # in this process; in a spawned worker process
+        assert main(tiny + extra) == 0
+        results.append(json.loads(capsys.readouterr().out.strip().splitlines()[-1])["state"])
+    keep = ("successes", "demo_states", "final_loss", "failures")
+    assert {k: results[0][k] for k in keep} == {k: results[1][k] for k in keep}
+    with pytest.raises(SystemExit, match="--workers must be >= 1"):
+        main(tiny + ["--workers", "0"])
+
+
 def test_bench_learn_rejects_an_unknown_arm() -> None:
     from bcz_lib.single_task import run_arm
 

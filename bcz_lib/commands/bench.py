@@ -41,7 +41,9 @@ yours there):
   (:mod:`bcz_lib.single_task`): oracle-labelled DART demonstrations, DAgger
   rounds with the scripted supervisor, training, and evaluation on fresh
   layouts; per arm ``success``, ``wilson_low``/``wilson_high``, ``demos``,
-  ``corrective_states``, ``train_s``, ``eval_s`` (chapter 4).
+  ``corrective_states``, ``train_s``, ``eval_s`` (chapter 4). ``--workers 3``
+  runs the arms side by side, one process and one torch thread each; a result
+  is the same whether its arm ran alone or beside the others.
 
 Torch benchmarks run on ``--threads`` intra-op threads (default
 ``$BCZ_TORCH_THREADS``, else 2; :func:`bcz_lib.policy.set_threads`).
@@ -492,29 +494,56 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
     p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
     p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
     p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
 
 
-def _learn_main(args: argparse.Namespace) -> dict:
+def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool) -> dict:  # noqa: ANN001
+    """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
     _setup_gl()
     from bcz_lib.policy import set_threads
-    from bcz_lib.single_task import ARMS, Recipe, run_arm
+    from bcz_lib.single_task import run_arm
+
+    set_threads(threads)
+    return run_arm(arm, seed, recipe, progress=progress)
+
+
+def _learn_main(args: argparse.Namespace) -> dict:
+    from bcz_lib.single_task import ARMS, Recipe
 
     arms = [a.strip() for a in args.arms.split(",") if a.strip()]
     unknown = [a for a in arms if a not in ARMS]
     if unknown:
         raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
-    set_threads(args.threads)
+    if args.workers < 1:
+        raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                     episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay)
     result = {}
-    for arm in arms:
-        r = result[arm] = run_arm(arm, args.seed, recipe)
+
+    def report(arm: str, r: dict) -> None:
+        result[arm] = r
         print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
               f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
               f"{r['corrective_states']} corrective states, failures {r['failures']}, "
               f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
+
+    if args.workers == 1:
+        for arm in arms:
+            report(arm, _learn_arm(arm, args.seed, recipe, args.threads, True))
+    else:  # one process per arm, one thread each (two threads per process would oversubscribe the cores)
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        from tqdm.auto import tqdm
+
+        with ProcessPoolExecutor(min(args.workers, len(arms)), mp_context=mp.get_context("spawn")) as pool:
+            jobs = {pool.submit(_learn_arm, arm, args.seed, recipe, 1, False): arm for arm in arms}
+            for job in tqdm(as_completed(jobs), total=len(jobs), desc="arms"):
+                report(jobs[job], job.result())
+        result = {arm: result[arm] for arm in arms}
     _write_result(args, result)
     return result
 
