@@ -10,7 +10,7 @@ episode -- letting operators choose biased the data towards easy scenes (App. B,
   and per episode an operator (one of 7), a robot (one of 12) and an env seed.
   Episode ``i`` is a pure function of the arguments and ``i``; it is written to
   ``<out>/episodes/<i:06d>.npz``.
-* **Workers**: ``--workers W`` processes (``spawn``) each run whole episodes
+* **Workers**: ``--workers W`` processes (``spawn``, the pool of :mod:`bcz_lib.pool`) each run whole episodes
   (a scripted operator driving a :class:`~bcz_lib.teleop.TeleopSession`) and
   write the episode file atomically (:func:`bcz_lib.episodes.write_episode`);
   the parent alone writes the catalog (``<out>/catalog.sqlite``), one
@@ -48,16 +48,16 @@ from __future__ import annotations
 
 import json
 import os
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from bcz_lib.episodes import CorruptEpisodeError, is_temp_file, read_metadata
+from bcz_lib.episodes import CorruptEpisodeError, read_metadata
 from bcz_lib.operators import OPERATORS
+from bcz_lib.pool import remove_debris, run_jobs, shared_camera
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.tasks import Task, get_task
 
@@ -159,39 +159,6 @@ def make_expert(kind: str, task: str, operator: str, seed: int) -> Any:
 
 
 # --------------------------------------------------------------------------- worker side
-def _init_worker() -> None:
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    if sys.platform.startswith("linux"):  # die with the parent, even when it is SIGKILLed
-        try:
-            import ctypes
-            import signal
-
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-            if os.getppid() == 1:  # the parent is already gone
-                os._exit(1)
-        except OSError:
-            pass
-
-
-_CAMERA: Any = None
-
-
-def _shared_camera() -> Any:
-    """One offscreen camera (one GL context) per process, reused by every episode it runs.
-
-    A fresh GL context per episode costs about 0.2 s of context and scene
-    upload on Mesa's software GL; sharing one makes episode start-up ~0.05 s.
-    """
-    global _CAMERA
-    if _CAMERA is None:
-        from bcz_lib.sim.render import Camera
-
-        _CAMERA = Camera(cache_size=8)
-    return _CAMERA
-
-
 def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
     """Run and write one episode (in a worker); return ``(index, relpath, cpu seconds)``. Never touches the catalog."""
     from bcz_lib.sim.env import make_env
@@ -200,7 +167,7 @@ def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
     spec, cfg, out = job
     cpu0 = time.process_time()
     env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.world_seed,
-                   image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=_shared_camera())
+                   image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=shared_camera())
     try:
         expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed)
         session = TeleopSession(env, operator=spec.operator, kind="expert", split=spec.split)
@@ -269,20 +236,19 @@ def open_collection(out: Path, cfg: dict) -> Any:
 
     _manifest(cfg, out)
     (out / EPISODE_DIR).mkdir(exist_ok=True)
-    for p in (out / EPISODE_DIR).iterdir():  # debris of a killed writer
-        if is_temp_file(p):
-            p.unlink(missing_ok=True)
+    remove_debris(out / EPISODE_DIR)
     return Catalog(out)
 
 
-def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: str, task: str, split: str) -> str:
-    """What a resumed collection does with one scheduled file (chapters 2, 6).
+def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: str, task: str, split: str,
+                  notes: str = "") -> str:
+    """What a resumed collection does with one scheduled file (chapters 2, 5 and 6).
 
     ``"already"``: catalogued and on disk; ``"repaired"``: catalogued but its
     file was deleted (collect it again: same seed, same episode);
     ``"recovered"``: a complete file of the right task that a killed run wrote
-    but did not catalogue (added now); ``"missing"``: to collect (a corrupt or
-    foreign leftover is deleted first).
+    but did not catalogue (added now, with ``notes``); ``"missing"``: to
+    collect (a corrupt or foreign leftover is deleted first).
     """
     path = out / relpath
     if relpath in catalogued:
@@ -291,7 +257,7 @@ def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: s
         try:
             if read_metadata(path).get("task") != task:
                 raise CorruptEpisodeError(path, "it holds another task than the schedule's")
-            cat.add(path, split=split)
+            cat.add(path, split=split, notes=notes)
             return "recovered"
         except CorruptEpisodeError:
             path.unlink()
@@ -382,45 +348,3 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
                              round(parent_cpu, 3))
     finally:
         cat.close()
-
-
-def _warm(_: int) -> int:
-    """Import the simulator in a fresh worker (timed as start-up, not as collection)."""
-    import time as _t
-
-    import bcz_lib.sim.env  # noqa: F401
-    import bcz_lib.teleop  # noqa: F401
-
-    _t.sleep(0.05)  # so that every worker receives one warm-up call
-    return os.getpid()
-
-
-# --------------------------------------------------------------------------- CLI
-def run_jobs(jobs: Sequence[Any], worker: Callable[[Any], tuple], record: Callable[..., None],
-             workers: int) -> tuple[int, float, float, float]:
-    """Run ``worker(job)`` for every job and ``record(*result)`` as each finishes (chapters 2 and 6).
-
-    One worker runs in-process; more run in a pool of spawned processes,
-    warmed first (imports done, EGL ready) so start-up is measured apart.
-    Returns ``(workers used, start-up s, elapsed s, parent CPU s)``; with one
-    worker the parent's CPU includes the work itself.
-    """
-    t_start = time.perf_counter()
-    n_workers = max(1, min(int(workers), len(jobs)))
-    if n_workers == 1:
-        startup = 0.0
-        t0 = time.perf_counter()
-        parent_cpu0 = time.process_time()
-        for job in jobs:
-            record(*worker(job))
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(n_workers, initializer=_init_worker) as pool:
-            pool.map(_warm, range(n_workers), chunksize=1)
-            startup = time.perf_counter() - t_start
-            t0 = time.perf_counter()
-            parent_cpu0 = time.process_time()
-            for result in pool.imap_unordered(worker, jobs, chunksize=1):
-                record(*result)
-    return n_workers, startup, time.perf_counter() - t0, time.process_time() - parent_cpu0

@@ -712,15 +712,15 @@ def _cached_policy(path: str) -> Any:
 
 def _dagger_one(job: tuple[Any, dict, str, str]) -> tuple[int, str, dict]:
     """Run and write one shared-autonomy episode (in a worker); never touches the catalog."""
-    from bcz_lib.collect import _shared_camera
     from bcz_lib.policy import set_threads
+    from bcz_lib.pool import shared_camera
     from bcz_lib.sim.env import make_env
     from bcz_lib.teleop import TeleopSession
 
     spec, cfg, root, relpath = job
     set_threads(cfg["threads"])
     env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.seed,
-                   image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=_shared_camera())
+                   image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=shared_camera())
     try:
         policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32))
         session = TeleopSession(env, operator=spec.operator, kind="hgdagger", split=spec.split)
@@ -762,7 +762,7 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     each. Resumable like ``bcz collect``: catalogued episodes are skipped,
     complete uncatalogued files catalogued, temp files and unreadable files
     redone -- an interrupted iteration continues without duplicating episodes.
-    Workers (``spawn``) write the files; the parent alone writes the catalog.
+    Workers (``spawn``, :func:`bcz_lib.pool.run_jobs`) write the files; the parent alone writes the catalog.
     """
     from bcz_lib.info import ensure_headless_gl
 
@@ -770,16 +770,14 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     from tqdm import tqdm
 
     from bcz_lib.catalog import Catalog
-    from bcz_lib.collect import _init_worker, _warm, schedule
-    from bcz_lib.episodes import CorruptEpisodeError, is_temp_file, read_metadata
+    from bcz_lib.collect import resume_status, schedule
     from bcz_lib.policy import load_policy
+    from bcz_lib.pool import remove_debris, run_jobs
 
     root = Path(dataset).resolve()
     folder = root / DAGGER_DIR / f"iter_{iteration:02d}"
     folder.mkdir(parents=True, exist_ok=True)
-    for p in folder.iterdir():  # debris of a killed writer
-        if is_temp_file(p):
-            p.unlink(missing_ok=True)
+    remove_debris(folder)
     specs = schedule(tasks, episodes, iteration_seed(seed, iteration))
     if embeddings is None:
         loaded = load_policy(policy)
@@ -793,44 +791,25 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
         pending, already = [], 0
         for s in specs:
             rel = episode_relpath(iteration, s.index)
-            if rel in catalogued:
+            status = resume_status(cat, catalogued, root, rel, s.task, s.split,
+                                   notes="take-overs: unknown (recovered file)")
+            if status in ("already", "repaired", "recovered"):  # (a catalogued episode is never run again)
                 already += 1
-                continue
-            path = root / rel
-            if path.exists():
-                try:
-                    if read_metadata(path).get("task") != s.task:
-                        raise CorruptEpisodeError(path, "it holds another task than the schedule's")
-                    cat.add(path, split=s.split, notes="take-overs: unknown (recovered file)")
-                    already += 1
-                    continue
-                except CorruptEpisodeError:
-                    path.unlink()
-            pending.append((s, cfg, str(root), rel))
+            else:
+                pending.append((s, cfg, str(root), rel))
         bar = tqdm(total=len(specs), initial=len(specs) - len(pending), desc=f"hgdagger iter {iteration}",
                    unit="ep", disable=not progress, dynamic_ncols=True)
         splits = {episode_relpath(iteration, s.index): s.split for s in specs}
         steps = 0
 
-        def record(rel: str, info: dict) -> None:
+        def record(_: int, rel: str, info: dict) -> None:
             nonlocal steps
             cat.add(root / rel, split=splits[rel], notes=info["notes"])  # one transaction, after the file is complete
             steps += int(info["length"])
             bar.update(1)
 
         t0 = time.perf_counter()
-        n_workers = max(1, min(int(workers), len(pending)))
-        if n_workers == 1:
-            for job in pending:
-                _, rel, info = _dagger_one(job)
-                record(rel, info)
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(n_workers, initializer=_init_worker) as pool:
-                pool.map(_warm, range(n_workers), chunksize=1)
-                for _, rel, info in pool.imap_unordered(_dagger_one, pending, chunksize=1):
-                    record(rel, info)
+        run_jobs(pending, _dagger_one, record, workers)
         bar.close()
         return CollectStats(len(specs), already, len(pending), time.perf_counter() - t0, steps)
     finally:

@@ -47,7 +47,7 @@ metadata add ``embodiment``, ``room``, ``viewpoint``, ``view``, ``views``,
 
 ``bcz human-videos`` (:func:`collect_human_videos`; the command line is
 :mod:`bcz_lib.commands.human_videos`) records them resumably and in parallel,
-in the manner of ``bcz collect`` (and with its helpers): a seeded schedule of
+in the manner of ``bcz collect`` (with its helpers and worker pool, :mod:`bcz_lib.pool`): a seeded schedule of
 rollouts (task, person, room, env seed, viewpoints), one rollout
 per job, its views written atomically to ``<out>/episodes/<rollout>_v<k>.npz``
 and catalogued by the parent (``<out>/catalog.sqlite``). Training tasks go to
@@ -448,8 +448,8 @@ def schedule_videos(tasks: Sequence[str | Task], videos_per_task: int, seed: int
 # --------------------------------------------------------------------------- 6. collection (like `bcz collect`)
 def _record_one(job: tuple[RolloutSpec, list[int], dict, str]) -> tuple[int, list[str], float]:
     """Run one rollout and write its missing views (in a worker); ``(index, relpaths, cpu s)``. No catalog."""
-    from bcz_lib.collect import _shared_camera
     from bcz_lib.episodes import write_episode
+    from bcz_lib.pool import shared_camera
 
     spec, view_ids, cfg, out = job
     cpu0 = time.process_time()
@@ -457,7 +457,7 @@ def _record_one(job: tuple[RolloutSpec, list[int], dict, str]) -> tuple[int, lis
         rec = record_human_video(spec.task, seed=spec.seed, room_id=spec.room, human=spec.human,
                                  viewpoints=spec.viewpoints, image_size=cfg["image_size"],
                                  distractors=cfg["distractors"], speedup=cfg["speedup"], max_steps=cfg["max_steps"],
-                                 camera=_shared_camera(), rollout=spec.index, view_ids=view_ids)
+                                 camera=shared_camera(), rollout=spec.index, view_ids=view_ids)
         written = []
         for k, episode in zip(view_ids, rec.episodes):
             write_episode(Path(out) / spec.relpath(k), episode)
@@ -484,9 +484,9 @@ def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out:
     """
     from tqdm import tqdm
 
-    from bcz_lib.collect import (CollectArgumentsError, CollectResult, open_collection, run_jobs,
-                                 resume_status)
+    from bcz_lib.collect import CollectArgumentsError, CollectResult, open_collection, resume_status
     from bcz_lib.episodes import read_metadata
+    from bcz_lib.pool import run_jobs
     from bcz_lib.sim.env import parse_distractors
 
     resolved = [get_task(t) for t in tasks]  # unknown sentences fail here, before any work
