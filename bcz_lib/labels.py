@@ -23,6 +23,8 @@ This module is read top to bottom in chapter 3:
 3. :func:`action_targets`: the label of every state, plus the 10-step
    open-loop trajectory the policy also predicts (§5.3), with masks;
    :func:`labels_for_episode` does 1 and 3 for a recorded episode.
+4. :func:`normalize_actions`: labels in the policy's units, the controller's
+   per-step limits (:data:`ACTION_SCALE`, chapter 4).
 
 Chapter 3's exercises grade a reader's function against these references
 (:mod:`bcz_lib.exercises.ch3`).
@@ -491,3 +493,18 @@ def commanded_closure(actions: np.ndarray, states: int) -> np.ndarray:
     if closure.size == 0:
         return np.zeros(states)
     return np.clip(np.r_[closure[:1], closure], 0.0, 1.0)
+
+
+# --------------------------------------------------------------------------- 4. the policy's units
+#: The policy predicts actions in units of the controller's per-step limits (5 cm, 0.25 rad):
+#: adaptive state differences are a few centimetres, so in metres their Huber loss (~1e-4)
+#: would vanish beside the gripper's log loss (~0.5) even with App. D's weights 100 / 10 / 0.5,
+#: and the shared torso would learn almost nothing about where to move. Targets are divided
+#: by this scale (:func:`normalize_actions`, in the training loader), predictions multiplied
+#: back (:func:`bcz_lib.policy.to_actions`); the gripper closure is left as it is.
+ACTION_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25, 0.25, 1.0], np.float32)
+
+
+def normalize_actions(actions: np.ndarray) -> np.ndarray:
+    """Actions ``(..., 7)`` in metres / radians -> the policy's units (:data:`ACTION_SCALE`)."""
+    return (np.asarray(actions, np.float32) / ACTION_SCALE).astype(np.float32)

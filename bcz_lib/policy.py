@@ -97,6 +97,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from bcz_lib.augment import AugmentConfig, augment_batch, to_float_chw
+from bcz_lib.labels import ACTION_SCALE, normalize_actions  # noqa: F401  (the policy's units, re-exported)
 
 #: Output size of each action head per trajectory step, in action order.
 ACTION_PARTS: dict[str, int] = {"xyz": 3, "axis_angle": 3, "gripper": 1}
@@ -354,20 +355,6 @@ class Policy(nn.Module):
         """
         emb = None if embedding is None else np.asarray(embedding, dtype=np.float32)[None]
         return self.predict(np.asarray(image)[None], emb)[0, 0].astype(np.float32)
-
-
-#: The policy predicts actions in units of the controller's per-step limits (5 cm, 0.25 rad):
-#: adaptive state differences are a few centimetres, so in metres their Huber loss (~1e-4)
-#: would vanish beside the gripper's log loss (~0.5) even with App. D's weights 100 / 10 / 0.5,
-#: and the shared torso would learn almost nothing about where to move. Targets are divided
-#: by this scale (:func:`normalize_actions`, in the training loader), predictions multiplied
-#: back (:func:`to_actions`); the gripper closure is left as it is.
-ACTION_SCALE = np.array([0.05, 0.05, 0.05, 0.25, 0.25, 0.25, 1.0], np.float32)
-
-
-def normalize_actions(actions: np.ndarray) -> np.ndarray:
-    """Actions ``(..., 7)`` in metres / radians -> the policy's units (:data:`ACTION_SCALE`)."""
-    return (np.asarray(actions, np.float32) / ACTION_SCALE).astype(np.float32)
 
 
 def to_actions(outputs: dict[str, torch.Tensor]) -> torch.Tensor:
