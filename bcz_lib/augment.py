@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -103,6 +104,17 @@ def resize(images: torch.Tensor, size: int) -> torch.Tensor:
     if images.shape[-2:] == (size, size):
         return images
     return F.interpolate(images, size=(size, size), mode="bilinear", align_corners=False, antialias=True)
+
+
+def resize_frames(images: np.ndarray, size: int) -> np.ndarray:
+    """uint8 ``(F, H, W, 3)`` -> uint8 ``(F, size, size, 3)``, antialiased bilinear (no-op at the same size).
+
+    What the training sets store (:mod:`bcz_lib.dataset`, chapter 6's videos): frames at the model's size.
+    """
+    if images.shape[1:3] == (size, size):
+        return images
+    x = resize(to_float_chw(torch.from_numpy(np.ascontiguousarray(images))), size)
+    return (x.mul_(255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous().numpy())
 
 
 def crop(images: torch.Tensor, size: int, top: torch.Tensor, left: torch.Tensor) -> torch.Tensor:

@@ -57,8 +57,8 @@ from typing import Any, Iterator, Literal, Sequence
 import numpy as np
 import torch
 
-from bcz_lib.policy import normalize_actions
-from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode
+from bcz_lib.augment import resize_frames
+from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode, normalize_actions
 from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
 
 #: How to make demonstrations when a query finds none (said in every "no data" error).
@@ -176,16 +176,6 @@ def first_per_task(rows: list[dict[str, Any]], per_task: int, source: str = "the
 
 
 # --------------------------------------------------------------------------- 2. the training set
-def _resize_frames(images: np.ndarray, size: int) -> np.ndarray:
-    """uint8 ``(F, H, W, 3)`` -> uint8 ``(F, size, size, 3)``, antialiased bilinear (no-op at the same size)."""
-    if images.shape[1:3] == (size, size):
-        return images
-    from bcz_lib.augment import resize, to_float_chw
-
-    x = resize(to_float_chw(torch.from_numpy(np.ascontiguousarray(images))), size)
-    return (x.mul_(255).round_().clamp_(0, 255).to(torch.uint8).permute(0, 2, 3, 1).contiguous().numpy())
-
-
 @dataclass
 class TrainingSet:
     """Labelled states of selected demonstrations, in memory (chapter 3; paper §5.2, App. C).
@@ -275,7 +265,7 @@ class TrainingSet:
             images = episode.images[kept]
             sides.append(int(images.shape[1]))
             if image_size is not None:
-                images = _resize_frames(images, int(image_size))
+                images = resize_frames(images, int(image_size))
             if images_all is None:
                 images_all = np.empty((capacity, *images.shape[1:]), np.uint8)
             elif images.shape[1:] != images_all.shape[1:]:
@@ -439,7 +429,7 @@ class Loader:
         self.dataset = dataset
         self.images = torch.from_numpy(dataset.images)  # shared memory, uint8 (F, H, W, 3)
         self.image_index = torch.from_numpy(dataset.image_index)
-        # targets in the policy's units (per-step limits), see policy.ACTION_SCALE
+        # targets in the policy's units (per-step limits), see labels.ACTION_SCALE
         self.targets = torch.from_numpy(normalize_actions(dataset.trajectory))
         self.masks = torch.from_numpy(dataset.mask)
         self.task_slot = torch.from_numpy(dataset.task_slot)

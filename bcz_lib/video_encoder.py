@@ -70,7 +70,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from bcz_lib.augment import AugmentConfig, crop, photometric, resize, to_float_chw
+from bcz_lib.augment import AugmentConfig, crop, photometric, resize, resize_frames, to_float_chw
 from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.language import EMBEDDING_DIM
 from bcz_lib.policy import BLOCKS_PER_STAGE, FiLMBlock
@@ -386,7 +386,6 @@ class VideoSet:
         from tqdm import tqdm
 
         from bcz_lib.catalog import Catalog
-        from bcz_lib.dataset import _resize_frames
         from bcz_lib.episodes import read_episode
         from bcz_lib.tasks import get_task
 
@@ -413,7 +412,7 @@ class VideoSet:
                 frames = ep.images
                 if max_frames is not None and len(frames) > max_frames:
                     frames = frames[subsample_indices(len(frames), max_frames)]
-                out.videos.append(_resize_frames(np.ascontiguousarray(frames), int(frame_size)))
+                out.videos.append(resize_frames(np.ascontiguousarray(frames), int(frame_size)))
                 out.tasks.append(r["task"])
                 out.kinds.append(r["kind"])
                 out.ids.append(int(r["id"]))
@@ -667,7 +666,7 @@ class VideoTrainer:
         if config.uses_bc:
             if states is None:
                 raise ValueError(f"loss={config.loss!r} needs the robot demos' labelled states (states=TrainingSet)")
-            from bcz_lib.policy import normalize_actions
+            from bcz_lib.labels import normalize_actions
 
             self.states = states
             self.policy = Policy(PolicyConfig(width=config.policy_width, image_size=config.image_size,
