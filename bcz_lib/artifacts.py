@@ -8,11 +8,10 @@ command that regenerates it, instead of fetching anything from the network.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
-from bcz_lib.runs import repo_relative, repo_root  # noqa: F401  (re-exported: reproduce and tests read them here)
+from bcz_lib.runs import data_dir, repo_relative, repo_root  # noqa: F401  (re-exported: chapters and tests read them here)
 
 #: Which command regenerates which part of ``data/`` (longest prefix wins).
 REGENERATE: dict[str, str] = {
@@ -24,19 +23,18 @@ class MissingArtifactError(FileNotFoundError):
     """A file under ``data/`` is missing; the message names how to regenerate it."""
 
 
-def data_dir() -> Path:
-    """The ``data/`` folder; ``BCZ_DATA`` overrides it (tests use a temp dir)."""
-    override = os.environ.get("BCZ_DATA")
-    return Path(override) if override else repo_root() / "data"
-
-
 def regenerate_command(relative: str) -> str:
-    """The command that writes ``data/<relative>``: its ``bcz reproduce`` stage when one writes it."""
+    """The command that writes ``data/<relative>``: its ``bcz reproduce`` stage, or for an archived file
+    (:data:`bcz_lib.pipeline.ARCHIVED`) the ``git checkout`` of the commit that shipped it."""
+    from bcz_lib.pipeline import ARCHIVED, producers
     from bcz_lib.reproduce import STAGES
 
-    for stage in STAGES:
-        if f"data/{relative}" in stage.outputs:
-            return f"bcz reproduce --stage {stage.name}"
+    path = f"data/{relative}"
+    stage = producers(STAGES).get(path)
+    if stage is not None:
+        return f"bcz reproduce --stage {stage.name}"
+    if path in ARCHIVED:
+        return f"git checkout {ARCHIVED[path]} -- {path}"
     best = max((p for p in REGENERATE if relative.startswith(p)), key=len)
     return REGENERATE[best]
 

@@ -9,11 +9,17 @@ run). Intermediate data (demonstrations, training runs) goes to ``runs/``,
 which is not shipped; what the chapters load goes to ``data/``.
 
     bcz reproduce --list              # the stages and what each writes
+    bcz reproduce --list --json       # the graph: every stage's commands, inputs and outputs
     bcz reproduce --stage train-21-language
     bcz reproduce                     # every stage whose outputs are missing
 
-This module declares the stages (:data:`STAGES`); the command line that lists
-and runs them is :mod:`bcz_lib.commands.reproduce`.
+This module declares the stages (:data:`STAGES`): each names its command
+lines, the files they read that other stages make (``inputs``: a catalog, a
+policy, task vectors) and the files it writes (``outputs``, and ``leaves`` in
+``runs/`` that later stages read). The order, the refusal of a stage whose
+inputs are missing and the archive of files no stage makes are
+:mod:`bcz_lib.pipeline`'s; the command line that lists and runs them is
+:mod:`bcz_lib.commands.reproduce`.
 """
 
 from __future__ import annotations
@@ -21,10 +27,10 @@ from __future__ import annotations
 import json
 import shlex
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
-from bcz_lib.artifacts import data_dir, repo_relative, repo_root
+from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
+from bcz_lib.runs import data_dir, repo_relative, repo_root
 
 RUNS = "runs"
 DEMOS_21 = f"{RUNS}/demos21x80"
@@ -51,18 +57,6 @@ SINGLE_SCENE_SEED = 7  # the fixed scene of the single-task ablation (App. B)
 SINGLE_STEPS = 3000
 SINGLE_COLLECTIONS = (("fixed", 200), ("random", 1000))  # (scenes, episodes collected)
 SINGLE_ARMS = (("fixed", 40), ("fixed", 200), ("random", 40), ("random", 200), ("random", 1000))  # (scenes, demos)
-
-
-@dataclass(frozen=True)
-class Stage:
-    """One step of the pipeline: a ``bcz`` command line and the files it leaves."""
-
-    name: str
-    describe: str
-    outputs: tuple[str, ...]  # repo-relative paths
-    commands: Callable[[], list[tuple[str, ...]]]  # the argv of each ``bcz`` sub-command, in order
-    after: Callable[[], None] | None = None  # e.g. export a trained checkpoint into data/
-    minutes: int = 0  # measured on the book's 2-core machine
 
 
 def _label_flags(fixed_n: int | None) -> tuple[str, ...]:
@@ -306,6 +300,45 @@ def _video_eval_argv(which: str) -> tuple[str, ...]:
             "--no-progress", "--out", f"data/results/ch6_{'heldout_4-5' if heldout else '21task'}_video.json")
 
 
+# --------------------------------------------------------------------------- what stages read of each other
+def _catalog(folder: str) -> str:
+    """The catalog of a collection folder (what ``--catalog`` reads)."""
+    return f"{folder}/catalog.sqlite"
+
+
+def _encoder_file(loss: str, mode: str) -> str:
+    """The encoder a ``train-video-*`` stage leaves in its run folder."""
+    return f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}/encoder.safetensors"
+
+
+LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table", "move the arm in a circular motion",
+              "knock the eraser over")
+LIVE_RUN = f"{RUNS}/ch5_dagger_live"
+ONE_TASK = "place the bottle in the ceramic bowl"
+ONE_RUN = f"{RUNS}/ch5_dagger1"
+ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and the session's budget
+
+
+def _iteration_checkpoint(k: int) -> str:
+    """The policy HG-DAgger iteration ``k`` of ``dagger-8`` deploys: the shipped one (k = 1) or iteration k - 1's."""
+    return shipped_checkpoint("language") if k == 1 else f"{DAGGER_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+
+
+def _live_checkpoint(k: int) -> str:
+    """The same for the live run (``dagger-live``)."""
+    return shipped_checkpoint("language") if k == 1 else f"{LIVE_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+
+
+def _ablation_checkpoint(arm: str) -> str:
+    """Chapter 5's equal-data arms on the 8-task subset: expert demos alone, or HG-DAgger's final policy."""
+    return f"{RUNS}/ch5_expert8/policy.safetensors" if arm == "expert" else f"{DAGGER_RUN}/final/policy.safetensors"
+
+
+def _one_checkpoint(arm: str) -> str:
+    """The same arms on the paper's one task."""
+    return f"{RUNS}/ch5_expert1/policy.safetensors" if arm == "expert" else f"{ONE_RUN}/final/policy.safetensors"
+
+
 def _video_stages() -> tuple[Stage, ...]:
     return (
         Stage("human-videos", f"human videos of all 128 tasks, {HUMAN_VIDEOS_PER_TASK} each (a floating hand, 5x "
@@ -316,23 +349,29 @@ def _video_stages() -> tuple[Stage, ...]:
                 (f"data/results/ch6_encoder_{_encoder_name(loss, mode)}.json",
                  *((VIDEO_ENCODER,) if loss == "bcz" else ())),
                 lambda loss=loss, mode=mode: [_encoder_argv(loss, mode)], after=_ship_encoder_run(loss, mode),
+                inputs=(_catalog(DEMOS_100), _catalog(HUMAN)), leaves=(_encoder_file(loss, mode),),
                 minutes=25 if loss != "language" else 18)
           for loss, mode in VIDEO_ARMS),
         Stage("vectors-video", "task vectors of the shipped encoder: the mean of 10 human videos per task, for "
                                "training tasks, held-out tasks and (App. F) held-out videos of training tasks",
               tuple(_vectors(w) for w in ("train", "heldout", "val")),
-              lambda: [_vectors_argv(VIDEO_ENCODER, w) for w in ("train", "heldout", "val")], minutes=2),
+              lambda: [_vectors_argv(VIDEO_ENCODER, w) for w in ("train", "heldout", "val")],
+              inputs=(VIDEO_ENCODER, _catalog(HUMAN)), minutes=2),
         Stage("vectors-tecnet", "the contrastive encoder's mean embeddings of held-out videos of training tasks "
                                 "(App. F's comparison)", (_vectors("tecnet_val"),),
-              lambda: [_vectors_argv(f"{RUNS}/ch6_encoder_tecnet/encoder.safetensors", "tecnet_val")], minutes=1),
+              lambda: [_vectors_argv(_encoder_file("tecnet", "task"), "tecnet_val")],
+              inputs=(_encoder_file("tecnet", "task"), _catalog(HUMAN)), minutes=1),
         Stage("train-21-video", f"the video-conditioned policy: chapter 4's 21-task recipe ({TRAIN_STEPS_21} steps) "
                                 "on frozen video task vectors", (VIDEO_POLICY,),
-              lambda: [_video_policy_argv()], after=_ship(_video_policy_argv, VIDEO_POLICY), minutes=40),
+              lambda: [_video_policy_argv()], after=_ship(_video_policy_argv, VIDEO_POLICY),
+              inputs=(_catalog(DEMOS_21), _vectors("train")), minutes=40),
         Stage("eval-21-video", "that policy on the 21 tasks, 10 episodes each, conditioned on video task vectors",
-              ("data/results/ch6_21task_video.json",), lambda: [_video_eval_argv("21")], minutes=5),
+              ("data/results/ch6_21task_video.json",), lambda: [_video_eval_argv("21")],
+              inputs=(VIDEO_POLICY, _vectors("train")), minutes=5),
         Stage("eval-21-video-heldout", "that policy on the 28 held-out tasks, 4-5 distractors (the paper's video "
                                        "column), conditioned on held-out videos",
-              ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")], minutes=14),
+              ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")],
+              inputs=(VIDEO_POLICY, _vectors("heldout")), minutes=14),
     )
 
 
@@ -343,7 +382,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("labels-retrace", "chapter 3's retrace check: 42 of those demos replayed from their labels, per labelling",
           ("data/results/ch3_label_retrace.json",),
           lambda: [("bench", "labels", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--episodes", "42",
-                    "--out", "data/results/ch3_label_retrace.json")], minutes=2),
+                    "--out", "data/results/ch3_label_retrace.json")],
+            inputs=(_catalog(DEMOS_21),), minutes=2),
     Stage("oracle", "chapter 3's closed-loop label check: the oracle executed one App. C label per step, 40 "
                     "episodes on each of three pick tasks",
           ("data/results/ch3_oracle.json",),
@@ -371,10 +411,12 @@ STAGES: tuple[Stage, ...] = (
           lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--iterations", "4", "--beta-decay", "0.5",
                     "--threads", "1", "--out", "data/results/ch4_bench_learn_fixed_beta_decay.json")], minutes=25),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
-            (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c), minutes=30)
+            (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c),
+            inputs=(_catalog(DEMOS_21),), minutes=30)
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}", f"closed-loop success of the shipped {c} policy on the 21 tasks, 10 episodes each",
-            (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)], minutes=5)
+            (f"data/results/ch4_21task_{c}.json",), lambda c=c: [_eval_argv(c)],
+            inputs=(shipped_checkpoint(c),), minutes=5)
       for c in ("language", "onehot")),
     Stage("demos-21x200", f"chapter 4's attempt 7: {DEMOS_PER_TASK_21_MORE} expert demonstrations per task of the "
                           "21-task family, otherwise as demos-21",
@@ -382,12 +424,14 @@ STAGES: tuple[Stage, ...] = (
           minutes=16),
     *(Stage(f"train-21-{c}-x200", f"attempt 7: the {c} recipe on those demos, {TRAIN_STEPS_21_MORE} steps",
             (f"{_attempt7_run(c)}/policy.safetensors",), lambda c=c: [_attempt7_argv(c)],
+            inputs=(_catalog(DEMOS_21_MORE),),
             minutes=106)  # measured: 105 and 107 min with the two arms side by side on the 2 cores
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}-x200", "that policy on the 21 tasks, chapter 4's protocol",
             (f"data/results/{ATTEMPT_7}_{c}.json",),
             lambda c=c: [_eval_argv(c, f"{_attempt7_run(c)}/policy.safetensors",
-                                    f"data/results/{ATTEMPT_7}_{c}.json")], minutes=5)
+                                    f"data/results/{ATTEMPT_7}_{c}.json")],
+                                    inputs=(f"{_attempt7_run(c)}/policy.safetensors",), minutes=5)
       for c in ("language", "onehot")),
     Stage("demos-21x400", f"chapter 4's attempt 8: {DEMOS_PER_TASK_21_MOST} expert demonstrations per task of the "
                           "21-task family, otherwise as demos-21",
@@ -397,56 +441,70 @@ STAGES: tuple[Stage, ...] = (
                                   f"{TRAIN_STEPS_21_WARM} more steps (needs train-21-{c}-x200); shipped",
             (attempt8_checkpoint(c),), lambda c=c: [_attempt8_argv(c)],
             after=_ship(lambda c=c: _attempt8_argv(c), attempt8_checkpoint(c)),
+            inputs=(_catalog(DEMOS_21_MOST), f"{_attempt7_run(c)}/policy.safetensors"),
             minutes=93)  # measured: 93 min each with the two arms side by side on the 2 cores
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}-x400", "that shipped policy on the 21 tasks, chapter 4's protocol",
             (f"data/results/{ATTEMPT_8}_{c}.json",),
-            lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}.json")], minutes=5)
+            lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}.json")],
+            inputs=(attempt8_checkpoint(c),), minutes=5)
       for c in ("language", "onehot")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],
-          after=lambda: _ship_iterations(DAGGER_RUN, "ch5_dagger_8task.json", _dagger_argv()), minutes=50),
+          after=lambda: _ship_iterations(DAGGER_RUN, "ch5_dagger_8task.json", _dagger_argv()),
+          inputs=(_catalog(DEMOS_21), shipped_checkpoint("language")), leaves=(*map(_iteration_checkpoint, range(2, DAGGER_ITERATIONS + 1)), _ablation_checkpoint("hgdagger")), minutes=50),
     Stage("dagger-live", "chapter 5's live metric: 3 HG-DAgger iterations on the four tasks the shipped policy "
                          "sometimes does alone (knocking over, pushing, the arm circle)",
           ("data/results/ch5_dagger_live.json",), lambda: [_dagger_live_argv()],
-          after=lambda: _ship_iterations(LIVE_RUN, "ch5_dagger_live.json", _dagger_live_argv()), minutes=25),
+          after=lambda: _ship_iterations(LIVE_RUN, "ch5_dagger_live.json", _dagger_live_argv()),
+          inputs=(_catalog(DEMOS_21), shipped_checkpoint("language")), leaves=tuple(map(_live_checkpoint, (2, 3))), minutes=25),
     *(Stage(f"eval-5-live-iteration-{k}", f"chapter 5: the policy deployed in live-run iteration {k}, evaluated "
                                            "autonomously on its four tasks",
-            (f"data/results/ch5_live_iteration{k}.json",), lambda k=k: [_live_eval_argv(k)], minutes=2)
+            (f"data/results/ch5_live_iteration{k}.json",), lambda k=k: [_live_eval_argv(k)],
+            inputs=(_live_checkpoint(k),), minutes=2)
       for k in (1, 2, 3)),
     Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
                             "the 8-task subset, the same recipe from scratch",
-          (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()], minutes=16),
+          (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()],
+          inputs=(_catalog(DEMOS_21),), minutes=16),
     *(Stage(f"eval-5-iteration-{k}", f"chapter 5: the policy deployed in HG-DAgger iteration {k}, evaluated "
                                       "autonomously on the 8-task subset (the live metric's success axis)",
-            (f"data/results/ch5_iteration{k}_8task.json",), lambda k=k: [_iteration_eval_argv(k)], minutes=3)
+            (f"data/results/ch5_iteration{k}_8task.json",), lambda k=k: [_iteration_eval_argv(k)],
+            inputs=(_iteration_checkpoint(k),), minutes=3)
       for k in range(1, DAGGER_ITERATIONS + 1)),
     *(Stage(f"eval-5-{arm}", f"chapter 5: the {arm} arm on the 8-task subset, 10 episodes each",
-            (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)], minutes=3)
+            (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)],
+            inputs=(_ablation_checkpoint(arm),), minutes=3)
       for arm in ("expert", "hgdagger")),
     Stage("dagger-1", "chapter 5: the equal-data ablation on the paper's one task, 4 short HG-DAgger iterations "
                       f"from {DAGGER_EXPERT_EPISODES} expert demos, then a policy from scratch",
           ("data/results/ch5_dagger_1task.json",), lambda: [_dagger_one_argv()],
-          after=lambda: _ship_iterations(ONE_RUN, "ch5_dagger_1task.json", _dagger_one_argv()), minutes=15),
+          after=lambda: _ship_iterations(ONE_RUN, "ch5_dagger_1task.json", _dagger_one_argv()),
+          inputs=(_catalog(DEMOS_21), shipped_checkpoint("language")), leaves=(_one_checkpoint("hgdagger"),), minutes=15),
     Stage("train-5-expert-1", f"chapter 5: the one-task expert arm, {2 * DAGGER_EXPERT_EPISODES} demos, the same recipe",
-          (f"{RUNS}/ch5_expert1/policy.safetensors",), lambda: [_expert_one_argv()], minutes=8),
+          (f"{RUNS}/ch5_expert1/policy.safetensors",), lambda: [_expert_one_argv()],
+          inputs=(_catalog(DEMOS_21),), minutes=8),
     *(Stage(f"eval-5-{arm}-1", f"chapter 5: the one-task {arm} arm, 20 episodes",
-            (f"data/results/ch5_ablation_{arm}_1task.json",), lambda arm=arm: [_one_eval_argv(arm)], minutes=1)
+            (f"data/results/ch5_ablation_{arm}_1task.json",), lambda arm=arm: [_one_eval_argv(arm)],
+            inputs=(_one_checkpoint(arm),), minutes=1)
       for arm in ("expert", "hgdagger")),
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
           minutes=15),  # estimated from demos-21's 4.5 episodes/s
     *(Stage(f"train-100-{c}", f"the {c}-conditioned policy on all 100 training tasks ({TRAIN_STEPS_100} steps)",
-            (shipped_checkpoint(c, 7),), lambda c=c: [_train_argv(c, 7)], after=_export(c, 7), minutes=55)
+            (shipped_checkpoint(c, 7),), lambda c=c: [_train_argv(c, 7)], after=_export(c, 7),
+            inputs=(_catalog(DEMOS_100),), minutes=55)
       for c in ("language", "onehot")),
     *(Stage(f"eval-100-heldout-{d}", f"chapter 7: the 100-task language policy on the 28 held-out tasks, {d} "
                                      "distractor(s), 10 episodes each",
             (f"data/results/ch7_heldout_{d}.json",), lambda d=d: [_eval_100_argv("language", "heldout", d)],
+            inputs=(shipped_checkpoint("language", 7),),
             minutes=8)
       for d in ("1", "4-5")),
     *(Stage(f"eval-100-paraphrase-{w}", f"chapter 7: held-out tasks, 1 distractor, commands reworded ({w})",
             (f"data/results/ch7_paraphrase_{w}.json",), lambda w=w: [_eval_100_argv("language", "heldout", "1", w)],
+            inputs=(shipped_checkpoint("language", 7),),
             minutes=8)
       for w in ("close", "far")),
     Stage("eval-21-heldout-1", "chapter 7's attempt 2: chapter 4's 21-task language policy on the 28 held-out tasks, "
@@ -454,9 +512,11 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch7_attempt2_21task_heldout_1.json",),
           lambda: [("eval", "--checkpoint", shipped_checkpoint("language"), "--heldout", "--episodes", "10",
                     "--distractors", "1", "--seed", "0", "--conditioning", "language", "--n-envs", "4",
-                    "--no-progress", "--out", "data/results/ch7_attempt2_21task_heldout_1.json")], minutes=8),
+                    "--no-progress", "--out", "data/results/ch7_attempt2_21task_heldout_1.json")],
+            inputs=(shipped_checkpoint("language"),), minutes=8),
     *(Stage(f"eval-100-train-{c}", f"chapter 7: the 100-task {c} policy on the 21 family-1 training tasks",
-            (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")], minutes=6)
+            (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")],
+            inputs=(shipped_checkpoint(c, 7),), minutes=6)
       for c in ("language", "onehot")),
     *(Stage(f"demos-single-{scenes}", f"the ablations' single task, {n} demos, 1 distractor, "
                                       f"{'one fixed scene' if scenes == 'fixed' else 'randomised scenes'}",
@@ -466,6 +526,7 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"train-single-{scenes}-{n}", f"single-task policy on the first {n} {scenes}-scene demos "
                                           f"({SINGLE_STEPS} steps, one-hot)",
             (f"{_single_run(scenes, n)}/policy.safetensors",), lambda scenes=scenes, n=n: [_single_train_argv(scenes, n)],
+            inputs=(_catalog(_single_demos(scenes)),),
             minutes=10)
       for scenes, n in SINGLE_ARMS),
     *(Stage(f"eval-single-{scenes}-{n}{'-fixed' if fixed else ''}",
@@ -473,39 +534,47 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/{_single_result(scenes, n, fixed)}.json",),
             lambda scenes=scenes, n=n, fixed=fixed: [_single_eval_argv(f"{_single_run(scenes, n)}/policy.safetensors",
                                                                        _single_result(scenes, n, fixed), fixed)],
+            inputs=(f"{_single_run(scenes, n)}/policy.safetensors",),
             minutes=1)
       for scenes, n in SINGLE_ARMS for fixed in ((False, True) if scenes == "fixed" else (False,))),
     *(Stage(f"train-single-random-200-n{k}", f"chapter 3's label ablation: the random-200 arm with fixed N = {k} "
                                              "labels, the same recipe",
             (f"{_single_run('random', 200, k)}/policy.safetensors",),
-            lambda k=k: [_single_train_argv("random", 200, k)], minutes=10)
+            lambda k=k: [_single_train_argv("random", 200, k)],
+            inputs=(_catalog(_single_demos("random")),), minutes=10)
       for k in (1, 3)),
     *(Stage(f"eval-single-random-200-n{k}", f"that policy on the single task, 20 episodes, 1 distractor",
             (f"data/results/ch3_labels_single_n{k}.json",),
             lambda k=k: [_single_eval_argv(f"{_single_run('random', 200, k)}/policy.safetensors",
-                                           f"ch3_labels_single_n{k}", False)], minutes=1)
+                                           f"ch3_labels_single_n{k}", False)],
+                                           inputs=(f"{_single_run('random', 200, k)}/policy.safetensors",), minutes=1)
       for k in (1, 3)),
     Stage("train-21-onehot-n1", f"chapter 3's label ablation on the family: the one-hot 21-task recipe "
                                 f"({TRAIN_STEPS_21} steps) with N = 1 labels",
-          (N1_CHECKPOINT,), lambda: [_train_argv("onehot", 4, 1)], after=_export("onehot", 4, 1, N1_CHECKPOINT), minutes=35),
+          (N1_CHECKPOINT,), lambda: [_train_argv("onehot", 4, 1)], after=_export("onehot", 4, 1, N1_CHECKPOINT),
+          inputs=(_catalog(DEMOS_21),), minutes=35),
     Stage("eval-21-onehot-n1", "that policy on the 21 tasks, 10 episodes each (chapter 4's protocol)",
           ("data/results/ch3_labels_21task_onehot_n1.json",),
-          lambda: [_eval_argv("onehot", N1_CHECKPOINT, "data/results/ch3_labels_21task_onehot_n1.json")], minutes=5),
+          lambda: [_eval_argv("onehot", N1_CHECKPOINT, "data/results/ch3_labels_21task_onehot_n1.json")],
+          inputs=(N1_CHECKPOINT,), minutes=5),
     Stage("eval-single-multi-onehot-n1", "that policy on the single task, 20 episodes, 1 distractor, random scenes "
                                          "(the paper's 'no adaptive state-diff' row)",
           ("data/results/ch3_labels_single_multitask_onehot_n1.json",),
-          lambda: [_single_eval_argv(N1_CHECKPOINT, "ch3_labels_single_multitask_onehot_n1", False)], minutes=1),
+          lambda: [_single_eval_argv(N1_CHECKPOINT, "ch3_labels_single_multitask_onehot_n1", False)],
+          inputs=(N1_CHECKPOINT,), minutes=1),
     *(Stage(f"train-21-onehot-{arm}", f"chapter 3's label ablation on the family, {what}: the one-hot 21-task "
                                       f"recipe ({TRAIN_STEPS_21} steps)",
             (f"{_ablation_run(arm)}/policy.safetensors",),
-            lambda arm=arm: [_train_argv("onehot", 4, _ARM_N[arm], _ablation_run(arm))], minutes=35)
+            lambda arm=arm: [_train_argv("onehot", 4, _ARM_N[arm], _ablation_run(arm))],
+            inputs=(_catalog(DEMOS_21),), minutes=35)
       for arm, what in (("n3", "the larger fixed N = 3"),
                         ("adaptive", "the adaptive arm retrained on the current labels (N varies alone)"))),
     *(Stage(f"eval-{where}-onehot-{arm}", f"that policy on {what}",
             (f"data/results/{name}_{arm}.json",), lambda where=where, name=name, arm=arm: [
                 _eval_argv("onehot", f"{_ablation_run(arm)}/policy.safetensors", f"data/results/{name}_{arm}.json")
                 if where == "21" else
-                _single_eval_argv(f"{_ablation_run(arm)}/policy.safetensors", f"{name}_{arm}", False)], minutes=5)
+                _single_eval_argv(f"{_ablation_run(arm)}/policy.safetensors", f"{name}_{arm}", False)],
+                inputs=(f"{_ablation_run(arm)}/policy.safetensors",), minutes=5)
       for arm in ("n3", "adaptive")
       for where, what, name in (("21", "the 21 tasks, 10 episodes each", "ch3_labels_21task_onehot"),
                                 ("single-multi", "the single task, 20 episodes, 1 distractor",
@@ -514,12 +583,14 @@ STAGES: tuple[Stage, ...] = (
                                            "1 distractor, random scenes",
             (f"data/results/ch4_single_multitask{tag}_{c}.json",),
             lambda c=c, tag=tag: [_single_eval_argv(shipped_checkpoint(c, 7 if tag else 4),
-                                                    f"ch4_single_multitask{tag}_{c}", False, c)], minutes=1)
+                                                    f"ch4_single_multitask{tag}_{c}", False, c)],
+                                                    inputs=(shipped_checkpoint(c, 7 if tag else 4),), minutes=1)
       for tag, tasks in (("", "21-task"), ("100", "100-task")) for c in ("language", "onehot")),
     *(Stage(f"eval-single-multi-{c}-x400", f"chapter 4's attempt-8 {c} policy (400 demos per task) on the single "
                                           "task, 20 episodes, 1 distractor, random scenes",
             (f"data/results/ch4_single_multitask_400demos_{c}.json",),
             lambda c=c: [_single_eval_argv(attempt8_checkpoint(c), f"ch4_single_multitask_400demos_{c}", False, c)],
+            inputs=(attempt8_checkpoint(c),),
             minutes=1)
       for c in ("language", "onehot")),
     *_video_stages(),
@@ -539,9 +610,6 @@ def _dagger_argv() -> tuple[str, ...]:
             "--out", DAGGER_RUN, "--no-progress")
 
 
-LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table", "move the arm in a circular motion",
-              "knock the eraser over")
-LIVE_RUN = f"{RUNS}/ch5_dagger_live"
 
 
 def _dagger_live_argv() -> tuple[str, ...]:
@@ -551,15 +619,11 @@ def _dagger_live_argv() -> tuple[str, ...]:
 
 
 def _live_eval_argv(k: int) -> tuple[str, ...]:
-    checkpoint = shipped_checkpoint("language") if k == 1 else f"{LIVE_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
-    return ("eval", "--checkpoint", checkpoint, "--tasks", *LIVE_TASKS, "--episodes", "10", "--distractors", "1-5",
+    return ("eval", "--checkpoint", _live_checkpoint(k), "--tasks", *LIVE_TASKS, "--episodes", "10", "--distractors", "1-5",
             "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
             f"data/results/ch5_live_iteration{k}.json")
 
 
-ONE_TASK = "place the bottle in the ceramic bowl"
-ONE_RUN = f"{RUNS}/ch5_dagger1"
-ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and the session's budget
 
 
 def _dagger_one_argv() -> tuple[str, ...]:
@@ -577,8 +641,7 @@ def _expert_one_argv() -> tuple[str, ...]:
 
 
 def _one_eval_argv(arm: str) -> tuple[str, ...]:
-    checkpoint = f"{RUNS}/ch5_expert1/policy.safetensors" if arm == "expert" else f"{ONE_RUN}/final/policy.safetensors"
-    return ("eval", "--checkpoint", checkpoint, "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1-5",
+    return ("eval", "--checkpoint", _one_checkpoint(arm), "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1-5",
             "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
             f"data/results/ch5_ablation_{arm}_1task.json")
 
@@ -606,14 +669,12 @@ def _eight_task_eval_argv(checkpoint: str, out: str) -> tuple[str, ...]:
 
 
 def _ablation_eval_argv(arm: str) -> tuple[str, ...]:
-    checkpoint = f"{RUNS}/ch5_expert8/policy.safetensors" if arm == "expert" else f"{DAGGER_RUN}/final/policy.safetensors"
-    return _eight_task_eval_argv(checkpoint, f"data/results/ch5_ablation_{arm}_8task.json")
+    return _eight_task_eval_argv(_ablation_checkpoint(arm), f"data/results/ch5_ablation_{arm}_8task.json")
 
 
 def _iteration_eval_argv(k: int) -> tuple[str, ...]:
     """Iteration ``k`` deploys the shipped policy (k = 1) or the one iteration ``k - 1`` trained."""
-    checkpoint = shipped_checkpoint("language") if k == 1 else f"{DAGGER_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
-    return _eight_task_eval_argv(checkpoint, f"data/results/ch5_iteration{k}_8task.json")
+    return _eight_task_eval_argv(_iteration_checkpoint(k), f"data/results/ch5_iteration{k}_8task.json")
 
 
 def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None) -> tuple[str, ...]:
@@ -625,8 +686,3 @@ def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: 
             "--distractors", distractors, "--seed", "0", "--conditioning", conditioning, "--n-envs", "4",
             *(("--paraphrase", paraphrase) if paraphrase else ()), "--no-progress", "--out",
             f"data/results/{name}.json")
-
-
-def done(stage: Stage) -> bool:
-    """True when every output of ``stage`` exists."""
-    return all((repo_root() / path).exists() for path in stage.outputs)

@@ -3,9 +3,9 @@
 Every number the book shows comes from a file that says what produced it. This
 module is that convention, written once:
 
-1. :func:`repo_root` and :func:`repo_relative` -- the checkout, and paths into
-   its ``runs/`` or ``data/`` rewritten relative to it (a shipped file names no
-   machine).
+1. :func:`repo_root`, :func:`data_dir` and :func:`repo_relative` -- the
+   checkout, its ``data/`` folder, and paths into its ``runs/`` or ``data/``
+   rewritten relative to it (a shipped file names no machine).
 2. :func:`git_commit` -- ``(commit, dirty)`` of the checkout.
 3. :func:`command_line` -- the ``bcz ...`` command that is running
    (:func:`bcz_lib.commands.main` declares it with :func:`invocation`).
@@ -42,6 +42,12 @@ _invocation: list[str] | None = None  # the argv of the `bcz` command running in
 def repo_root() -> Path:
     """The repository root (the folder holding ``bcz_lib/`` and ``data/``)."""
     return Path(__file__).resolve().parent.parent
+
+
+def data_dir() -> Path:
+    """The ``data/`` folder the book ships; ``BCZ_DATA`` overrides it (tests use a temp dir)."""
+    override = os.environ.get("BCZ_DATA")
+    return Path(override) if override else repo_root() / "data"
 
 
 def repo_relative(value: Any) -> Any:

@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from bcz_lib import artifacts, commands, reproduce
+import argparse
+import json
+import subprocess
+
+import pytest
+
+from bcz_lib import artifacts, commands, pipeline, reproduce
 
 
 def test_list_names_every_stage_and_output(capsys):
@@ -98,3 +104,85 @@ def test_attempt_8_continues_attempt_7_on_twice_its_demos():
         assert float(warm["--lr"]) < 1e-3 and warm["--out"] != before["--out"]
     collect = _flags(reproduce._demos_argv(reproduce.DEMOS_PER_TASK_21_MOST, reproduce.DEMOS_21_MOST))
     assert collect["--episodes-per-task"] == "400" and collect["--seed"] == "0"
+
+
+# --------------------------------------------------------------------------- the pipeline as data (issue 22, item 6)
+READS = ("--catalog", "--checkpoint", "--policy", "--init-from", "--task-vectors", "--encoder", "--robot-catalog",
+         "--human-catalog")  # the flags of `bcz` commands that name a file another stage makes
+
+
+def _stage(name, inputs=(), outputs=(), leaves=()):
+    return pipeline.Stage(name, name, tuple(outputs), lambda: [], inputs=tuple(inputs), leaves=tuple(leaves))
+
+
+def test_the_order_puts_every_stage_after_the_stages_that_make_its_inputs():
+    made = pipeline.producers(reproduce.STAGES)  # (raises if two stages make one file)
+    for stages in (reproduce.STAGES, tuple(reversed(reproduce.STAGES))):  # whatever the declaration order
+        ordered = pipeline.order(stages)
+        assert sorted(s.name for s in ordered) == sorted(s.name for s in reproduce.STAGES)
+        position = {s.name: i for i, s in enumerate(ordered)}
+        for stage in ordered:
+            for path in stage.inputs:
+                assert path in made, f"{stage.name} reads {path}, which no stage makes"
+                assert position[made[path].name] < position[stage.name], (stage.name, path)
+    a, b, c = _stage("a", outputs=["x"]), _stage("b", inputs=["x"], outputs=["y"]), _stage("c", inputs=["y"])
+    assert [s.name for s in pipeline.order([c, b, a])] == ["a", "b", "c"]
+    with pytest.raises(pipeline.PipelineError, match="cycle"):
+        pipeline.order([_stage("p", inputs=["q.out"], outputs=["p.out"]), _stage("q", inputs=["p.out"], outputs=["q.out"])])
+    with pytest.raises(pipeline.PipelineError, match="two stages"):
+        pipeline.producers([_stage("p", outputs=["x"]), _stage("q", leaves=["x"])])
+
+
+def test_every_file_a_command_reads_is_a_declared_input():
+    for stage in reproduce.STAGES:
+        read = set()
+        for argv in stage.commands():
+            for flag, value in zip(argv, argv[1:]):
+                if flag in READS:
+                    read.add(value if value.endswith((".sqlite", ".safetensors", ".npz")) else f"{value}/catalog.sqlite")
+        assert read == set(stage.inputs), stage.name
+
+
+def test_every_data_file_has_a_stage_or_an_archive_entry():
+    made = pipeline.producers(reproduce.STAGES)
+    root = artifacts.repo_root()
+    shipped = {p.relative_to(root).as_posix() for p in (root / "data").rglob("*")
+               if p.is_file() and not any(part.startswith(".") for part in p.relative_to(root).parts)}
+    orphans = sorted(shipped - set(made) - set(pipeline.ARCHIVED) - set(pipeline.NOTES))
+    assert not orphans, f"files in data/ with no stage and no archive entry: {orphans}"
+    for path, commit in pipeline.ARCHIVED.items():
+        assert path in shipped and path not in made, path
+        log = subprocess.run(["git", "log", "--format=%h", "--abbrev=7", "--", path], cwd=root, capture_output=True,
+                             text=True)
+        if log.returncode == 0 and log.stdout.strip():  # (a checkout without history cannot say)
+            assert commit in log.stdout.split(), f"{path}: commit {commit} did not write it"
+        assert artifacts.regenerate_command(path.removeprefix("data/")) == f"git checkout {commit} -- {path}"
+
+
+def test_a_stage_whose_inputs_are_missing_is_refused_naming_the_stage_that_makes_them(monkeypatch):
+    assert pipeline.blocked([_stage("b", inputs=["x"])], [_stage("a", outputs=["x"]), _stage("b", inputs=["x"])],
+                            present=lambda path: False) == ["[b] needs x; it is made by stage a "
+                                                            "(`bcz reproduce --stage a` first)"]
+    a, b = _stage("a", outputs=["x"]), _stage("b", inputs=["x"])
+    assert pipeline.blocked([a, b], [a, b], present=lambda path: False) == []  # a runs first and makes x
+    from bcz_lib.commands import reproduce as command
+
+    monkeypatch.setattr(pipeline, "exists", lambda path: False)  # a checkout with nothing in runs/ or data/
+    monkeypatch.setattr(command, "run_stage", lambda *a, **k: pytest.fail("a refused stage ran"))
+    args = argparse.Namespace(list=False, json=False, stage=["eval-5-hgdagger"], force=False)
+    with pytest.raises(SystemExit, match=r"needs runs/ch5_dagger8/final/policy.safetensors; it is made by stage "
+                                         r"dagger-8"):
+        command.main(args)
+
+
+def test_list_json_prints_the_graph(capsys):
+    assert commands.main(["reproduce", "--list", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    by_name = {s["name"]: s for s in doc["stages"]}
+    assert [s["name"] for s in doc["stages"]] == [s.name for s in pipeline.order(reproduce.STAGES)]
+    for stage in reproduce.STAGES:
+        row = by_name[stage.name]
+        assert row["inputs"] == list(stage.inputs) and row["outputs"] == list(stage.outputs)
+        assert all(command.startswith("bcz ") for command in row["commands"])
+    assert by_name["eval-5-hgdagger"]["needs"] == ["dagger-8"]
+    assert doc["archived"] == pipeline.ARCHIVED
