@@ -3,7 +3,10 @@
 Each ``bcz`` subcommand is one module of ``bcz_lib.commands`` with ``arguments``
 and ``main``; each chapter's exercise graders are one module of
 ``bcz_lib.exercises``; and no topic module imports either, so the paper's
-logic never depends on its command line or its exercises.
+logic never depends on its command line or its exercises. Below them, the
+library is in layers (:data:`LAYERS`: sim, tasks/success, experts/teleop,
+episodes/catalog/collect, labels/dataset, conditioning/policy/train,
+evaluate/dagger/video) and no module imports one above it, nor in a loop.
 """
 
 from __future__ import annotations
@@ -54,6 +57,68 @@ def test_no_topic_module_imports_the_commands_or_the_exercises():
             continue
         offenders += [f"{module} imports {name}" for name in sorted(_imported(path)) if name.startswith(TOP)]
     assert not offenders, offenders
+
+
+#: The library's layers, bottom first (issue 22): a module imports only modules of its own layer or below, at
+#: the top or inside a function. ``sim.env`` is the simulator with a task and its detector, so it sits above
+#: ``tasks`` and ``success``, which read the rest of ``sim``.
+LAYERS: tuple[tuple[str, ...], ...] = (
+    ("runs", "modes", "info", "paper", "stats", "operators", "language", "augment", "camera_projection",
+     "episodes", "pipeline", "viewer"),  # the ground: provenance, settings, formats, images
+    ("sim", "sim.state", "sim.objects", "sim.variation", "sim.scene", "sim.controller", "sim.motion", "sim.render"),
+    ("tasks", "success"),
+    ("sim.env",),
+    ("experts", "experts.base", "experts.contact", "experts.pick", "teleop"),
+    ("catalog", "pool", "collect", "human_videos"),
+    ("labels", "dataset", "replay", "oracle"),
+    ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
+    ("evaluate", "dagger", "video_encoder", "view", "single_task", "reproduce", "artifacts", "browse"),
+    ("commands", "exercises"),  # and the book on top
+)
+
+
+def _layer_of(module: str) -> int | None:
+    """The layer of ``bcz_lib.<module>`` (a module of ``commands`` or ``exercises`` is in its package's)."""
+    short = module.removeprefix("bcz_lib.")
+    for k, layer in enumerate(LAYERS):
+        if short in layer or short.split(".")[0] in ("commands", "exercises") and short.split(".")[0] in layer:
+            return k
+    return None
+
+
+def _library_imports() -> dict[str, set[str]]:
+    """Every ``bcz_lib`` module and the ``bcz_lib`` modules it imports (the package itself left out)."""
+    modules = {".".join(p.relative_to(LIB.parent).with_suffix("").parts).removesuffix(".__init__"): p
+               for p in sorted(LIB.rglob("*.py"))}
+    return {m: {n for n in _imported(p) if n in modules and n not in (m, "bcz_lib")} for m, p in modules.items()
+            if m != "bcz_lib"}
+
+
+def test_no_module_imports_one_above_it():
+    graph = _library_imports()
+    unplaced = sorted(m for m in graph if _layer_of(m) is None)
+    assert not unplaced, f"place these modules in a layer of LAYERS: {unplaced}"
+    upward = [f"{m} (layer {_layer_of(m)}) imports {n} (layer {_layer_of(n)})" for m, names in sorted(graph.items())
+              for n in sorted(names) if _layer_of(n) > _layer_of(m)]
+    assert not upward, upward
+
+
+def test_no_import_loop():
+    graph = _library_imports()
+    state: dict[str, str] = {}
+
+    def visit(module: str, path: tuple[str, ...]) -> None:
+        state[module] = "open"
+        for name in sorted(graph[module]):
+            if state.get(name) == "open":
+                raise AssertionError("import loop: " + " -> ".join(path[path.index(name):] + (name,)))
+            if name not in state:
+                visit(name, path + (name,))
+        state[module] = "closed"
+
+    for module in sorted(graph):
+        if module not in state:
+            visit(module, (module,))
 
 
 def test_browse_screenshots_use_the_browser_tests_driver():
