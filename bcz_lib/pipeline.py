@@ -60,6 +60,9 @@ ARCHIVED: dict[str, str] = {
     "data/results/ch4_attempts/4_binary_gripper_onehot.json": "c9c0995",
     "data/results/ch4_attempts/5_commanded_pose_adaptive_language.json": "3c2eba0",
     "data/results/ch4_attempts/6_commanded_pose_n1_language.json": "3c2eba0",
+    # the pixel arms before the fixed arm's training episodes started jittered as its test episodes do
+    "data/results/ch4_bench_learn_pixels.json": "3b1f406",
+    "data/results/ch4_bench_learn_fixed_beta_decay.json": "c071661",
     "data/results/ch6_attempts/encoder_bcz_attempt1.json": "2739c18",
     "data/results/diagnostics/single_task_cup_onehot_4k.json": "21597fc",
     "data/results/experts_4-5.json": "9f83c0d",

@@ -400,16 +400,12 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch4_bench_learn_state_seed2.json",),
           lambda: [("bench", "learn", "--seed", "2", "--arms", "state", "--threads", "1",
                     "--out", "data/results/ch4_bench_learn_state_seed2.json")], minutes=10),
-    Stage("bench-learn-pixels", "App. B's single-task check, pixel arms: the FiLM ResNet on 72 px head-camera "
-                                "images, one layout (fixed) and random layouts, otherwise as bench-learn-state",
-          ("data/results/ch4_bench_learn_pixels.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed,random", "--threads", "1", "--iterations", "4",
-                    "--out", "data/results/ch4_bench_learn_pixels.json")], minutes=45),
-    Stage("bench-learn-fixed-beta-decay", "bench-learn-pixels' fixed arm with the oracle's share of DAgger steps "
-                                          "halved every round (0.5, 0.25, 0.125, 0.0625): an A/B row of chapter 4",
-          ("data/results/ch4_bench_learn_fixed_beta_decay.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--iterations", "4", "--beta-decay", "0.5",
-                    "--threads", "1", "--out", "data/results/ch4_bench_learn_fixed_beta_decay.json")], minutes=25),
+    Stage("bench-learn-fixed", "App. B's single-task check, fixed scene: the FiLM ResNet on 72 px head-camera "
+                               "images, every episode on one layout from a jittered arm start, otherwise as "
+                               "bench-learn-state (chapter 4)",
+          ("data/results/ch4_bench_learn_fixed.json",),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--threads", "1",
+                    "--out", "data/results/ch4_bench_learn_fixed.json")], minutes=35),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [_train_argv(c)], after=_export(c),
             inputs=(_catalog(DEMOS_21),), minutes=30)
