@@ -7,7 +7,7 @@ way: a seeded schedule of jobs (one episode, or one recording), run by
 alone writes the catalog as each job finishes. This module is that pool, used
 by :func:`bcz_lib.collect.collect` (``bcz collect``),
 :func:`bcz_lib.human_videos.collect_human_videos` (``bcz human-videos``) and
-:func:`bcz_lib.dagger.collect_iteration` (HG-DAgger's rollouts):
+:func:`bcz_lib.shared_autonomy.collect_iteration` (HG-DAgger's rollouts):
 
 * :func:`run_jobs`: run ``worker(job)`` for every job, in-process for one
   worker or in a pool of spawned processes, and hand each result to the parent's

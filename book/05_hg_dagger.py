@@ -53,10 +53,11 @@ from dataclasses import asdict
 import matplotlib.pyplot as plt
 import numpy as np
 
-from bcz_lib import artifacts, conditioning, dagger, modes, paper, policy, teleop
+from bcz_lib import artifacts, conditioning, gate, live_metric, modes, paper, policy, shared_autonomy, teleop
 from bcz_lib.exercises import ch5 as exercises
 from bcz_lib.sim.env import make_env
 from bcz_lib.stats import format_rate
+from bcz_lib.supervisor import Supervisor
 
 SIZES = modes.sizes()
 policy.set_threads(1)
@@ -73,7 +74,7 @@ print("mode:", modes.mode())
 # The thresholds:
 
 # %%
-print(json.dumps(asdict(dagger.DEFAULT_RULE), indent=1))
+print(json.dumps(asdict(gate.DEFAULT_RULE), indent=1))
 
 # %% [markdown]
 # ## One shared-autonomy episode
@@ -87,8 +88,9 @@ TASK = "place the bottle in the ceramic bowl"
 embedding = conditioning.embedding_table([TASK], "language")[0]
 env = make_env(TASK, distractors=1, seed=5, image_size=loaded.config.image_size)
 session = teleop.TeleopSession(env, operator="supervisor", kind="hgdagger")
-supervisor = dagger.Supervisor(TASK, operator="ada", seed=5)
-outcome = dagger.run_shared_autonomy(session, dagger.policy_function(loaded, embedding), supervisor, seed=5)
+supervisor = Supervisor(TASK, operator="ada", seed=5)
+outcome = shared_autonomy.run_shared_autonomy(session, shared_autonomy.policy_function(loaded, embedding), supervisor,
+                                              seed=5)
 episode = session.last.episode
 print(f"success {outcome.success}, {outcome.interventions} take-over(s), {outcome.intervention_steps} of "
       f"{outcome.length} steps by the supervisor; {outcome.notes() or 'no take-overs'}")
@@ -107,7 +109,8 @@ plt.show()
 # the policy drive, takes over for a few steps to lift the arm, and hands back.
 
 # %%
-you = teleop.TeleopSession(env, operator="you", kind="hgdagger", policy=dagger.policy_function(loaded, embedding))
+you = teleop.TeleopSession(env, operator="you", kind="hgdagger",
+                           policy=shared_autonomy.policy_function(loaded, embedding))
 you.reset(seed=9)
 teleop.teleop_widgets(you)
 
@@ -197,7 +200,7 @@ def cells(run, stem):
 
 points = {"8-task run": cells(doc, "ch5_iteration{k}_8task"), "live run": cells(live, "ch5_live_iteration{k}")}
 everything = np.vstack(list(points.values()))
-r_all = dagger.intervention_success_correlation(everything[:, 0], everything[:, 1])
+r_all = live_metric.intervention_success_correlation(everything[:, 0], everything[:, 1])
 plt.figure(figsize=(5, 3.6))
 for name, xy in points.items():
     plt.scatter(xy[:, 0], 100 * xy[:, 1], alpha=0.6, label=f"{name} ({len(xy)} cells)")
@@ -208,7 +211,7 @@ plt.legend(fontsize=7)
 plt.show()
 live_xy = points["live run"]
 print(f"r over all cells: {r_all:.2f}; over the live run's {len(live_xy)}: "
-      f"{dagger.intervention_success_correlation(live_xy[:, 0], live_xy[:, 1]):.2f}")
+      f"{live_metric.intervention_success_correlation(live_xy[:, 0], live_xy[:, 1]):.2f}")
 for r in live["iterations"]:
     ev = artifacts.load_result(f"ch5_live_iteration{r['iteration']}")
     print(f"live run, iteration {r['iteration']}: {r['intervention_rate']:.2f} interventions/episode, success alone "
@@ -280,7 +283,7 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 # ## Exercises
 #
 # **Exercise 5.1 — a gating rule.** Write `my_gate(recent)`: `recent` is the list of the
-# last few `dagger.Situation`s the supervisor saw (the newest last). Return True when the
+# last few `gate.Situation`s the supervisor saw (the newest last). Return True when the
 # supervisor should take over. The check replays recorded situations whose truth is known.
 
 # %%

@@ -72,7 +72,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("catalog", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
-    ("evaluate", "dagger", "video_encoder", "view", "single_task", "reproduce", "artifacts", "browse"),
+    ("evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger", "video_encoder",
+     "view", "single_task", "reproduce", "artifacts", "browse"),
     ("commands", "exercises"),  # and the book on top
 )
 

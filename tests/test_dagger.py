@@ -18,17 +18,18 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import torch  # noqa: E402
 
-from bcz_lib import dagger  # noqa: E402
+from bcz_lib import aggregate, dagger, gate, live_metric, shared_autonomy  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.commands import main  # noqa: E402
 from bcz_lib.conditioning import embedding_table  # noqa: E402
-from bcz_lib.dagger import GatingRule, Situation, Supervisor  # noqa: E402
 from bcz_lib.episodes import count_interventions, read_episode  # noqa: E402
 from bcz_lib.exercises import ch5  # noqa: E402
+from bcz_lib.gate import GatingRule, Situation  # noqa: E402
 from bcz_lib.policy import Policy, PolicyConfig, load_policy, save_policy, set_threads  # noqa: E402
 from bcz_lib.runs import PROVENANCE  # noqa: E402
 from bcz_lib.sim.env import make_env  # noqa: E402
+from bcz_lib.supervisor import Supervisor  # noqa: E402
 from bcz_lib.teleop import TeleopSession  # noqa: E402
 
 EASY = "knock the bottle over"
@@ -56,48 +57,48 @@ def tiny_policy(tmp_path_factory):
 # --------------------------------------------------------------------------- 1. the gating rule
 def test_step_judgements():
     rule = GatingRule()
-    assert not dagger.off_course(sit(policy=(0.02, 0.01, 0)))  # 27 deg: on course
-    assert dagger.off_course(sit(policy=(-0.02, 0.01, 0)))  # 153 deg
-    assert not dagger.off_course(sit(policy=(-0.02, 0, 0), plan=(0.002, 0, 0)))  # the plan barely moves: not judged
-    assert not dagger.off_course(sit(policy=(-0.0005, 0, 0)))  # the policy barely moves: (b)'s business
-    assert dagger.stalled(sit(moved=0.0005)) and not dagger.stalled(sit(moved=0.01))
-    assert not dagger.stalled(sit(moved=float("nan")))  # the first step: nothing moved yet
-    assert dagger.wrong_grip(sit(pg=0.0, eg=1.0)) and not dagger.wrong_grip(sit(pg=0.9, eg=1.0))
-    assert dagger.imminent_failure(sit(dropped=True)) == "dropped"
-    assert dagger.imminent_failure(sit(out_of_reach=True)) == "out-of-reach"
-    assert dagger.step_fault(sit(), rule) is None
-    assert dagger.angle_deg(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])) == pytest.approx(90.0)
+    assert not gate.off_course(sit(policy=(0.02, 0.01, 0)))  # 27 deg: on course
+    assert gate.off_course(sit(policy=(-0.02, 0.01, 0)))  # 153 deg
+    assert not gate.off_course(sit(policy=(-0.02, 0, 0), plan=(0.002, 0, 0)))  # the plan barely moves: not judged
+    assert not gate.off_course(sit(policy=(-0.0005, 0, 0)))  # the policy barely moves: (b)'s business
+    assert gate.stalled(sit(moved=0.0005)) and not gate.stalled(sit(moved=0.01))
+    assert not gate.stalled(sit(moved=float("nan")))  # the first step: nothing moved yet
+    assert gate.wrong_grip(sit(pg=0.0, eg=1.0)) and not gate.wrong_grip(sit(pg=0.9, eg=1.0))
+    assert gate.imminent_failure(sit(dropped=True)) == "dropped"
+    assert gate.imminent_failure(sit(out_of_reach=True)) == "out-of-reach"
+    assert gate.step_fault(sit(), rule) is None
+    assert gate.angle_deg(np.array([1.0, 0, 0]), np.array([0, 1.0, 0])) == pytest.approx(90.0)
 
 
 def test_patience_and_immediate_take_over():
     away = sit(policy=(-0.03, 0, 0))
     good = sit()
     rule = GatingRule(patience=3)
-    assert not dagger.should_intervene([away, away], rule)
-    assert dagger.should_intervene([away, away, away], rule)
-    assert dagger.intervention_reason([away, away, away], rule) == "off-course"
-    assert not dagger.should_intervene([away, away, good], rule)
-    assert dagger.intervention_reason([good, sit(dropped=True)], rule) == "dropped"  # no patience for a drop
+    assert not gate.should_intervene([away, away], rule)
+    assert gate.should_intervene([away, away, away], rule)
+    assert gate.intervention_reason([away, away, away], rule) == "off-course"
+    assert not gate.should_intervene([away, away, good], rule)
+    assert gate.intervention_reason([good, sit(dropped=True)], rule) == "dropped"  # no patience for a drop
     mixed = [away, sit(moved=0.0), sit(pg=0.0, eg=1.0, policy=(0, 0, 0), plan=(0, 0, 0))]
-    assert dagger.should_intervene(mixed, rule)  # wrong steps of different kinds add up
-    assert not dagger.should_intervene([])
+    assert gate.should_intervene(mixed, rule)  # wrong steps of different kinds add up
+    assert not gate.should_intervene([])
 
 
 def test_hand_back_rule_and_trust_backoff():
     rule = GatingRule(hand_back_after=10, max_control=60, trust_backoff=2.0)
-    assert not dagger.should_hand_back(5, "approach", "descend", rule)  # too early
-    assert not dagger.should_hand_back(12, "approach", "approach", rule)  # no sub-goal reached yet
-    assert dagger.should_hand_back(12, "approach", "descend", rule)
-    assert dagger.should_hand_back(60, "approach", "approach", rule)  # max_control
-    assert not dagger.should_hand_back(12, "approach", "descend", rule, takeover=2)  # the 2nd holds 20 steps
-    assert dagger.should_hand_back(20, "approach", "descend", rule, takeover=2)
+    assert not gate.should_hand_back(5, "approach", "descend", rule)  # too early
+    assert not gate.should_hand_back(12, "approach", "approach", rule)  # no sub-goal reached yet
+    assert gate.should_hand_back(12, "approach", "descend", rule)
+    assert gate.should_hand_back(60, "approach", "approach", rule)  # max_control
+    assert not gate.should_hand_back(12, "approach", "descend", rule, takeover=2)  # the 2nd holds 20 steps
+    assert gate.should_hand_back(20, "approach", "descend", rule, takeover=2)
     with pytest.raises(ValueError):
         GatingRule(hand_back_after=10, max_control=5)
 
 
 def test_the_reference_rule_gets_every_recorded_case_right():
     for situations, failing in ch5.gating_cases():
-        assert dagger.should_intervene(situations) == failing, situations[-1].note
+        assert gate.should_intervene(situations) == failing, situations[-1].note
 
 
 # --------------------------------------------------------------------------- 2. the supervisor
@@ -123,13 +124,13 @@ def test_experts_take_over_from_mid_episode_states():
 
 def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path):
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
+    policy = shared_autonomy.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     cat = Catalog(tmp_path / "data")
     outcomes = []
     for seed in (0, 1):
         env = make_env(EASY, distractors=1, seed=seed, image_size=32)
         session = TeleopSession(env, cat, operator="ben", kind="hgdagger")
-        outcomes.append(dagger.run_shared_autonomy(session, policy, Supervisor(EASY, "ben", seed), seed=seed))
+        outcomes.append(shared_autonomy.run_shared_autonomy(session, policy, Supervisor(EASY, "ben", seed), seed=seed))
         env.close()
     assert any(o.success for o in outcomes), "the supervisor should finish an easy task at least sometimes"
     for o in outcomes:
@@ -142,7 +143,7 @@ def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path)
         row = cat.get(o.episode_id)
         assert row["kind"] == "hgdagger" and row["interventions"] == o.interventions
         assert bool(row["success"]) == o.success
-    s = dagger.summarize([(o.success, o.interventions) for o in outcomes])
+    s = live_metric.summarize([(o.success, o.interventions) for o in outcomes])
     assert s.intervention_rate == pytest.approx(np.mean([o.interventions for o in outcomes]))
     assert s.autonomous_success == 0.0 and s.episodes == 2
     cat.close()
@@ -150,7 +151,7 @@ def test_shared_autonomy_rollout_with_an_untrained_policy(tiny_policy, tmp_path)
 
 def test_a_custom_gate_drives_the_supervisor(tiny_policy, tmp_path):
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
+    policy = shared_autonomy.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     seen = []
 
     def never(recent):
@@ -158,35 +159,36 @@ def test_a_custom_gate_drives_the_supervisor(tiny_policy, tmp_path):
         return False
 
     env = make_env(EASY, distractors=1, seed=0, image_size=32, max_steps=8)
-    out = dagger.run_shared_autonomy(TeleopSession(env, kind="hgdagger"), policy,
-                                     Supervisor(EASY, "ben", 0, gate=never), seed=0)
+    out = shared_autonomy.run_shared_autonomy(TeleopSession(env, kind="hgdagger"), policy,
+                                              Supervisor(EASY, "ben", 0, gate=never), seed=0)
     env.close()
     assert out.interventions == 0 and out.intervention_steps == 0 and seen == list(range(1, 9))
     env = make_env(EASY, distractors=1, seed=0, image_size=32, max_steps=8)
-    out = dagger.run_shared_autonomy(TeleopSession(env, kind="hgdagger"), policy,
-                                     Supervisor(EASY, "ben", 0, gate=lambda recent: len(recent) == 2), seed=0)
+    out = shared_autonomy.run_shared_autonomy(
+        TeleopSession(env, kind="hgdagger"), policy, Supervisor(EASY, "ben", 0, gate=lambda recent: len(recent) == 2),
+        seed=0)
     env.close()
     assert out.takeovers[0].step == 1 and out.takeovers[0].reason == "gate" and out.interventions == 1
 
 
 def test_summary_numbers():
-    s = dagger.summarize([(True, 0), (True, 2), (False, 1), (True, 0)], ["stalled", "off-course", "stalled"])
+    s = live_metric.summarize([(True, 0), (True, 2), (False, 1), (True, 0)], ["stalled", "off-course", "stalled"])
     assert s.intervention_rate == pytest.approx(0.75) and s.interventions == 3
     assert s.autonomous_success == pytest.approx(0.5) and s.autonomous_success_std == pytest.approx(0.25)
     assert s.success == pytest.approx(0.75) and s.takeover_reasons == {"off-course": 1, "stalled": 2}
     with pytest.raises(ValueError):
-        dagger.summarize([])
+        live_metric.summarize([])
 
 
 def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_policy, tmp_path):
     from bcz_lib.dataset import TrainingSet
 
     loaded = load_policy(tiny_policy)
-    policy = dagger.policy_function(loaded, embedding_table([EASY], "onehot")[0])
+    policy = shared_autonomy.policy_function(loaded, embedding_table([EASY], "onehot")[0])
     cat = Catalog(tmp_path / "data")
     env = make_env(EASY, distractors=1, seed=0, image_size=32)
-    out = dagger.run_shared_autonomy(TeleopSession(env, cat, operator="ben", kind="hgdagger"), policy,
-                                     Supervisor(EASY, "ben", 0), seed=0)
+    out = shared_autonomy.run_shared_autonomy(TeleopSession(env, cat, operator="ben", kind="hgdagger"), policy,
+                                              Supervisor(EASY, "ben", 0), seed=0)
     env.close()
     cat.close()
     episode = read_episode(out.path)
@@ -234,19 +236,19 @@ def test_one_iteration_end_to_end_then_skipped(stand_in_catalog, tiny_policy, tm
     again = dagger.run_dagger(cfg, progress=False)
     assert again.skipped == [1] and again.iterations == doc["iterations"]
     # other arguments in the same folder are refused
-    with pytest.raises(dagger.DaggerError, match="other arguments"):
+    with pytest.raises(aggregate.DaggerError, match="other arguments"):
         dagger.run_dagger(dagger.DaggerConfig(**{**cfg.__dict__, "episodes": 3}), progress=False)
 
 
 def test_an_interrupted_collection_resumes_without_duplicates(stand_in_catalog, tiny_policy, tmp_path):
     dataset = tmp_path / "dataset"
-    dagger.prepare_dataset(stand_in_catalog, dataset, [EASY], expert_episodes=2)
+    aggregate.prepare_dataset(stand_in_catalog, dataset, [EASY], expert_episodes=2)
     kw = dict(seed=1, distractors=1, image_size=32, max_steps=8, progress=False)
-    first = dagger.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
+    first = shared_autonomy.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
     assert first.collected == 2 and first.already == 0
     with sqlite3.connect(dataset / "catalog.sqlite") as db:  # the parent died before cataloguing one file
         db.execute("DELETE FROM episodes WHERE kind = 'hgdagger' AND path LIKE '%000001.npz'")
-    again = dagger.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
+    again = shared_autonomy.collect_iteration(dataset, 1, [EASY], 2, tiny_policy, **kw)
     assert again.collected == 0 and again.already == 2
     with Catalog(dataset) as cat:
         assert cat.query("SELECT COUNT(*) FROM episodes WHERE kind = 'hgdagger'")[0][0] == 2
@@ -275,17 +277,17 @@ def test_fine_tuning_needs_the_same_architecture(stand_in_catalog, tiny_policy, 
 
 # --------------------------------------------------------------------------- 4. the live metric
 def test_intervention_success_correlation():
-    assert dagger.intervention_success_correlation([3, 2, 1, 0.5], [0.1, 0.2, 0.4, 0.5]) < -0.9
-    assert dagger.intervention_success_correlation([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
+    assert live_metric.intervention_success_correlation([3, 2, 1, 0.5], [0.1, 0.2, 0.4, 0.5]) < -0.9
+    assert live_metric.intervention_success_correlation([1, 2, 3], [1, 2, 3]) == pytest.approx(1.0)
     with pytest.raises(ValueError, match="at least 3"):
-        dagger.intervention_success_correlation([1, 2], [0.5, 0.4])
+        live_metric.intervention_success_correlation([1, 2], [0.5, 0.4])
     with pytest.raises(ValueError, match="constant"):
-        dagger.intervention_success_correlation([1, 2, 3], [0.2, 0.2, 0.2])
-    rates, success = dagger.iteration_points({"iterations": [{"intervention_rate": 2, "autonomous_success": 0.1}]})
+        live_metric.intervention_success_correlation([1, 2, 3], [0.2, 0.2, 0.2])
+    rates, success = live_metric.iteration_points({"iterations": [{"intervention_rate": 2, "autonomous_success": 0.1}]})
     assert rates == [2.0] and success == [0.1]
     doc = {"iterations": [{"per_task": {"a": {"intervention_rate": 1, "autonomous_success": 0.5},
                                         "b": {"intervention_rate": 3, "autonomous_success": 0.0}}}]}
-    assert dagger.iteration_points(doc, per_task=True) == ([1.0, 3.0], [0.5, 0.0])
+    assert live_metric.iteration_points(doc, per_task=True) == ([1.0, 3.0], [0.5, 0.0])
 
 
 # --------------------------------------------------------------------------- 5. bcz dagger's errors
@@ -307,7 +309,7 @@ def test_cli_errors(stand_in_catalog, tiny_policy, tmp_path, capsys):
     assert main(base + ["--tasks", EASY, "--policy", str(tiny_policy), "--episodes", "0"]) == 2
     assert "--episodes" in capsys.readouterr().err
     assert not (tmp_path / "r3").exists()
-    assert dagger.resolve_tasks(family="8-task") and len(dagger.resolve_tasks(family="8-task")) == 8
+    assert aggregate.resolve_tasks(family="8-task") and len(aggregate.resolve_tasks(family="8-task")) == 8
 
 
 def test_cli_without_the_shipped_policy(stand_in_catalog, tmp_path, monkeypatch, capsys):
@@ -327,7 +329,7 @@ def test_cli_refuses_heldout_tasks(stand_in_catalog, tiny_policy, tmp_path, caps
 
 # --------------------------------------------------------------------------- 6. the exercises
 def test_gating_rule_exercise():
-    assert ch5.check_gating_rule(dagger.should_intervene).passed
+    assert ch5.check_gating_rule(gate.should_intervene).passed
     assert "not attempted" in ch5.check_gating_rule(stub).message
     impatient = ch5.check_gating_rule(ch5.twitchy)
     assert not impatient.passed and "Hint" in impatient.message
@@ -336,7 +338,7 @@ def test_gating_rule_exercise():
 
 
 def test_intervention_stats_exercise():
-    assert ch5.check_intervention_stats(dagger.intervention_stats).passed
+    assert ch5.check_intervention_stats(gate.intervention_stats).passed
     assert "not attempted" in ch5.check_intervention_stats(stub).message
 
     def steps_not_runs(flags, failing):
@@ -345,4 +347,4 @@ def test_intervention_stats_exercise():
     grade = ch5.check_intervention_stats(steps_not_runs)
     assert not grade.passed and "runs" in grade.message
     flags = [np.array([0, 1, 1, 0, 1], bool)]
-    assert dagger.intervention_stats(flags, [np.array([0, 1, 1, 0, 0], bool)]) == (2.0, 1)
+    assert gate.intervention_stats(flags, [np.array([0, 1, 1, 0, 0], bool)]) == (2.0, 1)

@@ -16,8 +16,8 @@ import json
 import sys
 from pathlib import Path
 
-from bcz_lib.dagger import (FAMILIES, INITS, ITERATIONS, DaggerConfig, DaggerError, catalog_defaults,
-                            open_source_catalog, resolve_tasks, run_dagger)
+from bcz_lib.aggregate import FAMILIES, DaggerError, catalog_defaults, open_source_catalog, resolve_tasks
+from bcz_lib.dagger import INITS, ITERATIONS, DaggerConfig, run_dagger
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:

@@ -3,8 +3,8 @@
 Exercise 5.1 grades a reader's ``should_intervene(recent)`` on recorded
 situations (:func:`gating_cases`) whose truth is known: was the policy
 failing? Exercise 5.2 grades a reader's ``intervention_stats(flags, failing)``
-against :func:`bcz_lib.dagger.intervention_stats` on the flags of two rules
-replayed offline (:func:`bcz_lib.dagger.replay_gate`) over synthetic recorded
+against :func:`bcz_lib.gate.intervention_stats` on the flags of two rules
+replayed offline (:func:`bcz_lib.gate.replay_gate`) over synthetic recorded
 episodes (:func:`recorded_episodes`).
 """
 
@@ -16,7 +16,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from bcz_lib.dagger import Situation, intervention_stats, replay_gate, should_intervene, step_fault
+from bcz_lib.gate import Situation, intervention_stats, replay_gate, should_intervene, step_fault
 from bcz_lib.exercises import Grade, grade
 
 
@@ -69,7 +69,7 @@ def check_gating_rule(answer: Callable[[Sequence[Situation]], bool]) -> Grade:
     """Grade a reader's ``should_intervene(recent) -> bool`` on :func:`gating_cases` (exercise 5.1).
 
     The reference is the truth of each recorded case (the library's
-    :func:`~bcz_lib.dagger.should_intervene` agrees with all of them): intervene exactly when
+    :func:`~bcz_lib.gate.should_intervene` agrees with all of them): intervene exactly when
     the policy was failing.
     """
     cases = gating_cases()

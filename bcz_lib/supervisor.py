@@ -1,0 +1,188 @@
+"""The supervisor: the scripted person at the clutch of shared autonomy (chapter 5; paper §4, App. A).
+
+The person of BC-Z's shared autonomy (§4) is a scripted supervisor here
+(:class:`Supervisor`): it senses a :class:`~bcz_lib.gate.Situation` from
+privileged simulator state (like the person watching the robot), asks the gate
+(:mod:`bcz_lib.gate`), and drives with the expert while intervening. The
+scripted experts are closed-loop planners that re-read the world every step;
+at each take-over the supervisor builds and resets a fresh expert, so it plans
+from wherever the policy left the arm and the objects (checked in the tests:
+the experts finish from mid-episode states reached by random motion). Each
+take-over is a :class:`Takeover` (when, why, how long).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from bcz_lib.gate import DEFAULT_RULE, GatingRule, Situation, imminent_failure, intervention_reason, should_hand_back
+
+if TYPE_CHECKING:
+    from bcz_lib.tasks import Task
+
+#: The reachable table (world x, y, metres): an object pushed beyond it is lost to the task.
+REACH_BOX = ((0.20, 0.85), (-0.50, 0.50))
+
+
+def plan_phase(expert: Any) -> str:
+    """The expert's current sub-goal: its state-machine phase (and grasp sub-phase, for contact experts)."""
+    phase = str(getattr(expert, "phase", ""))
+    sub = getattr(expert, "grasp_phase", None)
+    return f"{phase}/{sub}" if sub else phase
+
+
+def _in_air(world: Any, name: str) -> bool:
+    """``name`` touches the gripper and nothing else (carried)."""
+    touching = [next(iter(pair - {name}), name) for pair in world.contacts if name in pair]
+    return "gripper" in touching and all(t == "gripper" for t in touching)
+
+
+def _over_target(world: Any, task: "Task", name: str) -> bool:
+    """``name`` is above the task's target object (a release there is a placement, not a drop)."""
+    from bcz_lib.experts.pick import footprint_radius
+
+    target = world.objects.get(task.target) if task.target else None
+    if target is None:
+        return False
+    obj = world.objects[name]
+    return float(np.linalg.norm(np.asarray(obj.pos[:2]) - np.asarray(target.pos[:2]))) < footprint_radius(target)
+
+
+def out_of_reach(world: Any, task: "Task") -> bool:
+    """A task object has left :data:`REACH_BOX` or fallen below the table top."""
+    (x0, x1), (y0, y1) = REACH_BOX
+    for name in task.objects:
+        obj = world.objects.get(name)
+        if obj is None:
+            continue
+        x, y, z = (float(v) for v in obj.pos)
+        if not (x0 <= x <= x1 and y0 <= y <= y1) or z < world.table_height - 0.05:
+            return True
+    return False
+
+
+@dataclass
+class Takeover:
+    """One intervention: the step it began, why, and how many steps the expert drove."""
+
+    step: int
+    reason: str
+    steps: int = 0
+
+
+#: Situations the supervisor keeps while the policy drives (what a custom ``gate`` can look back on).
+HISTORY = 50
+
+
+class Supervisor:
+    """The scripted person at the clutch (chapter 5; §4): watches the policy, takes over by :class:`GatingRule`.
+
+    ``expert_factory(task, operator, seed)`` builds the expert that both
+    plans (every step, from the current state) and drives while intervening
+    (default :func:`bcz_lib.experts.expert_for`). ``gate(recent) -> bool``
+    replaces the take-over rule (a reader's own, chapter 5's exercise; the
+    hand-back rule stays ``rule``'s). Call :meth:`reset` after the env's
+    reset, then :meth:`step` once per 10 Hz step.
+    """
+
+    def __init__(self, task: "Task | str", operator: str = "ada", seed: int = 0, rule: GatingRule = DEFAULT_RULE,
+                 expert_factory: Callable[..., Any] | None = None,
+                 gate: Callable[[Sequence[Situation]], bool] | None = None) -> None:
+        from bcz_lib.tasks import get_task
+
+        self.task = get_task(task)
+        self.operator = operator
+        self.seed = int(seed)
+        self.rule = rule
+        if expert_factory is None:
+            from bcz_lib.experts import expert_for as expert_factory
+        self.expert_factory = expert_factory
+        self.gate = gate
+        self.expert: Any = None
+        self.recent: list[Situation] = []
+        self.takeovers: list[Takeover] = []
+        self.intervening = False
+        self.t = 0
+
+    # ---------------------------------------------------------------- episode
+    def reset(self, env: Any) -> None:
+        """A new episode (after ``env.reset``): a fresh expert plan, no take-over."""
+        self.t = 0
+        self.recent, self.takeovers, self.intervening = [], [], False
+        self._control = 0
+        self._phase_at_takeover = ""
+        self._last_grip: np.ndarray | None = None
+        self._carried = False
+        self._new_expert(env)
+
+    def _new_expert(self, env: Any) -> None:
+        """Build and reset an expert that plans from the current state (a fresh plan at every take-over)."""
+        self.expert = self.expert_factory(self.task, self.operator, self.seed + len(self.takeovers))
+        self.expert.reset(env)
+
+    # ---------------------------------------------------------------- sensing
+    def _sense(self, env: Any) -> dict[str, Any]:
+        """Privileged facts of this step: grip motion, a drop, an object out of reach."""
+        world = env.world_state()
+        grip = np.asarray(world.ee_pos, float)
+        moved = float("nan") if self._last_grip is None else float(np.linalg.norm(grip - self._last_grip))
+        self._last_grip = grip
+        name = self.task.objects[0] if self.task.objects and self.task.objects[0] in world.objects else None
+        dropped = False
+        if name is not None:
+            carried = _in_air(world, name)
+            dropped = (self._carried and not world.touching(name, "gripper") and not world.touching(name, "table")
+                       and not _over_target(world, self.task, name))
+            self._carried = carried
+        return {"moved": moved, "dropped": dropped, "out_of_reach": out_of_reach(world, self.task)}
+
+    def situation(self, policy_action: np.ndarray, plan: np.ndarray, sensed: dict[str, Any]) -> Situation:
+        """The :class:`Situation` of this step from the two commands and the sensed facts."""
+        p, e = np.asarray(policy_action, float).reshape(7), np.asarray(plan, float).reshape(7)
+        return Situation(policy_move=p[:3].copy(), expert_move=e[:3].copy(), policy_grip=float(p[6]),
+                         expert_grip=float(e[6]), moved=sensed["moved"], dropped=sensed["dropped"],
+                         out_of_reach=sensed["out_of_reach"], phase=plan_phase(self.expert))
+
+    # ---------------------------------------------------------------- deciding
+    def _reason(self) -> str | None:
+        """Why to take over now (``None``: let the policy drive), by ``gate`` or the rule."""
+        if self.gate is None:
+            return intervention_reason(self.recent, self.rule)
+        return (imminent_failure(self.recent[-1]) or "gate") if self.gate(list(self.recent)) else None
+
+    def step(self, env: Any, obs: dict, policy: Callable[[dict], np.ndarray]) -> tuple[np.ndarray, bool]:
+        """This step's action and whether it is an intervention (the clutch held).
+
+        The expert plans from the current state; while intervening its plan is
+        executed until :func:`should_hand_back`; otherwise the policy's action
+        is judged (:func:`intervention_reason`) and, on a take-over, a fresh
+        expert plans and drives from this very step.
+        """
+        sensed = self._sense(env)
+        plan = np.asarray(self.expert.act(env), np.float32)
+        self.t += 1
+        if self.intervening:
+            if not should_hand_back(self._control, self._phase_at_takeover, plan_phase(self.expert), self.rule,
+                                    len(self.takeovers)):
+                self._control += 1
+                self.takeovers[-1].steps = self._control
+                return plan, True
+            self.intervening, self.recent = False, []
+        action = np.asarray(policy(obs), np.float32).reshape(7)
+        self.recent.append(self.situation(action, plan, sensed))
+        del self.recent[:-HISTORY]
+        reason = self._reason()
+        if reason is None:
+            return action, False
+        self.takeovers.append(Takeover(self.t - 1, reason, 1))
+        self._new_expert(env)
+        self._phase_at_takeover = plan_phase(self.expert)
+        self.intervening, self._control = True, 1
+        return np.asarray(self.expert.act(env), np.float32), True
+
+
+__all__ = ["HISTORY", "REACH_BOX", "Supervisor", "Takeover", "out_of_reach", "plan_phase"]
