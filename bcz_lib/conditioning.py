@@ -12,7 +12,7 @@ into per-block scales and shifts (§5.3). The paper compares three ways to make
   (§5.2; :class:`bcz_lib.language.SentenceEncoder`, 384-d).
 * ``"video"`` -- a task vector: the L2-normalised mean video-encoder embedding
   of 10 videos of the task (App. E, ``taskToVec``). :class:`TaskVectors` holds
-  them and owns their ``.npz`` file format; :func:`bcz_lib.video_encoder.compute_task_vectors`
+  them and owns their ``.npz`` file format; :func:`bcz_lib.video_embeddings.compute_task_vectors`
   makes them (chapter 6).
 
 Read top to bottom:

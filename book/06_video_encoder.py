@@ -58,6 +58,7 @@ from IPython.display import Image, display
 
 from bcz_lib import (artifacts, browse, collect, conditioning, evaluate, human_videos, language, modes, paper, policy,
                      tasks)
+from bcz_lib import video_embeddings, video_training
 from bcz_lib import video_encoder as ve
 from bcz_lib.exercises import ch6 as exercises
 from bcz_lib.stats import format_rate, policies_differ
@@ -177,10 +178,11 @@ small_tasks = [TASK, "knock the bottle over", "pick up the ceramic cup"]
 human_videos.collect_human_videos(small_tasks, 4, WORK / "human", workers=1, image_size=64, seed=0, progress=False)
 collect.collect(small_tasks, 2, WORK / "robot_small", workers=1, distractors="1-5", image_size=64, seed=0,
                 progress=False)
-small = ve.train_video_encoder({"robot_catalog": str(WORK / "robot_small" / "catalog.sqlite"),
-                                "human_catalog": str(WORK / "human" / "catalog.sqlite"), "loss": "language",
-                                "batch_tasks": 3, "steps": 10 if modes.is_quick() else 200, "checkpoint_every": 0,
-                                "out": str(WORK / "encoder"), "threads": 1, "progress": False}, language=sentences)
+small = video_training.train_video_encoder({"robot_catalog": str(WORK / "robot_small" / "catalog.sqlite"),
+                                            "human_catalog": str(WORK / "human" / "catalog.sqlite"), "loss": "language",
+                                            "batch_tasks": 3, "steps": 10 if modes.is_quick() else 200,
+                                            "checkpoint_every": 0, "out": str(WORK / "encoder"), "threads": 1,
+                                            "progress": False}, language=sentences)
 print(f"{small.step} steps in {small.wall_s:.1f} s; loss {small.losses[0]:.3f} -> {small.losses[-1]:.3f}")
 assert np.isfinite(small.losses).all() and small.encoder_path.exists()
 
@@ -251,7 +253,7 @@ print(f"({n_val} held-out videos: at {100 * p_val:.0f}% one std of an accuracy i
 mats, vals = {}, {}
 for name, file in (("BC + contrastive (TecNet)", "tecnet_val"), ("BC + language (BC-Z)", "val")):
     vals[name] = conditioning.TaskVectors.load(artifacts.data_path(f"encoders/task_vectors_{file}.npz"))
-    mats[name], order = ve.similarity_matrix(vals[name])
+    mats[name], order = video_embeddings.similarity_matrix(vals[name])
 family = np.array([tasks.get_task(s).family == "21-task" for s in order])
 fig, axes = plt.subplots(1, 2, figsize=(12, 5))
 for ax, (name, m) in zip(axes, mats.items()):
@@ -264,11 +266,11 @@ plt.show()
 off = ~np.eye(len(order), dtype=bool)
 same = off & (family[:, None] == family[None, :])
 for name, m in mats.items():
-    near = ve.nearest_agreement(vals[name])
+    near = video_embeddings.nearest_agreement(vals[name])
     print(f"{name:<28} mean cosine within a family {m[same].mean():+.2f}, across {m[~same & off].mean():+.2f}; "
           f"a task's nearest other task shares its skill {100 * near['skill']:.0f}%, its family "
           f"{100 * near['family']:.0f}% of the time")
-near = ve.nearest_agreement(vals["BC + language (BC-Z)"], sentences)
+near = video_embeddings.nearest_agreement(vals["BC + language (BC-Z)"], sentences)
 print(f"BC-Z's mean embedding of a task's held-out videos is nearest to its own sentence for {100 * near['task']:.0f}% "
       f"of the {near['tasks']} tasks, to a sentence of its skill {100 * near['skill']:.0f}%, of its family "
       f"{100 * near['family']:.0f}%")

@@ -73,7 +73,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
     ("evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger", "video_encoder",
-     "view", "single_task", "reproduce", "artifacts", "browse"),
+     "video_training", "video_embeddings", "view", "single_task", "reproduce", "artifacts", "browse"),
     ("commands", "exercises"),  # and the book on top
 )
 

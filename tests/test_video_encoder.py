@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from bcz_lib import video_embeddings, video_training
 from bcz_lib import video_encoder as ve
 from bcz_lib.conditioning import TaskVectors, embedding_table
 from bcz_lib.exercises import ch6
@@ -135,33 +136,35 @@ def test_encoder_checkpoint_round_trip(tmp_path):
 # --------------------------------------------------------------------------- losses
 def test_cosine_loss_zero_for_identical_two_for_opposite():
     v = torch.nn.functional.normalize(torch.randn(4, 384, generator=torch.Generator().manual_seed(0)), dim=1)
-    assert float(ve.cosine_language_loss(v, v)) == pytest.approx(0.0, abs=1e-6)
-    assert float(ve.cosine_language_loss(v, -v)) == pytest.approx(2.0, abs=1e-6)
-    assert float(ve.cosine_language_loss(3 * v, v)) == pytest.approx(0.0, abs=1e-6)  # a distance of directions
+    assert float(video_training.cosine_language_loss(v, v)) == pytest.approx(0.0, abs=1e-6)
+    assert float(video_training.cosine_language_loss(v, -v)) == pytest.approx(2.0, abs=1e-6)
+    # a distance of directions
+    assert float(video_training.cosine_language_loss(3 * v, v)) == pytest.approx(0.0, abs=1e-6)
     orthogonal = torch.tensor([[1.0, 0.0]]), torch.tensor([[0.0, 1.0]])
-    assert float(ve.cosine_language_loss(*orthogonal)) == pytest.approx(1.0)
+    assert float(video_training.cosine_language_loss(*orthogonal)) == pytest.approx(1.0)
 
 
 def test_contrastive_loss():
     eye = torch.eye(3)
-    assert float(ve.contrastive_loss(eye, eye, [0, 1, 2], margin=0.5)) == 0.0  # separated by more than the margin
+    # separated by more than the margin
+    assert float(video_training.contrastive_loss(eye, eye, [0, 1, 2], margin=0.5)) == 0.0
     swapped = eye[[1, 0, 2]]
-    assert float(ve.contrastive_loss(eye, swapped, [0, 1, 2], margin=0.1)) > 0.5
+    assert float(video_training.contrastive_loss(eye, swapped, [0, 1, 2], margin=0.1)) > 0.5
     same = torch.ones(2, 4)
-    assert float(ve.contrastive_loss(same, same, [5, 5])) == 0.0  # rows of one task are never negatives
+    assert float(video_training.contrastive_loss(same, same, [5, 5])) == 0.0  # rows of one task are never negatives
 
 
 def test_sample_batch_modes():
     human, robot = np.array([0, 0, 1, 2, 2]), np.array([0, 1, 1, 2])
     rng = np.random.default_rng(0)
-    h, r = ve.sample_batch("task", human, robot, 3, 8, rng)
+    h, r = video_training.sample_batch("task", human, robot, 3, 8, rng)
     assert len(h) == len(r) == 8 and np.array_equal(human[h], robot[r])  # pairs of one task
-    h, r = ve.sample_batch("50-50", human, robot, 3, 8, rng)
+    h, r = video_training.sample_batch("50-50", human, robot, 3, 8, rng)
     assert len(h) == len(r) == 8
-    h, r = ve.sample_batch("uniform", human, robot, 3, 8, rng)
+    h, r = video_training.sample_batch("uniform", human, robot, 3, 8, rng)
     assert len(h) + len(r) == 16 and h.max(initial=0) < 5 and r.max(initial=0) < 4
     with pytest.raises(ValueError):
-        ve.VideoTrainConfig(loss="bcz", batch_mode="uniform")
+        video_training.VideoTrainConfig(loss="bcz", batch_mode="uniform")
 
 
 # --------------------------------------------------------------------------- the training step
@@ -203,15 +206,16 @@ def _language() -> dict[str, np.ndarray]:
     return out
 
 
-def _config(**kw) -> ve.VideoTrainConfig:
-    return ve.VideoTrainConfig(**{"width": 8, "frame_size": 16, "policy_width": 8, "image_size": 32, "batch_tasks": 3,
-                                  "lr": 1e-3, "progress": False, "checkpoint_every": 0, "threads": 1, **kw})
+def _config(**kw) -> video_training.VideoTrainConfig:
+    return video_training.VideoTrainConfig(**{"width": 8, "frame_size": 16, "policy_width": 8, "image_size": 32,
+                                              "batch_tasks": 3, "lr": 1e-3, "progress": False, "checkpoint_every": 0,
+                                              "threads": 1, **kw})
 
 
 @pytest.mark.parametrize("loss", ["bcz", "tecnet", "language"])
 def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
-    trainer = ve.VideoTrainer(_config(loss=loss), human, robot, _language(), _states(robot))
+    trainer = video_training.VideoTrainer(_config(loss=loss), human, robot, _language(), _states(robot))
     before = trainer.losses(0)
     assert {"bcz": {"bc", "lang_human", "lang_robot"}, "tecnet": {"bc", "contrastive"},
             "language": {"lang_human", "lang_robot"}}[loss] <= set(before)
@@ -226,14 +230,14 @@ def test_heldout_videos_are_refused_for_training():
     human = _videos("human", 1, 0)
     human.tasks[0] = "pick up apple"  # a held-out task
     with pytest.raises(ValueError, match="held-out"):
-        ve.VideoTrainer(_config(loss="language"), human, _videos("expert", 1, 1), _language())
+        video_training.VideoTrainer(_config(loss="language"), human, _videos("expert", 1, 1), _language())
 
 
 def test_train_run_writes_encoder_and_accuracy(tmp_path):
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
     val = _videos("human", 1, 5)
-    res = ve.train_video_encoder(_config(loss="bcz", steps=2, out=str(tmp_path / "run")), language=_language(),
-                                 data=(human, robot, _states(robot)), val=val)
+    res = video_training.train_video_encoder(_config(loss="bcz", steps=2, out=str(tmp_path / "run")),
+                                             language=_language(), data=(human, robot, _states(robot)), val=val)
     assert res.step == 2 and len(res.losses) == 2 and 0.0 <= res.accuracy <= 1.0
     encoder, extra = ve.load_video_encoder(res.encoder_path)
     assert extra["loss"] == "bcz" and (tmp_path / "run" / "policy.safetensors").is_file()
@@ -245,7 +249,7 @@ def test_task_vectors(tmp_path):
     torch.manual_seed(0)
     encoder = ve.VideoEncoder(TINY)
     videos = _videos("human", 3, 2)
-    vectors = ve.compute_task_vectors(encoder, videos, per_task=2, seed=0)
+    vectors = video_embeddings.compute_task_vectors(encoder, videos, per_task=2, seed=0)
     assert set(vectors) == set(TASKS) and vectors.info["videos"] == {s: 2 for s in TASKS}
     for v in vectors.values():
         assert v.shape == (384,) and np.linalg.norm(v) == pytest.approx(1.0, abs=1e-5)
@@ -263,12 +267,12 @@ def test_video_accuracy_and_similarity_matrix():
     language = _language()
     videos = _videos("human", 2, 3)
     perfect = np.stack([language[t] for t in videos.tasks])
-    res = ve.video_accuracy(perfect, videos, language)
+    res = video_embeddings.video_accuracy(perfect, videos, language)
     assert res["accuracy"] == 1.0 and res["videos"] == 6
     wrong = np.roll(perfect, 2, axis=0)  # each video now points at another task's sentence
-    assert ve.video_accuracy(wrong, videos, language)["accuracy"] == 0.0
+    assert video_embeddings.video_accuracy(wrong, videos, language)["accuracy"] == 0.0
     per_task = {t: language[t] for t in ("place towel in tray", "wipe red bowl with towel", *TASKS)}
-    m, names = ve.similarity_matrix(per_task)
+    m, names = video_embeddings.similarity_matrix(per_task)
     assert names[:3] == ["knock the eraser over", "pick up the ceramic cup", "push the eraser across the table"]
     assert names[3:] == sorted(names[3:])  # App. F: the 21-task family first, then alphabetical
     assert m.shape == (5, 5) and np.allclose(np.diag(m), 1, atol=1e-6) and np.allclose(m, m.T)
@@ -279,11 +283,11 @@ def test_nearest_agreement_tells_skill_from_family():
     language = _language()
     names = ["knock the eraser over", "knock the bottle over", "pick up the ceramic cup", "place towel in tray"]
     exact = {s: np.asarray(language[s]) for s in names}
-    assert ve.nearest_agreement(exact, language) == {"task": 1.0, "skill": 1.0, "family": 1.0, "tasks": 4}
+    assert video_embeddings.nearest_agreement(exact, language) == {"task": 1.0, "skill": 1.0, "family": 1.0, "tasks": 4}
     # the two "knock over" tasks share one vector; the cup and the towel share another (different families)
     a, b = np.eye(8)[0], np.eye(8)[1]
     grouped = dict(zip(names, (a, a + 1e-3 * b, b, b + 1e-3 * a)))
-    res = ve.nearest_agreement(grouped)
+    res = video_embeddings.nearest_agreement(grouped)
     assert res["task"] == 0.0 and res["skill"] == 0.5 and res["family"] == 0.5 and res["tasks"] == 4
 
 # --------------------------------------------------------------------------- exercises
@@ -299,7 +303,7 @@ def test_tile_grader():
 
 
 def test_cosine_loss_grader():
-    assert ch6.check_cosine_loss(ve.cosine_language_loss).passed
+    assert ch6.check_cosine_loss(video_training.cosine_language_loss).passed
     grade = ch6.check_cosine_loss(stub)
     assert not grade.passed and "not attempted" in grade.message
     unnormalised = ch6.check_cosine_loss(lambda v, l: (1 - (v * l).sum(-1)).mean())

@@ -2,12 +2,12 @@
 
 Actions over :mod:`bcz_lib.video_encoder`:
 
-* ``encoder`` -- :func:`~bcz_lib.video_encoder.train_video_encoder` (a rerun
+* ``encoder`` -- :func:`~bcz_lib.video_training.train_video_encoder` (a rerun
   with the same ``--out`` resumes);
-* ``vectors`` -- :func:`~bcz_lib.video_encoder.compute_task_vectors`: the mean
+* ``vectors`` -- :func:`~bcz_lib.video_embeddings.compute_task_vectors`: the mean
   embedding of N videos per task, written as a
   :class:`~bcz_lib.conditioning.TaskVectors` file;
-* ``accuracy`` -- :func:`~bcz_lib.video_encoder.video_accuracy` over held-out
+* ``accuracy`` -- :func:`~bcz_lib.video_embeddings.video_accuracy` over held-out
   videos of training tasks (``table:video-batch``).
 
 The policy on the vectors is ``bcz train --conditioning video --task-vectors FILE``.
@@ -20,8 +20,9 @@ import json
 import sys
 
 from bcz_lib.runs import stamp
-from bcz_lib.video_encoder import (BATCH_MODES, LOSSES, VideoSet, VideoTrainConfig, compute_task_vectors,
-                                   load_video_encoder, train_video_encoder, video_accuracy)
+from bcz_lib.video_embeddings import compute_task_vectors, video_accuracy
+from bcz_lib.video_encoder import VideoSet, load_video_encoder
+from bcz_lib.video_training import BATCH_MODES, LOSSES, VideoTrainConfig, train_video_encoder
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,7 +1,7 @@
 """Chapter 6's exercise graders: cosine language loss, frame sub-sampling, tiling 20 frames (paper App. E).
 
-Each grades a reader's function against its reference in
-:mod:`bcz_lib.video_encoder`: :func:`~bcz_lib.video_encoder.cosine_language_loss`,
+Each grades a reader's function against its reference in :mod:`bcz_lib.video_training`
+or :mod:`bcz_lib.video_encoder`: :func:`~bcz_lib.video_training.cosine_language_loss`,
 :func:`~bcz_lib.video_encoder.subsample_indices` (exact at test time, checked
 for what it must be in training, where draws are random) and
 :func:`~bcz_lib.video_encoder.tile_frames`.
@@ -15,7 +15,8 @@ import numpy as np
 import torch
 
 from bcz_lib.exercises import Grade, grade
-from bcz_lib.video_encoder import COLS, FRAMES, cosine_language_loss, subsample_indices, tile_frames
+from bcz_lib.video_encoder import COLS, FRAMES, subsample_indices, tile_frames
+from bcz_lib.video_training import cosine_language_loss
 
 
 def _tile_cases() -> list[tuple[np.ndarray]]:
