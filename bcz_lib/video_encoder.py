@@ -19,6 +19,7 @@ sentence (§5.1). The video encoder ``q(z | w_h)`` of App. E, read top to bottom
    norm, ReLU, mean pool, FC 32 + ReLU, a linear layer to the language
    dimension (384), L2-normalised. The 32-unit layer "restricts the
    expressivity of the embedding".
+
 The encoder is trained by :mod:`bcz_lib.video_training` (the losses of App. E,
 the batches, the trainer); what a trained encoder gives -- task vectors and
 the metrics of ``table:video-batch`` and App. F -- is
