@@ -554,30 +554,46 @@ for name, bar in (("the paper's random layouts", 0.56), ("the perception-free ba
 # The same protocol with pixels: the chapter's FiLM ResNet (width 16) on the 72 px head
 # camera, learning the oracle's 10-step trajectories, fine-tuned after each DAgger round;
 # `fixed` puts every demonstration, DAgger round and test episode on one layout (App. B's
-# fixed scene; the test episodes differ by a jittered start of the arm), `random` uses
-# fresh layouts as the state arm does.
+# fixed scene; the episodes differ by a jittered start of the arm), `random` uses fresh
+# layouts as the state arm does. The first pixel runs (`bench_learn_pixels`, archived with
+# the commit that made them) started every *training* episode of the fixed arm at the exact
+# home pose, and only the test episodes jittered; the row of record starts them all alike.
 
 # %%
-pixels = artifacts.load_result("ch4_bench_learn_pixels")
+pixels = artifacts.load_result("ch4_bench_learn_pixels")  # archived: fixed-arm training from the home pose
+decay = artifacts.load_result("ch4_bench_learn_fixed_beta_decay")  # archived, as above, beta halved per round
+fixed = artifacts.load_result("ch4_bench_learn_fixed")["fixed"]
 learn2 = artifacts.load_result("ch4_bench_learn_state_seed2")["state"]
-rows = [("state", learn, "90%"), ("state, seed 2", learn2, "90%")] + [
-    (arm, pixels[arm], bar) for arm, bar in (("fixed", "97% (paper), 90% (bar)"), ("random", "56% (paper)"))]
+rows = [("state", learn, "90%"), ("state, seed 2", learn2, "90%"),
+        ("fixed, home-start training, 4 rounds", pixels["fixed"], "97% (paper), 90% (bar)"),
+        ("the same, beta halved per round", decay["fixed"], ""),
+        (f"fixed, jittered training, {len(fixed['dagger'])} rounds", fixed, "97% (paper), 90% (bar)"),
+        ("random, 4 rounds", pixels["random"], "56% (paper)")]
 for arm, r, bar in rows:
-    print(f"{arm:>13}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
-          f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  "
-          f"bar {bar}")
-print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_pixels.json"))
+    print(f"{arm:>38}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
+          f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  {bar}")
+for name in ("ch4_bench_learn_fixed", "ch4_bench_learn_pixels"):
+    print("regenerate:", artifacts.regenerate_command(f"results/{name}.json"))
 
 # %% [markdown]
 # Read the rows together. Control is no longer the problem: without perception the same
-# labels, DART and DAgger reach the bar on both seeds (94% and 90%). With pixels, and
-# only 4 DAgger rounds so far, the policy is far behind. In the fixed scene half of its
-# failures are a tipped bottle: the hand comes down a centimetre or two off and knocks it
-# over, an error the state policy, which *reads* where the bottle is, does not make. In the fixed scene every DAgger rollout succeeds
-# while the oracle drives half the steps, yet the policy alone fails half the time: the
-# mixture hides the errors the policy makes when nobody helps. What perception costs
-# here, and what buys it back (the camera's framing and resolution, a spatial-softmax
-# head, the loss weights of App. D, a β that decays), is the open work of this chapter.
+# labels, DART and DAgger reach the bar on both seeds (94% and 90%). With pixels the first
+# fixed-scene runs failed more than half their episodes, most of them a tipped bottle, and
+# yet every DAgger rollout succeeded, even with the oracle driving only a sixteenth of the
+# steps (the `dagger` rows of the archived files). The rollouts and the test episodes
+# differed in one thing: the rollouts started at the home pose, the tests after a few
+# random moves of the arm. So DAgger never visited, and never labelled, the states the
+# policy drives into from the starts it is tested on, and its errors there compounded.
+# Starting every training episode, demonstrations and DAgger rollouts alike, as the test
+# episodes start turned the fixed arm's knocked-over bottles into the rare failure (the
+# `tipped` counts of the first and the fifth row), and with the default 6 DAgger rounds
+# the fixed arm reaches the 90% bar on this seed, though not yet the paper's 97%.
+#
+# Over random layouts the pixel policy is still far from the paper's 56%. The library
+# has the knobs the next measurements turn: `PolicyConfig(keypoints=K)` adds a
+# spatial-softmax head (Levine et al. 2016) beside the paper's mean pool, `RENDER_SIZE`
+# and the policy's `image_size` set the pixels, and `Recipe` the training length and
+# DAgger schedule.
 
 # %% [markdown]
 # ## Paper vs ours
