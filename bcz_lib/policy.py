@@ -13,7 +13,8 @@ This module is read top to bottom in chapter 4:
 
 1. :class:`PolicyConfig` -- width, image size, embedding size, trajectory length.
 2. :func:`film` and :class:`FiLMBlock` -- where the task enters the torso.
-3. :class:`Policy` -- torso, FiLM generators, heads; :meth:`Policy.act` for the
+3. :class:`Policy` -- torso, FiLM generators, heads (and the optional
+   :class:`SpatialSoftmax` keypoints); :meth:`Policy.act` for the
    closed loop (execute only the first predicted action, §5.3).
 4. :func:`bc_loss` -- the weighted behaviour-cloning loss of App. D.
 5. :func:`save_policy` / :func:`load_policy` -- safetensors checkpoints.
@@ -553,9 +554,3 @@ def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int
     for _ in range(steps):
         step()
     return batch * steps / (time.perf_counter() - t0)
-
-
-# --------------------------------------------------------------------------- 7. App. D's weighted total
-def weighted_bc_loss(xyz: float, axis_angle: float, gripper: float) -> float:
-    """The total of App. D's weighted loss from its three parts: 100 xyz + 10 axis-angle + 0.5 gripper."""
-    return LOSS_WEIGHTS["xyz"] * xyz + LOSS_WEIGHTS["axis_angle"] * axis_angle + LOSS_WEIGHTS["gripper"] * gripper
