@@ -258,8 +258,8 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     from bcz_lib.policy import Policy, PolicyConfig, bc_loss, normalize_actions
 
     torch.manual_seed(seed)
-    model = copy.deepcopy(init) if init is not None else Policy(PolicyConfig(width=width, image_size=image_size,
-                                                                           embedding_dim=1))
+    model = copy.deepcopy(init) if init is not None else Policy(PolicyConfig(
+        width=width, image_size=image_size, embedding_dim=1, render_size=int(images.shape[1])))
     model.train()
     aug = model.config.augment_config()
     imgs = torch.from_numpy(np.ascontiguousarray(images))

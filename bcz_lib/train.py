@@ -50,7 +50,7 @@ import os
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Callable
@@ -350,8 +350,7 @@ def initialise_from(model: Any, checkpoint: str | os.PathLike) -> None:
     if not Path(checkpoint).exists():
         raise TrainError(f"init_from checkpoint {str(checkpoint)!r} does not exist; train one with `bcz train`")
     loaded = load_policy(checkpoint)
-    architecture = lambda c: {k: v for k, v in c.to_dict().items() if k != "render_size"}  # noqa: E731
-    if architecture(loaded.config) != architecture(model.config):  # the render size is data, not weights
+    if replace(loaded.config, render_size=None) != replace(model.config, render_size=None):  # data, not weights
         raise TrainError(f"init_from {str(checkpoint)!r} is a {loaded.config} policy but the run builds "
                          f"{model.config}: fine-tuning needs the same width, image size and embedding")
     model.load_state_dict({k: v.float() for k, v in loaded.policy.state_dict().items()})
