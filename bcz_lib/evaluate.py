@@ -51,7 +51,7 @@ import numpy as np
 from bcz_lib import runs
 from bcz_lib.artifacts import MissingArtifactError, data_path
 from bcz_lib.conditioning import Conditioning, EmbeddingSource, embedding_table
-from bcz_lib.sim.objects import TABLE_SURFACE
+from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.stats import format_rate, success_rate
 from bcz_lib.tasks import Task, all_tasks, get_task

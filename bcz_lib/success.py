@@ -2,7 +2,7 @@
 
 The paper scores an episode by whether a human judges the task done. In
 simulation every task has a detector that reads a
-:class:`~bcz_lib.sim.state.WorldState` at each 10 Hz control step. Detectors are
+:class:`~bcz_lib.world_state.WorldState` at each 10 Hz control step. Detectors are
 stateful: ``reset(state)`` remembers the initial state (initial heights, poses),
 ``update(state)`` returns True when the task is done at this step; the
 ``succeeded`` attribute latches once any step was a success. They cost a few
@@ -89,9 +89,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from bcz_lib.sim.objects import TABLE_SURFACE
-from bcz_lib.sim.state import ObjectState, WorldState
+from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.tasks import SKILLS, Task, get_task
+from bcz_lib.world_state import ObjectState, WorldState
 
 LIFT_HEIGHT = 0.05
 REST_SPEED = 0.05

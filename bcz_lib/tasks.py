@@ -26,7 +26,7 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-from bcz_lib.sim.objects import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE
+from bcz_lib.object_sets import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE
 
 Family = Literal["21-task", "79-task", "heldout"]
 Relation = Literal["in", "on", "over"]

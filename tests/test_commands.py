@@ -61,10 +61,11 @@ def test_no_topic_module_imports_the_commands_or_the_exercises():
 
 #: The library's layers, bottom first (issue 22): a module imports only modules of its own layer or below, at
 #: the top or inside a function. ``sim.env`` is the simulator with a task and its detector, so it sits above
-#: ``tasks`` and ``success``, which read the rest of ``sim``.
+#: ``tasks`` and ``success``; they read the object names and the world state of the ground, nothing of ``sim``
+#: (:func:`test_no_import_loop_between_packages`).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("runs", "modes", "info", "paper", "stats", "operators", "language", "augment", "camera_projection",
-     "episodes", "pipeline", "viewer"),  # the ground: provenance, settings, formats, images
+     "episodes", "pipeline", "viewer", "object_sets", "world_state"),  # the ground: provenance, settings, formats
     ("sim", "sim.state", "sim.objects", "sim.variation", "sim.scene", "sim.controller", "sim.motion", "sim.render"),
     ("tasks", "success"),
     ("sim.env",),
@@ -104,22 +105,44 @@ def test_no_module_imports_one_above_it():
     assert not upward, upward
 
 
-def test_no_import_loop():
-    graph = _library_imports()
+def _assert_no_loop(graph: dict[str, set[str]], what: str) -> None:
+    """Raise naming the first loop of ``graph`` (node -> the nodes it imports), depth first in name order."""
     state: dict[str, str] = {}
 
-    def visit(module: str, path: tuple[str, ...]) -> None:
-        state[module] = "open"
-        for name in sorted(graph[module]):
+    def visit(node: str, path: tuple[str, ...]) -> None:
+        state[node] = "open"
+        for name in sorted(graph.get(node, ())):
             if state.get(name) == "open":
-                raise AssertionError("import loop: " + " -> ".join(path[path.index(name):] + (name,)))
+                raise AssertionError(f"{what}: " + " -> ".join(path[path.index(name):] + (name,)))
             if name not in state:
                 visit(name, path + (name,))
-        state[module] = "closed"
+        state[node] = "closed"
 
-    for module in sorted(graph):
-        if module not in state:
-            visit(module, (module,))
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, (node,))
+
+
+def test_no_import_loop():
+    _assert_no_loop(_library_imports(), "import loop")
+
+
+def _package(module: str) -> str:
+    """The top-level piece of ``bcz_lib`` that ``module`` belongs to: ``bcz_lib.sim.env`` -> ``bcz_lib.sim``."""
+    return ".".join(module.split(".")[:2])
+
+
+def test_no_import_loop_between_packages():
+    """Read with each package as one node (``sim``, ``experts``, ...), the imports have no loop either.
+
+    A module of a package may stand above another package (``sim.env`` reads ``tasks`` and ``success``), but
+    then nothing that package reads may import the first package back: the tasks and their detectors read
+    only the ground (:mod:`bcz_lib.object_sets`, :mod:`bcz_lib.world_state`), never :mod:`bcz_lib.sim`.
+    """
+    graph: dict[str, set[str]] = {}
+    for module, names in _library_imports().items():
+        graph.setdefault(_package(module), set()).update(_package(n) for n in names if _package(n) != _package(module))
+    _assert_no_loop(graph, "package import loop")
 
 
 def test_browse_screenshots_use_the_browser_tests_driver():

@@ -13,6 +13,7 @@ import pytest  # noqa: E402
 from bcz_lib.sim import scene as S  # noqa: E402
 from bcz_lib.sim.controller import MAX_DAA, MAX_DXYZ, DiffIKController, clip_action, rotation_error  # noqa: E402
 from bcz_lib.sim.objects import ALL_OBJECTS, OBJECT_SPECS  # noqa: E402
+from bcz_lib.sim.state import world_state  # noqa: E402
 from bcz_lib.sim.variation import N_ROBOTS, robot_variant, sample_layout  # noqa: E402
 
 
@@ -59,7 +60,7 @@ def test_every_object_spawns_without_explosion():
         for n, (p, q) in layout.items():
             S.set_object_pose(sc, d, n, p, q)
         _steps(sc, d, 500)
-        ws = S.world_state(sc, d)
+        ws = world_state(sc, d)
         for n in chunk:
             dof = sc.obj_dof[n]
             assert np.abs(d.qvel[dof:dof + 6]).max() < 0.05, n
@@ -77,7 +78,7 @@ def test_containers_hold_what_is_teleported_inside():
     S.set_object_pose(sc, d, "sponge", [0.52, 0.17, 0.08])
     S.set_object_pose(sc, d, "grapes", [0.65, -0.05, 0.16])
     _steps(sc, d, 1000)
-    ws = S.world_state(sc, d)
+    ws = world_state(sc, d)
     for item, cont in (("apple", "ceramic bowl"), ("sponge", "tray"), ("grapes", "paper cup")):
         o, c = ws.objects[item], ws.objects[cont]
         assert np.linalg.norm(o.pos[:2] - c.pos[:2]) < 0.1, item
@@ -147,7 +148,7 @@ def test_grasp_and_lift():
     go(start, 0.0, 12)
     go(start, 1.0, 8)
     go(start + [0, 0, 0.15], 1.0, 10)
-    ws = S.world_state(sc, d)
+    ws = world_state(sc, d)
     assert ws.objects["pepper"].pos[2] - start[2] > 0.12
     assert ws.held("pepper") and 0.03 < ws.gripper_opening < 0.07
 

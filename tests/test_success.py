@@ -9,7 +9,7 @@ import pytest
 
 from bcz_lib import success
 from bcz_lib.sim.objects import object_spec
-from bcz_lib.sim.state import ObjectState, WorldState
+from bcz_lib.world_state import ObjectState, WorldState
 from bcz_lib.tasks import all_tasks, get_task
 
 UP = (1.0, 0.0, 0.0, 0.0)

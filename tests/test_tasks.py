@@ -7,7 +7,7 @@ import json
 import pytest
 
 from bcz_lib import commands, success, tasks
-from bcz_lib.sim.objects import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE
+from bcz_lib.object_sets import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE
 
 
 def test_family_counts():

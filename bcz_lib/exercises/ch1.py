@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from bcz_lib.exercises import Grade, grade
-from bcz_lib.sim.state import ObjectState
+from bcz_lib.world_state import ObjectState
 from bcz_lib.success import knocked_over
 
 

@@ -32,7 +32,7 @@ noise, hesitations and grasp offset (via :class:`~bcz_lib.experts.base.Expert`).
   in the air) and "drag the ceramic bowl in a circle" (the closed fingers
   inside the bowl press its inner wall along a 5.5 cm circle).
 
-All geometry comes from :class:`~bcz_lib.sim.state.WorldState` and
+All geometry comes from :class:`~bcz_lib.world_state.WorldState` and
 :mod:`bcz_lib.sim.objects`; success is judged by :mod:`bcz_lib.success` only.
 """
 
@@ -43,11 +43,12 @@ import math
 import numpy as np
 
 from bcz_lib.experts.base import Expert, closure_for_opening
+from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.operators import Operator
 from bcz_lib.sim.controller import MAX_DAA, MAX_DXYZ, rotation_error
-from bcz_lib.sim.objects import TABLE_SURFACE, object_spec
-from bcz_lib.sim.state import ObjectState, WorldState
+from bcz_lib.sim.objects import object_spec
 from bcz_lib.tasks import Task
+from bcz_lib.world_state import ObjectState, WorldState
 
 OPEN, CLOSED = 0.0, 1.0
 #: Grip-site orientation pointing down with the finger axis along world +y rotated by -pi/2 (home pose).

@@ -9,7 +9,11 @@ One concept per module:
 * :mod:`bcz_lib.sim.render`     -- fast offscreen rendering of the head camera
 * :mod:`bcz_lib.sim.env`        -- the Gymnasium environment, ``make_env``
 * :mod:`bcz_lib.sim.motion`     -- a tiny scripted-motion helper (``move_to``, ``pick_up``)
-* :mod:`bcz_lib.sim.state`      -- ``WorldState``, what success detectors read
+* :mod:`bcz_lib.sim.state`      -- ``world_state``: a scene's :class:`~bcz_lib.world_state.WorldState`
 
 Modules are imported lazily by their users; importing this package is cheap.
+What the tasks and their success detectors read of the world, the object
+names (:mod:`bcz_lib.object_sets`) and the state snapshot
+(:mod:`bcz_lib.world_state`), lives below this package: only the environment
+reads the tasks and detectors, and nothing they import is in here.
 """

@@ -20,7 +20,7 @@ Action: (7,) float32 ``[dx, dy, dz, dax, day, daz, closure]`` -- see
 out-of-range values clipped).
 
 ``info["success"]`` is the task's success detector (:func:`bcz_lib.success.detector_for`)
-on :func:`~bcz_lib.sim.scene.world_state`; an episode terminates on success and
+on :func:`~bcz_lib.sim.state.world_state`; an episode terminates on success and
 is truncated at a per-skill step limit (:data:`STEP_LIMITS`). ``info["unstable"]``
 flags a non-finite or exploding physics state (the episode is then truncated).
 
@@ -39,14 +39,15 @@ import numpy as np
 from gymnasium import spaces
 
 from bcz_lib.sim import scene as _scene
+from bcz_lib.sim import state as _state
 from bcz_lib.sim.controller import CONTROL_DT, MAX_DAA, MAX_DXYZ, DiffIKController
 from bcz_lib.sim.objects import ALL_OBJECTS, object_spec
 from bcz_lib.sim.render import Camera
 from bcz_lib.sim.scene import TABLE_HEIGHT, TIMESTEP, Scene
-from bcz_lib.sim.state import WorldState
 from bcz_lib.sim.variation import sample_layout
 from bcz_lib.success import detector_for
 from bcz_lib.tasks import Task, distractor_pool, get_task, scene_objects
+from bcz_lib.world_state import WorldState
 
 SUBSTEPS = int(round(CONTROL_DT / TIMESTEP))  # 50 physics steps per control step
 SETTLE_STEPS = 150  # physics steps (0.3 s) that let spawned objects come to rest
@@ -212,7 +213,7 @@ class BCZEnv(gym.Env):
         substeps (:data:`CONTACT_SAMPLE_EVERY`), since soft contacts of sliding or
         pressed objects chatter; after ``reset`` or a teleport, the contacts of now.
         """
-        return _scene.world_state(self.scene, self.data, self._touched)
+        return _state.world_state(self.scene, self.data, self._touched)
 
     def set_object_pose(self, name: str, pos: Sequence[float], quat: Sequence[float] = (1, 0, 0, 0)) -> None:
         """Teleport object ``name`` (zero velocity) and recompute derived quantities."""

@@ -1,39 +1,25 @@
-"""The two object sets of BC-Z (chapter 1; paper App. B).
+"""The objects' geometry: every object is a few MuJoCo primitives (chapter 1; paper App. B).
 
-Set 1 is used by the 21-task family, set 2 by the 79-task family; the held-out
-tasks mix them. ``eraser`` and ``pepper`` belong to both sets and are one object
-each in simulation. ``"table surface"`` is a target, not an object.
+The objects are the paper's two sets (:mod:`bcz_lib.object_sets`, names only);
+this module gives each its shape. Shapes are written in a convenient
+"authoring" frame (z up, usually the object's base at z = 0); :func:`object_spec`
+then shifts every geom so the body origin is the centre of the axis-aligned
+bounding box, which is the :class:`~bcz_lib.world_state.WorldState` contract.
+Sizes are realistic and graspable by the Panda hand (at most ~8 cm between the
+fingers). Containers are hollow: a ring of box walls (8 mm thick, so nothing
+tunnels at a 2 ms timestep) on a floor, so things really go inside.
 """
 
 from __future__ import annotations
 
-OBJECT_SET_1: tuple[str, ...] = ("eraser", "bottle", "ceramic cup", "ceramic bowl", "pepper", "white sponge")
-OBJECT_SET_2: tuple[str, ...] = (
-    "sponge", "towel", "brush", "eraser", "grapes", "banana", "apple", "pepper", "fork",
-    "purple bowl", "red bowl", "tray", "metal cup", "plastic cup", "paper cup",
-)
-ALL_OBJECTS: tuple[str, ...] = tuple(dict.fromkeys(OBJECT_SET_1 + OBJECT_SET_2))
-TABLE_SURFACE = "table surface"
+import math
+from dataclasses import dataclass, field
 
+import numpy as np
 
-# --------------------------------------------------------------------------
-# Geometry: every object is a few MuJoCo primitives (chapter 1; paper App. B).
-# --------------------------------------------------------------------------
-#
-# Shapes are written in a convenient "authoring" frame (z up, usually the
-# object's base at z = 0); :func:`object_spec` then shifts every geom so the
-# body origin is the centre of the axis-aligned bounding box, which is the
-# :class:`~bcz_lib.sim.state.WorldState` contract. Sizes are realistic and
-# graspable by the Panda hand (at most ~8 cm between the fingers). Containers
-# are hollow: a ring of box walls (8 mm thick, so nothing tunnels at a 2 ms
-# timestep) on a floor, so things really go inside.
-
-import math  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-
-import numpy as np  # noqa: E402
-
-from bcz_lib.sim.state import Container  # noqa: E402
+# the names this geometry is keyed by, re-exported: readers of the objects (chapter 1) find the sets beside the shapes
+from bcz_lib.object_sets import ALL_OBJECTS, OBJECT_SET_1, OBJECT_SET_2, TABLE_SURFACE  # noqa: F401
+from bcz_lib.world_state import Container
 
 WALL = 0.008  # container wall and floor thickness, metres
 

@@ -27,8 +27,8 @@ The arm is drawn with its low-poly collision meshes (2.3k triangles, not the
 package's 140k visual ones): at 64-128 px they look the same and software GL
 renders about 3x faster.
 
-:func:`world_state` turns ``MjData`` into the :class:`~bcz_lib.sim.state.WorldState`
-that success detectors read.
+What success detectors read of a scene, the
+:class:`~bcz_lib.world_state.WorldState`, is :func:`bcz_lib.sim.state.world_state`'s.
 """
 
 from __future__ import annotations
@@ -45,7 +45,6 @@ import mujoco
 import numpy as np
 
 from bcz_lib.sim.objects import ALL_OBJECTS, object_spec
-from bcz_lib.sim.state import ObjectState, WorldState
 from bcz_lib.sim.variation import RobotVariant, robot_variant
 
 TIMESTEP = 0.002  # seconds of physics per mj_step
@@ -349,29 +348,6 @@ def pair_names(scene: Scene, codes: np.ndarray) -> set[frozenset[str]]:
 def contact_pairs(scene: Scene, data: mujoco.MjData) -> set[frozenset[str]]:
     """The labelled things touching now: pairs of object names, ``"gripper"``, ``"table"``, ``"arm"``."""
     return pair_names(scene, contact_codes(scene, data))
-
-
-def world_state(scene: Scene, data: mujoco.MjData, contacts: set[frozenset[str]] | None = None) -> WorldState:
-    """Snapshot of ``data`` as a :class:`WorldState` (call after ``mj_forward``/``mj_step``).
-
-    ``contacts`` overrides the instantaneous :func:`contact_pairs`: the env passes
-    every pair that touched at any sampled substep of the control step, because
-    a sliding or pressed object's soft contact chatters (touches on some
-    physics steps, not others) and one instant per 0.1 s would miss it.
-    """
-    objects = {}
-    for name in scene.objects:
-        spec = object_spec(name)
-        b, d = scene.body[name], scene.obj_dof[name]
-        objects[name] = ObjectState(name=name, pos=data.xpos[b].copy(), quat=data.xquat[b].copy(),
-                                    vel=data.qvel[d:d + 3].copy(), half_size=spec.half_size.copy(),
-                                    container=spec.container)
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, data.site_xmat[scene.grip_site])
-    pairs = contact_pairs(scene, data) if contacts is None else contacts
-    return WorldState(objects=objects, ee_pos=data.site_xpos[scene.grip_site].copy(), ee_quat=quat,
-                      gripper_opening=gripper_opening(scene, data), contacts=frozenset(pairs),
-                      table_height=TABLE_HEIGHT)
 
 
 def lineup(objects: Sequence[str], robot: int = 0, *, spacing: float = 0.04,

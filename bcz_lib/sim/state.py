@@ -1,94 +1,44 @@
-"""The world state that success detectors read (chapter 1; paper App. B).
+"""The world state of a simulated scene (chapter 1; paper App. B).
 
-A :class:`WorldState` is a plain snapshot of what a task's success detector may
-look at: object poses and velocities, each object's static geometry, the end
-effector, the gripper, and which things touch. It is built from MuJoCo's
-``MjData`` by :func:`bcz_lib.sim.scene.world_state` and can equally be written by
-hand, which is how the unit tests build positive and negative examples.
-
-Conventions
------------
-* World frame: z up, metres; the table top is the plane ``z = table_height``.
-* An object's body origin is the centre of its axis-aligned bounding box in its
-  own frame; ``half_size`` is that box's half extents. "Upright" means the body
-  z axis points up.
-* ``quat`` is MuJoCo's (w, x, y, z).
-* Contacts are unordered name pairs. Names are object names (``"bottle"``),
-  ``"table"`` and ``"gripper"`` (either finger of the hand).
+:func:`world_state` reads MuJoCo's ``MjData`` into the
+:class:`~bcz_lib.world_state.WorldState` that success detectors and scripted
+experts read: every object's pose, velocity and static shape, the grip site,
+the finger opening and the labelled contact pairs. The snapshot type itself
+lives below the simulator (:mod:`bcz_lib.world_state`), so the detectors do not
+depend on it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
+import mujoco
 import numpy as np
 
+from bcz_lib.sim.objects import object_spec
+from bcz_lib.sim.scene import TABLE_HEIGHT, Scene, contact_pairs, gripper_opening
+from bcz_lib.world_state import ObjectState, WorldState
 
-@dataclass(frozen=True)
-class Container:
-    """The hollow inside of a bowl, cup or tray, in the object's own frame.
 
-    ``inner_radius`` is the radius of the opening for round containers;
-    ``inner_half_xy`` the half extents of the floor for rectangular ones (the
-    tray). ``floor_z`` is the height of the inner floor above the body origin
-    (negative: below it), ``wall_height`` the height of the rim above the floor.
+def world_state(scene: Scene, data: mujoco.MjData, contacts: set[frozenset[str]] | None = None) -> WorldState:
+    """Snapshot of ``data`` as a :class:`WorldState` (call after ``mj_forward``/``mj_step``).
+
+    ``contacts`` overrides the instantaneous :func:`contact_pairs`: the env passes
+    every pair that touched at any sampled substep of the control step, because
+    a sliding or pressed object's soft contact chatters (touches on some
+    physics steps, not others) and one instant per 0.1 s would miss it.
     """
-
-    inner_radius: float | None
-    inner_half_xy: tuple[float, float] | None
-    floor_z: float
-    wall_height: float
-
-
-@dataclass(frozen=True)
-class ObjectState:
-    """One object's pose, velocity and static shape."""
-
-    name: str
-    pos: np.ndarray  # (3,) world position of the body origin
-    quat: np.ndarray  # (4,) orientation, (w, x, y, z)
-    vel: np.ndarray  # (3,) linear velocity, m/s
-    half_size: np.ndarray  # (3,) half extents of the bounding box, body frame
-    container: Container | None = None
-
-    @property
-    def rotation(self) -> np.ndarray:
-        """3x3 rotation matrix of the body frame in the world frame."""
-        w, x, y, z = (float(v) for v in self.quat)
-        return np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-            ]
-        )
-
-    @property
-    def up(self) -> np.ndarray:
-        """The body z axis in the world frame."""
-        return self.rotation[:, 2]
-
-    @property
-    def tilt(self) -> float:
-        """Angle between the body z axis and world up, in radians."""
-        return float(np.arccos(np.clip(self.up[2], -1.0, 1.0)))
+    objects = {}
+    for name in scene.objects:
+        spec = object_spec(name)
+        b, d = scene.body[name], scene.obj_dof[name]
+        objects[name] = ObjectState(name=name, pos=data.xpos[b].copy(), quat=data.xquat[b].copy(),
+                                    vel=data.qvel[d:d + 3].copy(), half_size=spec.half_size.copy(),
+                                    container=spec.container)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, data.site_xmat[scene.grip_site])
+    pairs = contact_pairs(scene, data) if contacts is None else contacts
+    return WorldState(objects=objects, ee_pos=data.site_xpos[scene.grip_site].copy(), ee_quat=quat,
+                      gripper_opening=gripper_opening(scene, data), contacts=frozenset(pairs),
+                      table_height=TABLE_HEIGHT)
 
 
-@dataclass(frozen=True)
-class WorldState:
-    """Everything a success detector may read at one control step."""
-
-    objects: dict[str, ObjectState]
-    ee_pos: np.ndarray  # (3,) end-effector (between the fingertips) position
-    ee_quat: np.ndarray  # (4,) end-effector orientation (w, x, y, z)
-    gripper_opening: float  # distance between the fingers, metres
-    contacts: frozenset[frozenset[str]] = field(default_factory=frozenset)
-    table_height: float = 0.0
-
-    def touching(self, a: str, b: str) -> bool:
-        """True when ``a`` and ``b`` are in contact at this step."""
-        return frozenset((a, b)) in self.contacts
-
-    def held(self, name: str) -> bool:
-        """True when the gripper touches ``name`` and ``name`` is off the table."""
-        return self.touching(name, "gripper") and not self.touching(name, "table")
+__all__ = ["world_state"]
