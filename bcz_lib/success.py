@@ -10,14 +10,15 @@ to a hundred microseconds a step; only the circle detector keeps a history (its
 path, re-sampled every centimetre).
 
 :func:`detector_for` maps a :class:`~bcz_lib.tasks.Task` to its detector;
-:func:`evaluate` runs one over a sequence of states.
+:func:`evaluate` runs one over a sequence of states. The detectors are built on
+the spatial relations of :mod:`bcz_lib.relations` (inside, on top of, at rest,
+with their own thresholds) and, for the circle tasks, on the path fit of
+:mod:`bcz_lib.circle_fit`.
 
 Thresholds (metres, seconds, radians), each with its justification:
 
 * ``LIFT_HEIGHT = 0.05`` -- "lifted": 5 cm clears every object's own contact
   skin and the table's, yet is well under a typical 10-20 cm demo lift.
-* ``REST_SPEED = 0.05`` -- "at rest": 5 cm/s is 5 mm per 10 Hz step; a dropped
-  object settles below it within a few steps, a carried one moves faster.
 * ``TABLE_PLACE_MIN_DISPLACEMENT = 0.10`` -- "place X in table surface" must
   move the object about one object length (5-15 cm objects), not put it back.
 * ``PUSH_MIN_DISPLACEMENT = 0.15`` -- "across the table": 15 cm is more than
@@ -58,15 +59,6 @@ Thresholds (metres, seconds, radians), each with its justification:
   25% of the fitted radius (``max |distance - radius| / radius``): a circle drawn
   with 3 mm noise stays within ~15%; the straight approach to the circle does not.
 * ``CIRCLE_MAX_CANDIDATES = 48`` -- suffix starts tried per new sample (cost bound).
-* ``CONTAINER_MAX_TILT = 45 deg`` -- a container tipped further holds nothing.
-* ``CONTAINER_FLOOR_TOLERANCE = 0.01`` -- the object's centre may sit up to 1 cm
-  below the inner floor (thin objects, contact penetration).
-* ``CONTAINER_RIM_TOLERANCE = 0.01`` -- the object's lowest point must be below
-  the rim (+1 cm): part of it is inside the walls.
-* ``STACK_RIM_TOLERANCE = 0.015`` -- in a stack an object may nest inside the
-  next one or rest on its rim: its lowest point is at most 1.5 cm above the rim.
-* ``ON_FOOTPRINT_MARGIN = 0.01`` -- "on": the centre may overhang the target's
-  footprint by 1 cm.
 * ``UPRIGHT_AXIS_COS = cos 45 deg`` -- "over": the cup's axis is vertical
   (upright or upside down) within 45 deg.
 
@@ -89,12 +81,14 @@ from collections.abc import Iterable
 
 import numpy as np
 
+from bcz_lib.circle_fit import CircleFit
 from bcz_lib.object_sets import TABLE_SURFACE
+from bcz_lib.relations import (STACK_RIM_TOLERANCE, at_rest, extent_along, get_object, in_any_container, inside,
+                                on_top_of)
 from bcz_lib.tasks import SKILLS, Task, get_task
 from bcz_lib.world_state import ObjectState, WorldState
 
 LIFT_HEIGHT = 0.05
-REST_SPEED = 0.05
 TABLE_PLACE_MIN_DISPLACEMENT = 0.10
 PUSH_MIN_DISPLACEMENT = 0.15
 PUSH_MAX_LIFT = 0.03
@@ -114,11 +108,6 @@ CIRCLE_SAMPLE_STEP = 0.01
 CIRCLE_MAX_TURN_STEP = math.radians(90.0)
 CIRCLE_MAX_RESIDUAL = 0.25
 CIRCLE_MAX_CANDIDATES = 48
-CONTAINER_MAX_TILT = math.radians(45.0)
-CONTAINER_FLOOR_TOLERANCE = 0.01
-CONTAINER_RIM_TOLERANCE = 0.01
-STACK_RIM_TOLERANCE = 0.015
-ON_FOOTPRINT_MARGIN = 0.01
 UPRIGHT_AXIS_COS = math.cos(math.radians(45.0))
 
 #: The contact name of the table (the ``"table surface"`` target's geometry).
@@ -126,81 +115,8 @@ TABLE = "table"
 GRIPPER = "gripper"
 
 
-# --------------------------------------------------------------------------- #
-# Geometry helpers (pure functions of one state; exported for the chapter)
-# --------------------------------------------------------------------------- #
-
-
-def _obj(state: WorldState, name: str) -> ObjectState:
-    try:
-        return state.objects[name]
-    except KeyError:
-        raise KeyError(
-            f"the WorldState has no object {name!r} (it has {sorted(state.objects)}); "
-            "the scene must contain every object of the task"
-        ) from None
-
-
 def _xy(v: np.ndarray) -> np.ndarray:
     return np.asarray(v, dtype=float)[:2]
-
-
-def at_rest(obj: ObjectState) -> bool:
-    """True when the object's linear speed is below :data:`REST_SPEED`."""
-    return float(np.linalg.norm(obj.vel)) < REST_SPEED
-
-
-def _extent_along(obj: ObjectState, axis_rotation: np.ndarray) -> float:
-    """Half extent of ``obj``'s bounding box along the z axis of a frame with rotation ``axis_rotation``."""
-    relative = axis_rotation.T @ obj.rotation
-    return float(np.abs(relative[2]) @ np.asarray(obj.half_size, dtype=float))
-
-
-def _in_opening(p: np.ndarray, container: ObjectState) -> bool:
-    """True when the container-frame point ``p`` lies inside the container's opening (xy)."""
-    c = container.container
-    assert c is not None
-    if c.inner_radius is not None:
-        return math.hypot(float(p[0]), float(p[1])) < c.inner_radius
-    if c.inner_half_xy is not None:
-        return abs(float(p[0])) < c.inner_half_xy[0] and abs(float(p[1])) < c.inner_half_xy[1]
-    return False
-
-
-def inside(obj: ObjectState, container: ObjectState, rim_tolerance: float = CONTAINER_RIM_TOLERANCE) -> bool:
-    """True when ``obj`` is inside ``container`` (pure geometry, no contacts or speeds).
-
-    In the container's frame: the object's centre is inside the opening
-    (``inner_radius`` or ``inner_half_xy``), not below the floor (beyond
-    :data:`CONTAINER_FLOOR_TOLERANCE`), and its lowest point is below the rim
-    (+ ``rim_tolerance``). A container tipped more than
-    :data:`CONTAINER_MAX_TILT` holds nothing; a non-container holds nothing.
-    """
-    c = container.container
-    if c is None or obj.name == container.name or container.tilt > CONTAINER_MAX_TILT:
-        return False
-    rotation = container.rotation
-    p = rotation.T @ (np.asarray(obj.pos, dtype=float) - np.asarray(container.pos, dtype=float))
-    if not _in_opening(p, container):
-        return False
-    if p[2] < c.floor_z - CONTAINER_FLOOR_TOLERANCE:
-        return False
-    lowest = p[2] - _extent_along(obj, rotation)
-    return bool(lowest < c.floor_z + c.wall_height + rim_tolerance)
-
-
-def in_any_container(state: WorldState, name: str) -> bool:
-    """True when object ``name`` is inside any container of the state."""
-    obj = _obj(state, name)
-    return any(inside(obj, other) for other in state.objects.values() if other.container is not None)
-
-
-def on_top_of(obj: ObjectState, target: ObjectState) -> bool:
-    """True when ``obj``'s centre is over ``target``'s footprint and above its centre (geometry only)."""
-    p = target.rotation.T @ (np.asarray(obj.pos, dtype=float) - np.asarray(target.pos, dtype=float))
-    hx, hy = float(target.half_size[0]), float(target.half_size[1])
-    over_footprint = abs(p[0]) < hx + ON_FOOTPRINT_MARGIN and abs(p[1]) < hy + ON_FOOTPRINT_MARGIN
-    return bool(over_footprint and obj.pos[2] > target.pos[2])
 
 
 # --------------------------------------------------------------------------- #
@@ -226,7 +142,7 @@ class SuccessDetector:
     def reset(self, state: WorldState) -> None:
         """Remember ``state`` as the episode's initial state and clear all progress."""
         for name in self._names():
-            _obj(state, name)
+            get_object(state, name)
         self._initial = state
         self.succeeded = False
         self.diagnostics = {}
@@ -269,7 +185,7 @@ class _SingleObject(SuccessDetector):
 
     def _reset(self, state: WorldState) -> None:
         self.name = self.task.objects[0]
-        start = _obj(state, self.name)
+        start = get_object(state, self.name)
         self.z0 = float(start.pos[2])
         self.xy0 = _xy(start.pos).copy()
         self.tilt0 = start.tilt
@@ -277,7 +193,7 @@ class _SingleObject(SuccessDetector):
 
     def _track(self, state: WorldState) -> tuple[ObjectState, float, float]:
         """(object, lift above the initial height, xy displacement); updates ``max_lift``."""
-        obj = _obj(state, self.name)
+        obj = get_object(state, self.name)
         lift = float(obj.pos[2]) - self.z0
         self.max_lift = max(self.max_lift, lift)
         displacement = float(np.linalg.norm(_xy(obj.pos) - self.xy0))
@@ -298,7 +214,7 @@ class PlaceInDetector(_SingleObject):
 
     def _update(self, state: WorldState) -> bool:
         obj, _, _ = self._track(state)
-        container = _obj(state, self.task.target)  # type: ignore[arg-type]
+        container = get_object(state, self.task.target)  # type: ignore[arg-type]
         is_inside = inside(obj, container)
         self.diagnostics["inside"] = float(is_inside)
         return is_inside and not state.touching(self.name, GRIPPER) and at_rest(obj)
@@ -329,7 +245,7 @@ class PlaceOnDetector(_SingleObject):
 
     def _update(self, state: WorldState) -> bool:
         obj, _, _ = self._track(state)
-        target = _obj(state, self.task.target)  # type: ignore[arg-type]
+        target = get_object(state, self.task.target)  # type: ignore[arg-type]
         return (
             state.touching(self.name, target.name)
             and on_top_of(obj, target)
@@ -349,7 +265,7 @@ class PlaceOverDetector(_SingleObject):
 
     def _update(self, state: WorldState) -> bool:
         cup, _, _ = self._track(state)
-        target = _obj(state, self.task.target)  # type: ignore[arg-type]
+        target = get_object(state, self.task.target)  # type: ignore[arg-type]
         if abs(float(cup.up[2])) < UPRIGHT_AXIS_COS:
             return False
         if cup.container is not None and cup.container.inner_radius is not None:
@@ -357,7 +273,7 @@ class PlaceOverDetector(_SingleObject):
         else:
             radius = float(min(cup.half_size[0], cup.half_size[1]))
         offset = float(np.linalg.norm(_xy(target.pos) - _xy(cup.pos)))
-        around = abs(float(target.pos[2] - cup.pos[2])) < _extent_along(cup, np.eye(3))
+        around = abs(float(target.pos[2] - cup.pos[2])) < extent_along(cup, np.eye(3))
         self.diagnostics.update(offset=offset, around=float(around))
         return (
             offset < radius
@@ -431,7 +347,7 @@ class KnockOverDetector(_SingleObject):
     def _update(self, state: WorldState) -> bool:
         obj, _, _ = self._track(state)
         self.diagnostics["tilt"] = obj.tilt
-        return knocked_over(_obj(self.initial, self.name), obj) and not state.held(self.name)
+        return knocked_over(get_object(self.initial, self.name), obj) and not state.held(self.name)
 
 
 class StandUprightDetector(_SingleObject):
@@ -473,9 +389,9 @@ class WipeDetector(SuccessDetector):
         self._last: np.ndarray | None = None
 
     def _relative_xy(self, state: WorldState) -> np.ndarray:
-        xy = _xy(_obj(state, self.tool).pos)
+        xy = _xy(get_object(state, self.tool).pos)
         if self.target != TABLE:
-            xy = xy - _xy(_obj(state, self.target).pos)  # type: ignore[arg-type]
+            xy = xy - _xy(get_object(state, self.target).pos)  # type: ignore[arg-type]
         return xy
 
     def _update(self, state: WorldState) -> bool:
@@ -508,7 +424,7 @@ class StackDetector(SuccessDetector):
 
     def _update(self, state: WorldState) -> bool:
         names = self.task.objects
-        objs = {name: _obj(state, name) for name in names}
+        objs = {name: get_object(state, name) for name in names}
         if any(state.touching(n, GRIPPER) or not at_rest(o) for n, o in objs.items()):
             return False
         # link[(upper, lower)]: upper nests in, or rests on the rim of, lower and touches it
@@ -518,7 +434,7 @@ class StackDetector(SuccessDetector):
             for b in names
             if a != b
         }
-        tray = _obj(state, self.task.target) if self.task.target is not None else None
+        tray = get_object(state, self.task.target) if self.task.target is not None else None
         for order in self.orders:  # bottom to top
             if not all(link[(order[i + 1], order[i])] for i in range(len(order) - 1)):
                 continue
@@ -533,110 +449,40 @@ class CircleDetector(SuccessDetector):
     """circle ("move the arm in a circular motion", "drag the ceramic bowl in a circle").
 
     Follows the end effector's xy path (or the object's, while it touches the
-    gripper), re-sampled every :data:`CIRCLE_SAMPLE_STEP`. For each recent part
-    of the path (every suffix, on a grid of at most :data:`CIRCLE_MAX_CANDIDATES`
-    starts) it fits a circle by least squares (Kasa's algebraic fit, whose
-    normal equations are running prefix sums) and measures the winding angle of
-    that part about the fitted centre. Success when some suffix
+    gripper), re-sampled every :data:`CIRCLE_SAMPLE_STEP`, with a
+    :class:`~bcz_lib.circle_fit.CircleFit`: a least-squares circle fitted to
+    every recent part of the path, and that part's winding angle about its
+    centre. Success when some recent part of the path
 
     * winds more than :data:`CIRCLE_MIN_TURN` (either direction),
     * at a mean distance from the centre above :data:`CIRCLE_MIN_RADIUS`,
     * and is circular: ``max |distance - radius| / radius`` below
       :data:`CIRCLE_MAX_RESIDUAL`.
 
-    Why not the winding about the running centroid of the path: the centroid of
-    an arc lies towards the arc's middle, so a 200 deg arc winds ~250 deg about
-    it (over 300 deg when the arm starts at the circle's centre); and why
-    suffixes: the straight approach to the circle would bias a single fit.
-
     Steps sweeping more than :data:`CIRCLE_MAX_TURN_STEP` (a jump across the
-    centre) and samples within 1 cm of the centre are skipped; nearly straight
-    paths (fitted radius over 1 m) wind 0. The fits are recomputed, vectorised,
-    only when a new sample arrives (about 0.1 ms with a few hundred samples).
+    centre) are skipped; at most :data:`CIRCLE_MAX_CANDIDATES` parts are fitted
+    per new sample.
     """
-
-    _MIN_SAMPLE_RADIUS = 0.01
-    _MAX_FIT_RADIUS = 1.0
-    _MIN_SUFFIX = 6
 
     def _reset(self, state: WorldState) -> None:
         self.name = self.task.objects[0] if self.task.objects else None
-        self._samples = np.zeros((256, 2))
-        self._ata = np.zeros((257, 3, 3))  # prefix sums: rows [x, y, 1], rhs -(x^2 + y^2)
-        self._atb = np.zeros((257, 3))
-        self.n = 0
-        self.centre = np.zeros(2)
-        self.winding = 0.0
-        self.radius = 0.0
-        self.residual = float("inf")
+        self.fit = CircleFit(min_radius=CIRCLE_MIN_RADIUS, max_residual=CIRCLE_MAX_RESIDUAL,
+                             max_turn_step=CIRCLE_MAX_TURN_STEP, max_candidates=CIRCLE_MAX_CANDIDATES)
 
     def _point(self, state: WorldState) -> np.ndarray | None:
         if self.name is None:
             return _xy(state.ee_pos)
         if not state.touching(self.name, GRIPPER):
             return None
-        return _xy(_obj(state, self.name).pos)
-
-    def _add(self, p: np.ndarray) -> None:
-        if self.n == len(self._samples):
-            grow = len(self._samples)
-            self._samples = np.concatenate([self._samples, np.zeros((grow, 2))])
-            self._ata = np.concatenate([self._ata, np.zeros((grow, 3, 3))])
-            self._atb = np.concatenate([self._atb, np.zeros((grow, 3))])
-        row = np.array([p[0], p[1], 1.0])
-        self._samples[self.n] = p
-        self._ata[self.n + 1] = self._ata[self.n] + np.outer(row, row)
-        self._atb[self.n + 1] = self._atb[self.n] - row * float(p @ p)
-        self.n += 1
-        self._measure()
-
-    def _measure(self) -> None:
-        n = self.n
-        if n < self._MIN_SUFFIX:
-            return
-        last_start = n - self._MIN_SUFFIX
-        stride = max(1, math.ceil((last_start + 1) / CIRCLE_MAX_CANDIDATES))
-        starts = np.arange(0, last_start + 1, stride)
-        ata = self._ata[n] - self._ata[starts]
-        atb = self._atb[n] - self._atb[starts]
-        det = np.linalg.det(ata)
-        scale = np.abs(ata).max(axis=(1, 2)) ** 3
-        ok = np.abs(det) > 1e-12 * scale
-        ata[~ok] = np.eye(3)
-        sol = np.linalg.solve(ata, atb[..., None])[..., 0]
-        centres = -sol[:, :2] / 2.0
-        fit_r = np.sqrt(np.maximum((centres**2).sum(axis=1) - sol[:, 2], 0.0))
-        ok &= (fit_r > 0) & (fit_r < self._MAX_FIT_RADIUS)
-        samples = self._samples[:n]
-        rel = samples[None, :, :] - centres[:, None, :]  # (candidates, samples, 2)
-        dist = np.hypot(rel[..., 0], rel[..., 1])
-        member = np.arange(n)[None, :] >= starts[:, None]
-        count = member.sum(axis=1)
-        mean_r = (dist * member).sum(axis=1) / count
-        residual = (np.abs(dist - fit_r[:, None]) * member).max(axis=1) / np.maximum(fit_r, 1e-9)
-        angles = np.arctan2(rel[..., 1], rel[..., 0])
-        sweep = (np.diff(angles, axis=1) + np.pi) % (2.0 * np.pi) - np.pi
-        valid = member[:, :-1] & (dist[:, :-1] > self._MIN_SAMPLE_RADIUS) & (dist[:, 1:] > self._MIN_SAMPLE_RADIUS)
-        valid &= np.abs(sweep) < CIRCLE_MAX_TURN_STEP
-        winding = (sweep * valid).sum(axis=1)
-        good = ok & (mean_r > CIRCLE_MIN_RADIUS) & (residual < CIRCLE_MAX_RESIDUAL)
-        if not good.any():
-            self.winding, self.radius, self.residual = 0.0, 0.0, float("inf")
-            return
-        best = int(np.argmax(np.where(good, np.abs(winding), -1.0)))
-        self.winding = float(winding[best])
-        self.radius = float(mean_r[best])
-        self.residual = float(residual[best])
-        self.centre = centres[best].copy()
+        return _xy(get_object(state, self.name).pos)
 
     def _update(self, state: WorldState) -> bool:
         p = self._point(state)
-        if p is not None and (
-            self.n == 0 or float(np.linalg.norm(p - self._samples[self.n - 1])) >= CIRCLE_SAMPLE_STEP
-        ):
-            self._add(p)
-        self.diagnostics.update(winding=self.winding, radius=self.radius, residual=self.residual, samples=float(self.n))
-        return abs(self.winding) > CIRCLE_MIN_TURN
+        fit = self.fit
+        if p is not None and (fit.n == 0 or float(np.linalg.norm(p - fit.last)) >= CIRCLE_SAMPLE_STEP):
+            fit.add(p)
+        self.diagnostics.update(winding=fit.winding, radius=fit.radius, residual=fit.residual, samples=float(fit.n))
+        return abs(fit.winding) > CIRCLE_MIN_TURN
 
 
 #: The detector class of every skill (pick-place dispatches on relation and target).
@@ -704,8 +550,4 @@ __all__ = [
     "SKILL_DETECTORS",
     "detector_for",
     "evaluate",
-    "inside",
-    "in_any_container",
-    "on_top_of",
-    "at_rest",
 ]

@@ -67,7 +67,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("runs", "modes", "info", "paper", "stats", "operators", "language", "augment", "camera_projection",
      "episodes", "pipeline", "viewer", "object_sets", "world_state"),  # the ground: provenance, settings, formats
     ("sim", "sim.state", "sim.objects", "sim.variation", "sim.scene", "sim.controller", "sim.motion", "sim.render"),
-    ("tasks", "success"),
+    ("tasks", "success", "relations", "circle_fit"),
     ("sim.env",),
     ("experts", "experts.base", "experts.contact", "experts.pick", "teleop"),
     ("catalog", "pool", "collect", "human_videos"),

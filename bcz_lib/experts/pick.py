@@ -36,9 +36,9 @@ import numpy as np
 from bcz_lib.experts.base import MAX_OPENING, Expert, closure_for_opening, yaw_for_axis
 from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.operators import Operator
+from bcz_lib.relations import STACK_RIM_TOLERANCE, at_rest, inside, on_top_of
 from bcz_lib.sim.controller import MAX_DXYZ
 from bcz_lib.sim.objects import WALL
-from bcz_lib.success import STACK_RIM_TOLERANCE, at_rest, inside, on_top_of
 from bcz_lib.tasks import Task
 from bcz_lib.world_state import ObjectState, WorldState
 
