@@ -43,7 +43,7 @@ def _in_air(world: Any, name: str) -> bool:
 
 def _over_target(world: Any, task: "Task", name: str) -> bool:
     """``name`` is above the task's target object (a release there is a placement, not a drop)."""
-    from bcz_lib.experts.pick import footprint_radius
+    from bcz_lib.experts.grasping import footprint_radius
 
     target = world.objects.get(task.target) if task.target else None
     if target is None:

@@ -15,7 +15,8 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
 from bcz_lib.experts.base import yaw_for_axis  # noqa: E402
-from bcz_lib.experts.pick import EXPERTS, GraspExpert, PickPlaceExpert, StackExpert, clearance  # noqa: E402
+from bcz_lib.experts.grasping import clearance  # noqa: E402
+from bcz_lib.experts.pick import EXPERTS, GraspExpert, PickPlaceExpert, StackExpert  # noqa: E402
 from bcz_lib.operators import OPERATORS, get_operator  # noqa: E402
 from bcz_lib.sim.env import make_env  # noqa: E402
 from bcz_lib.tasks import get_task  # noqa: E402
