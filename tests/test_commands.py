@@ -70,6 +70,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("tasks", "success", "relations", "circle_fit"),
     ("sim.env",),
     ("experts", "experts.base", "experts.grasping", "experts.pick_place", "experts.stack", "experts.pick",
+     "experts.contact_base", "experts.sliding", "experts.tipping", "experts.wiping", "experts.circling",
      "experts.contact", "teleop"),
     ("catalog", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),

@@ -14,7 +14,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import numpy as np
 import pytest
 
-from bcz_lib.experts import contact
+from bcz_lib.experts import contact, contact_base
 from bcz_lib.operators import OPERATORS
 from bcz_lib.sim.env import make_env
 from bcz_lib.tasks import get_task
@@ -74,10 +74,10 @@ def test_clear_direction_keeps_the_hands_lead_within_reach() -> None:
     env.reset(seed=5)
     state = env.world_state()
     tray = state.objects["tray"]
-    lead = contact._container_lead(tray)
-    d = contact.clear_direction(state, "tray", 0.24, lead=lead)
+    lead = contact_base.container_lead(tray)
+    d = contact_base.clear_direction(state, "tray", 0.24, lead=lead)
     hand = tray.pos[:2] + d * (0.24 + lead)
-    assert np.linalg.norm(hand) <= contact.HAND_REACH + 0.02
+    assert np.linalg.norm(hand) <= contact_base.HAND_REACH + 0.02
 
 
 def test_experts_cover_the_contact_skills() -> None:
@@ -99,7 +99,7 @@ def test_drag_replans_after_the_object_is_teleported() -> None:
             state = env.world_state()
             pepper = state.objects["pepper"]
             # the clearest 8 cm hop: the expert must notice and re-approach
-            d = contact.clear_direction(state, "pepper", 0.08)
+            d = contact_base.clear_direction(state, "pepper", 0.08)
             new = pepper.pos.copy()
             new[:2] += d * 0.08
             env.set_object_pose("pepper", new, pepper.quat)

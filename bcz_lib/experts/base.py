@@ -3,8 +3,8 @@
 :class:`Expert` holds the task, the operator style and a seeded random generator,
 and offers :meth:`Expert.toward`: the action that moves the grip point towards a
 goal at the operator's speed, with the operator's path noise and hesitations.
-Subclasses (one per skill, in :mod:`bcz_lib.experts.pick` and
-:mod:`bcz_lib.experts.contact`) implement :meth:`Expert.act` as a small state
+Subclasses (one per skill or family of skills; :mod:`bcz_lib.experts.pick` and
+:mod:`bcz_lib.experts.contact` list them) implement :meth:`Expert.act` as a small state
 machine that re-reads the world every step.
 """
 
