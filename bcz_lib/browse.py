@@ -10,11 +10,11 @@ Pages:
 
 * ``/`` -- **search**: one SQL statement over the catalog (tables ``episodes``
   and ``edits``), run on the catalog's read-only connection with a row limit
-  (:data:`ROW_LIMIT`) and a time limit (:data:`TIME_LIMIT_S`, an SQLite progress
-  handler). Writes (``UPDATE``, ``DROP``, ``ATTACH``, ``PRAGMA`` settings,
+  (:data:`~bcz_lib.catalog_search.ROW_LIMIT`) and a time limit
+  (:data:`~bcz_lib.catalog_search.TIME_LIMIT_S`, an SQLite progress handler). Writes (``UPDATE``, ``DROP``, ``ATTACH``, ``PRAGMA`` settings,
   several ``;``-separated statements) are refused and change nothing; any error
   is shown on the page (HTTP 400 / 403), never a traceback. Saved example
-  queries (``/?example=NAME``, :func:`example_queries`). Every ``id`` /
+  queries (``/?example=NAME``, :func:`~bcz_lib.catalog_search.example_queries`). Every ``id`` /
   ``episode_id`` cell links to its episode.
 * ``/episode/<id>`` -- **watch and re-annotate**: the catalog row and the file's
   metadata (including the simulator's success detector verdict), a filmstrip
@@ -32,14 +32,8 @@ Pages:
   parameterised, transactional edit methods, is logged in ``edits`` with its
   time and old value, and is visible to ``bcz db query`` at once.
 
-What the meshcat replay shows: episode files store the robot's states (arm
-joints, gripper, end-effector pose) but not the objects' poses. The scene is
-rebuilt from the recorded task, robot variant, distractor setting and seed
-(same seed, same initial scene: objects, poses, distractors), and the recorded
-*commanded* actions are re-simulated through the same controller; the page
-reports how far the re-simulated arm joints are from the recorded ones (zero
-on the machine that recorded it, as MuJoCo is deterministic). A recording
-without a seed shows no replay, only its camera images.
+The search is :mod:`bcz_lib.catalog_search`'s, the pictures and the replay
+:mod:`bcz_lib.episode_pictures`'; this module is the web application around them.
 
 Bad input gets a 4xx page with a clear message: a malformed id
 (``/episode/abc``, 400), an unknown one (``/episode/999999``, 404), a bad form
@@ -69,121 +63,36 @@ from __future__ import annotations
 
 import hashlib
 import html
-import io
 import ipaddress
 import os
 import re
 import socket
-import sqlite3
 import threading
-import time
 from collections import OrderedDict
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
 from flask import Flask, Response, current_app, g, redirect, render_template, request
 from werkzeug.exceptions import (BadRequest, Conflict, Forbidden, HTTPException, InternalServerError, NotFound,
                                  UnprocessableEntity)
 from werkzeug.serving import WSGIRequestHandler, make_server
 
-from bcz_lib.catalog import (FLAGS, MAX_NOTE_CHARS, Catalog, EditConflictError, QueryTimeoutError,
-                             ReadOnlyQueryError, Rows)
+from bcz_lib.catalog import FLAGS, MAX_NOTE_CHARS, Catalog, EditConflictError
+from bcz_lib.catalog_search import ROW_LIMIT, TIME_LIMIT_S, example_queries, run_search
+from bcz_lib.episode_pictures import animation_gif, filmstrip_png, replay_html, signals_png
 from bcz_lib.episodes import CorruptEpisodeError, Episode, read_episode, read_metadata
 
-__all__ = ["BrowserServer", "create_app", "example_queries", "filmstrip_png", "animation_gif", "signals_png",
-           "replay_html", "run_search", "is_loopback"]
+__all__ = ["BrowserServer", "create_app", "is_loopback"]
 
-ROW_LIMIT = 500  # rows a search shows at most
-TIME_LIMIT_S = 2.0  # a search running longer is stopped
-MAX_SQL_CHARS = 10_000
 DEFAULT_PORT = 8765
-FILMSTRIP_FRAMES = 6
-MIN_FRAME_PX = 128  # frames are scaled up (nearest) to at least this side
 #: The pages' Jinja templates (package data: base.html, search.html, episode.html, error.html).
 TEMPLATE_DIR = Path(__file__).resolve().parent / "templates"
-ID_COLUMNS = ("id", "episode_id")  # result columns whose values link to an episode page
 _ID = re.compile(r"[0-9]{1,18}")
-_PLOT_LOCK = threading.Lock()  # matplotlib is not thread-safe; the server is
 #: one maker of each kind at a time (a replay costs a meshcat server process and a simulation)
 _ASSET_LOCKS: dict[str, threading.Lock] = {n: threading.Lock() for n in ("_filmstrip", "_animation", "_signals",
                                                                            "_replay")}
 _ASSET_CACHE: OrderedDict[tuple, bytes | str] = OrderedDict()  # (kind, file, mtime, size) -> made once
 _ASSET_CACHE_SIZE = 32  # replays are about 1 MB, pictures tens of kB
-
-
-# --------------------------------------------------------------------------- search
-@dataclass
-class SearchResult:
-    """What the search page shows: rows, or an error message with its HTTP status."""
-
-    sql: str
-    rows: Rows | None = None
-    error: str | None = None
-    status: int = 200
-    elapsed_ms: float = 0.0
-    link_columns: list[int] = field(default_factory=list)
-
-
-def _sql_literal(text: str) -> str:
-    return "'" + text.replace("'", "''") + "'"
-
-
-def _most_common(cat: Catalog, column: str, where: str = "1") -> str | None:
-    rows = cat.query(f"SELECT {column} FROM episodes WHERE {column} IS NOT NULL AND {where} "
-                     f"GROUP BY {column} ORDER BY COUNT(*) DESC, {column} LIMIT 1")
-    return str(rows[0][0]) if rows else None
-
-
-def example_queries(cat: Catalog) -> dict[str, tuple[str, str]]:
-    """Saved queries: ``{name: (title, sql)}``; the task and operator are this catalog's most frequent."""
-    task = _most_common(cat, "task", "success = 0") or _most_common(cat, "task") or "pick up the ceramic cup"
-    operator = _most_common(cat, "operator") or "ada"
-    return {
-        "recent": ("Latest episodes", "SELECT id, task, kind, operator, success, length, interventions, split\n"
-                                      "FROM episodes ORDER BY id DESC LIMIT 50"),
-        "failed": (f"Failed episodes of '{task}'", "SELECT id, operator, robot, length, notes FROM episodes\n"
-                                                   f"WHERE success = 0 AND task = {_sql_literal(task)} ORDER BY id"),
-        "operator": (f"Episodes of operator '{operator}'", "SELECT id, task, success, length FROM episodes\n"
-                                                          f"WHERE operator = {_sql_literal(operator)} ORDER BY id"),
-        "longest": ("Longest demonstrations", "SELECT id, task, operator, length, success FROM episodes\n"
-                                              "ORDER BY length DESC, id LIMIT 20"),
-        "interventions": ("Most interventions (HG-DAgger take-overs)",
-                          "SELECT id, task, kind, interventions, length, success FROM episodes\n"
-                          "ORDER BY interventions DESC, id LIMIT 20"),
-        "per-task": ("Success rate per task", "SELECT task, COUNT(*) AS episodes, AVG(success) AS success_rate,\n"
-                                              "       AVG(length) AS mean_length\n"
-                                              "FROM episodes GROUP BY task ORDER BY success_rate"),
-        "flagged": ("Flagged episodes", "SELECT id, task, success, notes FROM episodes\n"
-                                        "WHERE notes LIKE '%flag: %' ORDER BY id"),
-        "edits": ("Re-annotation log", "SELECT edit_id, episode_id, field, old_value, new_value, edited_at, undone\n"
-                                       "FROM edits ORDER BY edit_id DESC LIMIT 50"),
-    }
-
-
-def run_search(cat: Catalog, sql: str, *, max_rows: int = ROW_LIMIT, timeout_s: float = TIME_LIMIT_S) -> SearchResult:
-    """Run one read-only statement with row and time limits; errors become a message, never an exception."""
-    result = SearchResult(sql=sql)
-    if not sql.strip():
-        result.error, result.status = "the query is empty: write one SELECT statement", 400
-        return result
-    if len(sql) > MAX_SQL_CHARS:
-        result.error, result.status = f"the query is {len(sql)} characters long; the limit is {MAX_SQL_CHARS}", 400
-        return result
-    start = time.perf_counter()
-    try:
-        result.rows = cat.query(sql, max_rows=max_rows, timeout_s=timeout_s)
-    except ReadOnlyQueryError as e:
-        result.error, result.status = f"refused, nothing was changed: {e}", 403
-    except QueryTimeoutError as e:
-        result.error, result.status = f"{e} (limit {timeout_s:g} s): add a WHERE or a LIMIT", 400
-    except (sqlite3.Error, ValueError, OverflowError) as e:
-        result.error, result.status = f"SQL error: {e}", 400
-    result.elapsed_ms = 1000 * (time.perf_counter() - start)
-    if result.rows is not None:
-        result.link_columns = [i for i, c in enumerate(result.rows.columns) if c.lower() in ID_COLUMNS]
-    return result
 
 
 def _cell(value: Any) -> str:
@@ -195,131 +104,6 @@ def _cell(value: Any) -> str:
         return f"<{len(value)} bytes>"
     text = str(value)
     return text if len(text) <= 300 else text[:299] + "…"
-
-
-# --------------------------------------------------------------------------- pictures
-def _frames_scaled(images: np.ndarray) -> tuple[list, int]:
-    from PIL import Image
-
-    side = int(images.shape[1])
-    scale = max(1, -(-MIN_FRAME_PX // side))
-    return [Image.fromarray(np.ascontiguousarray(f)).resize((f.shape[1] * scale, f.shape[0] * scale),
-                                                            Image.NEAREST) for f in images], scale
-
-
-def _label_font() -> Any:
-    from PIL import ImageFont
-
-    try:
-        return ImageFont.load_default(size=12)  # Pillow >= 10.1 with FreeType
-    except (TypeError, OSError, ImportError):
-        return ImageFont.load_default()
-
-
-def filmstrip_png(episode: Episode, frames: int = FILMSTRIP_FRAMES) -> bytes:
-    """A row of ``frames`` head-camera images, evenly spaced from first to last, each labelled with its time."""
-    from PIL import Image, ImageDraw
-
-    picks = np.unique(np.linspace(0, len(episode.images) - 1, max(1, frames)).round().astype(int))
-    tiles, _ = _frames_scaled(np.asarray(episode.images)[picks])
-    w, h = tiles[0].size
-    gap, label = 4, 16
-    strip = Image.new("RGB", (len(tiles) * (w + gap) - gap, h + label), "white")
-    draw = ImageDraw.Draw(strip)
-    font = _label_font()
-    for k, (tile, step) in enumerate(zip(tiles, picks)):
-        strip.paste(tile, (k * (w + gap), 0))
-        draw.text((k * (w + gap) + 2, h + 1), f"t = {step / 10:.1f} s", fill=(60, 60, 60), font=font)
-    buf = io.BytesIO()
-    strip.save(buf, format="PNG", optimize=True)
-    return buf.getvalue()
-
-
-def animation_gif(episode: Episode, fps: float = 10.0) -> bytes:
-    """Every head-camera frame of the episode as a looping animated GIF at ``fps`` (the 10 Hz of recording)."""
-    tiles, _ = _frames_scaled(np.asarray(episode.images))
-    buf = io.BytesIO()
-    tiles[0].save(buf, format="GIF", save_all=True, append_images=tiles[1:], duration=int(round(1000 / fps)),
-                  loop=0)
-    return buf.getvalue()
-
-
-def signals_png(episode: Episode) -> bytes:
-    """The commanded action (delta XYZ, delta axis-angle, gripper) and the measured gripper over time, as a PNG.
-
-    Shaded: the steps where the person took over from the engaged policy (HG-DAgger's
-    interventions, ``interventions & engaged``); a demonstration driven by a person
-    from start to finish has none.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    actions = np.asarray(episode.actions, float).reshape(-1, 7)
-    t_step = np.arange(len(actions)) / 10
-    t_state = np.arange(len(episode.gripper)) / 10
-    with _PLOT_LOCK:
-        fig = Figure(figsize=(7, 5.2), dpi=80)
-        FigureCanvasAgg(fig)
-        axes = fig.subplots(3, 1, sharex=True)
-        for k, name in enumerate(("dx", "dy", "dz")):
-            axes[0].plot(t_step, actions[:, k], label=name)
-        for k, name in enumerate(("dax", "day", "daz")):
-            axes[1].plot(t_step, actions[:, 3 + k], label=name)
-        axes[2].step(t_step, actions[:, 6], where="post", label="commanded closure")
-        axes[2].plot(t_state, np.asarray(episode.gripper, float)[:, 0], label="measured closure")
-        for ax, unit in zip(axes, ("delta XYZ (m)", "delta axis-angle (rad)", "gripper (1 = closed)")):
-            ax.set_ylabel(unit, fontsize=8)
-            ax.tick_params(labelsize=7)
-            ax.grid(alpha=0.3)
-            for step in np.flatnonzero(np.asarray(episode.interventions, bool) & np.asarray(episode.engaged, bool)):
-                ax.axvspan(step / 10, (step + 1) / 10, color="orange", alpha=0.15, lw=0)
-        axes[0].legend(fontsize=7, ncol=3, loc="upper right")
-        axes[1].legend(fontsize=7, ncol=3, loc="upper right")
-        axes[2].legend(fontsize=7, ncol=2, loc="upper right")
-        axes[2].set_xlabel("time (s); shaded: the person took over from the policy", fontsize=8)
-        fig.suptitle(str(episode.metadata.get("task", "")), fontsize=10)
-        fig.tight_layout()
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png")
-    return buf.getvalue()
-
-
-def _caption_page(text: str) -> str:
-    return ("<!DOCTYPE html><html><body style='font-family: sans-serif; color: #444; padding: 1em'>"
-            f"<p>{html.escape(text)}</p></body></html>")
-
-
-def replay_html(episode: Episode) -> str:
-    """A self-contained meshcat page replaying the episode (see the module docstring for what it shows)."""
-    meta = episode.metadata
-    if meta.get("kind") == "human" or meta.get("has_actions") is False:
-        return _caption_page("No replay: this is a human video (chapter 6) -- a floating hand, no robot actions to "
-                             "re-simulate. The filmstrip and the animation show what the webcam saw.")
-    if meta.get("seed") is None:
-        return _caption_page("No replay: this recording has no seed, so its scene cannot be rebuilt. "
-                             "The filmstrip and the animation show what the head camera saw.")
-    from bcz_lib.viewer import MeshcatScene
-
-    from bcz_lib.replay import replay_episode
-
-    rep = replay_episode(episode, keep_env=True)
-    env, qpos, error = rep.env, rep.qpos, rep.joint_error
-    try:
-        with MeshcatScene(env.model, env.data) as scene:
-            scene.set_camera([1.6, -0.9, 0.9])
-            scene.record(qpos, fps=10)
-            page = scene.static_html()
-    finally:
-        env.close()
-    verdict = ("matches the recording" if error < 1e-3 else
-               "DRIFTS from the recording (the simulator or the scene changed since it was recorded; objects may differ)")
-    caption = (f"Re-simulated from seed {meta['seed']} (robot {meta.get('robot')}, distractors "
-               f"{meta.get('distractors')}) with the {episode.length} recorded actions; the arm {verdict}: "
-               f"max joint difference {error:.1e} rad. Drag to orbit; the animation controls are top right.")
-    overlay = ("<div id='replay-caption' style='position: fixed; left: 0; bottom: 0; right: 0; padding: 4px 8px; "
-               "background: rgba(255,255,255,0.85); font: 12px sans-serif; color: #222'>"
-               f"{html.escape(caption)}</div>")
-    return page.replace("</body>", overlay + "</body>", 1) if "</body>" in page else page + overlay
 
 
 # --------------------------------------------------------------------------- request helpers

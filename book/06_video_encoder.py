@@ -56,8 +56,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from IPython.display import Image, display
 
-from bcz_lib import (artifacts, browse, collect, conditioning, evaluate, human_videos, language, modes, paper, policy,
-                     tasks)
+from bcz_lib import (artifacts, collect, conditioning, episode_pictures, evaluate, human_videos, language, modes, paper,
+                     policy, tasks)
 from bcz_lib import video_embeddings, video_training
 from bcz_lib import video_encoder as ve
 from bcz_lib.exercises import ch6 as exercises
@@ -81,7 +81,7 @@ recording = human_videos.record_human_video(TASK, seed=3, room_id=2, human=1, vi
 print(f"success {recording.success}; {recording.length + 1} frames per view; the motion took "
       f"{recording.robot_steps} control steps at the robot's pace (5x faster on video); {recording.wall_s:.1f} s")
 for view in recording.episodes:
-    display(Image(browse.filmstrip_png(view, frames=8)))
+    display(Image(episode_pictures.filmstrip_png(view, frames=8)))
 
 # %% [markdown]
 # And the robot doing the same task (a scripted operator of chapter 2),
@@ -95,7 +95,7 @@ from bcz_lib.episodes import read_episode  # noqa: E402
 with Catalog(WORK / "robot" / "catalog.sqlite", create=False) as cat:
     robot_demo = read_episode(cat.abspath(cat.query("SELECT path FROM episodes").dicts()[0]["path"]))
 print(f"robot demo: {robot_demo.length + 1} frames, success {robot_demo.success}")
-display(Image(browse.filmstrip_png(robot_demo, frames=8)))
+display(Image(episode_pictures.filmstrip_png(robot_demo, frames=8)))
 
 # %% [markdown]
 # ## From a video to one image: 20 frames, tiled 4 × 5

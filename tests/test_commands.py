@@ -72,11 +72,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("experts", "experts.base", "experts.grasping", "experts.pick_place", "experts.stack", "experts.pick",
      "experts.contact_base", "experts.sliding", "experts.tipping", "experts.wiping", "experts.circling",
      "experts.contact", "teleop"),
-    ("catalog", "pool", "collect", "human_videos"),
+    ("catalog", "catalog_search", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
     ("evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger", "video_encoder",
-     "video_training", "video_embeddings", "view", "single_task", "reproduce", "artifacts", "browse"),
+     "video_training", "video_embeddings", "view", "single_task", "reproduce", "artifacts", "episode_pictures",
+     "browse"),
     ("commands", "exercises"),  # and the book on top
 )
 
