@@ -75,9 +75,9 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("catalog", "catalog_search", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
-    ("evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger", "video_encoder",
-     "video_training", "video_embeddings", "view", "single_task", "reproduce", "artifacts", "episode_pictures",
-     "browse"),
+    ("rollout_recording", "evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger",
+     "video_encoder", "video_training", "video_embeddings", "view", "single_task", "reproduce", "artifacts",
+     "episode_pictures", "browse"),
     ("commands", "exercises"),  # and the book on top
 )
 
