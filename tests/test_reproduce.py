@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from bcz_lib import artifacts, commands, pipeline, reproduce
+from bcz_lib import artifacts, commands, pipeline, recipes, reproduce, reproduce_video
 
 
 def test_list_names_every_stage_and_output(capsys):
@@ -54,19 +54,19 @@ def _flags(argv):
 
 def test_video_encoder_arms_differ_only_in_loss_and_batch_mode():
     """Chapter 6's table:video-batch is controlled: same data, steps, lr, batch size and seed in every arm."""
-    base = _flags(reproduce._encoder_argv("bcz", "task"))
-    for loss, mode in reproduce.VIDEO_ARMS:
-        arm = _flags(reproduce._encoder_argv(loss, mode))
+    base = _flags(reproduce_video._encoder_argv("bcz", "task"))
+    for loss, mode in reproduce_video.VIDEO_ARMS:
+        arm = _flags(reproduce_video._encoder_argv(loss, mode))
         assert {k for k in base if base[k] != arm[k]} <= {"--loss", "--batch-mode", "--out"}
         assert arm["--loss"] == loss and arm["--batch-mode"] == mode
 
 
 def test_video_policy_is_chapter_4s_recipe_on_video_vectors():
-    video, onehot = _flags(reproduce._video_policy_argv()), _flags(reproduce._train_argv("onehot"))
+    video, onehot = _flags(reproduce_video._video_policy_argv()), _flags(recipes.train_argv("onehot"))
     assert {k for k in onehot if onehot[k] != video.get(k)} == {"--conditioning", "--out"}
-    assert video["--task-vectors"] == reproduce._vectors("train")
-    held = _flags(reproduce._video_eval_argv("heldout"))
-    assert held["--task-vectors"] == reproduce._vectors("heldout") and held["--distractors"] == "4-5"
+    assert video["--task-vectors"] == reproduce_video._vectors("train")
+    held = _flags(reproduce_video._video_eval_argv("heldout"))
+    assert held["--task-vectors"] == reproduce_video._vectors("heldout") and held["--distractors"] == "4-5"
 
 
 def test_load_result_reads_a_shipped_table_and_names_the_stage_of_a_missing_one(tmp_path, monkeypatch):
@@ -84,7 +84,7 @@ def test_load_result_reads_a_shipped_table_and_names_the_stage_of_a_missing_one(
 def test_attempt_7_is_the_shipped_recipe_on_more_demos_for_longer():
     """Chapter 4's attempt 7 varies the data and the steps alone (its comparator: attempt 5 / chapter 3's arm)."""
     for conditioning in ("language", "onehot"):
-        more, base = _flags(reproduce._attempt7_argv(conditioning)), _flags(reproduce._train_argv(conditioning))
+        more, base = _flags(reproduce._attempt7_argv(conditioning)), _flags(recipes.train_argv(conditioning))
         assert {k for k in base if base[k] != more[k]} == {"--catalog", "--steps", "--out"}
         assert more["--catalog"] == f"{reproduce.DEMOS_21_MORE}/catalog.sqlite"
         assert int(more["--steps"]) > int(base["--steps"])

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from bcz_lib import artifacts, reproduce
+from bcz_lib import artifacts, reproduce, reproduce_dagger, reproduce_video
 from bcz_lib.policy import load_policy
 from bcz_lib.tasks import is_heldout, train_tasks
 
@@ -35,7 +35,7 @@ def test_shipped_results_cover_the_family_with_config_seed_commit(conditioning):
         assert cell["episodes"] == 10 and 0 <= cell["success"] <= 1
 
 
-@pytest.mark.parametrize("name, iterations", [("ch5_dagger_8task", reproduce.DAGGER_ITERATIONS), ("ch5_dagger_live", 3)])
+@pytest.mark.parametrize("name, iterations", [("ch5_dagger_8task", reproduce_dagger.DAGGER_ITERATIONS), ("ch5_dagger_live", 3)])
 def test_shipped_dagger_runs_carry_their_rows_and_no_machine_paths(name, iterations):
     text = artifacts.data_path(f"results/{name}.json").read_text()
     doc = json.loads(text)
@@ -120,7 +120,7 @@ def test_shipped_video_encoder_and_vectors_carry_their_provenance():
     from bcz_lib.video_encoder import load_video_encoder
 
     encoder, extra = load_video_encoder(artifacts.data_path("encoders/video_encoder.safetensors"))
-    assert extra["loss"] == "bcz" and extra["step"] == reproduce.VIDEO_STEPS and extra["commit"]
+    assert extra["loss"] == "bcz" and extra["step"] == reproduce_video.VIDEO_STEPS and extra["commit"]
     assert len(extra["tasks"]) == 100 and not any(is_heldout(t) for t in extra["tasks"])
     train = TaskVectors.load(artifacts.data_path("encoders/task_vectors_train.npz"))
     heldout = TaskVectors.load(artifacts.data_path("encoders/task_vectors_heldout.npz"))
@@ -137,8 +137,8 @@ def test_shipped_encoder_runs_carry_command_config_and_accuracy(name):
     text = artifacts.data_path(f"results/ch6_encoder_{name}.json").read_text()
     doc = json.loads(text)
     assert doc["command"].startswith("bcz train-video encoder ") and doc["commit"] and doc["seed"] == 0
-    assert doc["config"]["steps"] == reproduce.VIDEO_STEPS == doc["step"] and doc["val_videos"] >= 300
-    assert 0 <= doc["video_accuracy"] <= 1 and doc["curve"][-1]["step"] == reproduce.VIDEO_STEPS
+    assert doc["config"]["steps"] == reproduce_video.VIDEO_STEPS == doc["step"] and doc["val_videos"] >= 300
+    assert 0 <= doc["video_accuracy"] <= 1 and doc["curve"][-1]["step"] == reproduce_video.VIDEO_STEPS
     assert '": "/' not in text
 
 

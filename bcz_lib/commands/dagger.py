@@ -22,7 +22,7 @@ from bcz_lib.dagger import INITS, ITERATIONS, DaggerConfig, run_dagger
 
 def arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``bcz dagger``."""
-    from bcz_lib.reproduce import DEMOS_21
+    from bcz_lib.recipes import DEMOS_21
 
     parser.add_argument("--catalog", default=DEMOS_21, help=f"the expert demonstrations (default {DEMOS_21}); "
                                                               "never modified: the run keeps its own dataset")

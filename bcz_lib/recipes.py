@@ -1,0 +1,97 @@
+"""The shipped recipe that every later stage builds on: the 21- and 100-task policies (chapters 4, 7).
+
+``bcz reproduce`` (:mod:`bcz_lib.reproduce`) regenerates ``data/`` from command
+lines. Most of them start from the same recipe, written here once: where the
+runs go (:data:`RUNS`), the demonstrations of the 21-task family and of all 100
+training tasks, the ``bcz train`` command line of a policy
+(:func:`train_argv`: balanced batches, a cosine schedule with warm-up, the
+steps of its family) and where its run folder and its shipped checkpoint are,
+the export of a finished run into ``data/`` (:func:`export_checkpoint`,
+:func:`ship`), and the catalog a collection leaves (:func:`catalog_file`).
+Chapter 5's HG-DAgger stages (:mod:`bcz_lib.reproduce_dagger`) and chapter 6's
+video stages (:mod:`bcz_lib.reproduce_video`) read them too.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+from collections.abc import Callable
+from pathlib import Path
+
+from bcz_lib.runs import data_dir, repo_root
+
+RUNS = "runs"
+DEMOS_21 = f"{RUNS}/demos21x80"
+DEMOS_PER_TASK_21 = 80
+TRAIN_STEPS_21 = 12000
+WARMUP_STEPS_21 = 500
+DEMOS_100 = f"{RUNS}/demos100"
+TRAIN_STEPS_100 = 20000
+ONE_TASK = "place the bottle in the ceramic bowl"
+
+
+def label_flags(fixed_n: int | None) -> tuple[str, ...]:
+    """``bcz train``'s label flags: adaptive (none), or fixed ``N = fixed_n`` (chapter 3's ablation)."""
+    return ("--labels", "fixed", "--n", str(fixed_n)) if fixed_n else ()
+
+
+def train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
+                out: str | None = None, *, demos: str = DEMOS_21, steps: int = TRAIN_STEPS_21) -> tuple[str, ...]:
+    """Chapter 4: the 21-task family; chapter 7: all 100 training tasks of ``runs/demos100``.
+
+    ``fixed_n``: chapter 3's label ablation, the same 21-task recipe with fixed-N labels; ``out``: another run
+    folder than :func:`run_dir`'s (the ablation's adaptive arm, retrained beside the shipped policy);
+    ``demos``, ``steps``: chapter 4's attempt 7, the same recipe on more demonstrations for longer.
+    """
+    which = (("--catalog", f"{DEMOS_100}/catalog.sqlite") if chapter == 7 else
+             ("--catalog", f"{demos}/catalog.sqlite", "--family", "21-task"))
+    steps = TRAIN_STEPS_100 if chapter == 7 else steps
+    labels = label_flags(fixed_n)
+    return ("train", *which, "--conditioning", conditioning, *labels, "--balanced", "--steps", str(steps),
+            "--lr-schedule", "cosine", "--warmup-steps", str(WARMUP_STEPS_21), "--val-every", "1000",
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
+            "--out", out or run_dir(conditioning, chapter, fixed_n), "--no-progress")
+
+
+def run_dir(conditioning: str, chapter: int, fixed_n: int | None = None) -> str:
+    return f"{RUNS}/ch{chapter}_{conditioning}" + (f"_n{fixed_n}" if fixed_n else "")
+
+
+def shipped_checkpoint(conditioning: str, chapter: int = 4) -> str:
+    """The repo path of a shipped policy: ``data/checkpoints/policy[100]_<conditioning>.safetensors``."""
+    return f"data/checkpoints/policy{'' if chapter == 4 else '100'}_{conditioning}.safetensors"
+
+
+def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Path:
+    """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts."""
+    from bcz_lib.policy import load_policy, save_policy
+
+    run_dir = Path(run_dir)
+    loaded = load_policy(run_dir / "policy.safetensors")
+    run = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+    extra = {**loaded.extra, "command": command, "commit": run.get("commit", loaded.extra.get("commit")),
+             "wall_s": run.get("wall_s"), "dataset": run.get("dataset", loaded.extra.get("dataset"))}
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    return save_policy(dest, loaded.policy, loaded.config, extra, half=True)
+
+
+def ship(train_argv: Callable[[], tuple[str, ...]], dest: str) -> Callable[[], None]:
+    """A stage's ``after``: export the run that ``train_argv()`` writes (its ``--out``) to ``dest`` in ``data/``."""
+    def run() -> None:
+        argv = train_argv()
+        export_checkpoint(repo_root() / argv[argv.index("--out") + 1], data_dir() / Path(dest).relative_to("data"),
+                          "bcz " + shlex.join(argv))
+
+    return run
+
+
+def catalog_file(folder: str) -> str:
+    """The catalog of a collection folder (what ``--catalog`` reads)."""
+    return f"{folder}/catalog.sqlite"
+
+
+__all__ = ["DEMOS_100", "DEMOS_21", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS", "TRAIN_STEPS_100", "TRAIN_STEPS_21",
+           "WARMUP_STEPS_21", "catalog_file", "export_checkpoint", "label_flags", "run_dir", "ship",
+           "shipped_checkpoint", "train_argv"]

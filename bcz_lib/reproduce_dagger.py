@@ -1,0 +1,175 @@
+"""Chapter 5's stages: HG-DAgger runs, their deployed policies, and the equal-data ablation (chapter 5; paper §5.2).
+
+``dagger-8`` runs :data:`DAGGER_ITERATIONS` HG-DAgger iterations on the 8-task
+subset from the shipped language policy and :data:`DAGGER_EXPERT_EPISODES`
+expert demonstrations per task, then trains a policy from scratch on the
+aggregate; ``dagger-live`` runs three on the four tasks the shipped policy
+sometimes does alone (the live metric); ``dagger-1`` repeats the ablation on
+the paper's one task. Each iteration's deployed policy is evaluated
+autonomously, and the expert-only arms get the same amount of data and the
+same recipe (:mod:`bcz_lib.recipes`). :data:`STAGES` is this chapter's part of
+:data:`bcz_lib.reproduce.STAGES`.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+
+from bcz_lib.pipeline import Stage
+from bcz_lib.recipes import DEMOS_21, ONE_TASK, RUNS, catalog_file, shipped_checkpoint
+from bcz_lib.runs import data_dir, repo_relative, repo_root
+
+DAGGER_ITERATIONS = 4
+DAGGER_EXPERT_EPISODES = 40
+DAGGER_FINAL_STEPS = 6000
+DAGGER_RUN = f"{RUNS}/ch5_dagger8"
+LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table", "move the arm in a circular motion",
+              "knock the eraser over")
+LIVE_RUN = f"{RUNS}/ch5_dagger_live"
+ONE_RUN = f"{RUNS}/ch5_dagger1"
+ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and the session's budget
+
+
+def _iteration_checkpoint(k: int) -> str:
+    """The policy HG-DAgger iteration ``k`` of ``dagger-8`` deploys: the shipped one (k = 1) or iteration k - 1's."""
+    return shipped_checkpoint("language") if k == 1 else f"{DAGGER_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+
+
+def _live_checkpoint(k: int) -> str:
+    """The same for the live run (``dagger-live``)."""
+    return shipped_checkpoint("language") if k == 1 else f"{LIVE_RUN}/iter_{k - 1:02d}/train/policy.safetensors"
+
+
+def _ablation_checkpoint(arm: str) -> str:
+    """Chapter 5's equal-data arms on the 8-task subset: expert demos alone, or HG-DAgger's final policy."""
+    return f"{RUNS}/ch5_expert8/policy.safetensors" if arm == "expert" else f"{DAGGER_RUN}/final/policy.safetensors"
+
+
+def _one_checkpoint(arm: str) -> str:
+    """The same arms on the paper's one task."""
+    return f"{RUNS}/ch5_expert1/policy.safetensors" if arm == "expert" else f"{ONE_RUN}/final/policy.safetensors"
+
+
+def _eight_tasks() -> list[str]:
+    from bcz_lib.tasks import train_tasks
+
+    return [t.sentence for t in train_tasks("21-task") if t.eight_task]
+
+
+def _dagger_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--family", "8-task", "--policy", shipped_checkpoint("language"),
+            "--iterations", str(DAGGER_ITERATIONS), "--episodes", "10", "--expert-episodes",
+            str(DAGGER_EXPERT_EPISODES), "--final-steps", str(DAGGER_FINAL_STEPS), "--seed", "0", "--workers", "1",
+            "--out", DAGGER_RUN, "--no-progress")
+
+
+def _dagger_live_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--tasks", *LIVE_TASKS, "--policy", shipped_checkpoint("language"),
+            "--iterations", "3", "--episodes", "10", "--seed", "0", "--workers", "1", "--out", LIVE_RUN,
+            "--no-progress")
+
+
+def _live_eval_argv(k: int) -> tuple[str, ...]:
+    return ("eval", "--checkpoint", _live_checkpoint(k), "--tasks", *LIVE_TASKS, "--episodes", "10", "--distractors", "1-5",
+            "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/ch5_live_iteration{k}.json")
+
+
+def _dagger_one_argv() -> tuple[str, ...]:
+    return ("dagger", "--catalog", DEMOS_21, "--tasks", ONE_TASK, "--policy", shipped_checkpoint("language"),
+            "--iterations", str(DAGGER_ITERATIONS), "--episodes", "10", "--train-steps", "500", "--expert-episodes",
+            str(DAGGER_EXPERT_EPISODES), "--final-steps", str(ONE_FINAL_STEPS), "--seed", "0", "--workers", "1",
+            "--out", ONE_RUN, "--no-progress")
+
+
+def _expert_one_argv() -> tuple[str, ...]:
+    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", ONE_TASK, "--conditioning", "language",
+            "--balanced", "--steps", str(ONE_FINAL_STEPS), "--lr-schedule", "cosine", "--warmup-steps", "300",
+            "--val-every", "1000", "--checkpoint-every", "500", "--threads", "1", "--seed", "0",
+            "--out", f"{RUNS}/ch5_expert1", "--no-progress")
+
+
+def _one_eval_argv(arm: str) -> tuple[str, ...]:
+    return ("eval", "--checkpoint", _one_checkpoint(arm), "--tasks", ONE_TASK, "--episodes", "20", "--distractors", "1-5",
+            "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out",
+            f"data/results/ch5_ablation_{arm}_1task.json")
+
+
+def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
+    """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
+    src = repo_root() / run / "iterations.json"
+    doc = repo_relative(json.loads(src.read_text()))
+    doc["command"] = "bcz " + shlex.join(argv)
+    dest = data_dir() / "results" / name
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(json.dumps(doc, indent=1))
+
+
+def _expert_arm_argv() -> tuple[str, ...]:
+    return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", *_eight_tasks(), "--conditioning",
+            "language", "--balanced", "--steps", str(DAGGER_FINAL_STEPS), "--lr-schedule", "cosine",
+            "--warmup-steps", "500", "--val-every", "1500", "--checkpoint-every", "500", "--threads", "1",
+            "--seed", "0", "--out", f"{RUNS}/ch5_expert8", "--no-progress")
+
+
+def _eight_task_eval_argv(checkpoint: str, out: str) -> tuple[str, ...]:
+    return ("eval", "--checkpoint", checkpoint, "--tasks", *_eight_tasks(), "--episodes", "10", "--distractors",
+            "1-5", "--seed", "0", "--conditioning", "language", "--n-envs", "4", "--no-progress", "--out", out)
+
+
+def _ablation_eval_argv(arm: str) -> tuple[str, ...]:
+    return _eight_task_eval_argv(_ablation_checkpoint(arm), f"data/results/ch5_ablation_{arm}_8task.json")
+
+
+def _iteration_eval_argv(k: int) -> tuple[str, ...]:
+    """Iteration ``k`` deploys the shipped policy (k = 1) or the one iteration ``k - 1`` trained."""
+    return _eight_task_eval_argv(_iteration_checkpoint(k), f"data/results/ch5_iteration{k}_8task.json")
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
+                      f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
+          ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],
+          after=lambda: _ship_iterations(DAGGER_RUN, "ch5_dagger_8task.json", _dagger_argv()),
+          inputs=(catalog_file(DEMOS_21), shipped_checkpoint("language")), leaves=(*map(_iteration_checkpoint, range(2, DAGGER_ITERATIONS + 1)), _ablation_checkpoint("hgdagger")), minutes=50),
+    Stage("dagger-live", "chapter 5's live metric: 3 HG-DAgger iterations on the four tasks the shipped policy "
+                         "sometimes does alone (knocking over, pushing, the arm circle)",
+          ("data/results/ch5_dagger_live.json",), lambda: [_dagger_live_argv()],
+          after=lambda: _ship_iterations(LIVE_RUN, "ch5_dagger_live.json", _dagger_live_argv()),
+          inputs=(catalog_file(DEMOS_21), shipped_checkpoint("language")), leaves=tuple(map(_live_checkpoint, (2, 3))), minutes=25),
+    *(Stage(f"eval-5-live-iteration-{k}", f"chapter 5: the policy deployed in live-run iteration {k}, evaluated "
+                                           "autonomously on its four tasks",
+            (f"data/results/ch5_live_iteration{k}.json",), lambda k=k: [_live_eval_argv(k)],
+            inputs=(_live_checkpoint(k),), minutes=2)
+      for k in (1, 2, 3)),
+    Stage("train-5-expert", f"chapter 5: the equal-data arm, {2 * DAGGER_EXPERT_EPISODES} expert demos per task of "
+                            "the 8-task subset, the same recipe from scratch",
+          (f"{RUNS}/ch5_expert8/policy.safetensors",), lambda: [_expert_arm_argv()],
+          inputs=(catalog_file(DEMOS_21),), minutes=16),
+    *(Stage(f"eval-5-iteration-{k}", f"chapter 5: the policy deployed in HG-DAgger iteration {k}, evaluated "
+                                      "autonomously on the 8-task subset (the live metric's success axis)",
+            (f"data/results/ch5_iteration{k}_8task.json",), lambda k=k: [_iteration_eval_argv(k)],
+            inputs=(_iteration_checkpoint(k),), minutes=3)
+      for k in range(1, DAGGER_ITERATIONS + 1)),
+    *(Stage(f"eval-5-{arm}", f"chapter 5: the {arm} arm on the 8-task subset, 10 episodes each",
+            (f"data/results/ch5_ablation_{arm}_8task.json",), lambda arm=arm: [_ablation_eval_argv(arm)],
+            inputs=(_ablation_checkpoint(arm),), minutes=3)
+      for arm in ("expert", "hgdagger")),
+    Stage("dagger-1", "chapter 5: the equal-data ablation on the paper's one task, 4 short HG-DAgger iterations "
+                      f"from {DAGGER_EXPERT_EPISODES} expert demos, then a policy from scratch",
+          ("data/results/ch5_dagger_1task.json",), lambda: [_dagger_one_argv()],
+          after=lambda: _ship_iterations(ONE_RUN, "ch5_dagger_1task.json", _dagger_one_argv()),
+          inputs=(catalog_file(DEMOS_21), shipped_checkpoint("language")), leaves=(_one_checkpoint("hgdagger"),), minutes=15),
+    Stage("train-5-expert-1", f"chapter 5: the one-task expert arm, {2 * DAGGER_EXPERT_EPISODES} demos, the same recipe",
+          (f"{RUNS}/ch5_expert1/policy.safetensors",), lambda: [_expert_one_argv()],
+          inputs=(catalog_file(DEMOS_21),), minutes=8),
+    *(Stage(f"eval-5-{arm}-1", f"chapter 5: the one-task {arm} arm, 20 episodes",
+            (f"data/results/ch5_ablation_{arm}_1task.json",), lambda arm=arm: [_one_eval_argv(arm)],
+            inputs=(_one_checkpoint(arm),), minutes=1)
+      for arm in ("expert", "hgdagger")),
+)
+
+
+__all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
+           "ONE_FINAL_STEPS", "ONE_RUN", "STAGES"]

@@ -1,0 +1,148 @@
+"""Chapter 6's stages: human videos, the video encoders, task vectors and the video policy (chapter 6; paper §5.1, App. E, F).
+
+``human-videos`` records the human videos of all 128 tasks; one
+``train-video-*`` stage per encoder arm (:data:`VIDEO_ARMS`: the paper's loss,
+the language-only loss under three batch modes, App. F's contrastive TecNet)
+trains an encoder for :data:`VIDEO_STEPS` steps on them and the 100 tasks'
+robot demonstrations; ``vectors-*`` embeds videos into task vectors; and
+``train-21-video`` trains chapter 4's 21-task recipe (:func:`bcz_lib.recipes.train_argv`)
+on frozen video task vectors, evaluated on its training tasks and on the
+held-out tasks. :data:`STAGES` is this chapter's part of :data:`bcz_lib.reproduce.STAGES`.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+from collections.abc import Callable
+from pathlib import Path
+
+from bcz_lib.pipeline import Stage
+from bcz_lib.recipes import DEMOS_100, DEMOS_21, RUNS, TRAIN_STEPS_21, catalog_file, ship, train_argv
+from bcz_lib.runs import data_dir, repo_relative, repo_root
+
+HUMAN = f"{RUNS}/human"
+HUMAN_VIDEOS_PER_TASK = 20  # 10 recordings x 2 webcams; the last 2 recordings of a training task are split val
+VIDEO_STEPS = 5000
+VIDEO_BATCH_TASKS = 16
+VIDEO_LR = 1e-3  # attempt 1 (8 tasks, 3e-4, 4,000 steps) stayed at chance: data/results/ch6_attempts/
+VIDEO_ENCODER = "data/encoders/video_encoder.safetensors"
+VIDEO_ARMS = (("bcz", "task"), ("language", "task"), ("language", "50-50"), ("language", "uniform"),
+              ("tecnet", "task"))  # (loss, batch mode): the paper's encoder, table:video-batch, App. F's TecNet
+
+
+def _vectors(which: str) -> str:
+    """Shipped task vectors: ``train`` / ``heldout`` (the policy's, from the paper's encoder), ``val`` and
+    ``tecnet_val`` (App. F's similarity matrices: held-out videos of training tasks, the paper's and the
+    contrastive encoder)."""
+    return f"data/encoders/task_vectors_{which}.npz"
+
+
+def _encoder_name(loss: str, mode: str) -> str:
+    return loss if mode == "task" and loss != "language" else f"{loss}_{mode}"
+
+
+def _human_argv() -> tuple[str, ...]:
+    return ("human-videos", "--all", "--videos-per-task", str(HUMAN_VIDEOS_PER_TASK), "--val-rollouts", "2",
+            "--workers", "1", "--seed", "0", "--out", HUMAN, "--no-progress")
+
+
+def _encoder_argv(loss: str, mode: str) -> tuple[str, ...]:
+    """One video-encoder run on the 100 training tasks' human videos and robot demos (App. E)."""
+    return ("train-video", "encoder", "--robot-catalog", f"{DEMOS_100}/catalog.sqlite", "--human-catalog",
+            f"{HUMAN}/catalog.sqlite", "--loss", loss, "--batch-mode", mode, "--steps", str(VIDEO_STEPS),
+            "--batch-tasks", str(VIDEO_BATCH_TASKS), "--lr", str(VIDEO_LR),
+            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}",
+            "--no-progress")
+
+
+def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
+    """The run's ``result.json``, its loss curve (every 50th step) and accuracy, and the command, into
+    ``data/results/ch6_encoder_<name>.json``; the paper's encoder also to :data:`VIDEO_ENCODER`."""
+    def run() -> None:
+        import shutil
+
+        name = _encoder_name(loss, mode)
+        src = repo_root() / RUNS / f"ch6_encoder_{name}"
+        rows = [json.loads(line) for line in (src / "metrics.jsonl").read_text().splitlines() if line.strip()]
+        curve = [r for r in rows if "loss" in r and (r["step"] % 50 == 0 or r["step"] == 1)]
+        doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(_encoder_argv(loss, mode)),
+               "config": json.loads((src / "config.json").read_text()), "curve": curve}
+        dest = data_dir() / "results" / f"ch6_encoder_{name}.json"
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(json.dumps(repo_relative(doc), indent=1))
+        if name == "bcz":
+            target = data_dir() / Path(VIDEO_ENCODER).relative_to("data")
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src / "encoder.safetensors", target)
+
+    return run
+
+
+def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
+    """``which``: ``train`` (split train), ``heldout`` (the 28 tasks' videos), ``val`` / ``tecnet_val`` (split val)."""
+    split = ("--heldout",) if which == "heldout" else ("--split", "val") if which.endswith("val") else ()
+    return ("train-video", "vectors", "--encoder", encoder, "--catalog", f"{HUMAN}/catalog.sqlite", *split,
+            "--per-task", "10", "--seed", "0", "--out", _vectors(which))
+
+
+VIDEO_RUN = f"{RUNS}/ch6_video"
+VIDEO_POLICY = "data/checkpoints/policy_video.safetensors"
+
+
+def _video_policy_argv() -> tuple[str, ...]:
+    """Chapter 4's 21-task recipe on frozen video task vectors (BC-Z's second stage, App. D)."""
+    return (*train_argv("video", 4, out=VIDEO_RUN), "--task-vectors", _vectors("train"))
+
+
+def _video_eval_argv(which: str) -> tuple[str, ...]:
+    """The video policy on its 21 training tasks (``which="21"``) or on the held-out tasks (``"heldout"``)."""
+    heldout = which == "heldout"
+    select = ("--heldout", "--distractors", "4-5") if heldout else ("--family", "21-task", "--distractors", "1-5")
+    return ("eval", "--checkpoint", VIDEO_POLICY, *select, "--episodes", "10", "--seed", "0",
+            "--conditioning", "video", "--task-vectors", _vectors("heldout" if heldout else "train"), "--n-envs", "4",
+            "--no-progress", "--out", f"data/results/ch6_{'heldout_4-5' if heldout else '21task'}_video.json")
+
+
+def _encoder_file(loss: str, mode: str) -> str:
+    """The encoder a ``train-video-*`` stage leaves in its run folder."""
+    return f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}/encoder.safetensors"
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("human-videos", f"human videos of all 128 tasks, {HUMAN_VIDEOS_PER_TASK} each (a floating hand, 5x "
+                          "faster, 2 webcams per recording, 16 rooms)",
+          (f"{HUMAN}/catalog.sqlite",), lambda: [_human_argv()], minutes=8),
+    *(Stage(f"train-video-{_encoder_name(loss, mode).replace('_', '-')}",
+            f"a video encoder, loss {loss}, batches {mode}, {VIDEO_STEPS} steps (App. E)",
+            (f"data/results/ch6_encoder_{_encoder_name(loss, mode)}.json",
+             *((VIDEO_ENCODER,) if loss == "bcz" else ())),
+            lambda loss=loss, mode=mode: [_encoder_argv(loss, mode)], after=_ship_encoder_run(loss, mode),
+            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN)), leaves=(_encoder_file(loss, mode),),
+            minutes=25 if loss != "language" else 18)
+      for loss, mode in VIDEO_ARMS),
+    Stage("vectors-video", "task vectors of the shipped encoder: the mean of 10 human videos per task, for "
+                           "training tasks, held-out tasks and (App. F) held-out videos of training tasks",
+          tuple(_vectors(w) for w in ("train", "heldout", "val")),
+          lambda: [_vectors_argv(VIDEO_ENCODER, w) for w in ("train", "heldout", "val")],
+          inputs=(VIDEO_ENCODER, catalog_file(HUMAN)), minutes=2),
+    Stage("vectors-tecnet", "the contrastive encoder's mean embeddings of held-out videos of training tasks "
+                            "(App. F's comparison)", (_vectors("tecnet_val"),),
+          lambda: [_vectors_argv(_encoder_file("tecnet", "task"), "tecnet_val")],
+          inputs=(_encoder_file("tecnet", "task"), catalog_file(HUMAN)), minutes=1),
+    Stage("train-21-video", f"the video-conditioned policy: chapter 4's 21-task recipe ({TRAIN_STEPS_21} steps) "
+                            "on frozen video task vectors", (VIDEO_POLICY,),
+          lambda: [_video_policy_argv()], after=ship(_video_policy_argv, VIDEO_POLICY),
+          inputs=(catalog_file(DEMOS_21), _vectors("train")), minutes=40),
+    Stage("eval-21-video", "that policy on the 21 tasks, 10 episodes each, conditioned on video task vectors",
+          ("data/results/ch6_21task_video.json",), lambda: [_video_eval_argv("21")],
+          inputs=(VIDEO_POLICY, _vectors("train")), minutes=5),
+    Stage("eval-21-video-heldout", "that policy on the 28 held-out tasks, 4-5 distractors (the paper's video "
+                                   "column), conditioned on held-out videos",
+          ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")],
+          inputs=(VIDEO_POLICY, _vectors("heldout")), minutes=14),
+)
+
+
+__all__ = ["HUMAN", "HUMAN_VIDEOS_PER_TASK", "STAGES", "VIDEO_ARMS", "VIDEO_BATCH_TASKS", "VIDEO_ENCODER", "VIDEO_LR",
+           "VIDEO_POLICY", "VIDEO_RUN", "VIDEO_STEPS"]
