@@ -33,6 +33,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from bcz_lib.modes import IMAGE_SIZE
+
 
 @dataclass(frozen=True)
 class AugmentConfig:
@@ -53,7 +55,7 @@ class AugmentConfig:
         Rotation of the chroma plane by ``U(-h, h)`` full turns (0.05 = 18 degrees).
     """
 
-    out_size: int = 64
+    out_size: int = IMAGE_SIZE
     crop_fraction: float = 0.9
     brightness: float = 0.1
     contrast: float = 0.2

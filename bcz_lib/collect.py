@@ -56,6 +56,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from bcz_lib.episodes import CorruptEpisodeError, read_metadata
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.operators import OPERATORS
 from bcz_lib.pool import remove_debris, run_jobs, shared_camera
 from bcz_lib.sim.variation import N_ROBOTS
@@ -265,7 +266,7 @@ def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: s
 
 
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
-            distractors: int | str = "4-5", image_size: int = 64, seed: int = 0, expert: str = "scripted",
+            distractors: int | str = "4-5", image_size: int = IMAGE_SIZE, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
             scene_seed: int | None = None, progress: bool = True) -> CollectResult:
     """Collect (or resume collecting) ``episodes_per_task`` demonstrations of each task into ``out``.

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bcz_lib.labels import TRAJECTORY_LENGTH
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.oracle import Oracle
 from bcz_lib.sim.env import make_env
 from bcz_lib.state_policy import state_features
@@ -68,7 +69,7 @@ def object_lost(env, initial_tilt: float) -> bool:  # noqa: ANN001
 
 def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | str = 1,
                    driver: Driver | None = None, beta: float = 0.0, noise: float = 0.0,
-                   rng: np.random.Generator | None = None, images: bool = False, image_size: int = 64,
+                   rng: np.random.Generator | None = None, images: bool = False, image_size: int = IMAGE_SIZE,
                    trajectory_length: int = TRAJECTORY_LENGTH, camera=None,  # noqa: ANN001
                    start: Callable | None = None) -> Recording:
     """One episode labelled by the oracle at every state (see the module docstring).

@@ -70,6 +70,7 @@ from bcz_lib.aggregate import DATASET_DIR, DaggerError, dataset_counts, prepare_
 from bcz_lib.conditioning import embedding_table, infer_conditioning
 from bcz_lib.gate import DEFAULT_RULE, GatingRule
 from bcz_lib.live_metric import iteration_points
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, now, stamp, write_json
 from bcz_lib.shared_autonomy import collect_iteration, iteration_seed, iteration_summary
 
@@ -151,7 +152,7 @@ class DaggerConfig:
     expert_episodes: int | None = None
     final_steps: int = 0
     distractors: str = "1-5"
-    image_size: int = 64
+    image_size: int = IMAGE_SIZE
     max_steps: int | None = None
     rule: dict[str, Any] = field(default_factory=lambda: asdict(DEFAULT_RULE))
     train_overrides: dict[str, Any] = field(default_factory=dict)

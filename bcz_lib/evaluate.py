@@ -52,6 +52,7 @@ import numpy as np
 from bcz_lib import runs
 from bcz_lib.artifacts import MissingArtifactError, data_path
 from bcz_lib.conditioning import Conditioning, EmbeddingSource, embedding_table
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.rollout_recording import Recording
 from bcz_lib.sim.variation import N_ROBOTS
@@ -409,7 +410,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
     dim = getattr(config, "embedding_dim", None) if uses_film else None
     sentences = [t.sentence for t in resolved]
     table = _embedding_table(sentences, conditioning, embeddings, dim)
-    size = int(image_size or getattr(config, "render_side", None) or getattr(config, "image_size", 64))
+    size = int(image_size or getattr(config, "render_side", None) or getattr(config, "image_size", IMAGE_SIZE))
     schedule = episode_schedule(resolved, episodes, seed, distractors, scene_seed)
     by_sentence = {t.sentence: t for t in resolved}
 

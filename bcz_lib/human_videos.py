@@ -70,6 +70,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.operators import Operator
 from bcz_lib.runs import now
 from bcz_lib.tasks import Task, get_task
@@ -289,7 +290,7 @@ def _hand_env_class() -> type:
 
 
 def make_hand_env(task: Task | str, *, room_id: int = 0, human: int | str | Demonstrator = 0,
-                  distractors: int | str = DEFAULT_DISTRACTORS, seed: int | None = None, image_size: int = 64,
+                  distractors: int | str = DEFAULT_DISTRACTORS, seed: int | None = None, image_size: int = IMAGE_SIZE,
                   max_steps: int | None = None, camera: Any = None) -> Any:
     """The environment of ``task`` with the floating hand in room ``room_id`` (no head-camera rendering per step)."""
     return _hand_env_class()(task, room_id=room_id, human=human, distractors=distractors, seed=seed,
@@ -313,7 +314,7 @@ class HumanRecording:
 
 
 def record_human_video(task: Task | str, *, seed: int = 0, room_id: int = 0, human: int | str | Demonstrator = 0,
-                       viewpoints: Sequence[Viewpoint] | None = None, views: int = VIEWS, image_size: int = 64,
+                       viewpoints: Sequence[Viewpoint] | None = None, views: int = VIEWS, image_size: int = IMAGE_SIZE,
                        distractors: int | str = DEFAULT_DISTRACTORS, speedup: int = SPEEDUP,
                        max_steps: int | None = None, camera: Any = None, rollout: int | None = None,
                        view_ids: Sequence[int] | None = None) -> HumanRecording:
@@ -471,7 +472,7 @@ def _record_one(job: tuple[RolloutSpec, list[int], dict, str]) -> tuple[int, lis
 
 def collect_human_videos(tasks: Sequence[str | Task], videos_per_task: int, out: str | os.PathLike, *,
                          workers: int = 1, views: int = VIEWS, distractors: int | str = DEFAULT_DISTRACTORS,
-                         image_size: int = 64, seed: int = 0, speedup: int = SPEEDUP, val_rollouts: int = 1,
+                         image_size: int = IMAGE_SIZE, seed: int = 0, speedup: int = SPEEDUP, val_rollouts: int = 1,
                          max_steps: int | None = None, progress: bool = True) -> Any:
     """Record (or resume recording) about ``videos_per_task`` human videos of each task into ``out``.
 

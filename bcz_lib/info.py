@@ -48,7 +48,7 @@ def ensure_headless_gl() -> str:
     return os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def check_offscreen_rendering(image_size: int = 64, frames: int = 20) -> tuple[RenderCheck, np.ndarray]:
+def check_offscreen_rendering(image_size: int = modes.IMAGE_SIZE, frames: int = 20) -> tuple[RenderCheck, np.ndarray]:
     """Render a one-box scene offscreen and time it; returns the check and the last frame."""
     backend = ensure_headless_gl()
     import mujoco

@@ -8,7 +8,9 @@ The book runs in one of three modes, chosen by environment variables:
 * ``full``    -- ``BCZ_MODE=full`` (set by ``bcz reproduce``): the sizes that
   regenerate ``data/`` from nothing.
 
-Chapters never hard-code a size: they ask :func:`sizes`.
+Chapters never hard-code a size: they ask :func:`sizes`. The library's one image
+size is :data:`IMAGE_SIZE`: every default ``image_size`` of a function, a config or
+a command line refers to it.
 """
 
 from __future__ import annotations
@@ -19,6 +21,16 @@ from typing import Literal
 
 Mode = Literal["quick", "default", "full"]
 MODES: tuple[Mode, ...] = ("quick", "default", "full")
+
+#: The side, in pixels, of the head-camera images the book records and its policies see unless a run asks for
+#: another: the default of every ``image_size`` (issue 22). A trained policy records the render side of its
+#: frames (``PolicyConfig.render_size``) and closed-loop evaluation renders at it.
+IMAGE_SIZE = 64
+#: The side the shipped collections are rendered at (``bcz reproduce``'s ``--image-size``): at least
+#: ``round(IMAGE_SIZE / 0.9)``, so the policy's downsample before its 90% crop never enlarges a frame.
+RENDER_SIZE = 72
+#: The side of the pictures made for a person to look at (``bcz view``).
+VIEW_SIZE = 128
 
 
 @dataclass(frozen=True)
@@ -33,7 +45,7 @@ class Sizes:
 
 
 SIZES: dict[Mode, Sizes] = {
-    "quick": Sizes(image_size=64, rollout_steps=20, random_steps=50, episodes_per_task=1, train_steps=5),
+    "quick": Sizes(image_size=IMAGE_SIZE, rollout_steps=20, random_steps=50, episodes_per_task=1, train_steps=5),
     "default": Sizes(image_size=96, rollout_steps=80, random_steps=500, episodes_per_task=5, train_steps=300),
     "full": Sizes(image_size=96, rollout_steps=200, random_steps=10_000, episodes_per_task=20, train_steps=20_000),
 }

@@ -99,6 +99,7 @@ import torch.nn.functional as F
 
 from bcz_lib.augment import AugmentConfig, augment_batch, to_float_chw
 from bcz_lib.labels import ACTION_SCALE, normalize_actions  # noqa: F401  (the policy's units, re-exported)
+from bcz_lib.modes import IMAGE_SIZE
 
 #: Output size of each action head per trajectory step, in action order.
 ACTION_PARTS: dict[str, int] = {"xyz": 3, "axis_angle": 3, "gripper": 1}
@@ -146,7 +147,7 @@ class PolicyConfig:
     """
 
     width: int = 32
-    image_size: int = 64
+    image_size: int = IMAGE_SIZE
     embedding_dim: int = 384
     trajectory_length: int = 10
     head_hidden: int = 256

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from bcz_lib.episodes import Episode
+from bcz_lib.modes import IMAGE_SIZE
 
 
 @dataclass
@@ -62,7 +63,7 @@ def replay_episode(episode: Episode, actions: np.ndarray | None = None, *, keep_
     if acts.ndim != 2 or acts.shape[1] != 7:
         raise ValueError(f"actions must have shape (K, 7), got {acts.shape}")
     env = make_env(meta["task"], distractors=meta.get("distractors") or 1, robot=int(meta.get("robot") or 0),
-                   seed=int(meta["seed"]), image_size=int(meta.get("image_size") or 64), render_images=False,
+                   seed=int(meta["seed"]), image_size=int(meta.get("image_size") or IMAGE_SIZE), render_images=False,
                    max_steps=len(acts) + 1)
     try:
         env.reset(seed=int(meta["seed"]))

@@ -29,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from bcz_lib import reproduce_dagger, reproduce_video
+from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
 from bcz_lib.recipes import (DEMOS_21, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS, TRAIN_STEPS_21,
                              TRAIN_STEPS_100, catalog_file, label_flags, ship, shipped_checkpoint, train_argv)
@@ -67,7 +68,7 @@ def _demos_argv(per_task: int = DEMOS_PER_TASK_21, out: str = DEMOS_21) -> tuple
     from bcz_lib.tasks import train_tasks
 
     return ("collect", "--tasks", *[t.sentence for t in train_tasks("21-task")], "--episodes-per-task", str(per_task),
-            "--workers", "2", "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", out,
+            "--workers", "2", "--distractors", "1-5", "--image-size", str(RENDER_SIZE), "--seed", "0", "--out", out,
             "--no-progress")
 
 
@@ -101,7 +102,7 @@ def attempt8_checkpoint(conditioning: str) -> str:
 
 def _demos_100_argv() -> tuple[str, ...]:
     return ("collect", "--all-train", "--episodes-per-task", str(DEMOS_PER_TASK_100), "--workers", "2",
-            "--distractors", "1-5", "--image-size", "72", "--seed", "0", "--out", DEMOS_100, "--no-progress")
+            "--distractors", "1-5", "--image-size", str(RENDER_SIZE), "--seed", "0", "--out", DEMOS_100, "--no-progress")
 
 
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
@@ -121,7 +122,7 @@ def _single_demos_argv(scenes: str, n: int) -> tuple[str, ...]:
     """Demos of the ablations' one task (chapter 4; §6.3, App. B): one fixed scene, or randomised ones."""
     fixed = ("--scene-seed", str(SINGLE_SCENE_SEED)) if scenes == "fixed" else ()
     return ("collect", "--tasks", ONE_TASK, "--episodes-per-task", str(n), "--distractors", "1", *fixed,
-            "--image-size", "72", "--seed", "11", "--out", _single_demos(scenes), "--no-progress")
+            "--image-size", str(RENDER_SIZE), "--seed", "11", "--out", _single_demos(scenes), "--no-progress")
 
 
 def _single_run(scenes: str, n: int, fixed_n: int | None = None) -> str:
@@ -152,7 +153,7 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
 
 STAGES: tuple[Stage, ...] = (
     Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
-                      "72 px",
+                      f"{RENDER_SIZE} px",
           (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=7),
     Stage("labels-retrace", "chapter 3's retrace check: 42 of those demos replayed from their labels, per labelling",
           ("data/results/ch3_label_retrace.json",),
@@ -175,7 +176,7 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch4_bench_learn_state_seed2.json",),
           lambda: [("bench", "learn", "--seed", "2", "--arms", "state", "--threads", "1",
                     "--out", "data/results/ch4_bench_learn_state_seed2.json")], minutes=10),
-    Stage("bench-learn-fixed", "App. B's single-task check, fixed scene: the FiLM ResNet on 72 px head-camera "
+    Stage("bench-learn-fixed", f"App. B's single-task check, fixed scene: the FiLM ResNet on {RENDER_SIZE} px head-camera "
                                "images, every episode on one layout from a jittered arm start, otherwise as "
                                "bench-learn-state (chapter 4)",
           ("data/results/ch4_bench_learn_fixed.json",),
@@ -222,7 +223,7 @@ STAGES: tuple[Stage, ...] = (
       for c in ("language", "onehot")),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
-                       "1-5 distractors, 72 px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
+                       f"1-5 distractors, {RENDER_SIZE} px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],
           minutes=15),  # estimated from demos-21's 4.5 episodes/s
     *(Stage(f"train-100-{c}", f"the {c}-conditioned policy on all 100 training tasks ({TRAIN_STEPS_100} steps)",
             (shipped_checkpoint(c, 7),), lambda c=c: [train_argv(c, 7)], after=_export(c, 7),

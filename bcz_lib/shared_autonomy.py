@@ -29,6 +29,7 @@ from bcz_lib.aggregate import DAGGER_DIR, DaggerError
 from bcz_lib.conditioning import embedding_table, infer_conditioning
 from bcz_lib.gate import DEFAULT_RULE, GatingRule
 from bcz_lib.live_metric import AutonomySummary, summarize
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.supervisor import Supervisor, Takeover
 
 if TYPE_CHECKING:
@@ -163,7 +164,7 @@ class CollectStats:
 
 def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequence[str], episodes: int,
                       policy: str | os.PathLike, *, seed: int = 0, distractors: int | str = "1-5",
-                      image_size: int = 64, max_steps: int | None = None, rule: GatingRule = DEFAULT_RULE,
+                      image_size: int = IMAGE_SIZE, max_steps: int | None = None, rule: GatingRule = DEFAULT_RULE,
                       workers: int = 1, embeddings: dict[str, np.ndarray] | None = None,
                       progress: bool = True) -> CollectStats:
     """Collect (or finish collecting) iteration ``iteration``'s shared-autonomy episodes into ``dataset``.

@@ -35,6 +35,7 @@ from tqdm.auto import tqdm
 
 from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import wilson_interval
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.state_policy import state_features, train_state_policy
 
 TASK = "place the bottle in the ceramic bowl"
@@ -242,7 +243,7 @@ class PixelFit:
 
 
 def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.ndarray, *, steps: int,
-                       width: int = 16, image_size: int = 64, batch: int = 32, lr: float = 1e-3, seed: int = 0,
+                       width: int = 16, image_size: int = IMAGE_SIZE, batch: int = 32, lr: float = 1e-3, seed: int = 0,
                        init: object | None = None) -> PixelFit:
     """Fit the book's FiLM ResNet-18 (chapter 4) to one task's images and 10-step oracle labels.
 

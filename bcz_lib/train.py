@@ -60,6 +60,7 @@ import torch
 
 from bcz_lib.conditioning import TaskVectors, check_conditioning, embedding_table
 from bcz_lib.dataset import COLLECT_HINT, Loader, TrainingSet
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, now, stamp, write_json
 
 TRAINER_FORMAT = "bcz-trainer/1"
@@ -119,7 +120,7 @@ class TrainConfig:
     balanced: bool = False
     conditioning: str = "language"
     width: int = 32
-    image_size: int = 64
+    image_size: int = IMAGE_SIZE
     batch_size: int = 32
     steps: int = 1000
     lr: float = 1e-3

@@ -38,6 +38,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from bcz_lib.conditioning import embedding_table
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, stamp, write_json
 from bcz_lib.video_embeddings import video_accuracy
 from bcz_lib.video_encoder import (VideoEncoder, VideoEncoderConfig, VideoSet, augment_videos, clips_of,
@@ -108,7 +109,7 @@ class VideoTrainConfig:
     frame_size: int = 32
     max_frames: int = 64
     policy_width: int = 16
-    image_size: int = 64
+    image_size: int = IMAGE_SIZE
     margin: float = 0.1
     seed: int = 0
     eval_every: int = 0

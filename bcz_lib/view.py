@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from bcz_lib.info import ensure_headless_gl
+from bcz_lib.modes import VIEW_SIZE
 
 
 def slug(sentence: str) -> str:
@@ -22,7 +23,7 @@ def slug(sentence: str) -> str:
 
 
 def write_task_views(sentence: str, out_dir: Path, *, seed: int = 0, robot: int = 0, distractors: str = "1",
-                     image_size: int = 128, html: bool = True) -> list[Path]:
+                     image_size: int = VIEW_SIZE, html: bool = True) -> list[Path]:
     """Write ``<slug>.png`` (head camera | overview) and, with ``html``, ``<slug>.html`` (meshcat)."""
     ensure_headless_gl()
     from PIL import Image

@@ -149,6 +149,38 @@ def test_no_import_loop_between_packages():
     _assert_no_loop(graph, "package import loop")
 
 
+MAX_MODULE_LINES = 600  # issue 22: one concept a module
+
+
+def test_no_module_is_over_600_lines():
+    long = {str(p.relative_to(LIB.parent)): n for p in sorted(LIB.rglob("*.py"))
+            if (n := len(p.read_text().splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"split these by concept: {long}"
+
+
+def test_every_image_size_default_is_the_named_one():
+    """No literal image side as a default (issue 22, item 3): a function's or a config's ``image_size`` /
+    ``out_size`` and every ``--image-size`` flag default to a name (:data:`bcz_lib.modes.IMAGE_SIZE`, or a
+    constant named for its role), never to a number."""
+    literal = []
+    for path in sorted(LIB.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            pairs = []
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                args = node.args.posonlyargs + node.args.args
+                pairs += zip(args[len(args) - len(node.args.defaults):], node.args.defaults)
+                pairs += [(a, d) for a, d in zip(node.args.kwonlyargs, node.args.kw_defaults) if d is not None]
+                pairs = [(a.arg, d) for a, d in pairs]
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.value is not None:
+                pairs = [(node.target.id, node.value)]
+            elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+                pairs = [(node.args[0].value, k.value) for k in node.keywords if k.arg == "default"]
+            literal += [f"{path.relative_to(LIB.parent)}:{value.lineno} {name}" for name, value in pairs
+                        if name in ("image_size", "out_size", "render_size", "--image-size", "--render-size")
+                        and isinstance(value, ast.Constant) and isinstance(value.value, int)]
+    assert not literal, literal
+
+
 def test_browse_screenshots_use_the_browser_tests_driver():
     from bcz_lib.commands import browse
 

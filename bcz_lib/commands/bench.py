@@ -60,6 +60,8 @@ from typing import Callable
 
 import numpy as np
 
+from bcz_lib.modes import IMAGE_SIZE
+
 DEFAULT_TASK = "place the bottle in the ceramic bowl"
 
 
@@ -118,7 +120,7 @@ def bench_env(sizes: tuple[int, ...] = (64, 96, 128), steps: int = 200, task: st
     return out
 
 
-def bench_stability(steps: int = 10_000, episode_steps: int = 40, seed: int = 0, image_size: int = 64,
+def bench_stability(steps: int = 10_000, episode_steps: int = 40, seed: int = 0, image_size: int = IMAGE_SIZE,
                     progress: bool = True) -> dict:
     """Random actions across every task; count NaN / unstable states (see the module docstring)."""
     _setup_gl()

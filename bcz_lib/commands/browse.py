@@ -23,6 +23,7 @@ from types import ModuleType
 
 from bcz_lib.browse import DEFAULT_PORT, BrowserServer, is_loopback
 from bcz_lib.catalog import Catalog, mislabelled_episodes
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import repo_root
 
 
@@ -106,7 +107,7 @@ def collect_demo_catalog(directory: str | os.PathLike, *, expert: str = "scripte
     from bcz_lib.collect import collect
 
     tasks = ["pick up the ceramic cup", "knock the eraser over", "place the pepper in the ceramic bowl"]
-    res = collect(tasks, episodes_per_task, directory, expert=expert, image_size=64, seed=3, mislabel_rate=0.3,
+    res = collect(tasks, episodes_per_task, directory, expert=expert, image_size=IMAGE_SIZE, seed=3, mislabel_rate=0.3,
                   max_steps=max_steps, progress=False)
     return Path(res.catalog)
 

@@ -18,6 +18,7 @@ from dataclasses import asdict
 from typing import Sequence
 
 from bcz_lib.collect import EXPERTS, CollectArgumentsError, collect, make_expert
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.operators import OPERATORS
 from bcz_lib.tasks import train_tasks
 
@@ -31,7 +32,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in-process)")
     parser.add_argument("--out", default="data/demos", help="dataset directory: episodes/ and catalog.sqlite")
     parser.add_argument("--distractors", default="4-5", help="'1' or '4-5' (default 4-5)")
-    parser.add_argument("--image-size", type=int, default=64, help="head-camera image side in pixels (default 64)")
+    parser.add_argument("--image-size", type=int, default=IMAGE_SIZE,
+                        help=f"head-camera image side in pixels (default {IMAGE_SIZE})")
     parser.add_argument("--seed", type=int, default=0, help="seeds the schedule, operators, robots and scenes")
     parser.add_argument("--scene-seed", type=int, default=None,
                         help="every episode starts from this env seed's object layout (App. B's fixed-scene check)")
@@ -88,7 +90,7 @@ def scripted_experts_available() -> bool:
     return True
 
 
-def bench_collect(episodes: int = 16, workers: Sequence[int] = (1, 2), *, expert: str = "auto", image_size: int = 64,
+def bench_collect(episodes: int = 16, workers: Sequence[int] = (1, 2), *, expert: str = "auto", image_size: int = IMAGE_SIZE,
                   max_steps: int | None = None, seed: int = 0, tasks: Sequence[str] = BENCH_TASKS) -> dict:
     """Episodes/s and steps/s of :func:`collect` for each worker count, and the speed-up of the last over the first.
 
@@ -129,7 +131,7 @@ def bench_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, nargs="+", default=[1, 2], help="worker counts (default 1 2)")
     p.add_argument("--expert", default="auto", choices=("auto", *EXPERTS),
                    help="auto: scripted experts if they import, else the stand-in")
-    p.add_argument("--image-size", type=int, default=64)
+    p.add_argument("--image-size", type=int, default=IMAGE_SIZE)
     p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
 
 

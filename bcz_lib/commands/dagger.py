@@ -18,6 +18,7 @@ from pathlib import Path
 
 from bcz_lib.aggregate import FAMILIES, DaggerError, catalog_defaults, open_source_catalog, resolve_tasks
 from bcz_lib.dagger import INITS, ITERATIONS, DaggerConfig, run_dagger
+from bcz_lib.modes import IMAGE_SIZE
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:
@@ -73,7 +74,7 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         policy=policy, iterations=args.iterations, episodes=args.episodes, seed=args.seed,
                         train_steps=args.train_steps, init=args.init, expert_episodes=args.expert_episodes,
                         final_steps=args.final_steps, distractors=str(lo) if lo == hi else f"{lo}-{hi}",
-                        image_size=int(args.image_size or defaults.get("image_size", 64)), max_steps=args.max_steps)
+                        image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps)
 
 
 def main(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ import sys
 from dataclasses import asdict
 
 from bcz_lib.human_videos import DEFAULT_DISTRACTORS, SPEEDUP, VIEWS, collect_human_videos
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.tasks import heldout_tasks, train_tasks
 
 
@@ -31,7 +32,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="worker processes (default 1: in-process)")
     parser.add_argument("--out", default="data/human", help="dataset directory: episodes/ and catalog.sqlite")
     parser.add_argument("--distractors", default=DEFAULT_DISTRACTORS, help=f"default {DEFAULT_DISTRACTORS}")
-    parser.add_argument("--image-size", type=int, default=64, help="video frame side in pixels (default 64)")
+    parser.add_argument("--image-size", type=int, default=IMAGE_SIZE,
+                        help=f"video frame side in pixels (default {IMAGE_SIZE})")
     parser.add_argument("--speedup", type=int, default=SPEEDUP, help=f"frames kept 1 in N (default {SPEEDUP})")
     parser.add_argument("--seed", type=int, default=0, help="seeds the schedule, people, rooms, scenes, webcams")
     parser.add_argument("--max-steps", type=int, default=None, help="cap on the motion's steps (default: per skill)")

@@ -23,7 +23,12 @@ import torch
 
 from bcz_lib.conditioning import CONDITIONINGS
 from bcz_lib.dataset import DatasetError, Loader, TrainingSet
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.train import LR_SCHEDULES, RESUMABLE_OVERRIDES, TrainConfig, TrainError, resume, train
+
+#: The side the loader bench's stand-in episodes are rendered at: larger than the policy's input, so every
+#: batch pays the downsample and crop of its augmentation.
+BENCH_RENDER_SIZE = 96
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:
@@ -117,8 +122,8 @@ def _bench_catalog(directory: str, image_size: int, episodes_per_task: int, max_
     return directory
 
 
-def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int = 64, batch: int = 32,
-                 steps: int = 10, rounds: int = 3, render_size: int = 96, prefetch: int = 2,
+def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int = IMAGE_SIZE, batch: int = 32,
+                 steps: int = 10, rounds: int = 3, render_size: int = BENCH_RENDER_SIZE, prefetch: int = 2,
                  threads: int | None = None, conditioning: str = "onehot",
                  include_failures: bool = False) -> dict[str, Any]:
     """Samples/s of the full input pipeline and of training fed by it, against synthetic tensors (chapter 3).
@@ -198,8 +203,9 @@ def bench_arguments(p: Any) -> None:
                                                    "stand-in-expert dataset")
     p.add_argument("--include-failures", action="store_true", help="with --catalog: failed episodes too")
     p.add_argument("--width", type=int, default=32, help="policy base channels (default 32)")
-    p.add_argument("--image-size", type=int, default=64, help="policy input pixels (default 64)")
-    p.add_argument("--render-size", type=int, default=96, help="camera pixels of the temp dataset (default 96)")
+    p.add_argument("--image-size", type=int, default=IMAGE_SIZE, help=f"policy input pixels (default {IMAGE_SIZE})")
+    p.add_argument("--render-size", type=int, default=BENCH_RENDER_SIZE,
+                   help=f"camera pixels of the temp dataset (default {BENCH_RENDER_SIZE})")
     p.add_argument("--batch", type=int, default=32, help="batch size (default 32)")
     p.add_argument("--steps", type=int, default=10, help="timed train steps per measurement (default 10)")
     p.add_argument("--rounds", type=int, default=3, help="alternations of fed / synthetic (default 3)")

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bcz_lib.modes import VIEW_SIZE
 from bcz_lib.view import write_task_views
 
 
@@ -18,7 +19,7 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--robot", type=int, default=0, help="robot variant 0-11")
     parser.add_argument("--distractors", default="1", help="1, 4-5, or an int 0-5")
-    parser.add_argument("--image-size", type=int, default=128)
+    parser.add_argument("--image-size", type=int, default=VIEW_SIZE)
     parser.add_argument("--no-html", action="store_true", help="skip the meshcat page")
 
 

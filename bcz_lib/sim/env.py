@@ -38,6 +38,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.sim import scene as _scene
 from bcz_lib.sim import state as _state
 from bcz_lib.sim.controller import CONTROL_DT, MAX_DAA, MAX_DXYZ, DiffIKController
@@ -92,7 +93,7 @@ class BCZEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1 / CONTROL_DT))}
 
     def __init__(self, task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
-                 image_size: int = 96, max_steps: int | None = None, render_mode: str | None = "rgb_array",
+                 image_size: int = IMAGE_SIZE, max_steps: int | None = None, render_mode: str | None = "rgb_array",
                  render_images: bool = True, camera: Camera | None = None) -> None:
         self.task = _resolve_task(task)
         self.render_images = bool(render_images)
@@ -239,7 +240,7 @@ class BCZEnv(gym.Env):
 
 
 def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
-             image_size: int = 96, max_steps: int | None = None, render_images: bool = True,
+             image_size: int = IMAGE_SIZE, max_steps: int | None = None, render_images: bool = True,
              camera: Camera | None = None) -> BCZEnv:
     """The environment of ``task`` (a sentence of the paper or a :class:`~bcz_lib.tasks.Task`; chapter 1).
 
@@ -247,7 +248,7 @@ def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int
     ``robot``: one of the 12 robot variants (:mod:`bcz_lib.sim.variation`).
     ``seed``: seeds the first ``reset()`` (same seed, same world: identical first
     image and states). ``image_size``: side of the square head-camera image
-    (64-128 in the book). ``max_steps``: override the per-skill limit.
+    (64-128 in the book; default :data:`~bcz_lib.modes.IMAGE_SIZE`). ``max_steps``: override the per-skill limit.
     ``render_images=False`` skips the camera (the observation's image is black):
     for scripted experts measured without a policy, about 3x faster.
     ``camera``: a :class:`~bcz_lib.sim.render.Camera` to render with instead of a
