@@ -6,7 +6,9 @@ and ``main``; each chapter's exercise graders are one module of
 logic never depends on its command line or its exercises. Below them, the
 library is in layers (:data:`LAYERS`: sim, tasks/success, experts/teleop,
 episodes/catalog/collect, labels/dataset, conditioning/policy/train,
-evaluate/dagger/video) and no module imports one above it, nor in a loop.
+evaluate/dagger/video) and no module imports one above it, nor in a loop, not
+even with each package read as one node. Each module is one concept, at most
+:data:`MAX_MODULE_LINES` long, and the image size has one named default.
 """
 
 from __future__ import annotations
