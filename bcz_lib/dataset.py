@@ -44,7 +44,7 @@ Read top to bottom:
 ``bcz bench loader`` (:func:`bcz_lib.commands.train.bench_loader`) measures
 the samples/s of this pipeline, and training steps/s fed by it against the same
 model on in-memory synthetic tensors
-(:func:`bcz_lib.policy.synthetic_train_throughput`).
+(:func:`bcz_lib.throughput.synthetic_train_throughput`).
 """
 
 from __future__ import annotations

@@ -18,8 +18,8 @@ This module is read top to bottom in chapter 4:
    closed loop (execute only the first predicted action, §5.3).
 4. :func:`bc_loss` -- the weighted behaviour-cloning loss of App. D.
 5. :func:`save_policy` / :func:`load_policy` -- safetensors checkpoints.
-6. :func:`set_threads`, :func:`inference_latency_ms`,
-   :func:`synthetic_train_throughput` -- what ``bcz bench infer`` / ``bench train`` time.
+6. :func:`set_threads`, :func:`inference_latency_ms` -- what ``bcz bench infer`` times
+   (training throughput and its ceiling: :mod:`bcz_lib.throughput`).
 
 FiLM, precisely (tensor2robot ``layers/film_resnet_model.py``, ``_building_block_v2``)
 --------------------------------------------------------------------------------------
@@ -523,35 +523,3 @@ def inference_latency_ms(config: PolicyConfig = PolicyConfig(), iters: int = 50,
             times.append((time.perf_counter() - t0) * 1e3)
     return {"latency_ms": float(np.median(times)), "p90_ms": float(np.percentile(times, 90)),
             "mean_ms": float(np.mean(times))}
-
-
-def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int = 32, steps: int = 10,
-                               warmup: int = 2, seed: int = 0, lr: float = 1e-3) -> float:
-    """Train-step samples/s on fixed in-memory tensors: the ceiling for the real data pipeline.
-
-    One step = forward on float ``(batch, 3, S, S)`` images already at the model's
-    size + :func:`bc_loss` + backward + Adam; no data loading, no augmentation.
-    The loader benchmark divides its own samples/s by this.
-    """
-    g = torch.Generator().manual_seed(seed)
-    torch.manual_seed(seed)
-    model = Policy(config).train()
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
-    s, L = config.image_size, config.trajectory_length
-    images = torch.rand(batch, 3, s, s, generator=g)
-    z = torch.randn(batch, config.embedding_dim, generator=g)
-    targets = torch.cat([torch.randn(batch, L, 6, generator=g) * 0.02,
-                         torch.randint(0, 2, (batch, L, 1), generator=g).float()], dim=-1)
-    mask = torch.ones(batch, L, dtype=torch.bool)
-
-    def step() -> None:
-        opt.zero_grad(set_to_none=True)
-        bc_loss(model(images, z), targets, mask)["loss"].backward()
-        opt.step()
-
-    for _ in range(warmup):
-        step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
-    return batch * steps / (time.perf_counter() - t0)

@@ -182,6 +182,16 @@ STAGES: tuple[Stage, ...] = (
           ("data/results/ch4_bench_learn_fixed.json",),
           lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--threads", "1",
                     "--out", "data/results/ch4_bench_learn_fixed.json")], minutes=35),
+    Stage("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
+                                     "rounds and networks)",
+          ("data/results/ch4_bench_learn_fixed_seed2.json",),
+          lambda: [("bench", "learn", "--seed", "2", "--arms", "fixed", "--threads", "1",
+                    "--out", "data/results/ch4_bench_learn_fixed_seed2.json")], minutes=35),
+    Stage("bench-learn-random-dagger40", "App. B's single-task check over random layouts with 40 DAgger episodes "
+                                         "per round instead of 20 (twice the layouts seen; chapter 4)",
+          ("data/results/ch4_bench_learn_random_dagger40.json",),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "random", "--dagger-episodes", "40", "--threads", "1",
+                    "--out", "data/results/ch4_bench_learn_random_dagger40.json")], minutes=40),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [train_argv(c)], after=_export(c),
             inputs=(catalog_file(DEMOS_21),), minutes=30)

@@ -36,6 +36,7 @@ from typing import Any
 PROVENANCE: tuple[str, ...] = ("commit", "dirty", "command", "written_at")
 
 _invocation: list[str] | None = None  # the argv of the `bcz` command running in this process, if any
+_started_at: tuple[str, bool] | None = None  # git_commit() when that command started
 
 
 # --------------------------------------------------------------------------- 1. the checkout
@@ -81,13 +82,16 @@ def git_commit() -> tuple[str, bool]:
 # --------------------------------------------------------------------------- 3. the command
 @contextmanager
 def invocation(argv: Sequence[str]) -> Iterator[None]:
-    """While the ``bcz`` command ``argv`` runs, :func:`command_line` (and so :func:`stamp`) names it."""
-    global _invocation
-    previous, _invocation = _invocation, list(argv)
+    """While the ``bcz`` command ``argv`` runs, :func:`command_line` (and so :func:`stamp`) names it,
+    and :func:`stamp` records the commit the checkout was at when it *started* (a run of an hour
+    stamps the code it ran, not a commit made while it ran)."""
+    global _invocation, _started_at
+    previous = _invocation, _started_at
+    _invocation, _started_at = list(argv), git_commit()
     try:
         yield
     finally:
-        _invocation = previous
+        _invocation, _started_at = previous
 
 
 def command_line(args: argparse.Namespace | None = None) -> str | None:
@@ -124,12 +128,12 @@ def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1, sort_keys:
 def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     """``result`` with the provenance fields of :data:`PROVENANCE` (a new dict; ``result`` is not changed).
 
-    ``commit`` and ``dirty`` (:func:`git_commit`) and ``command``
-    (:func:`command_line`) are this process's unless ``result`` already states
-    them (a resumed document keeps those it was started with); ``written_at`` is
-    always now.
+    ``commit`` and ``dirty`` (:func:`git_commit`, taken when the running ``bcz``
+    command started, else now) and ``command`` (:func:`command_line`) are this
+    process's unless ``result`` already states them (a resumed document keeps
+    those it was started with); ``written_at`` is always now.
     """
-    commit, dirty = git_commit()
+    commit, dirty = _started_at if _started_at is not None else git_commit()
     given = {"commit": commit, "dirty": dirty, "command": command_line()}
     return {**result, **{k: v for k, v in given.items() if result.get(k) is None}, "written_at": now()}
 

@@ -35,11 +35,12 @@ from tqdm.auto import tqdm
 
 from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import wilson_interval
-from bcz_lib.modes import IMAGE_SIZE
+from bcz_lib.modes import IMAGE_SIZE, RENDER_SIZE
 from bcz_lib.state_policy import state_features, train_state_policy
 
 TASK = "place the bottle in the ceramic bowl"
 EVAL_STREAM = 99_999  # evaluation layouts come from this generator, never from a training seed's
+HELDOUT_STREAM = 77_777  # held-out demonstrations (offline error) come from this one
 
 
 @dataclass
@@ -57,6 +58,7 @@ class Recipe:
     pixel_finetune_steps: int = 1500  # pixel policy: fine-tuning steps after each DAgger round
     width: int = 16  # pixel policy: channels of the first ResNet stage
     episodes: int = 50  # evaluation episodes
+    heldout: int = 20  # noise-free oracle demonstrations on unseen layouts, for the held-out step-0 error
     robot: int = 0
     distractors: int = 1
 
@@ -137,6 +139,28 @@ def evaluate_arm(act, seeds: list[int], recipe: Recipe, task: str = TASK, *, ima
 ARMS = ("fixed", "random", "state")
 
 
+def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN001
+    """How far the policy's step-0 action is from the oracle's on recorded states (offline, no rollout).
+
+    ``xyz_cm``: mean distance between predicted and labelled translation, centimetres;
+    ``gripper``: share of states where the executed closure (open or closed) agrees.
+    On the training states this is the fit; on held-out demonstrations it is how the fit
+    carries to layouts the policy never saw (chapter 4, "fit or generalisation?").
+    """
+    if not recs:
+        return {"xyz_cm": float("nan"), "gripper": float("nan"), "states": 0}
+    labels = np.array([t[0] for r in recs for t in r.trajectories], np.float32)
+    if arm == "state":
+        pred = np.array([policy.act(f) for r in recs for f in r.features], np.float32)
+    else:
+        images = np.array([im for r in recs for im in r.images], np.uint8)
+        pred = np.concatenate([policy.predict(images[i:i + 256], np.ones((len(images[i:i + 256]), 1), np.float32))
+                               [:, 0] for i in range(0, len(images), 256)])
+    err = np.linalg.norm(pred[:, :3] - labels[:, :3], axis=1) * 100
+    grip = (pred[:, 6] > 0.5) == (labels[:, 6] > 0.5)
+    return {"xyz_cm": round(float(err.mean()), 3), "gripper": round(float(grip.mean()), 4), "states": len(labels)}
+
+
 def _inputs(recs: list[Recording], pixels: bool) -> tuple:
     if pixels:
         return (np.array([im for r in recs for im in r.images], np.uint8),
@@ -209,6 +233,9 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
         train_s = time.perf_counter() - t0
+        heldout_seeds = layout_seeds(seed, 1) * recipe.heldout if fixed else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout)
+        heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]
+        offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
         eval_seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
         episodes = evaluate_arm(_actor(arm, fit.policy), eval_seeds, recipe, task, images=pixels, jitter=fixed,
@@ -224,12 +251,12 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     return {"success": k / len(wins), "successes": k, "episodes": len(wins), "wilson_low": lo, "wilson_high": hi,
             "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
             "corrective_states": states - demo_states, "final_loss": fit.final_loss, "dagger": history,
-            "failures": failures, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
+            "failures": failures, "step0_error": offline, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
             "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
 
 
 # --------------------------------------------------------------------------- the pixel arms
-RENDER_SIZE = 72  # the camera renders at this side for training and evaluation alike (the policy sees 64 px)
+# The camera renders at modes.RENDER_SIZE for training and evaluation alike (the policy sees IMAGE_SIZE px).
 
 
 @dataclass
@@ -291,4 +318,4 @@ def pixel_action(policy, image: np.ndarray) -> np.ndarray:  # noqa: ANN001
 
 
 __all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "evaluate_arm", "evaluation_seeds",
-           "failure_kind", "jitter_start", "layout_seeds", "pixel_action", "run_arm", "train_pixel_policy"]
+           "failure_kind", "jitter_start", "step0_error", "layout_seeds", "pixel_action", "run_arm", "train_pixel_policy"]

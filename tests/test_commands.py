@@ -76,7 +76,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "experts.contact", "teleop"),
     ("catalog", "catalog_search", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),
-    ("conditioning", "policy", "train", "state_policy", "corrective", "zeroshot"),
+    ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
     ("rollout_recording", "evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger",
      "video_encoder", "video_training", "video_embeddings", "view", "single_task", "recipes", "reproduce_dagger",
      "reproduce_video", "reproduce", "artifacts",

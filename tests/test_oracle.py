@@ -146,8 +146,10 @@ def test_state_features_ignore_a_round_objects_yaw_but_not_its_position() -> Non
 def test_bench_learn_state_arm_runs_end_to_end_on_tiny_sizes() -> None:
     from bcz_lib.single_task import Recipe, run_arm
 
-    recipe = Recipe(demos=2, iterations=1, dagger_episodes=1, steps=50, episodes=2)
+    recipe = Recipe(demos=2, iterations=1, dagger_episodes=1, steps=50, episodes=2, heldout=1)
     r = run_arm("state", 0, recipe, progress=False)
+    assert r["step0_error"]["train"]["states"] == r["demo_states"] + r["corrective_states"]
+    assert r["step0_error"]["heldout"]["states"] > 0 and r["step0_error"]["heldout"]["xyz_cm"] > 0
     for key in ("success", "wilson_low", "wilson_high", "demos", "corrective_states", "train_s", "eval_s"):
         assert key in r
     assert r["episodes"] == 2 and 0.0 <= r["wilson_low"] <= r["success"] <= r["wilson_high"] <= 1.0
@@ -162,7 +164,7 @@ def test_bench_learn_workers_give_the_result_of_a_run_in_turn(capsys) -> None:
     from bcz_lib.commands import main
 
     tiny = ["bench", "learn", "--json", "--arms", "state", "--seed", "3", "--demos", "1", "--iterations", "0",
-            "--steps", "30", "--episodes", "1"]
+            "--steps", "30", "--episodes", "1", "--heldout", "1"]
     results = []
     for extra in (["--threads", "1"], ["--workers", "2"]):  # in this process; in a spawned worker process
         assert main(tiny + extra) == 0
@@ -171,6 +173,28 @@ def test_bench_learn_workers_give_the_result_of_a_run_in_turn(capsys) -> None:
     assert {k: results[0][k] for k in keep} == {k: results[1][k] for k in keep}
     with pytest.raises(SystemExit, match="--workers must be >= 1"):
         main(tiny + ["--workers", "0"])
+
+
+def test_step0_error_is_zero_for_the_oracle_and_the_label_size_for_a_still_policy() -> None:
+    from bcz_lib.corrective import Recording
+    from bcz_lib.single_task import step0_error
+
+    labels = np.array([[0.03, -0.04, 0.0, 0, 0, 0, 1.0], [0.0, 0.0, -0.02, 0, 0, 0, 0.0]], np.float32)
+    rec = Recording(True, 2, features=[np.array([0.0]), np.array([1.0])],
+                    trajectories=[np.repeat(lab[None], 10, 0) for lab in labels])
+
+    class Lookup:  # answers each state with its own label
+        def act(self, f: np.ndarray) -> np.ndarray:
+            return labels[int(f[0])]
+
+    class Still:  # never moves, gripper open
+        def act(self, f: np.ndarray) -> np.ndarray:
+            return np.zeros(7, np.float32)
+
+    assert step0_error("state", Lookup(), [rec]) == {"xyz_cm": 0.0, "gripper": 1.0, "states": 2}
+    still = step0_error("state", Still(), [rec])
+    assert still["xyz_cm"] == pytest.approx((5.0 + 2.0) / 2, abs=1e-3) and still["gripper"] == 0.5
+    assert step0_error("state", Still(), [])["states"] == 0
 
 
 def test_bench_learn_rejects_an_unknown_arm() -> None:

@@ -301,3 +301,25 @@ def test_keypoints_widen_the_heads_and_still_train():
 def test_keypoint_settings_are_checked(bad):
     with pytest.raises(ValueError, match="keypoint"):
         PolicyConfig(**bad)
+
+
+def test_train_flops_grow_with_the_square_of_width_and_of_image_side() -> None:
+    from bcz_lib.throughput import train_flops_per_sample
+
+    base = train_flops_per_sample(PolicyConfig(width=16, embedding_dim=1))
+    # the stem alone: 16 maps of 32 x 32 outputs, 3 x 7 x 7 multiply-adds each, x2 FLOPs, x3 forward+backward
+    assert base > 16 * 32 * 32 * 3 * 49 * 2 * 3
+    assert 3.5 < train_flops_per_sample(PolicyConfig(width=32, embedding_dim=1)) / base < 4.05  # convs dominate
+    assert 3.5 < train_flops_per_sample(PolicyConfig(width=16, image_size=128, embedding_dim=1)) / base < 4.05
+
+
+def test_bench_train_reports_its_share_of_the_matmul_ceiling(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+
+    assert main(["bench", "train", "--json", "--width", "8", "--steps", "1", "--threads", "1"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["matmul_gflops"] > 1 and out["gflop_per_sample"] > 0
+    assert abs(out["ratio_to_ceiling"] - out["samples_per_s"] * out["gflop_per_sample"] / out["matmul_gflops"]) < 0.01
+    assert 0 < out["ratio_to_ceiling"] < 1.5

@@ -59,6 +59,15 @@ def test_the_running_command_is_recorded():
     assert runs.command_line() is None
 
 
+def test_a_command_stamps_the_commit_it_started_at(monkeypatch):
+    heads = iter([("started", False), ("committed-meanwhile", True)])
+    monkeypatch.setattr(runs, "git_commit", lambda: next(heads))
+    with runs.invocation(["bench", "learn"]):  # git_commit() once, now: "started"
+        stamped = runs.stamp({})  # an hour later the checkout is at another commit; the stamp keeps the first
+    assert (stamped["commit"], stamped["dirty"]) == ("started", False)
+    assert runs.stamp({})["commit"] == "committed-meanwhile"  # outside a command: the commit now
+
+
 def test_bench_labels_stamps_its_result(tmp_path, capsys):
     from bcz_lib.collect import collect
 

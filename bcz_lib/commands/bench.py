@@ -25,8 +25,10 @@ yours there):
   for the default policy (``--json`` keys ``latency_ms``, ``p90_ms``, ...);
   target <= 10 ms (chapter 4; 10x headroom over the 10 Hz control loop).
 * ``bcz bench train`` -- train-step samples/s at batch 32 on in-memory tensors
-  (:func:`bcz_lib.policy.synthetic_train_throughput`, the ceiling the data
-  loader is compared with) and the cost of augmenting one batch; ``--sweep``
+  (:func:`bcz_lib.throughput.synthetic_train_throughput`, the ceiling the data
+  loader is compared with), its ``ratio_to_ceiling`` (samples/s x FLOPs per
+  sample against a fp32 matmul's GFLOP/s in the same run) and the cost of
+  augmenting one batch; ``--sweep``
   measures widths 32 and 64 at 64 and 96 px (chapter 4).
 * ``bcz bench loader`` -- samples/s of the training-set input pipeline
   (gather + augmentation + embedding noise) and train-step samples/s fed by
@@ -342,7 +344,8 @@ def _train_main(args: argparse.Namespace) -> dict:
     import torch
 
     from bcz_lib.augment import augment_batch
-    from bcz_lib.policy import PolicyConfig, synthetic_train_throughput, set_threads
+    from bcz_lib.policy import PolicyConfig, set_threads
+    from bcz_lib.throughput import matmul_gflops, synthetic_train_throughput, train_flops_per_sample
 
     threads = set_threads(args.threads)
     config = PolicyConfig(width=args.width, image_size=args.image_size)
@@ -356,8 +359,13 @@ def _train_main(args: argparse.Namespace) -> dict:
     augment_ms = (time.perf_counter() - t0) / 5 * 1e3
     res: dict = {"width": config.width, "image_size": config.image_size, "batch": args.batch, "threads": threads,
                  "samples_per_s": round(rate, 1), "augment_ms_per_batch_from_96px": round(augment_ms, 2)}
+    flops, ceiling = train_flops_per_sample(config), matmul_gflops()
+    res.update(gflop_per_sample=round(flops / 1e9, 4), matmul_gflops=round(ceiling, 1),
+               ratio_to_ceiling=round(rate * flops / 1e9 / ceiling, 3))
     print(f"policy width {config.width} at {config.image_size} px, batch {args.batch}, {threads} threads: "
           f"{rate:.1f} samples/s (synthetic in-memory ceiling); augmenting a batch from 96 px: {augment_ms:.1f} ms")
+    print(f"a training sample costs {flops / 1e9:.3f} GFLOP; a 2048^2 fp32 matmul reaches {ceiling:.0f} GFLOP/s on "
+          f"these threads, so training uses {res['ratio_to_ceiling']:.0%} of that ceiling")
     if args.sweep:
         res["sweep"] = {}
         print(f"{'width':>6} {'px':>4} {'samples/s':>10}")
@@ -493,6 +501,8 @@ def _learn_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
                    help="pixel policy: fine-tuning steps per DAgger round")
     p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
+    p.add_argument("--heldout", type=int, default=r.heldout,
+                   help="oracle demonstrations on unseen layouts for the held-out step-0 error")
     p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
     p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
     p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
@@ -522,7 +532,7 @@ def _learn_main(args: argparse.Namespace) -> dict:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
-                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay)
+                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
     result = {}
 
     def report(arm: str, r: dict) -> None:
@@ -530,6 +540,8 @@ def _learn_main(args: argparse.Namespace) -> dict:
         print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
               f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
               f"{r['corrective_states']} corrective states, failures {r['failures']}, "
+              f"step-0 error {r['step0_error']['train']['xyz_cm']:.2f} cm on its training states, "
+              f"{r['step0_error']['heldout']['xyz_cm']:.2f} cm held out, "
               f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
 
     if args.workers == 1:

@@ -130,7 +130,7 @@ def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int
 
     (a) train steps on :class:`Loader` batches (gather + augmentation +
     embedding noise, prefetched in a thread) vs (b)
-    :func:`bcz_lib.policy.synthetic_train_throughput` for the same model and
+    :func:`bcz_lib.throughput.synthetic_train_throughput` for the same model and
     batch; ``ratio_to_synthetic = a / b`` (target >= 0.9). (a) and (b) are
     alternated ``rounds`` times and the best of each kept, so a neighbour's load
     on a shared machine distorts the ratio less. Without ``catalog`` a small
@@ -141,7 +141,8 @@ def bench_loader(catalog: str | None = None, *, width: int = 32, image_size: int
     import tempfile
 
     from bcz_lib.conditioning import embedding_table
-    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, set_threads, synthetic_train_throughput
+    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, set_threads
+    from bcz_lib.throughput import synthetic_train_throughput
 
     n_threads = set_threads(threads)
     with tempfile.TemporaryDirectory(prefix="bcz-bench-loader-") as tmp:
