@@ -151,6 +151,13 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
             f"data/results/{name}.json")
 
 
+def _bench_learn(name: str, description: str, seed: int, arm: str, *extra: str, minutes: int) -> Stage:
+    """A stage of ``bcz bench learn`` (chapter 4): ``name`` writes ``data/results/ch4_<name with _>.json``."""
+    out = f"data/results/ch4_{name.replace('-', '_')}.json"
+    return Stage(name, description, (out,), lambda: [("bench", "learn", "--seed", str(seed), "--arms", arm, *extra,
+                                                      "--threads", "1", "--out", out)], minutes=minutes)
+
+
 STAGES: tuple[Stage, ...] = (
     Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
                       f"{RENDER_SIZE} px",
@@ -166,32 +173,21 @@ STAGES: tuple[Stage, ...] = (
           lambda: [("bench", "oracle", "--episodes", "40", "--tasks", "place the bottle in the ceramic bowl",
                     "place the pepper in the ceramic bowl", "pick up the ceramic cup",
                     "--out", "data/results/ch3_oracle.json")], minutes=3),
-    Stage("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART demos, "
-                               "6 DAgger rounds, 50 fresh layouts (chapter 4)",
-          ("data/results/ch4_bench_learn_state.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "state", "--threads", "1",
-                    "--out", "data/results/ch4_bench_learn_state.json")], minutes=10),
-    Stage("bench-learn-state-seed2", "bench-learn-state on another seed (other demos, DAgger rounds and networks; "
-                                     "the same 50 test layouts)",
-          ("data/results/ch4_bench_learn_state_seed2.json",),
-          lambda: [("bench", "learn", "--seed", "2", "--arms", "state", "--threads", "1",
-                    "--out", "data/results/ch4_bench_learn_state_seed2.json")], minutes=10),
-    Stage("bench-learn-fixed", f"App. B's single-task check, fixed scene: the FiLM ResNet on {RENDER_SIZE} px head-camera "
-                               "images, every episode on one layout from a jittered arm start, otherwise as "
-                               "bench-learn-state (chapter 4)",
-          ("data/results/ch4_bench_learn_fixed.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "fixed", "--threads", "1",
-                    "--out", "data/results/ch4_bench_learn_fixed.json")], minutes=35),
-    Stage("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
-                                     "rounds and networks)",
-          ("data/results/ch4_bench_learn_fixed_seed2.json",),
-          lambda: [("bench", "learn", "--seed", "2", "--arms", "fixed", "--threads", "1",
-                    "--out", "data/results/ch4_bench_learn_fixed_seed2.json")], minutes=35),
-    Stage("bench-learn-random-dagger40", "App. B's single-task check over random layouts with 40 DAgger episodes "
-                                         "per round instead of 20 (twice the layouts seen; chapter 4)",
-          ("data/results/ch4_bench_learn_random_dagger40.json",),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "random", "--dagger-episodes", "40", "--threads", "1",
-                    "--out", "data/results/ch4_bench_learn_random_dagger40.json")], minutes=40),
+    _bench_learn("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART "
+                 "demos, 6 DAgger rounds, 50 fresh layouts (chapter 4)", 1, "state", minutes=10),
+    _bench_learn("bench-learn-state-seed2", "bench-learn-state on another seed (other demos, DAgger rounds and "
+                 "networks; the same 50 test layouts)", 2, "state", minutes=10),
+    _bench_learn("bench-learn-fixed", f"App. B's single-task check, fixed scene: the FiLM ResNet on {RENDER_SIZE} px "
+                 "head-camera images, every episode on one layout from a jittered arm start, otherwise as "
+                 "bench-learn-state (chapter 4)", 1, "fixed", minutes=35),
+    _bench_learn("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
+                 "rounds and networks)", 2, "fixed", minutes=35),
+    _bench_learn("bench-learn-random-demos-only", "App. B's single-task check over random layouts from the 40 DART "
+                 "demonstrations alone (no DAgger): its step-0 error on its training states and on held-out "
+                 "layouts (chapter 4, fit or generalisation?)", 1, "random", "--iterations", "0", minutes=15),
+    _bench_learn("bench-learn-random-dagger40", "App. B's single-task check over random layouts with 40 DAgger "
+                 "episodes per round instead of 20 (twice the layouts seen; chapter 4)", 1, "random",
+                 "--dagger-episodes", "40", minutes=40),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [train_argv(c)], after=_export(c),
             inputs=(catalog_file(DEMOS_21),), minutes=30)
