@@ -182,6 +182,8 @@ STAGES: tuple[Stage, ...] = (
                  "bench-learn-state (chapter 4)", 1, "fixed", minutes=35),
     _bench_learn("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
                  "rounds and networks)", 2, "fixed", minutes=35),
+    _bench_learn("bench-learn-random", "App. B's single-task check over random layouts: the FiLM ResNet on "
+                 f"{RENDER_SIZE} px images, otherwise as bench-learn-state (chapter 4)", 1, "random", minutes=40),
     _bench_learn("bench-learn-random-demos-only", "App. B's single-task check over random layouts from the 40 DART "
                  "demonstrations alone (no DAgger): its step-0 error on its training states and on held-out "
                  "layouts (chapter 4, fit or generalisation?)", 1, "random", "--iterations", "0", minutes=15),
