@@ -38,6 +38,33 @@ class SearchResult:
     link_columns: list[int] = field(default_factory=list)
 
 
+def episode_filter(kind: str | list[str], *, success: bool | None = None, split: str | list[str] | None = None,
+                   tasks: list[str] | None = None) -> tuple[str, list]:
+    """The ``WHERE`` condition and its parameters that select episodes by kind, success, split and task sentence.
+
+    ``kind`` and ``split`` are one value or several; ``None`` (success, split, tasks) selects any.
+    The one query builder of the training sets (:mod:`bcz_lib.dataset`) and the video sets
+    (:mod:`bcz_lib.video_encoder`).
+    """
+    where: list[str] = []
+    params: list = []
+
+    def one_of(column: str, values: str | list[str]) -> None:
+        values = [values] if isinstance(values, str) else list(values)
+        where.append(f"{column} IN ({', '.join('?' * len(values))})")
+        params.extend(values)
+
+    one_of("kind", kind)
+    if success is not None:
+        where.append("success = ?")
+        params.append(int(bool(success)))
+    if split is not None:
+        one_of("split", split)
+    if tasks is not None:
+        one_of("task", tasks)
+    return " AND ".join(where), params
+
+
 def _sql_literal(text: str) -> str:
     return "'" + text.replace("'", "''") + "'"
 
@@ -98,4 +125,5 @@ def run_search(cat: Catalog, sql: str, *, max_rows: int = ROW_LIMIT, timeout_s: 
     return result
 
 
-__all__ = ["ID_COLUMNS", "MAX_SQL_CHARS", "ROW_LIMIT", "SearchResult", "TIME_LIMIT_S", "example_queries", "run_search"]
+__all__ = ["ID_COLUMNS", "MAX_SQL_CHARS", "ROW_LIMIT", "SearchResult", "TIME_LIMIT_S", "episode_filter",
+           "example_queries", "run_search"]

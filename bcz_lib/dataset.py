@@ -58,6 +58,7 @@ import numpy as np
 import torch
 
 from bcz_lib.augment import resize_frames
+from bcz_lib.catalog_search import episode_filter
 from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode, normalize_actions
 from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
 
@@ -119,21 +120,11 @@ def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
     Raises :class:`HeldoutTaskError` if a held-out task is named or selected.
     """
     sentences = resolve_tasks(tasks)
-    kinds = [kind] if isinstance(kind, str) else list(kind)
-    where, params = [f"kind IN ({', '.join('?' * len(kinds))})"], list(kinds)
-    if success is not None:
-        where.append("success = ?")
-        params.append(int(bool(success)))
-    if split is not None:
-        where.append("split = ?")
-        params.append(split)
-    if sentences is not None:
-        where.append(f"task IN ({', '.join('?' * len(sentences))})")
-        params += sentences
+    where, params = episode_filter(kind, success=success, split=split, tasks=sentences)
     cat, opened = _open_catalog(catalog)
     try:
         rows = cat.query("SELECT id, task, family, kind, success, split, length, path FROM episodes WHERE "
-                         + " AND ".join(where) + " ORDER BY id", params).dicts()
+                         + where + " ORDER BY id", params).dicts()
         for r in rows:
             r["abspath"] = str(cat.abspath(r["path"]))
         source = str(cat.path)
@@ -147,7 +138,8 @@ def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
             f"(split={split!r}); held-out tasks are never trained on (paper §6): use split='train'")
     if not rows:
         raise DatasetError(
-            f"no episodes in {source} match tasks={sentences if sentences is not None else 'any'}, kind={kinds}, "
+            f"no episodes in {source} match tasks={sentences if sentences is not None else 'any'}, "
+            f"kind={[kind] if isinstance(kind, str) else list(kind)}, "
             f"success={success}, split={split!r}"
             + (" (only successful episodes are kept: success=None, or `--include-failures`, takes failures too)"
                if success else "")

@@ -321,25 +321,15 @@ class VideoSet:
         from tqdm import tqdm
 
         from bcz_lib.catalog import Catalog
+        from bcz_lib.catalog_search import episode_filter
         from bcz_lib.episodes import read_episode
         from bcz_lib.tasks import get_task
 
-        kinds = [kind] if isinstance(kind, str) else list(kind)
-        where, params = [f"kind IN ({', '.join('?' * len(kinds))})"], list(kinds)
-        if success is not None:
-            where.append("success = ?")
-            params.append(int(bool(success)))
-        if split is not None:
-            splits = [split] if isinstance(split, str) else list(split)
-            where.append(f"split IN ({', '.join('?' * len(splits))})")
-            params += splits
-        if tasks is not None:
-            sentences = [get_task(t).sentence for t in tasks]
-            where.append(f"task IN ({', '.join('?' * len(sentences))})")
-            params += sentences
+        sentences = None if tasks is None else [get_task(t).sentence for t in tasks]
+        where, params = episode_filter(kind, success=success, split=split, tasks=sentences)
         cat = catalog if isinstance(catalog, Catalog) else Catalog(catalog, create=False)
         try:
-            rows = cat.query("SELECT id, task, kind, split, path FROM episodes WHERE " + " AND ".join(where)
+            rows = cat.query("SELECT id, task, kind, split, path FROM episodes WHERE " + where
                              + " ORDER BY id", params).dicts()
             out = cls([], [], [], [], [], [])
             for r in tqdm(rows, desc="load videos", unit="video", disable=not progress):

@@ -563,16 +563,26 @@ for name, bar in (("the paper's random layouts", 0.56), ("the perception-free ba
 pixels = artifacts.load_result("ch4_bench_learn_pixels")  # archived: fixed-arm training from the home pose
 decay = artifacts.load_result("ch4_bench_learn_fixed_beta_decay")  # archived, as above, beta halved per round
 fixed = artifacts.load_result("ch4_bench_learn_fixed")["fixed"]
+fixed2 = artifacts.load_result("ch4_bench_learn_fixed_seed2")["fixed"]
 learn2 = artifacts.load_result("ch4_bench_learn_state_seed2")["state"]
+alone = artifacts.load_result("ch4_bench_learn_random_demos_only")["random"]
+random6 = artifacts.load_result("ch4_bench_learn_random")["random"]
+random40 = artifacts.load_result("ch4_bench_learn_random_dagger40")["random"]
 rows = [("state", learn, "90%"), ("state, seed 2", learn2, "90%"),
         ("fixed, home-start training, 4 rounds", pixels["fixed"], "97% (paper), 90% (bar)"),
         ("the same, beta halved per round", decay["fixed"], ""),
         (f"fixed, jittered training, {len(fixed['dagger'])} rounds", fixed, "97% (paper), 90% (bar)"),
-        ("random, 4 rounds", pixels["random"], "56% (paper)")]
+        ("the same, seed 2", fixed2, "97% (paper), 90% (bar)"),
+        ("random, the demonstrations alone", alone, "56% (paper, BC)"),
+        ("random, 4 rounds", pixels["random"], "56% (paper)"),
+        (f"random, {len(random6['dagger'])} rounds", random6, "56% (paper)"),
+        (f"random, {len(random40['dagger'])} rounds of {random40['recipe']['dagger_episodes']} episodes", random40,
+         "56% (paper)")]
 for arm, r, bar in rows:
     print(f"{arm:>38}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} [{r['wilson_low']:.0%}, "
-          f"{r['wilson_high']:.0%}]  failures {r['failures']}  {(r['train_s'] + r['eval_s']) / 60:3.0f} min  {bar}")
-for name in ("ch4_bench_learn_fixed", "ch4_bench_learn_pixels"):
+          f"{r['wilson_high']:.0%}]  failures {r['failures']}  {r['corrective_states']:5d} corrective states  "
+          f"{(r['train_s'] + r['eval_s']) / 60:3.0f} min  {bar}")
+for name in ("ch4_bench_learn_fixed", "ch4_bench_learn_random", "ch4_bench_learn_pixels"):
     print("regenerate:", artifacts.regenerate_command(f"results/{name}.json"))
 
 # %% [markdown]
@@ -586,14 +596,34 @@ for name in ("ch4_bench_learn_fixed", "ch4_bench_learn_pixels"):
 # policy drives into from the starts it is tested on, and its errors there compounded.
 # Starting every training episode, demonstrations and DAgger rollouts alike, as the test
 # episodes start turned the fixed arm's knocked-over bottles into the rare failure (the
-# `tipped` counts of the first and the fifth row), and with the default 6 DAgger rounds
-# the fixed arm reaches the 90% bar on this seed, though not yet the paper's 97%.
+# `tipped` counts of the third and the fifth row), and with the default 6 DAgger rounds
+# the fixed arm reaches the 90% bar on both seeds (92% and 96%), though the intervals still
+# reach below it and the paper's 97% is not yet met on both.
 #
-# Over random layouts the pixel policy is still far from the paper's 56%. The library
-# has the knobs the next measurements turn: `PolicyConfig(keypoints=K)` adds a
-# spatial-softmax head (Levine et al. 2016) beside the paper's mean pool, `RENDER_SIZE`
-# and the policy's `image_size` set the pixels, and `Recipe` the training length and
-# DAgger schedule.
+# Over random layouts the pixel policy stays far from the paper's 56%, and the
+# demonstrations alone, which is what the paper trained on, do worst of all. Is that a
+# network that cannot fit its data, or one that fits it and does not carry it to new
+# layouts? Each arm's result holds the answer offline: its step-0 error against the
+# oracle's label, on its own training states and on 20 demonstrations on layouts it
+# never saw (`step0_error`; a step's label is about 4 cm long).
+
+# %%
+for arm, r in (("random, the demonstrations alone", alone), (f"random, {len(random6['dagger'])} rounds", random6)):
+    e = r["step0_error"]
+    print(f"{arm:>34}: step-0 error {e['train']['xyz_cm']:.2f} cm on its {e['train']['states']} training states, "
+          f"{e['heldout']['xyz_cm']:.2f} cm on {e['heldout']['states']} held-out states; "
+          f"gripper right {e['train']['gripper']:.0%} / {e['heldout']['gripper']:.0%}")
+
+# %% [markdown]
+# Both errors are large: the network neither fits its 40 demonstrations closely nor
+# carries what it fits to new layouts, and DAgger's extra states narrow the gap only a
+# little. More layouts are the cure the numbers point to, and DAgger is where they come
+# from: twice as many DAgger episodes per round (the last row of the table above) did
+# better than the default, but at nearly an hour of CPU, beyond the benchmark's budget.
+# Turning the demonstrations-only error down at equal compute is the open problem of this
+# chapter; the library has the knobs: `PolicyConfig(keypoints=K)` adds a spatial-softmax
+# head (Levine et al. 2016) beside the paper's mean pool, `RENDER_SIZE` and the policy's
+# `image_size` set the pixels, and `Recipe` the training length and the DAgger schedule.
 
 # %% [markdown]
 # ## Paper vs ours
