@@ -88,7 +88,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -100,6 +100,7 @@ import torch.nn.functional as F
 from bcz_lib.augment import AugmentConfig, augment_batch, to_float_chw
 from bcz_lib.labels import ACTION_SCALE, normalize_actions  # noqa: F401  (the policy's units, re-exported)
 from bcz_lib.modes import IMAGE_SIZE
+from bcz_lib.runs import config_from_dict
 
 #: Output size of each action head per trajectory step, in action order.
 ACTION_PARTS: dict[str, int] = {"xyz": 3, "axis_angle": 3, "gripper": 1}
@@ -190,11 +191,7 @@ class PolicyConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "PolicyConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown PolicyConfig fields {sorted(unknown)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
 
 # --------------------------------------------------------------------------- 2. FiLM blocks

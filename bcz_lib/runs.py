@@ -21,6 +21,7 @@ Nothing here imports the rest of ``bcz_lib``: any module may use it.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import shlex
@@ -125,6 +126,14 @@ def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1, sort_keys:
 
 
 # --------------------------------------------------------------------------- 6. the stamp
+def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
+    """The dataclass ``cls`` built from ``d`` as a file recorded it (a checkpoint's config); an unknown field is an error."""
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields {sorted(unknown)}")
+    return cls(**d)
+
+
 def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     """``result`` with the provenance fields of :data:`PROVENANCE` (a new dict; ``result`` is not changed).
 
@@ -138,5 +147,5 @@ def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     return {**result, **{k: v for k, v in given.items() if result.get(k) is None}, "written_at": now()}
 
 
-__all__ = ["PROVENANCE", "command_line", "git_commit", "invocation", "now", "repo_relative", "repo_root", "stamp",
+__all__ = ["PROVENANCE", "command_line", "config_from_dict", "git_commit", "invocation", "now", "repo_relative", "repo_root", "stamp",
            "write_json"]

@@ -42,7 +42,7 @@ import json
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +54,7 @@ import torch.nn.functional as F
 from bcz_lib.augment import AugmentConfig, crop, photometric, resize, resize_frames, to_float_chw
 from bcz_lib.language import EMBEDDING_DIM
 from bcz_lib.policy import BLOCKS_PER_STAGE, FiLMBlock
+from bcz_lib.runs import config_from_dict
 
 FRAMES = 20
 ROWS, COLS = 4, 5
@@ -156,11 +157,7 @@ class VideoEncoderConfig:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "VideoEncoderConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown VideoEncoderConfig fields {sorted(unknown)}")
-        return cls(**d)
+        return config_from_dict(cls, d)
 
 
 def augment_videos(clips: np.ndarray | torch.Tensor, config: VideoEncoderConfig = VideoEncoderConfig(), *,
