@@ -1,7 +1,7 @@
 """Image augmentation on whole batches: downsample, random crop, photometric jitter (chapter 4; paper App. D).
 
 BC-Z trains its policy with "random crop, downsample and photometric
-augmentation" (App. D; DESIGN §4). Here all three act on a whole batch tensor
+augmentation" (App. D). Here all three act on a whole batch tensor
 at once -- no per-image Python loop -- and every random number comes from one
 ``torch.Generator``, so a seed reproduces a batch exactly.
 

@@ -43,7 +43,7 @@ def ensure_headless_gl() -> str:
     """Set ``MUJOCO_GL=egl`` unless the reader chose a backend; return the value.
 
     Must run before ``mujoco`` creates its first GL context: no default works
-    headless (DESIGN §6).
+    headless.
     """
     return os.environ.setdefault("MUJOCO_GL", "egl")
 

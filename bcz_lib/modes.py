@@ -1,4 +1,4 @@
-"""Run modes and the sizes each one uses (book conventions; DESIGN §5).
+"""Run modes and the sizes each one uses (book conventions; README "Modes").
 
 The book runs in one of three modes, chosen by environment variables:
 

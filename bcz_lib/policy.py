@@ -57,7 +57,7 @@ Speed on the book's machine (2 CPU cores, torch 2.13; ``bcz bench train --sweep`
 ----------------------------------------------------------------------------------------------------
 Train step (forward + :func:`bc_loss` + backward + Adam) at batch 32 on in-memory
 tensors, in samples/s, and the median batch-1 :meth:`Policy.act` latency.
-"idle, 2 threads" is DESIGN §5's measurement on an otherwise idle machine;
+"idle, 2 threads" is the measurement on an otherwise idle machine;
 "1 thread" was measured here (Dec 2026) while other jobs kept the load
 average near 5, i.e. with about one core to ourselves:
 

@@ -1,4 +1,4 @@
-"""``bcz reproduce``: regenerate what ``data/`` ships, stage by stage (chapters 4 and 7; DESIGN §5).
+"""``bcz reproduce``: regenerate what ``data/`` ships, stage by stage (chapters 4 and 7; README "Where results come from").
 
 Each stage is one command line of the pipeline (collect, train, evaluate) with
 the exact arguments that made the shipped file, so a shipped figure always has

@@ -6,7 +6,7 @@ scene is exported as static HTML, which a notebook shows inline with no live ser
 (JupyterLab, VS Code, a rendered book); the live viewer is an option
 (:meth:`MeshcatScene.live_url`).
 
-Conventions (DESIGN.md §6): one viewer per chapter, and the chapter ends with
+Conventions: one viewer per chapter, and the chapter ends with
 ``scene.close()`` (or uses ``with MeshcatScene(model) as scene:``), which terminates
 meshcat's zmq/web server subprocess so that nothing is left running.
 

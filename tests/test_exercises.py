@@ -1,5 +1,5 @@
 """Every chapter's exercises: the reference solution passes its check, the empty stub fails it
-with a helpful message, and a plausible wrong answer fails too (book convention, DESIGN §7)."""
+with a helpful message, and a plausible wrong answer fails too (the book's convention)."""
 
 from __future__ import annotations
 

@@ -11,7 +11,7 @@ yours there):
   ceiling alternate in :data:`ROUNDS` rounds and the best round of each is
   kept, so the slow drifts of a shared machine cancel. ``--json`` prints one JSON object as
   the last line with ``steps_per_s``, ``ceiling_steps_per_s`` and
-  ``ratio_to_ceiling`` per size. Targets (DESIGN §5): ratio >= 0.8 and >= 80
+  ``ratio_to_ceiling`` per size. Targets: ratio >= 0.8 and >= 80
   steps/s per core at 96 px. Figures are single-threaded ("per core"): the
   benchmark sets ``LP_NUM_THREADS=1`` for Mesa's software rasteriser unless
   you set it yourself.

@@ -4,7 +4,7 @@ BC-Z's policy sees only the head camera's RGB image. Rendering is offscreen
 through EGL (set ``MUJOCO_GL=egl`` before importing mujoco; no default works
 headless). MuJoCo's defaults (shadows, reflections, skybox) cost about 6
 frames/s on the book's CPU-only machine (Mesa's software GL); with those three
-switched off it renders about 100 frames/s at 64-128 px (DESIGN §5), so
+switched off it renders about 100 frames/s at 64-128 px on one core, so
 :class:`Camera` turns them off in the scene flags of every render.
 
 One :class:`Camera` holds one GL context for its lifetime and uploads a model's
@@ -33,7 +33,7 @@ def _gl_context(width: int, height: int):
     else:
         raise RuntimeError(
             "offscreen rendering needs MUJOCO_GL set before mujoco is imported; "
-            "use `export MUJOCO_GL=egl` (headless, DESIGN §5)"
+            "use `export MUJOCO_GL=egl` (headless)"
         )
     return GLContext(width, height)
 

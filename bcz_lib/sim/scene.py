@@ -178,7 +178,7 @@ def _build(objects: tuple[str, ...], variant: RobotVariant,
     spec.visual.global_.offwidth = 640
     spec.visual.global_.offheight = 480
     spec.visual.quality.offsamples = 0  # no multisampling: ~3x faster software rendering
-    spec.visual.quality.shadowsize = 0  # shadows off (also switched off per render; DESIGN §5)
+    spec.visual.quality.shadowsize = 0  # shadows off (also switched off per render)
     spec.visual.headlight.ambient = [variant.ambient] * 3
     spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]
     spec.visual.headlight.specular = [0.0, 0.0, 0.0]
