@@ -615,15 +615,18 @@ for arm, r in (("random, the demonstrations alone", alone), (f"random, {len(rand
           f"gripper right {e['train']['gripper']:.0%} / {e['heldout']['gripper']:.0%}")
 
 # %% [markdown]
-# Both errors are large: the network neither fits its 40 demonstrations closely nor
-# carries what it fits to new layouts, and DAgger's extra states narrow the gap only a
-# little. More layouts are the cure the numbers point to, and DAgger is where they come
-# from: twice as many DAgger episodes per round (the last row of the table above) did
-# better than the default, but at nearly an hour of CPU, beyond the benchmark's budget.
-# Turning the demonstrations-only error down at equal compute is the open problem of this
-# chapter; the library has the knobs: `PolicyConfig(keypoints=K)` adds a spatial-softmax
-# head (Levine et al. 2016) beside the paper's mean pool, `RENDER_SIZE` and the policy's
-# `image_size` set the pixels, and `Recipe` the training length and the DAgger schedule.
+# Both errors are large, a third of the 4 cm label: the network neither fits its 40
+# demonstrations closely nor carries what it fits to new layouts, and the policy trained
+# on them alone wins 3 of 50 episodes. DAgger's states are layouts and situations the
+# demonstrations never showed: with the default 6 rounds the held-out error falls from
+# 1.55 to 1.26 cm and success rises to 36%, twice the 4-round run and well above the
+# demonstrations alone, but still short of the paper's 56% (the interval reaches 50%).
+# Twice as many DAgger episodes per round, fine-tuned for the same number of steps, did
+# no better (26%) and took nearly an hour, beyond the benchmark's budget. Lowering the
+# held-out error at equal compute is the open problem of this chapter; the library has
+# the knobs: `PolicyConfig(keypoints=K)` adds a spatial-softmax head (Levine et al. 2016)
+# beside the paper's mean pool, `RENDER_SIZE` and the policy's `image_size` set the
+# pixels, and `Recipe` the training length and the DAgger schedule.
 
 # %% [markdown]
 # ## Paper vs ours
