@@ -14,6 +14,8 @@ module is that convention, written once:
    ``os.replace``, so a reader never sees half a file.
 6. :func:`stamp` -- the provenance fields every result carries
    (:data:`PROVENANCE`): ``commit``, ``dirty``, ``command`` and ``written_at``.
+7. :func:`config_from_dict` -- a config dataclass read back from a file
+   (a checkpoint's header), refusing fields it does not know.
 
 Nothing here imports the rest of ``bcz_lib``: any module may use it.
 """
@@ -126,14 +128,6 @@ def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1, sort_keys:
 
 
 # --------------------------------------------------------------------------- 6. the stamp
-def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
-    """The dataclass ``cls`` built from ``d`` as a file recorded it (a checkpoint's config); an unknown field is an error."""
-    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} fields {sorted(unknown)}")
-    return cls(**d)
-
-
 def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     """``result`` with the provenance fields of :data:`PROVENANCE` (a new dict; ``result`` is not changed).
 
@@ -147,5 +141,14 @@ def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     return {**result, **{k: v for k, v in given.items() if result.get(k) is None}, "written_at": now()}
 
 
-__all__ = ["PROVENANCE", "command_line", "config_from_dict", "git_commit", "invocation", "now", "repo_relative", "repo_root", "stamp",
-           "write_json"]
+# --------------------------------------------------------------------------- 7. configs read back
+def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
+    """The dataclass ``cls`` built from ``d`` as a file recorded it (a checkpoint's config); an unknown field is an error."""
+    unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
+    if unknown:
+        raise ValueError(f"unknown {cls.__name__} fields {sorted(unknown)}")
+    return cls(**d)
+
+
+__all__ = ["PROVENANCE", "command_line", "config_from_dict", "git_commit", "invocation", "now", "repo_relative",
+           "repo_root", "stamp", "write_json"]

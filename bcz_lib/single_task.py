@@ -149,13 +149,13 @@ def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN00
     """
     if not recs:
         return {"xyz_cm": float("nan"), "gripper": float("nan"), "states": 0}
-    labels = np.array([t[0] for r in recs for t in r.trajectories], np.float32)
+    features, labels = _stack(recs)
     if arm == "state":
-        pred = np.array([policy.act(f) for r in recs for f in r.features], np.float32)
+        pred = np.array([policy.act(f) for f in features], np.float32)
     else:
-        images = np.array([im for r in recs for im in r.images], np.uint8)
-        pred = np.concatenate([policy.predict(images[i:i + 256], np.ones((len(images[i:i + 256]), 1), np.float32))
-                               [:, 0] for i in range(0, len(images), 256)])
+        images = _inputs(recs, pixels=True)[0]
+        pred = np.concatenate([policy.predict(batch, np.ones((len(batch), 1), np.float32))[:, 0]
+                               for batch in np.array_split(images, range(256, len(images), 256))])
     err = np.linalg.norm(pred[:, :3] - labels[:, :3], axis=1) * 100
     grip = (pred[:, 6] > 0.5) == (labels[:, 6] > 0.5)
     return {"xyz_cm": round(float(err.mean()), 3), "gripper": round(float(grip.mean()), 4), "states": len(labels)}
@@ -233,7 +233,8 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
         train_s = time.perf_counter() - t0
-        heldout_seeds = layout_seeds(seed, 1) * recipe.heldout if fixed else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout)
+        heldout_seeds = (layout_seeds(seed, 1) * recipe.heldout if fixed
+                         else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout))
         heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]
         offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
@@ -318,4 +319,5 @@ def pixel_action(policy, image: np.ndarray) -> np.ndarray:  # noqa: ANN001
 
 
 __all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "evaluate_arm", "evaluation_seeds",
-           "failure_kind", "jitter_start", "step0_error", "layout_seeds", "pixel_action", "run_arm", "train_pixel_policy"]
+           "failure_kind", "jitter_start", "layout_seeds", "pixel_action", "run_arm", "step0_error",
+           "train_pixel_policy"]
