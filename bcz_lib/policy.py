@@ -286,6 +286,16 @@ class Policy(nn.Module):
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
+        self.set_memory_format(torch.channels_last)
+
+    def set_memory_format(self, memory_format: torch.memory_format) -> "Policy":
+        """Lay weights and activations out as ``memory_format``; the numbers are the same either way.
+
+        Channels-last (NHWC, the default) makes the CPU's convolutions faster than PyTorch's
+        usual ``torch.contiguous_format`` (NCHW); ``bcz bench train`` measures both in one run.
+        """
+        self.memory_format = memory_format
+        return self.to(memory_format=memory_format)
 
     # -- inputs
     def preprocess(self, images: torch.Tensor) -> torch.Tensor:
@@ -294,7 +304,7 @@ class Policy(nn.Module):
         s = self.config.image_size
         if x.shape[-2:] != (s, s):
             x = F.interpolate(x, size=(s, s), mode="bilinear", align_corners=False, antialias=True)
-        return x * 2 - 1
+        return (x * 2 - 1).contiguous(memory_format=self.memory_format)
 
     def film_parameters(self, embedding: torch.Tensor | None) -> list[list[torch.Tensor | None]]:
         """Per stage, per block: the ``(B, 2C)`` FiLM vector ``[gamma, beta]``, or None without FiLM."""

@@ -142,6 +142,13 @@ def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
 
 
 # --------------------------------------------------------------------------- 7. configs read back
+def write_result(args: argparse.Namespace, result: Mapping[str, Any]) -> Path | None:
+    """Write ``result``, stamped with its command line and commit (:func:`stamp`), to ``args.out`` if set."""
+    if not getattr(args, "out", None):
+        return None
+    return write_json(args.out, stamp({**result, "command": command_line(args)}))
+
+
 def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
     """The dataclass ``cls`` built from ``d`` as a file recorded it (a checkpoint's config); an unknown field is an error."""
     unknown = set(d) - {f.name for f in dataclasses.fields(cls)}

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -182,7 +183,8 @@ def _actor(arm: str, policy):  # noqa: ANN001, ANN202
     return lambda obs, feats: pixel_action(policy, obs["image"])
 
 
-def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True) -> dict:
+def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True,
+            save: str | None = None) -> dict:
     """One arm of ``bcz bench learn`` (see the module docstring); a JSON-able result.
 
     ``state``: the perception-free policy; ``random``: the pixel policy, random layouts; ``fixed``:
@@ -191,6 +193,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     evaluation). The state policy predicts the step-0 action only, so its oracle labels one step
     per state; the pixel policy learns the 10-step trajectory (§5.3). DAgger retrains the state
     policy from scratch (a minute) and fine-tunes the pixel policy on the aggregate.
+    ``save``: a folder; a pixel arm's final policy is written there as ``<arm>.safetensors``.
     """
     from bcz_lib.sim.render import Camera
 
@@ -233,6 +236,11 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
         train_s = time.perf_counter() - t0
+        if save and pixels:
+            from bcz_lib.policy import save_policy
+
+            save_policy(Path(save) / f"{arm}.safetensors", fit.policy,
+                        extra={"arm": arm, "seed": seed, "task": task, "recipe": asdict(recipe)})
         heldout_seeds = (layout_seeds(seed, 1) * recipe.heldout if fixed
                          else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout))
         heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]

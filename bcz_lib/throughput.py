@@ -30,7 +30,8 @@ BACKWARD_FACTOR = 3.0  # forward + backward ~ 3x the forward's arithmetic
 
 
 def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int = 32, steps: int = 10,
-                               warmup: int = 2, seed: int = 0, lr: float = 1e-3) -> float:
+                               warmup: int = 2, seed: int = 0, lr: float = 1e-3,
+                               memory_format: torch.memory_format = torch.channels_last) -> float:
     """Train-step samples/s on fixed in-memory tensors: the ceiling for the real data pipeline.
 
     One step = forward on float ``(batch, 3, S, S)`` images already at the model's
@@ -39,7 +40,7 @@ def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int
     """
     g = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
-    model = Policy(config).train()
+    model = Policy(config).set_memory_format(memory_format).train()
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     s, L = config.image_size, config.trajectory_length
     images = torch.rand(batch, 3, s, s, generator=g)

@@ -197,6 +197,41 @@ def test_step0_error_is_zero_for_the_oracle_and_the_label_size_for_a_still_polic
     assert step0_error("state", Still(), [])["states"] == 0
 
 
+def test_train_pixel_policy_fits_seeded_and_continues_from_init() -> None:
+    import torch
+
+    from bcz_lib.single_task import train_pixel_policy
+
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (8, 72, 72, 3), dtype=np.uint8)
+    trajectories = np.zeros((8, 10, 7), np.float32)
+    trajectories[:, :, 0] = 0.01 * (np.arange(8) % 2)[:, None]  # two kinds of states: stay or move +x
+    trajectories[:, :, 6] = (np.arange(8) % 2)[:, None]
+    masks = np.ones((8, 10), bool)
+    torch.set_num_threads(1)
+    first = train_pixel_policy(images, trajectories, masks, steps=2, width=4, seed=5)
+    again = train_pixel_policy(images, trajectories, masks, steps=2, width=4, seed=5)
+    assert first.final_loss == again.final_loss and first.states == 8
+    assert first.policy.config.render_size == 72 and not first.policy.training
+    longer = train_pixel_policy(images, trajectories, masks, steps=60, width=4, seed=5)
+    assert longer.final_loss < first.final_loss
+    before = longer.policy.stem.weight.detach().clone()
+    tuned = train_pixel_policy(images, trajectories, masks, steps=1, width=4, seed=6, init=longer.policy)
+    assert torch.equal(longer.policy.stem.weight, before)  # a copy is fine-tuned; the init is left as it was
+    assert not torch.equal(tuned.policy.stem.weight, before)
+
+
+def test_bench_learn_saves_a_pixel_arms_policy(tmp_path) -> None:
+    from bcz_lib.policy import load_policy
+    from bcz_lib.single_task import Recipe, run_arm
+
+    recipe = Recipe(demos=1, iterations=0, pixel_steps=2, episodes=1, heldout=0)
+    r = run_arm("random", 0, recipe, progress=False, save=str(tmp_path))
+    loaded = load_policy(tmp_path / "random.safetensors")
+    assert loaded.extra["arm"] == "random" and loaded.extra["recipe"]["pixel_steps"] == 2
+    assert loaded.config.render_size == 72 and r["episodes"] == 1
+
+
 def test_bench_learn_rejects_an_unknown_arm() -> None:
     from bcz_lib.single_task import run_arm
 

@@ -323,3 +323,23 @@ def test_bench_train_reports_its_share_of_the_matmul_ceiling(capsys) -> None:
     assert out["matmul_gflops"] > 1 and out["gflop_per_sample"] > 0
     assert abs(out["ratio_to_ceiling"] - out["samples_per_s"] * out["gflop_per_sample"] / out["matmul_gflops"]) < 0.01
     assert 0 < out["ratio_to_ceiling"] < 1.5
+    assert out["samples_per_s_nchw"] > 0
+    assert abs(out["channels_last_speedup"] - out["samples_per_s"] / out["samples_per_s_nchw"]) < 0.01
+
+
+def test_channels_last_is_the_layout_and_changes_no_number(tmp_path) -> None:
+    model = _model().train()
+    images, z, targets = _batch(SMALL, b=4)
+    assert model.stem.weight.is_contiguous(memory_format=torch.channels_last)
+    assert model.preprocess(images).is_contiguous(memory_format=torch.channels_last)
+    nchw = _model().set_memory_format(torch.contiguous_format).train()
+    assert nchw.stem.weight.is_contiguous() and not nchw.preprocess(images).is_contiguous(
+        memory_format=torch.channels_last)
+    for m in (model, nchw):
+        bc_loss(m(images, z), targets)["loss"].backward()
+    assert torch.allclose(model(images, z)["xyz"], nchw(images, z)["xyz"], atol=1e-5)
+    for (name, a), b in zip(model.named_parameters(), nchw.parameters()):  # the same gradients
+        assert torch.allclose(a.grad, b.grad, rtol=1e-3, atol=1e-6), name
+    loaded = load_policy(save_policy(tmp_path / "p.safetensors", nchw.eval())).policy  # loads channels-last
+    assert loaded.stem.weight.is_contiguous(memory_format=torch.channels_last)
+    assert torch.allclose(loaded(images, z)["xyz"], nchw(images, z)["xyz"], atol=1e-4)

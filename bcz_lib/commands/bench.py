@@ -27,7 +27,8 @@ yours there):
 * ``bcz bench train`` -- train-step samples/s at batch 32 on in-memory tensors
   (:func:`bcz_lib.throughput.synthetic_train_throughput`, the ceiling the data
   loader is compared with), its ``ratio_to_ceiling`` (samples/s x FLOPs per
-  sample against a fp32 matmul's GFLOP/s in the same run) and the cost of
+  sample against a fp32 matmul's GFLOP/s in the same run), the same step in
+  PyTorch's default NCHW layout (``channels_last_speedup``) and the cost of
   augmenting one batch; ``--sweep``
   measures widths 32 and 64 at 64 and 96 px (chapter 4).
 * ``bcz bench loader`` -- samples/s of the training-set input pipeline
@@ -62,6 +63,8 @@ from typing import Callable
 
 import numpy as np
 
+from bcz_lib import runs
+from bcz_lib.commands.bench_learn import learn_arguments, learn_main
 from bcz_lib.modes import IMAGE_SIZE
 
 DEFAULT_TASK = "place the bottle in the ceramic bowl"
@@ -350,6 +353,7 @@ def _train_main(args: argparse.Namespace) -> dict:
     threads = set_threads(args.threads)
     config = PolicyConfig(width=args.width, image_size=args.image_size)
     rate = synthetic_train_throughput(config, args.batch, args.steps)
+    nchw = synthetic_train_throughput(config, args.batch, args.steps, memory_format=torch.contiguous_format)
     raw = torch.randint(0, 256, (args.batch, 96, 96, 3), dtype=torch.uint8)
     g = torch.Generator().manual_seed(0)
     augment_batch(raw, config.augment_config(), generator=g)
@@ -358,12 +362,15 @@ def _train_main(args: argparse.Namespace) -> dict:
         augment_batch(raw, config.augment_config(), generator=g)
     augment_ms = (time.perf_counter() - t0) / 5 * 1e3
     res: dict = {"width": config.width, "image_size": config.image_size, "batch": args.batch, "threads": threads,
-                 "samples_per_s": round(rate, 1), "augment_ms_per_batch_from_96px": round(augment_ms, 2)}
+                 "samples_per_s": round(rate, 1), "samples_per_s_nchw": round(nchw, 1),
+                 "channels_last_speedup": round(rate / nchw, 3), "augment_ms_per_batch_from_96px": round(augment_ms, 2)}
     flops, ceiling = train_flops_per_sample(config), matmul_gflops()
     res.update(gflop_per_sample=round(flops / 1e9, 4), matmul_gflops=round(ceiling, 1),
                ratio_to_ceiling=round(rate * flops / 1e9 / ceiling, 3))
     print(f"policy width {config.width} at {config.image_size} px, batch {args.batch}, {threads} threads: "
           f"{rate:.1f} samples/s (synthetic in-memory ceiling); augmenting a batch from 96 px: {augment_ms:.1f} ms")
+    print(f"channels-last layout (the policy's): {rate:.1f} samples/s; PyTorch's default NCHW layout: {nchw:.1f} "
+          f"samples/s ({rate / nchw:.2f}x)")
     print(f"a training sample costs {flops / 1e9:.3f} GFLOP; a 2048^2 fp32 matmul reaches {ceiling:.0f} GFLOP/s on "
           f"these threads, so training uses {res['ratio_to_ceiling']:.0%} of that ceiling")
     if args.sweep:
@@ -474,91 +481,7 @@ def _oracle_main(args: argparse.Namespace) -> dict:
 
     tasks = [get_task(t).sentence for t in args.tasks]
     result = bench_oracle(tasks, args.episodes, args.noise, args.seed)
-    _write_result(args, result)
-    return result
-
-
-def _write_result(args: argparse.Namespace, result: dict) -> None:
-    """Write ``result``, stamped with its command line and commit (:func:`bcz_lib.runs.stamp`), to ``args.out``."""
-    if not getattr(args, "out", None):
-        return
-    from bcz_lib import runs
-
-    runs.write_json(args.out, runs.stamp({**result, "command": runs.command_line(args)}))
-
-
-def _learn_args(p: argparse.ArgumentParser) -> None:
-    from bcz_lib.single_task import ARMS, Recipe
-
-    r = Recipe()
-    p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
-    p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated arms of {', '.join(ARMS)}")
-    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
-    p.add_argument("--iterations", type=int, default=r.iterations, help="DAgger rounds after the demonstrations")
-    p.add_argument("--dagger-episodes", type=int, default=r.dagger_episodes, help="episodes per DAgger round")
-    p.add_argument("--steps", type=int, default=r.steps, help="state policy: training steps per fit")
-    p.add_argument("--pixel-steps", type=int, default=r.pixel_steps, help="pixel policy: steps on the demos")
-    p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
-                   help="pixel policy: fine-tuning steps per DAgger round")
-    p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
-    p.add_argument("--heldout", type=int, default=r.heldout,
-                   help="oracle demonstrations on unseen layouts for the held-out step-0 error")
-    p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
-    p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
-    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
-    p.add_argument("--workers", type=int, default=1,
-                   help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
-    p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
-
-
-def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool) -> dict:  # noqa: ANN001
-    """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
-    _setup_gl()
-    from bcz_lib.policy import set_threads
-    from bcz_lib.single_task import run_arm
-
-    set_threads(threads)
-    return run_arm(arm, seed, recipe, progress=progress)
-
-
-def _learn_main(args: argparse.Namespace) -> dict:
-    from bcz_lib.single_task import ARMS, Recipe
-
-    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
-    unknown = [a for a in arms if a not in ARMS]
-    if unknown:
-        raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
-    if args.workers < 1:
-        raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
-    recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
-                    steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
-                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
-    result = {}
-
-    def report(arm: str, r: dict) -> None:
-        result[arm] = r
-        print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
-              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
-              f"{r['corrective_states']} corrective states, failures {r['failures']}, "
-              f"step-0 error {r['step0_error']['train']['xyz_cm']:.2f} cm on its training states, "
-              f"{r['step0_error']['heldout']['xyz_cm']:.2f} cm held out, "
-              f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
-
-    if args.workers == 1:
-        for arm in arms:
-            report(arm, _learn_arm(arm, args.seed, recipe, args.threads, True))
-    else:  # one process per arm, one thread each (two threads per process would oversubscribe the cores)
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor, as_completed
-
-        from tqdm.auto import tqdm
-
-        with ProcessPoolExecutor(min(args.workers, len(arms)), mp_context=mp.get_context("spawn")) as pool:
-            jobs = {pool.submit(_learn_arm, arm, args.seed, recipe, 1, False): arm for arm in arms}
-            for job in tqdm(as_completed(jobs), total=len(jobs), desc="arms"):
-                report(jobs[job], job.result())
-        result = {arm: result[arm] for arm in arms}
-    _write_result(args, result)
+    runs.write_result(args, result)
     return result
 
 
@@ -573,7 +496,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "labels": (_labels_args, _labels_main, "demos replayed from their labels: success per labelling (ch 3)"),
     "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
     "oracle": (_oracle_args, _oracle_main, "the oracle executed one App. C label at a time: success per task (ch 3)"),
-    "learn": (_learn_args, _learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
+    "learn": (learn_arguments, learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
 }
 
 

@@ -1,0 +1,96 @@
+"""``bcz bench learn``: App. B's simulated single-task check, end to end (chapter 4; paper App. B).
+
+Oracle-labelled DART demonstrations, DAgger rounds with the scripted supervisor,
+training and evaluation on fresh layouts, per arm of :mod:`bcz_lib.single_task`
+(``fixed``, ``random``, ``state``); see :mod:`bcz_lib.commands.bench` for the
+other benchmarks and the JSON keys.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from bcz_lib import runs
+from bcz_lib.info import ensure_headless_gl
+
+
+def learn_arguments(p: argparse.ArgumentParser) -> None:
+    """Flags of ``bcz bench learn``."""
+    from bcz_lib.single_task import ARMS, Recipe
+
+    r = Recipe()
+    p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
+    p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated arms of {', '.join(ARMS)}")
+    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
+    p.add_argument("--iterations", type=int, default=r.iterations, help="DAgger rounds after the demonstrations")
+    p.add_argument("--dagger-episodes", type=int, default=r.dagger_episodes, help="episodes per DAgger round")
+    p.add_argument("--steps", type=int, default=r.steps, help="state policy: training steps per fit")
+    p.add_argument("--pixel-steps", type=int, default=r.pixel_steps, help="pixel policy: steps on the demos")
+    p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
+                   help="pixel policy: fine-tuning steps per DAgger round")
+    p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
+    p.add_argument("--heldout", type=int, default=r.heldout,
+                   help="oracle demonstrations on unseen layouts for the held-out step-0 error")
+    p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
+    p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
+    p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
+    p.add_argument("--save", default=None, metavar="DIR",
+                   help="also write each pixel arm's final policy to DIR/<arm>.safetensors (bcz eval can load it)")
+    p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
+
+
+def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,  # noqa: ANN001
+               save: str | None) -> dict:
+    """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
+    ensure_headless_gl()
+    os.environ.setdefault("LP_NUM_THREADS", "1")
+    from bcz_lib.policy import set_threads
+    from bcz_lib.single_task import run_arm
+
+    set_threads(threads)
+    return run_arm(arm, seed, recipe, progress=progress, save=save)
+
+
+def learn_main(args: argparse.Namespace) -> dict:
+    """Run the chosen arms (in turn, or side by side with ``--workers``); print each; return ``{arm: result}``."""
+    from bcz_lib.single_task import ARMS, Recipe
+
+    arms = [a.strip() for a in args.arms.split(",") if a.strip()]
+    unknown = [a for a in arms if a not in ARMS]
+    if unknown:
+        raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
+    if args.workers < 1:
+        raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
+    recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
+                    steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
+                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
+    result = {}
+
+    def report(arm: str, r: dict) -> None:
+        result[arm] = r
+        print(f"{arm}: {r['successes']}/{r['episodes']} = {r['success']:.0%} "
+              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {r['demos']} demos, "
+              f"{r['corrective_states']} corrective states, failures {r['failures']}, "
+              f"step-0 error {r['step0_error']['train']['xyz_cm']:.2f} cm on its training states, "
+              f"{r['step0_error']['heldout']['xyz_cm']:.2f} cm held out, "
+              f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
+
+    if args.workers == 1:
+        for arm in arms:
+            report(arm, _learn_arm(arm, args.seed, recipe, args.threads, True, args.save))
+    else:  # one process per arm, one thread each (two threads per process would oversubscribe the cores)
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        from tqdm.auto import tqdm
+
+        with ProcessPoolExecutor(min(args.workers, len(arms)), mp_context=mp.get_context("spawn")) as pool:
+            jobs = {pool.submit(_learn_arm, arm, args.seed, recipe, 1, False, args.save): arm for arm in arms}
+            for job in tqdm(as_completed(jobs), total=len(jobs), desc="arms"):
+                report(jobs[job], job.result())
+        result = {arm: result[arm] for arm in arms}
+    runs.write_result(args, result)
+    return result
