@@ -38,6 +38,7 @@ from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import wilson_interval
 from bcz_lib.modes import IMAGE_SIZE, RENDER_SIZE
 from bcz_lib.state_policy import state_features, train_state_policy
+from bcz_lib.temporal_ensemble import TemporalEnsemble
 
 TASK = "place the bottle in the ceramic bowl"
 EVAL_STREAM = 99_999  # evaluation layouts come from this generator, never from a training seed's
@@ -58,6 +59,7 @@ class Recipe:
     pixel_steps: int = 4000  # pixel policy: training steps on the demonstrations (batch 32)
     pixel_finetune_steps: int = 1500  # pixel policy: fine-tuning steps after each DAgger round
     width: int = 16  # pixel policy: channels of the first ResNet stage
+    ensemble: int = 10  # pixel policy: predicted trajectories averaged per executed step (1: step 0 alone, the paper's)
     episodes: int = 50  # evaluation episodes
     heldout: int = 20  # noise-free oracle demonstrations on unseen layouts, for the held-out step-0 error
     robot: int = 0
@@ -102,10 +104,11 @@ def jitter_start(env, rng: np.random.Generator) -> None:  # noqa: ANN001
         env.step(np.r_[rng.normal(0.0, START_JITTER, 3), 0.0, 0.0, 0.0, 0.0])
 
 
-def evaluate_arm(act, seeds: list[int], recipe: Recipe, task: str = TASK, *, images: bool = False,  # noqa: ANN001
+def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, images: bool = False,  # noqa: ANN001
                  jitter: bool = False, camera=None, progress: bool = True) -> list[dict]:  # noqa: ANN001
     """Closed-loop episodes on each layout of ``seeds``, ``act(observation, features)`` alone driving.
 
+    ``actor()`` makes each episode's fresh ``act`` (an actor may remember its episode, see :func:`actor_for`).
     One record per episode: ``success``, and for a failure its :func:`failure_kind`. ``jitter``
     starts each episode after :func:`jitter_start` (seeded by the episode's index).
     """
@@ -116,6 +119,7 @@ def evaluate_arm(act, seeds: list[int], recipe: Recipe, task: str = TASK, *, ima
         env = make_env(task, distractors=recipe.distractors, robot=recipe.robot, seed=s, render_images=images,
                        image_size=RENDER_SIZE, camera=camera)
         try:
+            act = actor()
             obs, _ = env.reset(seed=s)
             if jitter:
                 jitter_start(env, np.random.default_rng([s, i]))
@@ -155,7 +159,7 @@ def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN00
         pred = np.array([policy.act(f) for f in features], np.float32)
     else:
         images = _inputs(recs, pixels=True)[0]
-        pred = np.concatenate([policy.predict(batch, np.ones((len(batch), 1), np.float32))[:, 0]
+        pred = np.concatenate([policy.predict(batch, ONE_TASK.repeat(len(batch), 0))[:, 0]
                                for batch in np.array_split(images, range(256, len(images), 256))])
     err = np.linalg.norm(pred[:, :3] - labels[:, :3], axis=1) * 100
     grip = (pred[:, 6] > 0.5) == (labels[:, 6] > 0.5)
@@ -177,10 +181,20 @@ def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: 
     return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init)
 
 
-def _actor(arm: str, policy):  # noqa: ANN001, ANN202
+def actor_for(arm: str, policy, ensemble: int = 1):  # noqa: ANN001, ANN201
+    """A maker of fresh per-episode ``act(observation, features)`` for ``arm``'s trained ``policy``.
+
+    The state policy reads the features; the pixel policy the camera image, through a
+    :class:`~bcz_lib.temporal_ensemble.TemporalEnsemble` of ``ensemble`` trajectories
+    (1: its step 0 alone, the paper's rule), its gripper closed or open (:func:`executed`).
+    """
     if arm == "state":
-        return lambda obs, feats: policy.act(feats)
-    return lambda obs, feats: pixel_action(policy, obs["image"])
+        return lambda: (lambda obs, feats: policy.act(feats))
+
+    def make():  # noqa: ANN202
+        ensemble_act = TemporalEnsemble(lambda image: policy.predict(image[None], ONE_TASK)[0], ensemble)
+        return lambda obs, feats: executed(ensemble_act(obs["image"]))
+    return make
 
 
 def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True,
@@ -223,10 +237,10 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         dagger_seeds = layout_seeds(seed, 1) * n if fixed else layout_seeds(seed + 1, n)
         aggregated: list[Recording] = list(demos)
         for it in range(recipe.iterations):
-            act = _actor(arm, fit.policy)
+            actor = actor_for(arm, fit.policy, recipe.ensemble)
             batch = dagger_seeds[it * recipe.dagger_episodes:(it + 1) * recipe.dagger_episodes]
             beta = recipe.beta * recipe.beta_decay ** it
-            recs = [oracle_episode(task, s, driver=act, beta=beta, **kw)
+            recs = [oracle_episode(task, s, driver=actor(), beta=beta, **kw)
                     for s in tqdm(batch, desc=f"{arm}: DAgger {it + 1}/{recipe.iterations}", disable=not progress,
                                   leave=False)]
             aggregated += recs
@@ -247,7 +261,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
         eval_seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
-        episodes = evaluate_arm(_actor(arm, fit.policy), eval_seeds, recipe, task, images=pixels, jitter=fixed,
+        episodes = evaluate_arm(actor_for(arm, fit.policy, recipe.ensemble), eval_seeds, recipe, task, images=pixels, jitter=fixed,
                                 camera=camera, progress=progress)
     finally:
         if camera is not None:
@@ -319,13 +333,16 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     return PixelFit(model, float(loss.detach()), steps, len(imgs))
 
 
-def pixel_action(policy, image: np.ndarray) -> np.ndarray:  # noqa: ANN001
-    """The pixel policy's executed action: its first predicted step, the gripper closed or open (never half)."""
-    action = policy.act(image, np.ones(1, np.float32)).astype(np.float64)
+ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task embedding
+
+
+def executed(action: np.ndarray) -> np.ndarray:
+    """A predicted action as executed: float64, the gripper closed or open (never half-closed on an object)."""
+    action = np.array(action, np.float64)
     action[6] = 1.0 if action[6] > 0.5 else 0.0
     return action
 
 
-__all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "evaluate_arm", "evaluation_seeds",
-           "failure_kind", "jitter_start", "layout_seeds", "pixel_action", "run_arm", "step0_error",
+__all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
+           "evaluation_seeds", "executed", "failure_kind", "jitter_start", "layout_seeds", "run_arm", "step0_error",
            "train_pixel_policy"]

@@ -67,7 +67,7 @@ def test_no_topic_module_imports_the_commands_or_the_exercises():
 #: (:func:`test_no_import_loop_between_packages`).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("runs", "modes", "info", "paper", "stats", "operators", "language", "augment", "camera_projection",
-     "episodes", "pipeline", "viewer", "object_sets", "world_state"),  # the ground: provenance, settings, formats
+     "episodes", "pipeline", "viewer", "object_sets", "world_state", "temporal_ensemble"),  # the ground: provenance, settings, formats
     ("sim", "sim.state", "sim.objects", "sim.variation", "sim.scene", "sim.controller", "sim.motion", "sim.render"),
     ("tasks", "success", "relations", "circle_fit"),
     ("sim.env",),

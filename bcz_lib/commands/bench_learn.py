@@ -29,6 +29,9 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pixel-steps", type=int, default=r.pixel_steps, help="pixel policy: steps on the demos")
     p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
                    help="pixel policy: fine-tuning steps per DAgger round")
+    p.add_argument("--ensemble", type=int, default=r.ensemble,
+                   help=f"pixel policy: predicted trajectories averaged per executed step (default {r.ensemble}; "
+                        "1 = step 0 alone, the paper's rule)")
     p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
     p.add_argument("--heldout", type=int, default=r.heldout,
                    help="oracle demonstrations on unseen layouts for the held-out step-0 error")
@@ -66,7 +69,7 @@ def learn_main(args: argparse.Namespace) -> dict:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
-                    episodes=args.episodes, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
+                    episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
     result = {}
 
     def report(arm: str, r: dict) -> None:
