@@ -151,6 +151,12 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
             f"data/results/{name}.json")
 
 
+STEP0 = ("--ensemble", "1")  # the paper's execution rule: the predicted step 0 alone (the rows measured before ensembling)
+SAVED_RUN = "runs/bench-learn-random-saved"
+SAVED_STEP0 = "data/results/ch4_bench_learn_random_saved_step0.json"
+SAVED_ENSEMBLED = "data/results/ch4_bench_learn_random_saved_ensembled.json"
+
+
 def _bench_learn(name: str, description: str, seed: int, arm: str, *extra: str, minutes: int) -> Stage:
     """A stage of ``bcz bench learn`` (chapter 4): ``name`` writes ``data/results/ch4_<name with _>.json``."""
     out = f"data/results/ch4_{name.replace('-', '_')}.json"
@@ -179,17 +185,34 @@ STAGES: tuple[Stage, ...] = (
                  "networks; the same 50 test layouts)", 2, "state", minutes=10),
     _bench_learn("bench-learn-fixed", f"App. B's single-task check, fixed scene: the FiLM ResNet on {RENDER_SIZE} px "
                  "head-camera images, every episode on one layout from a jittered arm start, otherwise as "
-                 "bench-learn-state (chapter 4)", 1, "fixed", minutes=35),
+                 "bench-learn-state; the paper's execution, step 0 alone (chapter 4)", 1, "fixed", *STEP0, minutes=35),
     _bench_learn("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
-                 "rounds and networks)", 2, "fixed", minutes=35),
+                 "rounds and networks)", 2, "fixed", *STEP0, minutes=35),
     _bench_learn("bench-learn-random", "App. B's single-task check over random layouts: the FiLM ResNet on "
-                 f"{RENDER_SIZE} px images, otherwise as bench-learn-state (chapter 4)", 1, "random", minutes=40),
+                 f"{RENDER_SIZE} px images, otherwise as bench-learn-state; step 0 alone (chapter 4)", 1, "random",
+                 *STEP0, minutes=40),
     _bench_learn("bench-learn-random-demos-only", "App. B's single-task check over random layouts from the 40 DART "
                  "demonstrations alone (no DAgger): its step-0 error on its training states and on held-out "
-                 "layouts (chapter 4, fit or generalisation?)", 1, "random", "--iterations", "0", minutes=15),
+                 "layouts (chapter 4, fit or generalisation?)", 1, "random", "--iterations", "0", *STEP0,
+                 minutes=15),
     _bench_learn("bench-learn-random-dagger40", "App. B's single-task check over random layouts with 40 DAgger "
                  "episodes per round instead of 20 (twice the layouts seen; chapter 4)", 1, "random",
-                 "--dagger-episodes", "40", minutes=40),
+                 "--dagger-episodes", "40", *STEP0, minutes=40),
+    _bench_learn("bench-learn-random-beta-decay", "bench-learn-random with beta halved every DAgger round (the "
+                 "policy drives more and more of the rollouts alone; chapter 4)", 1, "random", "--beta-decay", "0.5",
+                 *STEP0, minutes=40),
+    _bench_learn("bench-learn-random-ensemble", "the book's default recipe over random layouts: bench-learn-random "
+                 "with temporal ensembling of 10 predicted trajectories, in the DAgger rollouts and in evaluation "
+                 "(chapter 4)", 1, "random", minutes=40),
+    _bench_learn("bench-learn-fixed-ensemble", "the book's default recipe in the fixed scene: bench-learn-fixed with "
+                 "temporal ensembling of 10 predicted trajectories (chapter 4)", 1, "fixed", minutes=35),
+    Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
+          "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
+          (SAVED_STEP0, SAVED_ENSEMBLED),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "random", *STEP0, "--save", SAVED_RUN, "--threads", "1",
+                    "--out", SAVED_STEP0),
+                   ("bench", "learn", "--seed", "1", "--arms", "random", "--evaluate", SAVED_RUN, "--threads", "1",
+                    "--out", SAVED_ENSEMBLED)], minutes=40),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",
             (f"data/checkpoints/policy_{c}.safetensors",), lambda c=c: [train_argv(c)], after=_export(c),
             inputs=(catalog_file(DEMOS_21),), minutes=30)

@@ -260,22 +260,61 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]
         offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
-        eval_seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
-        episodes = evaluate_arm(actor_for(arm, fit.policy, recipe.ensemble), eval_seeds, recipe, task, images=pixels, jitter=fixed,
-                                camera=camera, progress=progress)
+        outcome = evaluate_policy(arm, fit.policy, seed, recipe, task, camera=camera, progress=progress)
     finally:
         if camera is not None:
             camera.close()
-    wins = [e["success"] for e in episodes]
-    failures = {kind: sum(e["failure"] == kind for e in episodes) for kind in ("tipped", "dropped", "missed")}
-    k = int(sum(wins))
-    lo, hi = wilson_interval(k, len(wins))
     states = sum(len(r.trajectories) for r in aggregated)
-    return {"success": k / len(wins), "successes": k, "episodes": len(wins), "wilson_low": lo, "wilson_high": hi,
-            "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
+    return {**outcome, "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
             "corrective_states": states - demo_states, "final_loss": fit.final_loss, "dagger": history,
-            "failures": failures, "step0_error": offline, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
+            "step0_error": offline, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
             "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
+
+
+def evaluate_policy(arm: str, policy, seed: int, recipe: Recipe = Recipe(), task: str = TASK, *,  # noqa: ANN001
+                    camera=None, progress: bool = True) -> dict:  # noqa: ANN001
+    """``recipe.episodes`` closed-loop episodes of ``arm``'s trained ``policy`` on the arm's evaluation layouts.
+
+    ``success``, ``successes``, ``episodes``, the Wilson interval and the failure kinds. The fixed
+    arm's layout is the one ``seed`` trained on; the other arms' layouts come from a stream no
+    training seed is drawn from, so every checkpoint meets the same 50 layouts.
+    """
+    fixed = arm == "fixed"
+    seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
+    episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble), seeds, recipe, task, images=arm != "state",
+                            jitter=fixed, camera=camera, progress=progress)
+    k = sum(e["success"] for e in episodes)
+    lo, hi = wilson_interval(k, len(episodes))
+    return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
+            "wilson_high": hi, "failures": {kind: sum(e["failure"] == kind for e in episodes)
+                                             for kind in ("tipped", "dropped", "missed")}}
+
+
+def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK,
+                   progress: bool = True) -> dict:
+    """Evaluate the policy ``bench learn --save folder`` wrote for a pixel ``arm``, executed by ``recipe.ensemble``.
+
+    The same checkpoint under another execution rule: ``seed`` must be the one it trained with
+    (the fixed arm's layout depends on it); the checkpoint's own recipe and seed are returned beside.
+    """
+    from bcz_lib.policy import load_policy
+    from bcz_lib.sim.render import Camera
+
+    if arm not in ARMS or arm == "state":
+        raise ValueError(f"only a pixel arm's policy is saved (fixed or random), not {arm!r}")
+    loaded = load_policy(Path(folder) / f"{arm}.safetensors")
+    if loaded.extra.get("seed") not in (None, seed):
+        raise ValueError(f"{folder}/{arm}.safetensors trained with --seed {loaded.extra['seed']}, not {seed}; "
+                         f"pass --seed {loaded.extra['seed']}")
+    camera = Camera()
+    t0 = time.perf_counter()
+    try:
+        outcome = evaluate_policy(arm, loaded.policy, seed, recipe, task, camera=camera, progress=progress)
+    finally:
+        camera.close()
+    return {**outcome, "eval_s": round(time.perf_counter() - t0, 1), "checkpoint": f"{arm}.safetensors",
+            "trained_with": loaded.extra.get("recipe"), "recipe": asdict(recipe), "arm": arm, "seed": seed,
+            "task": task}
 
 
 # --------------------------------------------------------------------------- the pixel arms
@@ -344,5 +383,5 @@ def executed(action: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
-           "evaluation_seeds", "executed", "failure_kind", "jitter_start", "layout_seeds", "run_arm", "step0_error",
+           "evaluation_seeds", "evaluate_policy", "evaluate_saved", "executed", "failure_kind", "jitter_start", "layout_seeds", "run_arm", "step0_error",
            "train_pixel_policy"]

@@ -42,6 +42,8 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
                    help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
     p.add_argument("--save", default=None, metavar="DIR",
                    help="also write each pixel arm's final policy to DIR/<arm>.safetensors (bcz eval can load it)")
+    p.add_argument("--evaluate", default=None, metavar="DIR",
+                   help="train nothing: evaluate the policies a --save DIR run wrote, executed by --ensemble")
     p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
 
 
@@ -69,7 +71,10 @@ def learn_main(args: argparse.Namespace) -> dict:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
-                    episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay, heldout=args.heldout)
+                    episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
+                    heldout=args.heldout)
+    if args.evaluate:
+        return _evaluate_main(args, arms, recipe)
     result = {}
 
     def report(arm: str, r: dict) -> None:
@@ -95,5 +100,29 @@ def learn_main(args: argparse.Namespace) -> dict:
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="arms"):
                 report(jobs[job], job.result())
         result = {arm: result[arm] for arm in arms}
+    runs.write_result(args, result)
+    return result
+
+
+def _evaluate_main(args: argparse.Namespace, arms: list[str], recipe) -> dict:  # noqa: ANN001
+    """``--evaluate DIR``: no training; each pixel arm's saved policy evaluated under ``--ensemble``."""
+    ensure_headless_gl()
+    from bcz_lib.policy import CheckpointNotFoundError, set_threads
+    from bcz_lib.single_task import evaluate_saved
+
+    set_threads(args.threads)
+    result = {}
+    for arm in arms:
+        try:
+            r = evaluate_saved(arm, args.evaluate, args.seed, recipe)
+        except CheckpointNotFoundError:
+            raise SystemExit(f"bcz bench learn: no saved policy {args.evaluate}/{arm}.safetensors; train one with "
+                             f"`bcz bench learn --arms {arm} --seed {args.seed} --save {args.evaluate}`") from None
+        except ValueError as err:
+            raise SystemExit(f"bcz bench learn: {err}") from None
+        result[arm] = r
+        print(f"{arm} (saved policy, ensemble {recipe.ensemble}): {r['successes']}/{r['episodes']} = "
+              f"{r['success']:.0%} [{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], failures {r['failures']}, "
+              f"eval {r['eval_s']:.0f} s", flush=True)
     runs.write_result(args, result)
     return result
