@@ -77,7 +77,8 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
     ``driver=None`` is a demonstration: the oracle's own action is executed,
     plus N(0, ``noise``) metres on each translation axis (DART). With a
     ``driver`` (DAgger), the driver's action is executed, except on a
-    ``beta`` share of the steps where the oracle's is. ``images`` records the
+    ``beta`` share of the steps where the oracle's is; the driver is asked on
+    every step either way, so that one with a memory sees consecutive frames. ``images`` records the
     camera frames at ``image_size`` (for a pixel policy) as well as the state
     features. ``start(env)``, if given, moves the arm after the reset and before the first
     recorded state (the fixed arm's jittered start, :func:`bcz_lib.single_task.jitter_start`).
@@ -105,11 +106,14 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                 if images:
                     rec.images.append(obs["image"].copy())
             expert_action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)
-            if driver is None or rng.random() < beta:
+            # The driver sees every frame, also those the oracle drives: an actor with a memory (a
+            # temporal ensemble) must not skip frames, or its memory would not be of consecutive steps.
+            driven = None if driver is None else np.asarray(driver(obs, feats), np.float64).copy()
+            if driven is None or rng.random() < beta:
                 action = expert_action.copy()
                 rec.oracle_steps += 1
             else:
-                action = np.asarray(driver(obs, feats), np.float64).copy()
+                action = driven
             if noise:
                 action[:3] += rng.normal(0.0, noise, 3)
             obs, _, term, trunc, info = env.step(action)

@@ -206,6 +206,9 @@ STAGES: tuple[Stage, ...] = (
                  "(chapter 4)", 1, "random", minutes=40),
     _bench_learn("bench-learn-fixed-ensemble", "the book's default recipe in the fixed scene: bench-learn-fixed with "
                  "temporal ensembling of 10 predicted trajectories (chapter 4)", 1, "fixed", minutes=35),
+    _bench_learn("bench-learn-all", "issue 20's check: every arm of the book's default recipe side by side "
+                 "(--workers 3, one core each of two) on a seed chosen by someone else", 271828,
+                 ",".join(("fixed", "random", "state")), "--workers", "3", minutes=45),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),

@@ -232,6 +232,19 @@ def test_bench_learn_saves_a_pixel_arms_policy(tmp_path) -> None:
     assert loaded.config.render_size == 72 and r["episodes"] == 1
 
 
+def test_the_dagger_driver_sees_every_frame_also_those_the_oracle_drives() -> None:
+    from bcz_lib.corrective import oracle_episode
+
+    calls = []
+
+    def driver(obs, feats):  # noqa: ANN001, ANN202 - records, and would stand still
+        calls.append(feats)
+        return np.zeros(7)
+
+    rec = oracle_episode("place the bottle in the ceramic bowl", 4, driver=driver, beta=1.0)
+    assert rec.success and rec.oracle_steps == rec.steps == len(calls)
+
+
 def test_bench_learn_rejects_an_unknown_arm() -> None:
     from bcz_lib.single_task import run_arm
 
