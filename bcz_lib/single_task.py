@@ -23,6 +23,12 @@ Each arm:
 3. **Evaluation**: ``episodes`` layouts the training never saw (random arms) or
    the fixed layout from a jittered arm start (fixed arm), the policy alone
    driving; success with its Wilson interval and how the failures failed.
+
+A pixel policy drives (in DAgger and in evaluation) through a temporal ensemble
+(:mod:`bcz_lib.temporal_ensemble`): each executed action is the mean of what the
+last ``ensemble`` predicted trajectories say about that step; ``ensemble=1`` is
+the paper's rule, the predicted step 0 alone. :func:`evaluate_saved` re-evaluates
+a policy saved by ``bench learn --save`` under another rule.
 """
 
 from __future__ import annotations
@@ -260,7 +266,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]
         offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
-        outcome = evaluate_policy(arm, fit.policy, seed, recipe, task, camera=camera, progress=progress)
+        outcome = evaluate_trained(arm, fit.policy, seed, recipe, task, camera=camera, progress=progress)
     finally:
         if camera is not None:
             camera.close()
@@ -271,7 +277,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
 
 
-def evaluate_policy(arm: str, policy, seed: int, recipe: Recipe = Recipe(), task: str = TASK, *,  # noqa: ANN001
+def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), task: str = TASK, *,  # noqa: ANN001
                     camera=None, progress: bool = True) -> dict:  # noqa: ANN001
     """``recipe.episodes`` closed-loop episodes of ``arm``'s trained ``policy`` on the arm's evaluation layouts.
 
@@ -309,7 +315,7 @@ def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), 
     camera = Camera()
     t0 = time.perf_counter()
     try:
-        outcome = evaluate_policy(arm, loaded.policy, seed, recipe, task, camera=camera, progress=progress)
+        outcome = evaluate_trained(arm, loaded.policy, seed, recipe, task, camera=camera, progress=progress)
     finally:
         camera.close()
     return {**outcome, "eval_s": round(time.perf_counter() - t0, 1), "checkpoint": f"{arm}.safetensors",
@@ -383,5 +389,5 @@ def executed(action: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
-           "evaluation_seeds", "evaluate_policy", "evaluate_saved", "executed", "failure_kind", "jitter_start", "layout_seeds", "run_arm", "step0_error",
-           "train_pixel_policy"]
+           "evaluate_saved", "evaluate_trained", "evaluation_seeds", "executed", "failure_kind", "jitter_start",
+           "layout_seeds", "run_arm", "step0_error", "train_pixel_policy"]

@@ -245,6 +245,30 @@ def test_the_dagger_driver_sees_every_frame_also_those_the_oracle_drives() -> No
     assert rec.success and rec.oracle_steps == rec.steps == len(calls)
 
 
+def test_pixel_actors_are_fresh_per_episode_and_ensemble_one_is_step_zero(tmp_path) -> None:
+    import torch
+
+    from bcz_lib.policy import Policy, PolicyConfig, save_policy
+    from bcz_lib.single_task import ONE_TASK, actor_for, evaluate_saved, executed
+
+    torch.manual_seed(0)
+    policy = Policy(PolicyConfig(width=4, embedding_dim=1)).eval()
+    frames = [{"image": np.full((72, 72, 3), v, np.uint8)} for v in (0, 90, 180)]
+    step0 = [executed(policy.predict(f["image"][None], ONE_TASK)[0, 0]) for f in frames]
+    paper = actor_for("random", policy, ensemble=1)()
+    assert all(np.array_equal(paper(f, None), a) for f, a in zip(frames, step0))
+    make = actor_for("random", policy, ensemble=10)
+    first, second = make(), make()
+    assert np.array_equal(first(frames[0], None), step0[0])  # nothing remembered yet: step 0
+    first(frames[1], None)
+    assert np.array_equal(second(frames[0], None), step0[0])  # a new episode starts afresh
+    save_policy(tmp_path / "random.safetensors", policy, extra={"seed": 1})
+    with pytest.raises(ValueError, match="trained with --seed 1, not 2; pass --seed 1"):
+        evaluate_saved("random", str(tmp_path), 2)
+    with pytest.raises(ValueError, match="only a pixel arm's policy is saved"):
+        evaluate_saved("state", str(tmp_path), 1)
+
+
 def test_bench_learn_rejects_an_unknown_arm() -> None:
     from bcz_lib.single_task import run_arm
 
