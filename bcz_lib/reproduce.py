@@ -209,6 +209,8 @@ STAGES: tuple[Stage, ...] = (
     _bench_learn("bench-learn-all", "issue 20's check: every arm of the book's default recipe side by side "
                  "(--workers 3, one core each of two) on a seed chosen by someone else", 271828,
                  ",".join(("fixed", "random", "state")), "--workers", "3", minutes=45),
+    _bench_learn("bench-learn-all-fixed-step0", "bench-learn-all's fixed arm with the paper's execution, step 0 "
+                 "alone: does the temporal ensemble cost the fixed scene?", 271828, "fixed", *STEP0, minutes=35),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),

@@ -622,11 +622,48 @@ for arm, r in (("random, the demonstrations alone", alone), (f"random, {len(rand
 # 1.55 to 1.26 cm and success rises to 36%, twice the 4-round run and well above the
 # demonstrations alone, but still short of the paper's 56% (the interval reaches 50%).
 # Twice as many DAgger episodes per round, fine-tuned for the same number of steps, did
-# no better (26%) and took nearly an hour, beyond the benchmark's budget. Lowering the
-# held-out error at equal compute is the open problem of this chapter; the library has
-# the knobs: `PolicyConfig(keypoints=K)` adds a spatial-softmax head (Levine et al. 2016)
-# beside the paper's mean pool, `RENDER_SIZE` and the policy's `image_size` set the
-# pixels, and `Recipe` the training length and the DAgger schedule.
+# no better (26%) and took nearly an hour, beyond the benchmark's budget.
+#
+# ## Ten opinions about one step: temporal ensembling
+#
+# Where does a centimetre hurt? Most failed random-layout episodes are a `tipped` bottle:
+# near the bottle, a step that is a centimetre off, and off the other way on the next
+# frame, walks the fingers into it. The network predicts ten steps, and the paper executes
+# only the first (§5.3; the other nine are an auxiliary target). But the trajectory
+# predicted one frame ago also said what to do now (its step 1), the one before that its
+# step 2, and so on: ten opinions about the same step, made from ten different frames.
+# *Temporal ensembling* (Zhao et al. 2023, ACT) executes their mean,
+# `bcz_lib.temporal_ensemble.TemporalEnsemble`. The same trained checkpoint, the same 50
+# layouts, two ways to execute it:
+
+# %%
+rule_step0 = artifacts.load_result("ch4_bench_learn_random_saved_step0")["random"]
+rule_mean = artifacts.load_result("ch4_bench_learn_random_saved_ensembled")["random"]
+for rule, r in (("step 0 alone (the paper's)", rule_step0), ("mean of the last 10 trajectories", rule_mean)):
+    print(f"{rule:>34}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]  failures {r['failures']}")
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_random_saved_ensembled.json"))
+
+# %% [markdown]
+# The network is the same; only the execution changed, and most knocked-over bottles are
+# gone. That makes temporal ensembling part of the book's default single-task recipe
+# (`Recipe.ensemble = 10`, in the DAgger rollouts as in the test episodes; `--ensemble 1`
+# restores the paper's rule). The state policy predicts one step and is left as it was.
+# The whole protocol with that recipe, every arm side by side, on a seed picked by someone
+# else than the authors of the recipe:
+
+# %%
+check = artifacts.load_result("ch4_bench_learn_all")
+bars = {"state": 0.90, "fixed": 0.90, "random": 0.56}
+for arm, r in check.items():
+    if arm not in bars:
+        continue
+    verdict = "meets" if r["success"] >= bars[arm] else "falls short of"
+    print(f"{arm:>6} (seed {r['seed']}): {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {verdict} the bar of {bars[arm]:.0%}; "
+          f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
+          f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_all.json"))
 
 # %% [markdown]
 # ## Paper vs ours
@@ -636,6 +673,7 @@ for arm, r in (("random, the demonstrations alone", alone), (f"random, {len(rand
 # | torso | ResNet-18, FiLM in every block | the same, pre-activation, from scratch |
 # | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
 # | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
+# | execution | step 0 of the predicted trajectory | the same for the multi-task policies; the single-task recipe executes the mean of the last 10 predictions (temporal ensembling) |
 # | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
 # | data | 25,877 human demos and interventions, 100 tasks | 400 scripted demos per task, 21 tasks (first policies: 80) |
 # | training | days on accelerators | about 3.3 hours per policy on one CPU core, in two legs (first policies: 29 minutes) |
@@ -659,7 +697,9 @@ for arm, r in (("random, the demonstrations alone", alone), (f"random, {len(rand
 #
 # * FiLM lets one ResNet-18 do many tasks: each block's channels are scaled and shifted by
 #   the task embedding.
-# * The policy predicts the current action and nine more; only the first is executed.
+# * The policy predicts the current action and nine more; the paper executes only the
+#   first. Executing the mean of what the last ten predictions say about the current step
+#   (temporal ensembling) keeps the same network's hand steady near the bottle.
 # * The loss weights position, rotation and gripper 100 / 10 / 0.5.
 # * `bcz train` writes reproducible, resumable runs; `bcz eval` measures closed-loop success
 #   with its standard deviation.
