@@ -649,8 +649,8 @@ print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_rando
 # gone. That makes temporal ensembling part of the book's default single-task recipe
 # (`Recipe.ensemble = 10`, in the DAgger rollouts as in the test episodes; `--ensemble 1`
 # restores the paper's rule). The state policy predicts one step and is left as it was.
-# The whole protocol with that recipe, every arm side by side, on a seed picked by someone
-# else than the authors of the recipe:
+# The whole protocol with that recipe, every arm side by side, on a seed the recipe was
+# never tuned on (271828, picked by someone else):
 
 # %%
 check = artifacts.load_result("ch4_bench_learn_all")
@@ -664,6 +664,18 @@ for arm, r in check.items():
           f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
           f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
 print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_all.json"))
+
+# %% [markdown]
+# Over random layouts the pixel policy now passes the paper's 56% (its interval starts at
+# 67%), from 40 demonstrations and about 5,000 corrective states, and the knocked-over
+# bottle is a rare failure. The step-0 errors are where they were (about 1.2 cm held
+# out): the network did not get more precise, its errors stopped adding up. The fixed
+# scene falls short of the 90% bar on this seed, where its step-0 runs of seeds 1 and 2
+# reached 92% and 96%; most of its failures are `missed` grasps, and whether averaging
+# costs a policy that is already precise (the mean lags when the plan switches from
+# descending to closing) or this layout is harder is the next controlled run. The three
+# arms took 49 minutes side by side, beside another training job for most of it; the
+# protocol's budget is 45.
 
 # %% [markdown]
 # ## Paper vs ours
