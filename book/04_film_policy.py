@@ -670,12 +670,24 @@ print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_all.j
 # 67%), from 40 demonstrations and about 5,000 corrective states, and the knocked-over
 # bottle is a rare failure. The step-0 errors are where they were (about 1.2 cm held
 # out): the network did not get more precise, its errors stopped adding up. The fixed
-# scene falls short of the 90% bar on this seed, where its step-0 runs of seeds 1 and 2
-# reached 92% and 96%; most of its failures are `missed` grasps, and whether averaging
-# costs a policy that is already precise (the mean lags when the plan switches from
-# descending to closing) or this layout is harder is the next controlled run. The three
-# arms took 49 minutes side by side, beside another training job for most of it; the
-# protocol's budget is 45.
+# scene falls short of the 90% bar on this seed. Does averaging cost a policy that is
+# already precise (the mean lags when the plan switches from descending to closing), or
+# is this one layout harder? Two controlled runs answer it:
+
+# %%
+fixed_step0 = artifacts.load_result("ch4_bench_learn_all_fixed_step0")["fixed"]
+fixed_mean = artifacts.load_result("ch4_bench_learn_fixed_ensemble")["fixed"]
+for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensemble", check["fixed"]),
+                ("seed 1, step 0 alone", fixed), ("seed 1, ensemble", fixed_mean)):
+    print(f"fixed, {name:>26}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]  failures {r['failures']}")
+
+# %% [markdown]
+# The ensemble helps the fixed scene too, on both layouts; seed 271828's layout is simply
+# harder (with step 0 alone most of its episodes never grasp the bottle). With seed 1's
+# layout the fixed arm now reaches the paper's 97%. The three arms of the check took 49
+# minutes side by side, beside another training job for most of it; the protocol's
+# budget is 45.
 
 # %% [markdown]
 # ## Paper vs ours
