@@ -41,21 +41,27 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=1,
                    help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
     p.add_argument("--save", default=None, metavar="DIR",
-                   help="also write each pixel arm's final policy to DIR/<arm>.safetensors (bcz eval can load it)")
+                   help="also write each pixel arm's final policy to DIR/<arm>.safetensors (--evaluate DIR reads them)")
     p.add_argument("--evaluate", default=None, metavar="DIR",
                    help="train nothing: evaluate the policies a --save DIR run wrote, executed by --ensemble")
     p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
 
 
-def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,  # noqa: ANN001
-               save: str | None) -> dict:
-    """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
+def _set_up_process(threads: int | None) -> None:
+    """Headless GL, one rasteriser thread, ``threads`` torch threads: before any render or train step."""
     ensure_headless_gl()
     os.environ.setdefault("LP_NUM_THREADS", "1")
     from bcz_lib.policy import set_threads
-    from bcz_lib.single_task import run_arm
 
     set_threads(threads)
+
+
+def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,  # noqa: ANN001
+               save: str | None) -> dict:
+    """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
+    from bcz_lib.single_task import run_arm
+
+    _set_up_process(threads)
     return run_arm(arm, seed, recipe, progress=progress, save=save)
 
 
@@ -106,11 +112,10 @@ def learn_main(args: argparse.Namespace) -> dict:
 
 def _evaluate_main(args: argparse.Namespace, arms: list[str], recipe) -> dict:  # noqa: ANN001
     """``--evaluate DIR``: no training; each pixel arm's saved policy evaluated under ``--ensemble``."""
-    ensure_headless_gl()
-    from bcz_lib.policy import CheckpointNotFoundError, set_threads
+    from bcz_lib.policy import CheckpointNotFoundError
     from bcz_lib.single_task import evaluate_saved
 
-    set_threads(args.threads)
+    _set_up_process(args.threads)
     result = {}
     for arm in arms:
         try:
