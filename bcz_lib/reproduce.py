@@ -211,6 +211,9 @@ STAGES: tuple[Stage, ...] = (
                  ",".join(("fixed", "random", "state")), "--workers", "3", minutes=45),
     _bench_learn("bench-learn-all-fixed-step0", "bench-learn-all's fixed arm with the paper's execution, step 0 "
                  "alone: does the temporal ensemble cost the fixed scene?", 271828, "fixed", *STEP0, minutes=35),
+    _bench_learn("bench-learn-all-fixed-beta-decay", "bench-learn-all's fixed arm with beta halved every DAgger "
+                 "round: the policy drives more and more of the rollouts alone, so its own failures are labelled",
+                 271828, "fixed", "--beta-decay", "0.5", minutes=35),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),
