@@ -58,6 +58,7 @@ from bcz_lib.rollout_recording import Recording
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.stats import format_rate, success_rate
 from bcz_lib.tasks import Task, all_tasks, get_task
+from bcz_lib.temporal_ensemble import TemporalEnsemble
 
 
 #: The shipped language-conditioned policy (``bcz eval`` without ``--checkpoint``).
@@ -244,32 +245,35 @@ def _embedding_table(sentences: Sequence[str], conditioning: Conditioning,
 GRIPPER_MODES: tuple[str, ...] = ("probability", "binary")
 
 
-def _first_actions(policy: Any, binary_gripper: bool = False
-                   ) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Any]:
-    """``(images (B,H,W,3), z (B,D)) -> (B, 7)`` first actions, and the config (if any), for any policy object.
+def _trajectories(policy: Any) -> tuple[Callable[[np.ndarray, np.ndarray], np.ndarray], Any]:
+    """``(images (B,H,W,3), z (B,D)) -> (B, L, 7)`` predicted trajectories, and the config (if any), for any policy.
 
-    Uses ``predict`` (one batched forward pass, ``(B, L, 7)`` trajectories) when
-    the policy has it, else calls ``act`` per image. ``binary_gripper``
-    thresholds the closure at 0.5.
+    Uses ``predict`` (one batched forward pass) when the policy has it, else calls
+    ``act`` per image (a one-step trajectory, ``L = 1``).
     """
     policy = getattr(policy, "policy", policy)  # a LoadedPolicy (policy, config, extra)
     config = getattr(policy, "config", None)
-
-    def finish(actions: np.ndarray) -> np.ndarray:
-        if binary_gripper:
-            actions = actions.copy()
-            actions[:, 6] = (actions[:, 6] > 0.5).astype(np.float32)
-        return actions
-
     if hasattr(policy, "predict"):
         def batched(images: np.ndarray, z: np.ndarray) -> np.ndarray:
             out = np.asarray(policy.predict(images, z), np.float32)
-            return finish(out[:, 0] if out.ndim == 3 else out)  # execute only the first action of the trajectory
+            return out if out.ndim == 3 else out[:, None]
         return batched, config
     if hasattr(policy, "act"):
-        return (lambda images, z: finish(np.stack([np.asarray(policy.act(i, e), np.float32)
-                                                   for i, e in zip(images, z)])), config)
+        return (lambda images, z: np.stack([np.asarray(policy.act(i, e), np.float32)[None]
+                                            for i, e in zip(images, z)])), config
     raise TypeError(f"{type(policy).__name__} has neither predict(images, embeddings) nor act(image, embedding)")
+
+
+def executed_action(ensemble: TemporalEnsemble, trajectory: np.ndarray, binary_gripper: bool = False) -> np.ndarray:
+    """The action (float64) one frame's predicted ``trajectory`` executes through the episode's ``ensemble``.
+
+    ``TemporalEnsemble(1)`` executes step 0 alone (the paper's rule); ``binary_gripper``
+    thresholds the (averaged) closure at 0.5: the fingers close or open, never half-close on an object.
+    """
+    action = ensemble(trajectory)
+    if binary_gripper:
+        action[6] = float(action[6] > 0.5)
+    return action
 
 
 def _pos(state: Any, name: str | None) -> np.ndarray | None:
@@ -285,10 +289,12 @@ def _dist(a: np.ndarray | None, b: np.ndarray | None, dims: slice = slice(None))
 class _Running:
     """One environment slot's current episode."""
 
-    def __init__(self, spec: EpisodeSpec, task: Task, image_size: int, max_steps: int | None, record: bool) -> None:
+    def __init__(self, spec: EpisodeSpec, task: Task, image_size: int, max_steps: int | None, record: bool,
+                 ensemble: int = 1) -> None:
         from bcz_lib.sim.env import make_env
 
         self.spec, self.task = spec, task
+        self.ensemble = TemporalEnsemble(ensemble)  # this episode's memory of predicted trajectories
         self.env = make_env(task, distractors=spec.distractors, robot=spec.robot, seed=spec.seed,
                             image_size=image_size, max_steps=max_steps)
         self.obs, info = self.env.reset(seed=spec.seed)
@@ -349,7 +355,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
                     embeddings: EmbeddingSource | None = None, image_size: int | None = None, n_envs: int = 4,
                     record: int = 0, max_steps: int | Mapping[str, int] | None = None,
                     progress: bool = False, gripper: str = "probability",
-                    scene_seed: int | None = None) -> EvalResult:
+                    scene_seed: int | None = None, ensemble: int = 1) -> EvalResult:
     """Run ``policy`` closed loop on each task for ``episodes`` seeded episodes (chapters 4, 7; paper §6).
 
     Parameters
@@ -357,8 +363,8 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
     policy
         A :class:`bcz_lib.policy.Policy` (or ``load_policy``'s result), or any
         object with ``predict(images (B,H,W,3) uint8, embeddings (B,D)) -> (B, L, 7)``
-        or ``act(image, embedding) -> (7,)``. Only the first action of each
-        predicted trajectory is executed, every 10 Hz step.
+        or ``act(image, embedding) -> (7,)``. Every 10 Hz step executes the first
+        action of the predicted trajectory (or, with ``ensemble``, a mean over several).
     tasks
         Task sentences (or :class:`~bcz_lib.tasks.Task` s); duplicates are dropped.
     episodes, distractors, seed
@@ -388,6 +394,10 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         operator's 0/1 commands, chapter 4's "what we tried").
     scene_seed
         Every episode in this env seed's object layout (see :func:`episode_schedule`).
+    ensemble
+        Temporal ensembling (:class:`~bcz_lib.temporal_ensemble.TemporalEnsemble`): each
+        step executes the mean of what the last ``ensemble`` predicted trajectories say
+        about it; 1 (the default) is the paper's rule, step 0 alone.
 
     Deterministic for a seed: the same arguments give identical results; a
     different ``n_envs`` gives the same episodes and outcomes, with distances
@@ -405,7 +415,10 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         raise ValueError(f"n_envs must be >= 1, got {n_envs!r}")
     if gripper not in GRIPPER_MODES:
         raise ValueError(f"gripper must be one of {GRIPPER_MODES}, got {gripper!r}")
-    act, config = _first_actions(policy, binary_gripper=gripper == "binary")
+    predict, config = _trajectories(policy)
+    if int(ensemble) > 1 and not hasattr(getattr(policy, "policy", policy), "predict"):
+        raise ValueError(f"ensemble={ensemble} needs a policy that predicts trajectories (predict); "
+                         f"{type(getattr(policy, 'policy', policy)).__name__} only acts one step")
     uses_film = getattr(getattr(policy, "policy", policy), "film_generators", True) is not None
     dim = getattr(config, "embedding_dim", None) if uses_film else None
     sentences = [t.sentence for t in resolved]
@@ -432,7 +445,8 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
         spec = next(queue, None)
         if spec is None:
             return None
-        return _Running(spec, by_sentence[spec.task], size, limit(spec.task), spec.episode < int(record))
+        return _Running(spec, by_sentence[spec.task], size, limit(spec.task), spec.episode < int(record),
+                        int(ensemble))
 
     slots: list[_Running | None] = [start() for _ in range(int(n_envs))]
     try:
@@ -440,10 +454,10 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
             live = [i for i, s in enumerate(slots) if s is not None]
             images = np.stack([slots[i].obs["image"] for i in live])
             z = np.stack([table[slots[i].spec.task] for i in live])
-            actions = act(images, z)  # one forward pass for every live environment
-            for i, action in zip(live, actions):
+            trajectories = predict(images, z)  # one forward pass for every live environment
+            for i, trajectory in zip(live, trajectories):
                 env_steps += 1
-                if slots[i].step(action):
+                if slots[i].step(executed_action(slots[i].ensemble, trajectory, gripper == "binary")):
                     rec, recording = slots[i].finish()
                     records.append(rec)
                     if recording is not None:
@@ -470,7 +484,7 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
                                 float(np.mean([r.length for r in mine])))
     cfg = {"tasks": sentences, "episodes": int(episodes), "distractors": distractors, "seed": int(seed),
            "conditioning": conditioning, "image_size": size, "n_envs": int(n_envs), "gripper": gripper,
-           "scene_seed": scene_seed,
+           "scene_seed": scene_seed, "ensemble": int(ensemble),
            "max_steps": dict(max_steps) if isinstance(max_steps, Mapping) else max_steps,
            "policy": config.to_dict() if hasattr(config, "to_dict") else None}
     return EvalResult(results, records, recordings, cfg, wall, env_steps)

@@ -41,7 +41,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
-from bcz_lib.evaluate import wilson_interval
+from bcz_lib.evaluate import executed_action, wilson_interval
 from bcz_lib.modes import IMAGE_SIZE, RENDER_SIZE
 from bcz_lib.state_policy import state_features, train_state_policy
 from bcz_lib.temporal_ensemble import TemporalEnsemble
@@ -192,14 +192,16 @@ def actor_for(arm: str, policy, ensemble: int = 1):  # noqa: ANN001, ANN201
 
     The state policy reads the features; the pixel policy the camera image, through a
     :class:`~bcz_lib.temporal_ensemble.TemporalEnsemble` of ``ensemble`` trajectories
-    (1: its step 0 alone, the paper's rule), its gripper closed or open (:func:`executed`).
+    (1: its step 0 alone, the paper's rule), its gripper closed or open
+    (:func:`bcz_lib.evaluate.executed_action`).
     """
     if arm == "state":
         return lambda: (lambda obs, feats: policy.act(feats))
 
     def make():  # noqa: ANN202
-        ensemble_act = TemporalEnsemble(lambda image: policy.predict(image[None], ONE_TASK)[0], ensemble)
-        return lambda obs, feats: executed(ensemble_act(obs["image"]))
+        memory = TemporalEnsemble(ensemble)
+        return lambda obs, feats: executed_action(memory, policy.predict(obs["image"][None], ONE_TASK)[0],
+                                                  binary_gripper=True)
     return make
 
 
@@ -381,13 +383,6 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
 ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task embedding
 
 
-def executed(action: np.ndarray) -> np.ndarray:
-    """A predicted action as executed: float64, the gripper closed or open (never half-closed on an object)."""
-    action = np.array(action, np.float64)
-    action[6] = 1.0 if action[6] > 0.5 else 0.0
-    return action
-
-
 __all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
-           "evaluate_saved", "evaluate_trained", "evaluation_seeds", "executed", "failure_kind", "jitter_start",
+           "evaluate_saved", "evaluate_trained", "evaluation_seeds", "failure_kind", "jitter_start",
            "layout_seeds", "run_arm", "step0_error", "train_pixel_policy"]

@@ -15,40 +15,43 @@ one step to the next; the mean of ten is steadier, so the fingers come down
 where the bottle is instead of knocking it over (chapter 4 measures both, on the
 same checkpoint and the same 50 layouts).
 
-    actor = TemporalEnsemble(lambda image: policy.predict(image[None], z)[0])
-    actor.reset()                  # at every episode start
-    action = actor(obs["image"])   # (7,), gripper closure averaged in [0, 1]
+    ensemble = TemporalEnsemble()                            # one per episode
+    action = ensemble(policy.predict(obs["image"][None], z)[0])  # (7,), gripper closure averaged in [0, 1]
+
+It takes trajectories, not images, so that a batched evaluator
+(:func:`bcz_lib.evaluate.evaluate_policy`) can predict for many environments in one
+forward pass and keep one ensemble per episode.
 """
 
 from __future__ import annotations
 
 from collections import deque
-from typing import Callable
 
 import numpy as np
 
 
 class TemporalEnsemble:
-    """A closed-loop actor that averages the current step over the last ``horizon`` predicted trajectories.
+    """One episode's memory: the executed step is the mean over the last ``horizon`` predicted trajectories.
 
-    ``predict(image)`` returns one ``(L, 7)`` trajectory (step 0 = now); ``horizon``
-    is at most ``L``; ``horizon=1`` executes step 0 alone (the paper's rule).
+    Call it with each frame's predicted ``(L, 7)`` trajectory (step 0 = now), in order;
+    ``horizon`` is at most ``L``; ``horizon=1`` executes step 0 alone (the paper's rule).
     ``decay`` > 0 trusts recent predictions more, < 0 older ones, 0 weighs all alike.
     """
 
-    def __init__(self, predict: Callable[[np.ndarray], np.ndarray], horizon: int = 10, decay: float = 0.0) -> None:
+    def __init__(self, horizon: int = 10, decay: float = 0.0) -> None:
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1 (1 executes step 0 alone), got {horizon}")
-        self.predict, self.horizon, self.decay = predict, horizon, decay
+        self.horizon, self.decay = horizon, decay
         self._history: deque[np.ndarray] = deque(maxlen=horizon)
 
     def reset(self) -> None:
         """Forget the previous episode's predictions."""
         self._history.clear()
 
-    def __call__(self, image: np.ndarray) -> np.ndarray:
-        """The executed ``(7,)`` action for this frame (float64; the gripper is the mean closure)."""
-        trajectory = np.asarray(self.predict(image), np.float64)
+    def __call__(self, trajectory: np.ndarray) -> np.ndarray:
+        """The executed ``(7,)`` action for the frame ``trajectory`` was predicted from (float64; the gripper
+        is the mean closure)."""
+        trajectory = np.asarray(trajectory, np.float64)
         if len(trajectory) < self.horizon:
             raise ValueError(f"a trajectory of {len(trajectory)} steps cannot feed a horizon of {self.horizon}")
         self._history.appendleft(trajectory)  # index = age in steps

@@ -276,12 +276,13 @@ class HalfClosed:
 
 @pytest.mark.parametrize("closure, binary", [(0.6, 1.0), (0.4, 0.0)])
 def test_binary_gripper_thresholds_the_executed_closure(closure, binary):
-    from bcz_lib.evaluate import _first_actions
+    from bcz_lib.evaluate import _trajectories, executed_action
+    from bcz_lib.temporal_ensemble import TemporalEnsemble
 
-    act, _ = _first_actions(HalfClosed(closure), binary_gripper=True)
-    assert act(np.zeros((2, 32, 32, 3), np.uint8), np.zeros((2, 100)))[:, 6].tolist() == [binary, binary]
-    act, _ = _first_actions(HalfClosed(closure))
-    assert act(np.zeros((1, 32, 32, 3), np.uint8), np.zeros((1, 100)))[0, 6] == pytest.approx(closure)
+    predict, _ = _trajectories(HalfClosed(closure))
+    trajectory = predict(np.zeros((1, 32, 32, 3), np.uint8), np.zeros((1, 100)))[0]
+    assert executed_action(TemporalEnsemble(1), trajectory, binary_gripper=True)[6] == binary
+    assert executed_action(TemporalEnsemble(1), trajectory)[6] == pytest.approx(closure)
     r = evaluate_policy(HalfClosed(closure), TASKS[:1], episodes=1, distractors=1, seed=3, conditioning="onehot",
                         image_size=32, max_steps=8, gripper="binary")
     assert r.config["gripper"] == "binary"
@@ -312,3 +313,33 @@ def test_cli_paraphrase_reads_the_reworded_command(tmp_path, capsys):
     # a one-hot policy, or a training task, has no paraphrase to read
     rc = commands.main(["eval", "--checkpoint", str(lang), "--tasks", TASKS[0], "--episodes", "1", "--paraphrase", "far"])
     assert rc == 2 and "--paraphrase needs" in capsys.readouterr().err
+
+
+class LateMover:
+    """Predicts standing still now and moving +x (half a step limit) at every later step of its trajectory."""
+
+    def predict(self, images, z):
+        out = np.zeros((len(images), 10, 7), np.float32)
+        out[:, 1:, 0] = 0.5
+        return out
+
+
+def test_ensemble_executes_what_earlier_trajectories_said_about_now():
+    def run(ensemble: int):
+        r = evaluate_policy(LateMover(), TASKS[:1], episodes=1, distractors=1, seed=3, conditioning="onehot",
+                            image_size=32, max_steps=6, record=1, ensemble=ensemble)
+        return r, r.recordings[0].qpos
+    paper, still = run(1)
+    mean, moved = run(10)
+    assert paper.config["ensemble"] == 1 and mean.config["ensemble"] == 10
+    assert np.allclose(still[0], still[-1], atol=1e-3)  # step 0 alone says "stand still" every frame
+    assert not np.allclose(moved[0], moved[-1], atol=1e-3)  # from frame 1 on, earlier plans say "move"
+
+
+def test_ensemble_needs_a_policy_that_predicts_trajectories():
+    class ActOnly:
+        def act(self, image, embedding):
+            return np.zeros(7, np.float32)
+
+    with pytest.raises(ValueError, match="ensemble=10 needs a policy that predicts trajectories"):
+        evaluate_policy(ActOnly(), TASKS[:1], episodes=1, conditioning="onehot", ensemble=10)

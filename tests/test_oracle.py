@@ -249,7 +249,12 @@ def test_pixel_actors_are_fresh_per_episode_and_ensemble_one_is_step_zero(tmp_pa
     import torch
 
     from bcz_lib.policy import Policy, PolicyConfig, save_policy
-    from bcz_lib.single_task import ONE_TASK, actor_for, evaluate_saved, executed
+    from bcz_lib.single_task import ONE_TASK, actor_for, evaluate_saved
+
+    def executed(step: np.ndarray) -> np.ndarray:  # step 0 as the paper executes it, the gripper thresholded
+        action = step.astype(np.float64)
+        action[6] = float(action[6] > 0.5)
+        return action
 
     torch.manual_seed(0)
     policy = Policy(PolicyConfig(width=4, embedding_dim=1)).eval()

@@ -8,39 +8,36 @@ import pytest
 from bcz_lib.temporal_ensemble import TemporalEnsemble
 
 
-def _predictor():
+def _trajectory(t: int) -> np.ndarray:
     """Frame t's trajectory: step k says ``100 * t + k`` in every component (who said what is readable)."""
-    def predict(frame: np.ndarray) -> np.ndarray:
-        t = int(frame[0])
-        return np.repeat((100.0 * t + np.arange(10))[:, None], 7, axis=1)
-    return predict
+    return np.repeat((100.0 * t + np.arange(10))[:, None], 7, axis=1)
 
 
 def test_horizon_one_executes_step_zero_alone() -> None:
-    actor = TemporalEnsemble(_predictor(), horizon=1)
-    assert [actor(np.array([t]))[0] for t in range(4)] == [0.0, 100.0, 200.0, 300.0]
+    actor = TemporalEnsemble(horizon=1)
+    assert [actor(_trajectory(t))[0] for t in range(4)] == [0.0, 100.0, 200.0, 300.0]
 
 
 def test_each_step_averages_what_every_remembered_trajectory_said_about_it() -> None:
-    actor = TemporalEnsemble(_predictor(), horizon=3)
-    got = [actor(np.array([t]))[0] for t in range(5)]
+    actor = TemporalEnsemble(horizon=3)
+    got = [actor(_trajectory(t))[0] for t in range(5)]
     # at t, the trajectory of frame t - k said 100 (t - k) + k about this step, for k < min(t + 1, 3)
     want = [np.mean([100 * (t - k) + k for k in range(min(t + 1, 3))]) for t in range(5)]
     assert got == pytest.approx(want)
     actor.reset()  # a new episode remembers nothing
-    assert actor(np.array([7]))[0] == 700.0
+    assert actor(_trajectory(7))[0] == 700.0
 
 
 def test_decay_weighs_recent_predictions_more() -> None:
-    flat, steep = TemporalEnsemble(_predictor(), 10, decay=0.0), TemporalEnsemble(_predictor(), 10, decay=5.0)
+    flat, steep = TemporalEnsemble(10, decay=0.0), TemporalEnsemble(10, decay=5.0)
     for t in range(10):
-        a, b = flat(np.array([t]))[0], steep(np.array([t]))[0]
+        a, b = flat(_trajectory(t))[0], steep(_trajectory(t))[0]
     assert a == pytest.approx(np.mean([100 * (9 - k) + k for k in range(10)]))
     assert abs(b - 900.0) < 1.0 < abs(a - 900.0)  # the newest prediction dominates
 
 
 def test_bad_horizons_are_refused() -> None:
     with pytest.raises(ValueError, match="horizon must be >= 1"):
-        TemporalEnsemble(_predictor(), horizon=0)
+        TemporalEnsemble(horizon=0)
     with pytest.raises(ValueError, match="a trajectory of 10 steps cannot feed a horizon of 11"):
-        TemporalEnsemble(_predictor(), horizon=11)(np.array([0]))
+        TemporalEnsemble(horizon=11)(_trajectory(0))

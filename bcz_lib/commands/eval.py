@@ -46,6 +46,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
     parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
                         help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
+    parser.add_argument("--ensemble", type=int, default=1,
+                        help="temporal ensembling: execute the mean of what the last K predicted trajectories say "
+                             "about each step (default 1: step 0 alone, the paper's rule; chapter 4)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: the policy's)")
     parser.add_argument("--max-steps", type=int, default=None, help="override the per-skill step limit")
     parser.add_argument("--record", type=int, default=0, help="episodes per task to record (filmstrip + meshcat)")
@@ -109,7 +112,7 @@ def main(args: argparse.Namespace) -> int:
                                  image_size=args.image_size,
                                  n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
                                  progress=not args.no_progress, gripper=args.gripper,
-                                 scene_seed=args.scene_seed)
+                                 scene_seed=args.scene_seed, ensemble=args.ensemble)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2
