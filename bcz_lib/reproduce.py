@@ -56,11 +56,12 @@ def _export(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
     return ship(lambda: train_argv(conditioning, chapter, fixed_n), dest or shipped_checkpoint(conditioning, chapter))
 
 
-def _eval_argv(conditioning: str, checkpoint: str | None = None, out: str | None = None) -> tuple[str, ...]:
+def _eval_argv(conditioning: str, checkpoint: str | None = None, out: str | None = None,
+               *extra: str) -> tuple[str, ...]:
     """Chapter 4's protocol: the 21 tasks, 10 episodes each, 1-5 distractors, seed 0."""
     return ("eval", "--checkpoint", checkpoint or f"data/checkpoints/policy_{conditioning}.safetensors",
             "--family", "21-task", "--episodes", "10", "--distractors", "1-5", "--seed", "0",
-            "--conditioning", conditioning, "--n-envs", "4", "--no-progress",
+            "--conditioning", conditioning, "--n-envs", "4", "--no-progress", *extra,
             "--out", out or f"data/results/ch4_21task_{conditioning}.json")
 
 
@@ -258,6 +259,13 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"eval-21-{c}-x400", "that shipped policy on the 21 tasks, chapter 4's protocol",
             (f"data/results/{ATTEMPT_8}_{c}.json",),
             lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}.json")],
+            inputs=(attempt8_checkpoint(c),), minutes=5)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}-x400-ensemble", "that shipped policy on the 21 tasks, chapter 4's protocol, executed "
+            "through a temporal ensemble of its last 10 predicted trajectories (the single-task recipe's rule)",
+            (f"data/results/{ATTEMPT_8}_{c}_ensemble.json",),
+            lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}_ensemble.json",
+                                    "--ensemble", "10")],
             inputs=(attempt8_checkpoint(c),), minutes=5)
       for c in ("language", "onehot")),
     *reproduce_dagger.STAGES,
