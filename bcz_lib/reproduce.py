@@ -215,6 +215,9 @@ STAGES: tuple[Stage, ...] = (
     _bench_learn("bench-learn-all-fixed-beta-decay", "bench-learn-all's fixed arm with beta halved every DAgger "
                  "round: the policy drives more and more of the rollouts alone, so its own failures are labelled",
                  271828, "fixed", "--beta-decay", "0.5", minutes=35),
+    _bench_learn("bench-learn-all-random-beta-decay", "bench-learn-all's random arm with beta halved every DAgger "
+                 "round (does what helps the fixed scene carry to random layouts?)", 271828, "random",
+                 "--beta-decay", "0.5", minutes=40),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),
