@@ -4,6 +4,10 @@ The paper reports every success rate as ``mean (std)``, where the number in
 parentheses is one standard deviation of the estimated mean over N evaluation
 episodes: for a rate p from N Bernoulli trials, ``sqrt(p (1 - p) / N)``. For
 example 83% (6.8) is what 25 successes out of 30 episodes give.
+
+Where a rate sits near 0 or 1, or rests on few trials (chapter 6's video
+accuracies), :func:`wilson_interval` gives a 95% interval that stays inside
+[0, 1] and is not zero-width at 0 successes.
 """
 
 from __future__ import annotations
@@ -61,6 +65,23 @@ def two_proportion_p_value(k1: int, n1: int, k2: int, n2: int) -> float:
         return 1.0
     z = (k1 / n1 - k2 / n2) / math.sqrt(p * (1 - p) * (1 / n1 + 1 / n2))
     return float(math.erfc(abs(z) / math.sqrt(2)))
+
+
+def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval ``(low, high)`` of a rate ``k / n`` (default 95%, ``z = 1.96``; chapter 6).
+
+    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``: inside [0, 1],
+    and not empty at ``k = 0`` (0 of 100 gives about (0, 3.7%)). Raises
+    ``ValueError`` for ``n < 1`` or ``k`` outside ``0..n``.
+    """
+    import math
+
+    if int(n) != n or n < 1 or int(k) != k or not 0 <= k <= n:
+        raise ValueError(f"need integers 0 <= k <= n and n >= 1, got k={k!r}, n={n!r}")
+    p, z2 = k / n, z * z
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 def policies_differ(k1: int, n1: int, k2: int, n2: int, alpha: float = 0.05) -> bool:

@@ -313,8 +313,11 @@ class VideoSet:
     @classmethod
     def from_catalog(cls, catalog: Any, *, kind: str | Sequence[str] = ("human",), tasks: Sequence[str] | None = None,
                      split: str | Sequence[str] | None = None, success: bool | None = True, frame_size: int = 36,
-                     max_frames: int | None = 64, progress: bool = False) -> "VideoSet":
-        """Read the episodes a catalog query selects as videos (frames resized to ``frame_size``)."""
+                     max_frames: int | None = 64, per_task: int | None = None, progress: bool = False) -> "VideoSet":
+        """Read the episodes a catalog query selects as videos (frames resized to ``frame_size``).
+
+        ``per_task``: keep only the first that many episodes of each task (by catalog id).
+        """
         from tqdm import tqdm
 
         from bcz_lib.catalog import Catalog
@@ -328,6 +331,11 @@ class VideoSet:
         try:
             rows = cat.query("SELECT id, task, kind, split, path FROM episodes WHERE " + where
                              + " ORDER BY id", params).dicts()
+            if per_task is not None:
+                rank = {}
+                for r in rows:
+                    r["rank"] = rank[r["task"]] = rank.get(r["task"], 0) + 1
+                rows = [r for r in rows if r["rank"] <= per_task]
             out = cls([], [], [], [], [], [])
             for r in tqdm(rows, desc="load videos", unit="video", disable=not progress):
                 ep = read_episode(cat.abspath(r["path"]))
