@@ -8,7 +8,10 @@ Actions over :mod:`bcz_lib.video_encoder`:
   embedding of N videos per task, written as a
   :class:`~bcz_lib.conditioning.TaskVectors` file;
 * ``accuracy`` -- :func:`~bcz_lib.video_embeddings.video_accuracy` over held-out
-  videos of training tasks (``table:video-batch``).
+  videos of training tasks (``table:video-batch``);
+* ``diagnose`` -- :func:`~bcz_lib.video_diagnosis.diagnose`: that accuracy taken
+  apart (training vs held-out videos, human vs robot, per task against how
+  close its sentence is to the others, videos averaged), with Wilson intervals.
 
 The policy on the vectors is ``bcz train --conditioning video --task-vectors FILE``.
 """
@@ -26,7 +29,7 @@ from bcz_lib.video_training import BATCH_MODES, LOSSES, VideoTrainConfig, train_
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``bcz train-video`` (actions: encoder, vectors, accuracy)."""
+    """Options of ``bcz train-video`` (actions: encoder, vectors, accuracy, diagnose)."""
     sub = parser.add_subparsers(dest="video_command", metavar="<action>")
     d = VideoTrainConfig()
     e = sub.add_parser("encoder", help="train the video encoder (App. E); a rerun with the same --out resumes")
@@ -59,13 +62,23 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     a.add_argument("--catalog", default="data/human")
     a.add_argument("--split", default="val")
     a.add_argument("--json", action="store_true")
+    g = sub.add_parser("diagnose", help="why the video accuracy is what it is: train vs held-out, human vs robot, "
+                                        "per task vs sentence closeness (chapter 6)")
+    g.add_argument("--encoder", required=True)
+    g.add_argument("--human-catalog", default="data/human", help="human videos, splits train and val")
+    g.add_argument("--robot-catalog", default=None, help="robot demos trained on (split train); omit to leave out")
+    g.add_argument("--robot-val-catalog", default=None, help="held-out robot demos of training tasks (split val)")
+    g.add_argument("--robot-per-task", type=int, default=4, help="robot training demos per task (default 4)")
+    g.add_argument("--seed", type=int, default=0, help="the grouping of videos for averaged accuracy")
+    g.add_argument("--threads", type=int, default=1)
+    g.add_argument("--out", default=None, help="the result JSON to write (stamped with its provenance)")
 
 
 def main(args: argparse.Namespace) -> int:
     """``bcz train-video``: exit 2 on bad arguments or missing data."""
     action = getattr(args, "video_command", None)
     if action is None:
-        print("usage: bcz train-video {encoder,vectors,accuracy} ... (see --help)", file=sys.stderr)
+        print("usage: bcz train-video {encoder,vectors,accuracy,diagnose} ... (see --help)", file=sys.stderr)
         return 2
     try:
         if action == "encoder":
@@ -111,8 +124,40 @@ def main(args: argparse.Namespace) -> int:
             if args.json:
                 print(json.dumps({k: v for k, v in res.items() if k != "predicted"}))
             return 0
+        if action == "diagnose":
+            return _diagnose(args)
         raise ValueError(f"unknown action {action!r}; the policy on task vectors is "
                          f"`bcz train --conditioning video --task-vectors FILE`")
     except (ValueError, KeyError, FileNotFoundError) as e:
         print(f"bcz train-video {action}: error: {e.args[0] if e.args else e}", file=sys.stderr)
         return 2
+
+
+def _diagnose(args: argparse.Namespace) -> int:
+    """``bcz train-video diagnose``: :func:`~bcz_lib.video_diagnosis.diagnose` on the catalogs' videos; print, write."""
+    from bcz_lib.policy import set_threads
+    from bcz_lib.runs import repo_relative, write_json
+    from bcz_lib.video_diagnosis import SETS, diagnose, load_diagnosis_sets
+
+    set_threads(args.threads)
+    encoder, extra = load_video_encoder(args.encoder)
+    sets = load_diagnosis_sets(encoder, args.human_catalog, args.robot_catalog, args.robot_val_catalog,
+                               robot_per_task=args.robot_per_task, progress=True)
+    if not len(sets["human_val"]):
+        raise ValueError(f"no held-out human videos of training tasks in {args.human_catalog} (split val)")
+    doc = diagnose(encoder, {k: v for k, v in sets.items() if len(v)}, seed=args.seed)
+    print(f"chance {100 * doc['chance']:.0f}% (1 in {doc['candidates']} sentences)")
+    for name in (n for n in SETS if n in doc["sets"]):
+        c = doc["sets"][name]["accuracy"]
+        print(f"{name:<12} {100 * c['accuracy']:5.1f}% [{100 * c['low']:.1f}, {100 * c['high']:.1f}] "
+              f"({c['correct']}/{c['n']})")
+    for split, r in doc["correlation"].items():
+        print(f"per-task {split} accuracy vs nearest-sentence cosine: Pearson {r['pearson']}, Spearman "
+              f"{r['spearman']} over {r['n']} tasks")
+    if args.out:
+        doc = {**doc, "encoder": str(args.encoder), "encoder_step": extra.get("step"),
+               "encoder_commit": extra.get("commit"), "human_catalog": str(args.human_catalog),
+               "robot_catalog": args.robot_catalog, "robot_val_catalog": args.robot_val_catalog,
+               "robot_per_task": args.robot_per_task, "seed": args.seed}
+        print(f"-> {write_json(args.out, stamp(repo_relative(doc)))}")
+    return 0
