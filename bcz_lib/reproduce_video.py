@@ -7,7 +7,10 @@ trains an encoder for :data:`VIDEO_STEPS` steps on them and the 100 tasks'
 robot demonstrations; ``vectors-*`` embeds videos into task vectors; and
 ``train-21-video`` trains chapter 4's 21-task recipe (:func:`bcz_lib.recipes.train_argv`)
 on frozen video task vectors, evaluated on its training tasks and on the
-held-out tasks. :data:`STAGES` is this chapter's part of :data:`bcz_lib.reproduce.STAGES`.
+held-out tasks. ``demos-100-val`` records a few held-out robot demos of the
+100 training tasks and ``diagnose-video`` takes the shipped encoder's video
+accuracy apart (:mod:`bcz_lib.video_diagnosis`). :data:`STAGES` is this
+chapter's part of :data:`bcz_lib.reproduce.STAGES`.
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from bcz_lib.pipeline import Stage
+from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.recipes import DEMOS_100, DEMOS_21, RUNS, TRAIN_STEPS_21, catalog_file, ship, train_argv
 from bcz_lib.runs import data_dir, repo_relative, repo_root
 
@@ -109,6 +113,26 @@ def _encoder_file(loss: str, mode: str) -> str:
     return f"{RUNS}/ch6_encoder_{_encoder_name(loss, mode)}/encoder.safetensors"
 
 
+DEMOS_100_VAL = f"{RUNS}/demos100_val"
+VAL_DEMOS_PER_TASK = 2
+DIAGNOSIS = "data/results/ch6_video_diagnosis.json"
+DIAGNOSIS_ROBOT_PER_TASK = 4
+
+
+def _demos_100_val_argv() -> tuple[str, ...]:
+    """Held-out robot demos of the 100 training tasks: ``demos-100``'s settings, split val, another seed."""
+    return ("collect", "--all-train", "--episodes-per-task", str(VAL_DEMOS_PER_TASK), "--split", "val",
+            "--workers", "1", "--distractors", "1-5", "--image-size", str(RENDER_SIZE), "--seed", "1",
+            "--out", DEMOS_100_VAL, "--no-progress")
+
+
+def _diagnosis_argv() -> tuple[str, ...]:
+    """The shipped encoder's video accuracy taken apart (chapter 6; :mod:`bcz_lib.video_diagnosis`)."""
+    return ("train-video", "diagnose", "--encoder", VIDEO_ENCODER, "--human-catalog", catalog_file(HUMAN),
+            "--robot-catalog", catalog_file(DEMOS_100), "--robot-val-catalog", catalog_file(DEMOS_100_VAL),
+            "--robot-per-task", str(DIAGNOSIS_ROBOT_PER_TASK), "--seed", "0", "--threads", "1", "--out", DIAGNOSIS)
+
+
 STAGES: tuple[Stage, ...] = (
     Stage("human-videos", f"human videos of all 128 tasks, {HUMAN_VIDEOS_PER_TASK} each (a floating hand, 5x "
                           "faster, 2 webcams per recording, 16 rooms)",
@@ -141,8 +165,16 @@ STAGES: tuple[Stage, ...] = (
                                    "column), conditioned on held-out videos",
           ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")],
           inputs=(VIDEO_POLICY, _vectors("heldout")), minutes=14),
+    Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
+                           "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
+          lambda: [_demos_100_val_argv()], minutes=4),
+    Stage("diagnose-video", "the shipped encoder's video accuracy taken apart: training vs held-out videos, human "
+                            "vs robot, per task vs its sentence's nearest other sentence, videos averaged",
+          (DIAGNOSIS,), lambda: [_diagnosis_argv()],
+          inputs=(VIDEO_ENCODER, catalog_file(HUMAN), catalog_file(DEMOS_100), catalog_file(DEMOS_100_VAL)),
+          minutes=3),
 )
 
 
-__all__ = ["HUMAN", "HUMAN_VIDEOS_PER_TASK", "STAGES", "VIDEO_ARMS", "VIDEO_BATCH_TASKS", "VIDEO_ENCODER", "VIDEO_LR",
+__all__ = ["DEMOS_100_VAL", "DIAGNOSIS", "HUMAN", "HUMAN_VIDEOS_PER_TASK", "STAGES", "VIDEO_ARMS", "VIDEO_BATCH_TASKS", "VIDEO_ENCODER", "VIDEO_LR",
            "VIDEO_POLICY", "VIDEO_RUN", "VIDEO_STEPS"]

@@ -108,7 +108,7 @@ def test_attempt_8_continues_attempt_7_on_twice_its_demos():
 
 # --------------------------------------------------------------------------- the pipeline as data (issue 22, item 6)
 READS = ("--catalog", "--checkpoint", "--policy", "--init-from", "--task-vectors", "--encoder", "--robot-catalog",
-         "--human-catalog")  # the flags of `bcz` commands that name a file another stage makes
+         "--robot-val-catalog", "--human-catalog")  # the flags of `bcz` commands that name a file another stage makes
 
 
 def _stage(name, inputs=(), outputs=(), leaves=()):
