@@ -182,3 +182,14 @@ def test_chapter4_best_policy_is_attempt_7_trained_on_by_its_stage(conditioning)
     assert doc["checkpoint"] == reproduce.attempt8_checkpoint(conditioning) and doc["seed"] == 0 and doc["commit"]
     assert set(doc["tasks"]) == {t.sentence for t in train_tasks("21-task")}
     assert all(c["episodes"] == 10 for c in doc["tasks"].values()) and doc["config"]["distractors"] == "1-5"
+
+
+def test_shipped_video_diagnosis_carries_its_sets_intervals_and_provenance():
+    doc = artifacts.load_result("ch6_video_diagnosis")
+    assert doc["command"].startswith("bcz train-video diagnose ") and doc["commit"] and not doc["dirty"]
+    assert doc["encoder"] == reproduce_video.VIDEO_ENCODER and doc["candidates"] == 100 and doc["chance"] == 0.01
+    assert set(doc["sets"]) == {"human_train", "human_val", "robot_train", "robot_val"}
+    for name, s in doc["sets"].items():
+        c = s["accuracy"]
+        assert c["n"] == doc["videos"][name] > 0 and c["low"] <= c["accuracy"] <= c["high"]
+    assert len(doc["per_task"]) == 100 and set(doc["correlation"]) == {"train", "val"}
