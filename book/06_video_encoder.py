@@ -240,6 +240,60 @@ print(f"({n_val} held-out videos: at {100 * p_val:.0f}% one std of an accuracy i
       f"{100 * np.sqrt(p_val * (1 - p_val) / n_val):.1f} points)")
 
 # %% [markdown]
+# ## Why so low? The accuracy taken apart
+#
+# Before training longer, `bcz train-video diagnose` (stage `diagnose-video`) asks the shipped
+# encoder where it fails: on the videos it was trained on as well as on held-out ones, human
+# and robot apart, and whether a task fails more when its sentence sits close to another
+# (each accuracy with its count and 95% Wilson interval; "centroid" names a held-out video by
+# the nearest mean *training-video* embedding of a task instead of the nearest sentence).
+
+# %%
+diag = artifacts.load_result("ch6_video_diagnosis")
+print("made by:", diag["command"])
+print(f"chance {100 * diag['chance']:.0f}% (1 in {diag['candidates']} sentences)")
+print(f"{'videos':<13}{'task':>22}{'skill':>8}{'family':>8}{'top 5':>8}{'centroid':>10}")
+for name, s in diag["sets"].items():
+    c, cen = s["accuracy"], diag["centroid"].get(name)
+    centroid = "" if cen is None else f"{100 * cen['accuracy']:.1f}%"
+    print(f"{name:<13}{100 * c['accuracy']:>6.1f}% [{100 * c['low']:4.1f}, {100 * c['high']:4.1f}] {c['n']:>4}"
+          f"{100 * s['skill']['accuracy']:>7.0f}%{100 * s['family']['accuracy']:>7.0f}%{100 * s['top5']['accuracy']:>7.0f}%"
+          f"{centroid:>10}")
+sp = diag["spread"]
+print(f"cosine distance between two of the 100 sentences: mean {sp['sentences']['mean_distance']:.2f}, "
+      f"min {sp['sentences']['min_distance']:.3f}; between two tasks' mean training-video embeddings (human): mean "
+      f"{sp['task_means']['human_train']['mean_distance']:.3f}, min {sp['task_means']['human_train']['min_distance']:.1e}")
+fig, axes = plt.subplots(1, 2, figsize=(11, 3.5))
+rows_t = [r for r in diag["per_task"] if r["train_n"]]
+axes[0].scatter([r["nearest_cos"] for r in rows_t], [r["train_correct"] / r["train_n"] for r in rows_t], s=12)
+r = diag["correlation"]["train"]
+axes[0].set(xlabel="cosine of the task's sentence to its nearest other sentence", ylabel="accuracy, training videos",
+            title=f"per task: Pearson {r['pearson']:.2f}, Spearman {r['spearman']:.2f} ({r['n']} tasks)")
+for name, curve in diag["averaged"].items():
+    ks = sorted(curve, key=int)
+    axes[1].errorbar([int(k) for k in ks], [100 * curve[k]["accuracy"] for k in ks],
+                     yerr=[[100 * (curve[k]["accuracy"] - curve[k]["low"]) for k in ks],
+                           [100 * (curve[k]["high"] - curve[k]["accuracy"]) for k in ks]], marker="o", capsize=3, label=name)
+axes[1].axhline(100 * diag["chance"], ls="--", color="gray", label="chance")
+axes[1].set(xscale="log", xlabel="videos averaged into one embedding", ylabel="accuracy (%)")
+axes[1].legend(fontsize=7)
+plt.show()
+
+# %% [markdown]
+# The encoder is not over-fitting and not stuck at the human-to-robot gap: it is as wrong on
+# the videos it was trained on as on held-out ones, and as wrong on robot videos as on human
+# ones. Nor is regression onto close sentences what limits it: tasks whose sentence has a near
+# neighbour are not the ones that fail (the correlation is weak and of the other sign), and
+# naming a video by the nearest mean *training-video* embedding does no better than naming it
+# by the nearest sentence. The features themselves do not separate the tasks: a task's mean
+# embedding is about a tenth as far from the others as the sentences are from each other, and
+# the nearest sentence has the right skill three times in four and the right family nine in
+# ten, but rarely the right object. Four tasks (the towel in the purple bowl or the plastic cup,
+# wiping the purple bowl with the towel, the ceramic cup in the ceramic bowl) take most of the
+# right answers, and 93 of the 100 tasks get none of their training videos right; averaging
+# more videos does not fix an error that is not noise.
+
+# %% [markdown]
 # ## What the embeddings group together (App. F)
 #
 # For each training task, the mean embedding of its held-out videos; entry $(i, j)$ is the
