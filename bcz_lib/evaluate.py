@@ -10,8 +10,8 @@ the task's success detector (:mod:`bcz_lib.success`).
 
 Read top to bottom:
 
-1. :func:`wilson_interval` -- a 95% interval for a rate that, unlike
-   ``mean ± 2 std``, never leaves [0, 1] and is not empty at 0/N or N/N.
+1. :func:`~bcz_lib.stats.wilson_interval` (from :mod:`bcz_lib.stats`) -- a 95% interval for a rate
+   that, unlike ``mean ± 2 std``, never leaves [0, 1] and is not empty at 0/N or N/N.
 2. :func:`episode_schedule` -- which episodes to run. Episode ``k`` of task
    ``t`` gets its env seed, robot variant (one of 12) and distractor count from
    ``SeedSequence([seed, t, k])``, with ``t`` the task's stable index in the
@@ -39,7 +39,6 @@ stays fast.
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -56,7 +55,7 @@ from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.object_sets import TABLE_SURFACE
 from bcz_lib.rollout_recording import Recording
 from bcz_lib.sim.variation import N_ROBOTS
-from bcz_lib.stats import format_rate, success_rate
+from bcz_lib.stats import format_rate, success_rate, wilson_interval
 from bcz_lib.tasks import Task, all_tasks, get_task
 from bcz_lib.temporal_ensemble import TemporalEnsemble
 
@@ -68,24 +67,7 @@ _TASK_UID: dict[str, int] = {t.sentence: i for i, t in enumerate(all_tasks())}
 
 
 # --------------------------------------------------------------------------- 1. intervals
-def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """The Wilson score interval of a success rate (95% for ``z = 1.96``), as ``(low, high)`` in [0, 1].
-
-    ``(p + z²/2n ± z sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n)`` with ``p = successes / n``.
-    At 0/10 it is (0, 0.278), not the degenerate (0, 0) that ``p ± z·std``
-    gives: ten failures do not prove a rate of zero. Raises ``ValueError`` for
-    ``n < 1`` or ``successes`` outside ``0..n``.
-    """
-    if int(n) != n or n < 1:
-        raise ValueError(f"wilson_interval needs n >= 1 episodes, got {n!r}")
-    if int(successes) != successes or not 0 <= successes <= n:
-        raise ValueError(f"successes must be an integer in 0..{n}, got {successes!r}")
-    p = successes / n
-    z2 = z * z
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    # at p = 0 or 1 the bound is exactly 0 or 1 (avoid -1e-17 from rounding)
-    return (0.0 if successes == 0 else max(0.0, centre - half), 1.0 if successes == n else min(1.0, centre + half))
+# wilson_interval lives in bcz_lib.stats (every chapter's rates share it); imported above.
 
 
 # --------------------------------------------------------------------------- 2. the schedule

@@ -5,13 +5,14 @@ parentheses is one standard deviation of the estimated mean over N evaluation
 episodes: for a rate p from N Bernoulli trials, ``sqrt(p (1 - p) / N)``. For
 example 83% (6.8) is what 25 successes out of 30 episodes give.
 
-Where a rate sits near 0 or 1, or rests on few trials (chapter 6's video
-accuracies), :func:`wilson_interval` gives a 95% interval that stays inside
+Where a rate sits near 0 or 1, or rests on few trials (chapters 4-6: single-task
+success, video accuracies), :func:`wilson_interval` gives a 95% interval that stays inside
 [0, 1] and is not zero-width at 0 successes.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -67,21 +68,24 @@ def two_proportion_p_value(k1: int, n1: int, k2: int, n2: int) -> float:
     return float(math.erfc(abs(z) / math.sqrt(2)))
 
 
-def wilson_interval(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval ``(low, high)`` of a rate ``k / n`` (default 95%, ``z = 1.96``; chapter 6).
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """The Wilson score interval of a success rate (95% for ``z = 1.96``), as ``(low, high)`` in [0, 1].
 
-    ``(p + z^2/2n -+ z sqrt(p(1-p)/n + z^2/4n^2)) / (1 + z^2/n)``: inside [0, 1],
-    and not empty at ``k = 0`` (0 of 100 gives about (0, 3.7%)). Raises
-    ``ValueError`` for ``n < 1`` or ``k`` outside ``0..n``.
+    ``(p + z²/2n ± z sqrt(p(1-p)/n + z²/4n²)) / (1 + z²/n)`` with ``p = successes / n``.
+    At 0/10 it is (0, 0.278), not the degenerate (0, 0) that ``p ± z·std``
+    gives: ten failures do not prove a rate of zero. Raises ``ValueError`` for
+    ``n < 1`` or ``successes`` outside ``0..n``.
     """
-    import math
-
-    if int(n) != n or n < 1 or int(k) != k or not 0 <= k <= n:
-        raise ValueError(f"need integers 0 <= k <= n and n >= 1, got k={k!r}, n={n!r}")
-    p, z2 = k / n, z * z
+    if int(n) != n or n < 1:
+        raise ValueError(f"wilson_interval needs n >= 1 episodes, got {n!r}")
+    if int(successes) != successes or not 0 <= successes <= n:
+        raise ValueError(f"successes must be an integer in 0..{n}, got {successes!r}")
+    p = successes / n
+    z2 = z * z
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at p = 0 or 1 the bound is exactly 0 or 1 (avoid -1e-17 from rounding)
+    return (0.0 if successes == 0 else max(0.0, centre - half), 1.0 if successes == n else min(1.0, centre + half))
 
 
 def policies_differ(k1: int, n1: int, k2: int, n2: int, alpha: float = 0.05) -> bool:
