@@ -115,8 +115,10 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
     """Closed-loop episodes on each layout of ``seeds``, ``act(observation, features)`` alone driving.
 
     ``actor()`` makes each episode's fresh ``act`` (an actor may remember its episode, see :func:`actor_for`).
-    One record per episode: ``success``, and for a failure its :func:`failure_kind`. ``jitter``
-    starts each episode after :func:`jitter_start` (seeded by the episode's index).
+    One record per episode: ``success``, for a failure its :func:`failure_kind`, and where the
+    hand first closed: ``close_step`` (the first step whose action closes the gripper, None if
+    it never did) and ``close_offset_cm`` (grip point minus the object's centre then, x y z).
+    ``jitter`` starts each episode after :func:`jitter_start` (seeded by the episode's index).
     """
     from bcz_lib.sim.env import make_env
 
@@ -132,9 +134,14 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
                 obs = env._obs()
             name = env.task.objects[0]
             start = env.world_state().objects[name]
-            ok, lifted, tipped = False, 0.0, False
-            for _ in range(env.max_steps - env.steps):
-                obs, _, term, trunc, info = env.step(act(obs, state_features(env)))
+            ok, lifted, tipped, close_step, close_offset = False, 0.0, False, None, None
+            for t in range(env.max_steps - env.steps):
+                action = act(obs, state_features(env))
+                if close_step is None and action[6] > 0.5:
+                    close_step = t
+                    close_offset = [round(float(v) * 100, 2)
+                                    for v in obs["ee_pos"] - env.world_state().objects[name].pos]
+                obs, _, term, trunc, info = env.step(action)
                 now = env.world_state().objects[name]
                 lifted = max(lifted, float(now.pos[2] - start.pos[2]))
                 tipped |= now.tilt - start.tilt > LOST_TILT
@@ -143,7 +150,8 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
                     break
         finally:
             env.close()
-        records.append({"seed": s, "success": ok, "failure": None if ok else failure_kind(lifted, tipped)})
+        records.append({"seed": s, "success": ok, "failure": None if ok else failure_kind(lifted, tipped),
+                        "close_step": close_step, "close_offset_cm": close_offset})
     return records
 
 
@@ -283,7 +291,8 @@ def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), tas
                     camera=None, progress: bool = True) -> dict:  # noqa: ANN001
     """``recipe.episodes`` closed-loop episodes of ``arm``'s trained ``policy`` on the arm's evaluation layouts.
 
-    ``success``, ``successes``, ``episodes``, the Wilson interval and the failure kinds. The fixed
+    ``success``, ``successes``, ``episodes``, the Wilson interval, the failure kinds and each
+    episode's record (``per_episode``, :func:`evaluate_arm`). The fixed
     arm's layout is the one ``seed`` trained on; the other arms' layouts come from a stream no
     training seed is drawn from, so every checkpoint meets the same 50 layouts.
     """
@@ -295,7 +304,8 @@ def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), tas
     lo, hi = wilson_interval(k, len(episodes))
     return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
             "wilson_high": hi, "failures": {kind: sum(e["failure"] == kind for e in episodes)
-                                             for kind in ("tipped", "dropped", "missed")}}
+                                             for kind in ("tipped", "dropped", "missed")},
+            "per_episode": episodes}
 
 
 def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK,

@@ -293,3 +293,31 @@ def test_fixed_arm_episodes_differ_only_by_the_jittered_start() -> None:
         env.close()
     assert np.linalg.norm(poses[0][0] - poses[1][0]) > 0.005  # the arm starts elsewhere
     np.testing.assert_allclose(poses[0][1], poses[1][1], atol=1e-4)  # the bottle does not
+
+
+def test_evaluate_arm_records_where_and_when_the_hand_first_closed() -> None:
+    from bcz_lib.sim.env import make_env
+    from bcz_lib.single_task import TASK, Recipe, evaluate_arm
+
+    def closes_at(step: int):  # noqa: ANN202 - an actor maker: stand still, close from ``step`` on
+        def make():  # noqa: ANN202
+            seen = []
+
+            def act(obs, feats):  # noqa: ANN001, ANN202
+                seen.append(obs)
+                return np.r_[np.zeros(6), float(len(seen) > step)]
+            return act
+        return make
+
+    recipe = Recipe(episodes=1)
+    env = make_env(TASK, distractors=1, robot=0, seed=5)
+    obs, _ = env.reset(seed=5)
+    offset = (obs["ee_pos"] - env.world_state().objects["bottle"].pos) * 100
+    env.close()
+    (now,) = evaluate_arm(closes_at(0), [5], Recipe(episodes=1))
+    assert now["close_step"] == 0 and now["close_offset_cm"] == pytest.approx(offset.tolist(), abs=0.01)
+    assert not now["success"] and now["failure"] == "missed"
+    (later,) = evaluate_arm(closes_at(4), [5], recipe)
+    assert later["close_step"] == 4
+    (never,) = evaluate_arm(closes_at(10_000), [5], recipe)
+    assert never["close_step"] is None and never["close_offset_cm"] is None
