@@ -233,20 +233,29 @@ recording.meshcat_iframe()
 #
 # The shipped result table: each training task evaluated in closed loop with the shipped
 # checkpoints (`bcz eval --family 21-task`), next to the paper's Table `traintasks`. Every
-# cell is a success rate with one standard deviation of the mean in parentheses.
+# cell is a success rate with one standard deviation of the mean in parentheses. Each
+# policy is executed two ways on the same episodes: step 0 of each predicted trajectory, the
+# paper's rule, and the mean of what the last ten predicted trajectories say about the
+# current step (`bcz eval --ensemble 10`, temporal ensembling; the section "Ten opinions
+# about one step" below tells why it helps).
 
 # %%
-results = {c: artifacts.load_result(f"ch4_21task_400demos_{c}") for c in ("language", "onehot")}
-n_episodes = results["language"]["tasks"][live_tasks[0]]["episodes"]
-print(f"{'task':<44} {'ours one-hot':>14} {'ours language':>14} {'paper one-hot':>14} {'paper language':>15}")
+RULES = {"step 0": "ch4_21task_400demos_{}", "ensemble": "ch4_21task_400demos_{}_ensemble"}
+results = {(rule, c): artifacts.load_result(stem.format(c)) for rule, stem in RULES.items()
+           for c in ("language", "onehot")}
+n_episodes = results["step 0", "language"]["tasks"][live_tasks[0]]["episodes"]
+columns = [(rule, c) for c in ("onehot", "language") for rule in RULES]
+print(f"{'task':<44}" + "".join(f"{c + ', ' + rule:>19}" for rule, c in columns)
+      + f"{'paper one-hot':>14} {'paper language':>15}")
 for sentence, cells in paper.TRAIN_21.items():
-    ours = [results[c]["tasks"][sentence] for c in ("onehot", "language")]
-    print(f"{sentence:<44} " + " ".join(f"{format_rate(r['success'], r['std']):>14}" for r in ours)
+    ours = [results[key]["tasks"][sentence] for key in columns]
+    print(f"{sentence:<44}" + "".join(f"{format_rate(r['success'], r['std']):>19}" for r in ours)
           + " " + " ".join(f"{format_rate(*cells[c]):>14}" for c in ("onehot", "language")))
-means = {c: np.mean([r["success"] for r in results[c]["tasks"].values()]) for c in ("onehot", "language")}
-print(f"{'overall':<44} {100 * means['onehot']:>13.0f}% {100 * means['language']:>13.0f}% "
-      f"{100 * paper.TRAIN_21_OVERALL['onehot']:>13.0f}% {100 * paper.TRAIN_21_OVERALL['language']:>14.0f}%")
-print(f"\n{n_episodes} episodes per task and conditioning; config, seed and commit in data/results/ch4_21task_400demos_*.json")
+means = {key: np.mean([r["success"] for r in results[key]["tasks"].values()]) for key in columns}
+print(f"{'overall':<44}" + "".join(f"{100 * means[key]:>18.0f}%" for key in columns)
+      + f"{100 * paper.TRAIN_21_OVERALL['onehot']:>13.0f}% {100 * paper.TRAIN_21_OVERALL['language']:>14.0f}%")
+print(f"\n{n_episodes} episodes per task, conditioning and rule; config, seed and commit in "
+      "data/results/ch4_21task_400demos_*.json")
 
 # %% [markdown]
 # ## What we tried
@@ -271,12 +280,14 @@ attempts = {
     "6: as 3, labels from commanded poses, N = 1": "ch4_attempts/6_commanded_pose_n1",
     "7: as 5, 200 demos/task, 32k steps": "ch4_attempts/7_200demos_32k",
     "8: 7 trained on, 400 demos/task, 24k steps (shipped)": "ch4_21task_400demos",
+    "9: policies of 8, temporal ensemble of 10 (--ensemble 10)": "ch4_21task_400demos_{}_ensemble",
 }
 
 
 def attempt_file(stem, conditioning):
     """An attempt's evaluation, or None where that attempt trained one conditioning only."""
-    path = artifacts.data_dir() / f"results/{stem}_{conditioning}.json"
+    name = stem.format(conditioning) if "{}" in stem else f"{stem}_{conditioning}"
+    path = artifacts.data_dir() / f"results/{name}.json"
     return json.loads(path.read_text()) if path.exists() else None
 
 
@@ -362,7 +373,20 @@ for label, stem in (("first shipped (attempt 3)", "ch4_21task"), ("best (attempt
 #    picking up the bowl and the cup over the eraser are still at zero. Each policy took 93
 #    minutes here for this leg (the two side by side), so about 3.3 hours in all.
 #
-# So the gap to the paper is now precision, not a bug we know of. The levers left: more
+# * **Attempt 9: the same policies, executed differently** (attempt 8's checkpoints, `bcz eval
+#    --ensemble 10`; `bcz reproduce --stage eval-21-*-x400-ensemble`). Nothing was trained:
+#    each step executes the mean of what the last ten predicted trajectories say about it
+#    (temporal ensembling, found on the single-task check below) instead of step 0 alone.
+#    On the same 210 episodes success rose from 47 to 86 (one-hot, 41% [35, 48]) and from 37
+#    to 88 (language, 42% [35, 49]); p < 0.001 for each. The grasps gained most: the bottle
+#    into the bowl from 0 and 2 of 10 to 7 and 8, picking up the cup from 1 and 0 to 7 and 3,
+#    the arm circle to 10 of 10 with both. Picking up the bowl, dragging it in a circle and
+#    the wipe are still at zero, and a few placements lost one episode.
+#
+# So much of the gap to the paper was how the policy's plans were executed, not what they
+# were: a single predicted step is a few millimetres off, differently on every frame, and
+# near an object those errors add up; the mean of ten is steadier. Before that was found, the
+# levers were: more
 # pixels on the workspace (a larger image or a tighter camera), still more demonstrations
 # per task and the steps to match them (attempts 7 and 8 show the slope: each doubling of
 # the demonstrations, with the steps to match, added about five points),
@@ -697,24 +721,24 @@ for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensem
 # | torso | ResNet-18, FiLM in every block | the same, pre-activation, from scratch |
 # | width / image | 64–512 channels, about 200x200 px crops | 32–256 channels, 64 px (measured choice, above) |
 # | heads | xyz, axis-angle, gripper; 10-step trajectory | the same |
-# | execution | step 0 of the predicted trajectory | the same for the multi-task policies; the single-task recipe executes the mean of the last 10 predictions (temporal ensembling) |
+# | execution | step 0 of the predicted trajectory | both measured: step 0, and the mean of what the last 10 predictions say about the current step (temporal ensembling, the single-task recipe's default and `bcz eval --ensemble 10`) |
 # | loss | Huber / log loss, 100 / 10 / 0.5 | the same |
 # | data | 25,877 human demos and interventions, 100 tasks | 400 scripted demos per task, 21 tasks (first policies: 80) |
 # | training | days on accelerators | about 3.3 hours per policy on one CPU core, in two legs (first policies: 29 minutes) |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
 #
-# **An honest reading of the table.** The shipped policies reach 22% (one-hot) and 18%
-# (language) averaged over the 21 tasks, about half the paper's 42% and 40%, and well
-# above the chapter's first policies (8% and 10%). Where no grasp is needed they mostly
-# work — the bottle knocked over 9 of 10 times, the bowl pushed 8 (one-hot) and 7
-# (language) — and they now pick and place some of the time: the pepper into the bowl or
-# the cup about half the time, the pepper onto the sponge, a few cups and bottles into the
-# bowl. Picking up the bowl, the wipe, standing the bottle up and the cup over the eraser
-# never succeed. One-hot and language are within 5 points of each other (p = 0.22), as in
-# the paper, where the two were 2 points apart. The 10-step plans above head the right
-# way; in closed loop the errors of a few centimetres at the object decide the episode.
-# The "what we tried" list shows what moved the number here: demonstrations and the
-# steps to learn from them, priced in CPU hours.
+# **An honest reading of the table.** Executed as the paper executes them (step 0), the
+# shipped policies reach 22% (one-hot) and 18% (language) averaged over the 21 tasks, about
+# half the paper's 42% and 40%. Executed through a temporal ensemble of their last ten
+# predictions, the same checkpoints reach 41% and 42% on the same episodes: the paper's
+# averages, though the paper's are real-robot numbers on human demonstrations and ours are
+# simulated ones on scripted demonstrations, and the execution rule is ours, not the
+# paper's. Where no grasp is needed the policies mostly work; they now place the pepper and
+# the bottle in the bowl most of the time. Picking up the bowl, dragging it in a circle, the
+# wipe and standing the bottle up (at most 1 of 10) still fail. One-hot and language are
+# within a point of each other, as in the paper, where the two were 2 points apart. The
+# "what we tried" list shows what moved the number: demonstrations and the steps to learn
+# from them, priced in CPU hours, and then the execution rule, priced in nothing.
 
 # %% [markdown]
 # ## Summary
@@ -723,7 +747,8 @@ for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensem
 #   the task embedding.
 # * The policy predicts the current action and nine more; the paper executes only the
 #   first. Executing the mean of what the last ten predictions say about the current step
-#   (temporal ensembling) keeps the same network's hand steady near the bottle.
+#   (temporal ensembling) keeps the same network's hand steady near the bottle, and took the
+#   shipped 21-task policies from 22% and 18% to 41% and 42% without training anything.
 # * The loss weights position, rotation and gripper 100 / 10 / 0.5.
 # * `bcz train` writes reproducible, resumable runs; `bcz eval` measures closed-loop success
 #   with its standard deviation.
