@@ -301,6 +301,14 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/ch7_train21_{c}.json",), lambda c=c: [_eval_100_argv(c, "21-task", "1-5")],
             inputs=(shipped_checkpoint(c, 7),), minutes=6)
       for c in ("language", "onehot")),
+    Stage("eval-100-train-language-ensemble", "eval-100-train-language executed through a temporal ensemble of 10 "
+          "(chapter 4's attempt 9 rule)", ("data/results/ch7_train21_language_ensemble.json",),
+          lambda: [_eval_100_argv("language", "21-task", "1-5", ensemble=10)],
+          inputs=(shipped_checkpoint("language", 7),), minutes=8),
+    Stage("eval-100-heldout-1-ensemble", "eval-100-heldout-1 executed through a temporal ensemble of 10",
+          ("data/results/ch7_heldout_1_ensemble.json",),
+          lambda: [_eval_100_argv("language", "heldout", "1", ensemble=10)],
+          inputs=(shipped_checkpoint("language", 7),), minutes=10),
     *(Stage(f"demos-single-{scenes}", f"the ablations' single task, {n} demos, 1 distractor, "
                                       f"{'one fixed scene' if scenes == 'fixed' else 'randomised scenes'}",
             (f"{_single_demos(scenes)}/catalog.sqlite",), lambda scenes=scenes, n=n: [_single_demos_argv(scenes, n)],
@@ -380,12 +388,14 @@ STAGES: tuple[Stage, ...] = (
 )
 
 
-def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None) -> tuple[str, ...]:
+def _eval_100_argv(conditioning: str, which: str, distractors: str, paraphrase: str | None = None,
+                   ensemble: int = 1) -> tuple[str, ...]:
     """Chapter 7's evaluations of the 100-task policies (``which``: ``heldout`` or a family)."""
     select = ("--heldout",) if which == "heldout" else ("--family", which)
     name = (f"ch7_paraphrase_{paraphrase}" if paraphrase else
             f"ch7_heldout_{distractors}" if which == "heldout" else f"ch7_train21_{conditioning}")
+    rule = ("--ensemble", str(ensemble)) if ensemble > 1 else ()
     return ("eval", "--checkpoint", shipped_checkpoint(conditioning, 7), *select, "--episodes", "10",
             "--distractors", distractors, "--seed", "0", "--conditioning", conditioning, "--n-envs", "4",
-            *(("--paraphrase", paraphrase) if paraphrase else ()), "--no-progress", "--out",
-            f"data/results/{name}.json")
+            *(("--paraphrase", paraphrase) if paraphrase else ()), *rule, "--no-progress", "--out",
+            f"data/results/{name}{'_ensemble' if ensemble > 1 else ''}.json")
