@@ -153,6 +153,8 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
 
 
 STEP0 = ("--ensemble", "1")  # the paper's execution rule: the predicted step 0 alone (the rows measured before ensembling)
+CONSTANT_BETA = ("--beta-decay", "1")  # the oracle drives half of every DAgger round (the rows measured before the decay)
+CHECK_SEED = 2094320647  # picked by a helper from the SHA-256 of a phrase of its own, after the recipe was fixed
 SAVED_RUN = "runs/bench-learn-random-saved"
 SAVED_STEP0 = "data/results/ch4_bench_learn_random_saved_step0.json"
 SAVED_ENSEMBLED = "data/results/ch4_bench_learn_random_saved_ensembled.json"
@@ -181,48 +183,55 @@ STAGES: tuple[Stage, ...] = (
                     "place the pepper in the ceramic bowl", "pick up the ceramic cup",
                     "--out", "data/results/ch3_oracle.json")], minutes=3),
     _bench_learn("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART "
-                 "demos, 6 DAgger rounds, 50 fresh layouts (chapter 4)", 1, "state", minutes=10),
+                 "demos, 6 DAgger rounds, 50 fresh layouts (chapter 4)", 1, "state", *CONSTANT_BETA, minutes=10),
     _bench_learn("bench-learn-state-seed2", "bench-learn-state on another seed (other demos, DAgger rounds and "
-                 "networks; the same 50 test layouts)", 2, "state", minutes=10),
+                 "networks; the same 50 test layouts)", 2, "state", *CONSTANT_BETA, minutes=10),
     _bench_learn("bench-learn-fixed", f"App. B's single-task check, fixed scene: the FiLM ResNet on {RENDER_SIZE} px "
                  "head-camera images, every episode on one layout from a jittered arm start, otherwise as "
-                 "bench-learn-state; the paper's execution, step 0 alone (chapter 4)", 1, "fixed", *STEP0, minutes=35),
+                 "bench-learn-state; the paper's execution, step 0 alone (chapter 4)", 1, "fixed", *STEP0, *CONSTANT_BETA,
+                 minutes=35),
     _bench_learn("bench-learn-fixed-seed2", "bench-learn-fixed on another seed (another layout, other demos, DAgger "
-                 "rounds and networks)", 2, "fixed", *STEP0, minutes=35),
+                 "rounds and networks)", 2, "fixed", *STEP0, *CONSTANT_BETA, minutes=35),
     _bench_learn("bench-learn-random", "App. B's single-task check over random layouts: the FiLM ResNet on "
                  f"{RENDER_SIZE} px images, otherwise as bench-learn-state; step 0 alone (chapter 4)", 1, "random",
-                 *STEP0, minutes=40),
+                 *STEP0, *CONSTANT_BETA, minutes=40),
     _bench_learn("bench-learn-random-demos-only", "App. B's single-task check over random layouts from the 40 DART "
                  "demonstrations alone (no DAgger): its step-0 error on its training states and on held-out "
                  "layouts (chapter 4, fit or generalisation?)", 1, "random", "--iterations", "0", *STEP0,
                  minutes=15),
     _bench_learn("bench-learn-random-dagger40", "App. B's single-task check over random layouts with 40 DAgger "
                  "episodes per round instead of 20 (twice the layouts seen; chapter 4)", 1, "random",
-                 "--dagger-episodes", "40", *STEP0, minutes=40),
+                 "--dagger-episodes", "40", *STEP0, *CONSTANT_BETA, minutes=40),
     _bench_learn("bench-learn-random-beta-decay", "bench-learn-random with beta halved every DAgger round (the "
                  "policy drives more and more of the rollouts alone; chapter 4)", 1, "random", "--beta-decay", "0.5",
                  *STEP0, minutes=40),
     _bench_learn("bench-learn-random-ensemble", "the book's default recipe over random layouts: bench-learn-random "
                  "with temporal ensembling of 10 predicted trajectories, in the DAgger rollouts and in evaluation "
-                 "(chapter 4)", 1, "random", minutes=40),
+                 "(chapter 4)", 1, "random", *CONSTANT_BETA, minutes=40),
     _bench_learn("bench-learn-fixed-ensemble", "the book's default recipe in the fixed scene: bench-learn-fixed with "
-                 "temporal ensembling of 10 predicted trajectories (chapter 4)", 1, "fixed", minutes=35),
+                 "temporal ensembling of 10 predicted trajectories (chapter 4)", 1, "fixed", *CONSTANT_BETA,
+                 minutes=35),
     _bench_learn("bench-learn-all", "issue 20's check: every arm of the book's default recipe side by side "
                  "(--workers 3, one core each of two) on a seed chosen by someone else", 271828,
-                 ",".join(("fixed", "random", "state")), "--workers", "3", minutes=45),
+                 ",".join(("fixed", "random", "state")), "--workers", "3", *CONSTANT_BETA, minutes=45),
     _bench_learn("bench-learn-all-fixed-step0", "bench-learn-all's fixed arm with the paper's execution, step 0 "
-                 "alone: does the temporal ensemble cost the fixed scene?", 271828, "fixed", *STEP0, minutes=35),
+                 "alone: does the temporal ensemble cost the fixed scene?", 271828, "fixed", *STEP0, *CONSTANT_BETA,
+                 minutes=35),
     _bench_learn("bench-learn-all-fixed-beta-decay", "bench-learn-all's fixed arm with beta halved every DAgger "
                  "round: the policy drives more and more of the rollouts alone, so its own failures are labelled",
                  271828, "fixed", "--beta-decay", "0.5", minutes=35),
     _bench_learn("bench-learn-all-random-beta-decay", "bench-learn-all's random arm with beta halved every DAgger "
                  "round (does what helps the fixed scene carry to random layouts?)", 271828, "random",
                  "--beta-decay", "0.5", minutes=40),
+    _bench_learn("bench-learn-check", "issue 20's check of the book's default recipe (beta halved every DAgger "
+                 "round since bench-learn-all): every arm side by side (--workers 3) on a seed chosen by someone else, "
+                 "after the recipe was fixed", CHECK_SEED, ",".join(("fixed", "random", "state")), "--workers", "3",
+                 minutes=45),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),
-          lambda: [("bench", "learn", "--seed", "1", "--arms", "random", *STEP0, "--save", SAVED_RUN, "--threads", "1",
-                    "--out", SAVED_STEP0),
+          lambda: [("bench", "learn", "--seed", "1", "--arms", "random", *STEP0, *CONSTANT_BETA, "--save", SAVED_RUN,
+                    "--threads", "1", "--out", SAVED_STEP0),
                    ("bench", "learn", "--seed", "1", "--arms", "random", "--evaluate", SAVED_RUN, "--threads", "1",
                     "--out", SAVED_ENSEMBLED)], minutes=40),
     *(Stage(f"train-21-{c}", f"the {c}-conditioned policy on the 21-task family ({TRAIN_STEPS_21} steps)",

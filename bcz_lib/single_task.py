@@ -60,7 +60,8 @@ class Recipe:
     iterations: int = 6  # DAgger rounds after the demonstrations (state arm, seed 1: 4 rounds 44/50, 6 rounds 47/50)
     dagger_episodes: int = 20
     beta: float = 0.5  # share of DAgger steps the oracle drives in the first round
-    beta_decay: float = 1.0  # ... multiplied by this every round (< 1: the policy drives more and more alone)
+    beta_decay: float = 0.5  # ... multiplied by this every round: the policy drives more and more alone, so the
+    # oracle labels the policy's own mistakes (fixed arm, seed 271828: 45/50 against 41/50 with 1.0)
     steps: int = 4000  # state policy: training steps per fit (batch 256)
     pixel_steps: int = 4000  # pixel policy: training steps on the demonstrations (batch 32)
     pixel_finetune_steps: int = 1500  # pixel policy: fine-tuning steps after each DAgger round
