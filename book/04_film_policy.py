@@ -516,8 +516,9 @@ assert demo.success
 # With it, the two classic recipes for corrective data become possible
 # (`bcz_lib.corrective`): **DART** demonstrations, where the executed action is perturbed
 # and every state keeps the oracle's clean label, and **DAgger**, where the policy drives,
-# the oracle labels what it visits (the oracle drives half the steps, β = 0.5), and the
-# policy is retrained on the aggregate. States after the bottle has tipped over are not
+# the oracle labels what it visits (the oracle drives half the steps, β = 0.5, in the rows
+# that follow; the section "Whose mistakes does DAgger label?" halves it every round), and
+# the policy is retrained on the aggregate. States after the bottle has tipped over are not
 # recorded.
 #
 # To see the control problem without the perception problem, `bcz_lib.state_policy`
@@ -714,6 +715,72 @@ for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensem
 # budget is 45.
 
 # %% [markdown]
+# ## Whose mistakes does DAgger label?
+#
+# Look at the fixed arm's DAgger rounds on seed 271828 (the `dagger` rows below). With
+# β = 0.5 in every round the oracle drives a random half of the steps, and 19 or 20 of the
+# 20 rollouts succeed in every round, while the policy alone fails 9 of 50 test episodes.
+# An oracle step one moment later corrects each slip before it grows into a failure, so the
+# aggregate holds few states of the failures the policy makes on its own: fingers closed
+# beside the bottle, and what to do from there (open, rise, centre again). DAgger's own
+# schedule lets the policy drive more in every round (Ross et al. 2011 mix with
+# β_i = p^(i-1)). Halving β every round (0.5, 0.25, ..., 0.016), with the same number of
+# rollouts and training steps, on the same seed:
+
+# %%
+halved = {arm: artifacts.load_result(f"ch4_bench_learn_all_{arm}_beta_decay")[arm] for arm in ("fixed", "random")}
+for arm in ("fixed", "random"):
+    for schedule, r in (("beta 0.5 every round", check[arm]), ("beta halved every round", halved[arm])):
+        rounds = " ".join(f"{d['rollout_success']:2d}" for d in r["dagger"])
+        print(f"{arm:>6}, {schedule:<24}: {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]  failures {r['failures']}  "
+              f"{r['corrective_states']} corrective states, rollouts won per round {rounds}, "
+              f"held-out step-0 error {r['step0_error']['heldout']['xyz_cm']:.2f} cm")
+for arm in ("fixed", "random"):
+    print("regenerate:", artifacts.regenerate_command(f"results/ch4_bench_learn_all_{arm}_beta_decay.json"))
+
+# %% [markdown]
+# With β halved, the rollouts fail more often in the late rounds (the policy drives nearly
+# alone) and the aggregate gains about a fifth more states. The fixed arm went from 41 to 45
+# of 50, which reaches the 90% bar; the random arm went the other way, from 40 to 34. Neither
+# difference is outside the noise of 50 episodes (the intervals overlap widely), so this is
+# not evidence that the schedule matters either way over random layouts. The book's recipe
+# halves β, as DAgger prescribes and as the fixed scene's failure suggests, and its check
+# runs on a seed picked by someone else *after* that choice was made:
+
+# %%
+final = artifacts.load_result("ch4_bench_learn_check")
+for arm in ("state", "fixed", "random"):
+    r = final[arm]
+    verdict = "meets" if r["success"] >= bars[arm] else "falls short of"
+    print(f"{arm:>6} (seed {r['seed']}): {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {verdict} the bar of {bars[arm]:.0%}; "
+          f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
+          f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
+slowest = max(final[arm]["train_s"] + final[arm]["eval_s"] for arm in ("state", "fixed", "random"))
+print(f"all three arms side by side: {slowest / 60:.0f} min (the slowest arm; the budget is 45)")
+for arm in ("fixed", "random"):  # where the hand first closed, from each test episode's record
+    for outcome in (True, False):
+        eps = [e for e in final[arm]["per_episode"] if e["success"] is outcome and e["close_offset_cm"]]
+        if eps:
+            xy = np.median([np.hypot(*e["close_offset_cm"][:2]) for e in eps])
+            z = np.median([e["close_offset_cm"][2] for e in eps])
+            print(f"{arm:>6}, {'won' if outcome else 'lost':>4}: {len(eps):2d} episodes closed the hand, median "
+                  f"{xy:.1f} cm beside and {z:.1f} cm above the bottle's centre at step "
+                  f"{np.median([e['close_step'] for e in eps]):.0f}")
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_check.json"))
+
+# %% [markdown]
+# On the seed picked after the recipe was fixed, every arm meets its bar: the state and the
+# fixed arm won all 50 episodes (the fixed arm at the paper's 97%; the intervals reach down to
+# 93%), and the random arm 36, above the paper's 56% though short of the 80% the book aims at
+# beyond the paper. The three arms took 30 minutes side by side, within the 45-minute budget.
+# The test episodes' records say what is left over random layouts: the lost episodes closed
+# the hand about twice as far from the bottle's centre, and higher, than the won ones, and
+# most of them lifted the bottle and then lost it (`dropped`): a grasp a centimetre or two
+# off holds the bottle by its edge.
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (App. D) | this book |
@@ -726,6 +793,7 @@ for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensem
 # | data | 25,877 human demos and interventions, 100 tasks | 400 scripted demos per task, 21 tasks (first policies: 80) |
 # | training | days on accelerators | about 3.3 hours per policy on one CPU core, in two legs (first policies: 29 minutes) |
 # | 21-task average | one-hot 42%, language 40% | in the table above |
+# | App. B single-task check | 97.2% fixed scene (37 demos), 56% random layouts (40 demos), behaviour cloning | 40 demos plus DART and DAgger corrective labels (the oracle): 100% fixed, 72% random, 100% without perception (the check above) |
 #
 # **An honest reading of the table.** Executed as the paper executes them (step 0), the
 # shipped policies reach 22% (one-hot) and 18% (language) averaged over the 21 tasks, about
@@ -749,6 +817,10 @@ for name, r in (("seed 271828, step 0 alone", fixed_step0), ("seed 271828, ensem
 #   first. Executing the mean of what the last ten predictions say about the current step
 #   (temporal ensembling) keeps the same network's hand steady near the bottle, and took the
 #   shipped 21-task policies from 22% and 18% to 41% and 42% without training anything.
+# * App. B's single-task check, from nothing, with corrective labels (DART demonstrations,
+#   DAgger whose oracle share halves every round) and the temporal ensemble: 100% in a fixed
+#   scene, 72% over random layouts, 100% for the perception-free arm, on a seed picked by
+#   someone else, in 30 minutes (the paper: 97% and 56%).
 # * The loss weights position, rotation and gripper 100 / 10 / 0.5.
 # * `bcz train` writes reproducible, resumable runs; `bcz eval` measures closed-loop success
 #   with its standard deviation.
