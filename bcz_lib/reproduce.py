@@ -154,6 +154,15 @@ def _single_eval_argv(checkpoint: str, name: str, fixed_scene: bool, conditionin
 
 STEP0 = ("--ensemble", "1")  # the paper's execution rule: the predicted step 0 alone (the rows measured before ensembling)
 CONSTANT_BETA = ("--beta-decay", "1")  # the oracle drives half of every DAgger round (the rows measured before the decay)
+CURVE_DEMOS = (10, 20, 40)
+CURVE_METHODS = {  # how the data is made: (what it is, the bench learn flags that make it)
+    "bc": ("behaviour cloning from plain demonstrations", ("--noise", "0", "--iterations", "0")),
+    "dart": ("DART: the demonstrations' executed actions perturbed, every state labelled clean",
+             ("--iterations", "0")),
+    "dagger": ("DART demonstrations and 6 DAgger rounds (the book's recipe)", ()),
+}
+CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
+                 ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 CHECK_SEED = 2094320647  # picked by a helper from the SHA-256 of a phrase of its own, after the recipe was fixed
 SAVED_RUN = "runs/bench-learn-random-saved"
 SAVED_STEP0 = "data/results/ch4_bench_learn_random_saved_step0.json"
@@ -227,6 +236,10 @@ STAGES: tuple[Stage, ...] = (
                  "round since bench-learn-all): every arm side by side (--workers 3) on a seed chosen by someone else, "
                  "after the recipe was fixed", CHECK_SEED, ",".join(("fixed", "random", "state")), "--workers", "3",
                  minutes=45),
+    *(_bench_learn(f"bench-learn-curve-{arm}-{method}-{n}", f"chapter 4's figure of success against demonstrations: "
+                   f"the {arm} arm, {n} demos, {CURVE_METHODS[method][0]}", CHECK_SEED, arm, "--demos", str(n),
+                   *CURVE_METHODS[method][1], minutes=CURVE_MINUTES[arm, method])
+      for arm in ("state", "random") for method in CURVE_METHODS for n in CURVE_DEMOS),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),

@@ -173,6 +173,23 @@ def test_bench_learn_workers_give_the_result_of_a_run_in_turn(capsys) -> None:
     assert {k: results[0][k] for k in keep} == {k: results[1][k] for k in keep}
     with pytest.raises(SystemExit, match="--workers must be >= 1"):
         main(tiny + ["--workers", "0"])
+    with pytest.raises(SystemExit, match="--noise must be >= 0"):
+        main(tiny + ["--noise", "-0.01"])
+
+
+def test_bench_learn_noise_zero_gives_plain_demonstrations(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+
+    tiny = ["bench", "learn", "--json", "--arms", "state", "--seed", "3", "--demos", "1", "--iterations", "0",
+            "--steps", "30", "--episodes", "1", "--heldout", "1", "--threads", "1"]
+    runs = {}
+    for noise in ("0", "0.05"):
+        assert main(tiny + ["--noise", noise]) == 0
+        runs[noise] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["state"]
+    assert runs["0"]["recipe"]["noise"] == 0.0 and runs["0.05"]["recipe"]["noise"] == 0.05
+    assert runs["0"]["step0_error"]["train"] != runs["0.05"]["step0_error"]["train"]  # other states were visited
 
 
 def test_step0_error_is_zero_for_the_oracle_and_the_label_size_for_a_still_policy() -> None:

@@ -23,6 +23,9 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
     p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated arms of {', '.join(ARMS)}")
     p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
+    p.add_argument("--noise", type=float, default=r.noise,
+                   help="DART: the largest per-episode std of the demonstrations' executed translation noise, metres "
+                        "(0: plain demonstrations, behaviour cloning)")
     p.add_argument("--iterations", type=int, default=r.iterations, help="DAgger rounds after the demonstrations")
     p.add_argument("--dagger-episodes", type=int, default=r.dagger_episodes, help="episodes per DAgger round")
     p.add_argument("--steps", type=int, default=r.steps, help="state policy: training steps per fit")
@@ -75,7 +78,9 @@ def learn_main(args: argparse.Namespace) -> dict:
         raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
     if args.workers < 1:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
-    recipe = Recipe(demos=args.demos, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
+    if args.noise < 0:
+        raise SystemExit(f"bcz bench learn: --noise must be >= 0 metres, got {args.noise}")
+    recipe = Recipe(demos=args.demos, noise=args.noise, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                     episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
                     heldout=args.heldout)
