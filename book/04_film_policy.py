@@ -678,16 +678,22 @@ print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_rando
 # never tuned on (271828, picked by someone else):
 
 # %%
-check = artifacts.load_result("ch4_bench_learn_all")
 bars = {"state": 0.90, "fixed": 0.90, "random": 0.56}
-for arm, r in check.items():
-    if arm not in bars:
-        continue
-    verdict = "meets" if r["success"] >= bars[arm] else "falls short of"
-    print(f"{arm:>6} (seed {r['seed']}): {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
-          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {verdict} the bar of {bars[arm]:.0%}; "
-          f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
-          f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
+
+
+def print_check(result):
+    """Each arm of a `bench learn` result against its bar (issue 20's check)."""
+    for arm in (a for a in result if a in bars):
+        r = result[arm]
+        verdict = "meets" if r["success"] >= bars[arm] else "falls short of"
+        print(f"{arm:>6} (seed {r['seed']}): {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
+              f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {verdict} the bar of {bars[arm]:.0%}; "
+              f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
+              f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
+
+
+check = artifacts.load_result("ch4_bench_learn_all")
+print_check(check)
 print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_all.json"))
 
 # %% [markdown]
@@ -750,13 +756,7 @@ for arm in ("fixed", "random"):
 
 # %%
 final = artifacts.load_result("ch4_bench_learn_check")
-for arm in ("state", "fixed", "random"):
-    r = final[arm]
-    verdict = "meets" if r["success"] >= bars[arm] else "falls short of"
-    print(f"{arm:>6} (seed {r['seed']}): {r['successes']:2d}/{r['episodes']} = {r['success']:4.0%} "
-          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {verdict} the bar of {bars[arm]:.0%}; "
-          f"{r['demos']} demos, {r['corrective_states']} corrective states, failures {r['failures']}, "
-          f"{(r['train_s'] + r['eval_s']) / 60:.0f} min")
+print_check(final)
 slowest = max(final[arm]["train_s"] + final[arm]["eval_s"] for arm in ("state", "fixed", "random"))
 print(f"all three arms side by side: {slowest / 60:.0f} min (the slowest arm; the budget is 45)")
 for arm in ("fixed", "random"):  # where the hand first closed, from each test episode's record
