@@ -161,6 +161,9 @@ CURVE_METHODS = {  # how the data is made: (what it is, the bench learn flags th
              ("--iterations", "0")),
     "dagger": ("DART demonstrations and 6 DAgger rounds (the book's recipe)", ()),
 }
+CURVE_FROM_CHECK = ("dagger", 40)  # that point of the curve is bench-learn-check's arm: the same command
+ABLATION_DEMOS = (200, 1000)  # the single-task ablation's larger arms with the book's recipe (40: bench-learn-check)
+ABLATION_MINUTES = {200: 50, 1000: 90}
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 CHECK_SEED = 2094320647  # picked by a helper from the SHA-256 of a phrase of its own, after the recipe was fixed
@@ -239,7 +242,16 @@ STAGES: tuple[Stage, ...] = (
     *(_bench_learn(f"bench-learn-curve-{arm}-{method}-{n}", f"chapter 4's figure of success against demonstrations: "
                    f"the {arm} arm, {n} demos, {CURVE_METHODS[method][0]}", CHECK_SEED, arm, "--demos", str(n),
                    *CURVE_METHODS[method][1], minutes=CURVE_MINUTES[arm, method])
-      for arm in ("state", "random") for method in CURVE_METHODS for n in CURVE_DEMOS),
+      for arm in ("state", "random") for method in CURVE_METHODS for n in CURVE_DEMOS
+      if (method, n) != CURVE_FROM_CHECK),
+    *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
+                   f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "
+                   "(bench-learn-check)", CHECK_SEED, arm, "--demos", str(n), minutes=ABLATION_MINUTES[n])
+      for arm in ("fixed", "random") for n in ABLATION_DEMOS),
+    *(_bench_learn(f"bench-learn-check-{arm}-all-robots", f"bench-learn-check's {arm} arm with its episodes on all "
+                   "12 robot variants in turn (App. B's simulation had one robot; chapter 4's 12-variant arm)",
+                   CHECK_SEED, f"{arm}-all-robots", minutes=40)
+      for arm in ("fixed", "random")),
     Stage("bench-learn-random-saved", "one checkpoint, two execution rules: bench-learn-random trained again and "
           "saved, then that policy evaluated on the same 50 layouts with temporal ensembling (chapter 4)",
           (SAVED_STEP0, SAVED_ENSEMBLED),

@@ -9,6 +9,11 @@ robot variant 0 and one distractor, from nothing, in three arms:
 * ``random``: the book's FiLM ResNet-18 on camera images, random layouts;
 * ``fixed``: the same on one layout (App. B's fixed scene).
 
+App. B's simulation had one robot; the book's has 12 variants (camera pose,
+colours, lighting: :mod:`bcz_lib.sim.variation`). An arm's name with the suffix
+``-all-robots`` (``fixed-all-robots``, ...) is the same arm with the episodes'
+robots taken in turn from all 12 (:func:`episode_robot`): the 12-variant version.
+
 Each arm:
 
 1. **Demonstrations** (:func:`bcz_lib.corrective.oracle_episode`): ``demos``
@@ -43,6 +48,7 @@ from tqdm.auto import tqdm
 from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import executed_action, wilson_interval
 from bcz_lib.modes import IMAGE_SIZE, RENDER_SIZE
+from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.state_policy import state_features, train_state_policy
 from bcz_lib.temporal_ensemble import TemporalEnsemble
 
@@ -112,20 +118,23 @@ def jitter_start(env, rng: np.random.Generator) -> None:  # noqa: ANN001
 
 
 def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, images: bool = False,  # noqa: ANN001
-                 jitter: bool = False, camera=None, progress: bool = True) -> list[dict]:  # noqa: ANN001
+                 jitter: bool = False, every_robot: bool = False, camera=None,  # noqa: ANN001
+                 progress: bool = True) -> list[dict]:
     """Closed-loop episodes on each layout of ``seeds``, ``act(observation, features)`` alone driving.
 
     ``actor()`` makes each episode's fresh ``act`` (an actor may remember its episode, see :func:`actor_for`).
     One record per episode: ``success``, for a failure its :func:`failure_kind`, and where the
     hand first closed: ``close_step`` (the first step whose action closes the gripper, None if
     it never did) and ``close_offset_cm`` (grip point minus the object's centre then, x y z).
-    ``jitter`` starts each episode after :func:`jitter_start` (seeded by the episode's index).
+    ``jitter`` starts each episode after :func:`jitter_start` (seeded by the episode's index);
+    ``every_robot`` takes the episodes' robots in turn from all 12 (:func:`episode_robot`, recorded as ``robot``).
     """
     from bcz_lib.sim.env import make_env
 
     records = []
     for i, s in enumerate(tqdm(seeds, desc="evaluate", disable=not progress, leave=False)):
-        env = make_env(task, distractors=recipe.distractors, robot=recipe.robot, seed=s, render_images=images,
+        robot = episode_robot(recipe, every_robot, i)
+        env = make_env(task, distractors=recipe.distractors, robot=robot, seed=s, render_images=images,
                        image_size=RENDER_SIZE, camera=camera)
         try:
             act = actor()
@@ -151,12 +160,28 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
                     break
         finally:
             env.close()
-        records.append({"seed": s, "success": ok, "failure": None if ok else failure_kind(lifted, tipped),
-                        "close_step": close_step, "close_offset_cm": close_offset})
+        records.append({"seed": s, "robot": robot, "success": ok,
+                        "failure": None if ok else failure_kind(lifted, tipped), "close_step": close_step, "close_offset_cm": close_offset})
     return records
 
 
 ARMS = ("fixed", "random", "state")
+ALL_ROBOTS = "-all-robots"  # an arm's suffix: its episodes' robots taken in turn from all 12 variants
+
+
+def split_arm(arm: str) -> tuple[str, bool]:
+    """``(base arm, every robot?)`` of an arm's name: ``"fixed-all-robots"`` is ``("fixed", True)``."""
+    base = arm.removesuffix(ALL_ROBOTS)
+    if base not in ARMS:
+        raise ValueError(f"unknown arm {arm!r}; the arms are {', '.join(ARMS)}, each also with the suffix "
+                         f"{ALL_ROBOTS} (its episodes on all {N_ROBOTS} robot variants)")
+    return base, base != arm
+
+
+def episode_robot(recipe: Recipe, every_robot: bool, index: int) -> int:
+    """The robot variant of an arm's ``index``-th episode (of its demonstrations, DAgger rollouts or tests):
+    ``recipe.robot``, or with ``every_robot`` the 12 variants in turn (each seen as often as the others)."""
+    return index % N_ROBOTS if every_robot else recipe.robot
 
 
 def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN001
@@ -170,7 +195,7 @@ def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN00
     if not recs:
         return {"xyz_cm": float("nan"), "gripper": float("nan"), "states": 0}
     features, labels = _stack(recs)
-    if arm == "state":
+    if split_arm(arm)[0] == "state":
         pred = np.array([policy.act(f) for f in features], np.float32)
     else:
         images = _inputs(recs, pixels=True)[0]
@@ -190,7 +215,7 @@ def _inputs(recs: list[Recording], pixels: bool) -> tuple:
 
 
 def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: ANN001, ANN202
-    if arm == "state":
+    if split_arm(arm)[0] == "state":
         return train_state_policy(*data, steps=recipe.steps, seed=seed)
     steps = recipe.pixel_steps if init is None else recipe.pixel_finetune_steps
     return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init)
@@ -204,7 +229,7 @@ def actor_for(arm: str, policy, ensemble: int = 1):  # noqa: ANN001, ANN201
     (1: its step 0 alone, the paper's rule), its gripper closed or open
     (:func:`bcz_lib.evaluate.executed_action`).
     """
-    if arm == "state":
+    if split_arm(arm)[0] == "state":
         return lambda: (lambda obs, feats: policy.act(feats))
 
     def make():  # noqa: ANN202
@@ -223,14 +248,14 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     episodes differ by DART noise, the oracle's share of DAgger steps, and :func:`jitter_start` in
     evaluation). The state policy predicts the step-0 action only, so its oracle labels one step
     per state; the pixel policy learns the 10-step trajectory (§5.3). DAgger retrains the state
-    policy from scratch (a minute) and fine-tunes the pixel policy on the aggregate.
+    policy from scratch (a minute) and fine-tunes the pixel policy on the aggregate. Any arm with
+    the suffix ``-all-robots`` takes its episodes' robots in turn from all 12 variants (:func:`episode_robot`).
     ``save``: a folder; a pixel arm's final policy is written there as ``<arm>.safetensors``.
     """
     from bcz_lib.sim.render import Camera
 
-    if arm not in ARMS:
-        raise ValueError(f"unknown arm {arm!r}; the arms are {', '.join(ARMS)}")
-    pixels, fixed = arm != "state", arm == "fixed"
+    base, every_robot = split_arm(arm)
+    pixels, fixed = base != "state", base == "fixed"
     length = 10 if pixels else 1
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -239,12 +264,16 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         # Fixed scene: every episode starts from a jittered arm, in training as in evaluation (episodes
         # that all began at the exact home pose taught nothing about the starts evaluation draws).
         start = (lambda env: jitter_start(env, rng)) if fixed else None
-        kw = dict(robot=recipe.robot, distractors=recipe.distractors, rng=rng, images=pixels,
+        kw = dict(distractors=recipe.distractors, rng=rng, images=pixels,
                   image_size=RENDER_SIZE, trajectory_length=length, camera=camera, start=start)
+
+        def robot(i: int) -> int:
+            return episode_robot(recipe, every_robot, i)
+
         train_seeds = layout_seeds(seed, 1) * recipe.demos if fixed else layout_seeds(seed, recipe.demos)
-        demos = [r for r in (oracle_episode(task, s, noise=recipe.noise * float(rng.random()), **kw)
-                             for s in tqdm(train_seeds, desc=f"{arm}: demonstrations", disable=not progress,
-                                           leave=False)) if r.success]
+        demos = [r for r in (oracle_episode(task, s, robot=robot(i), noise=recipe.noise * float(rng.random()), **kw)
+                             for i, s in enumerate(tqdm(train_seeds, desc=f"{arm}: demonstrations",
+                                                        disable=not progress, leave=False))) if r.success]
         if not demos:
             raise RuntimeError(f"no demonstration of {task!r} succeeded; the oracle cannot solve these layouts")
         demo_states = sum(len(r.trajectories) for r in demos)
@@ -255,11 +284,12 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         aggregated: list[Recording] = list(demos)
         for it in range(recipe.iterations):
             actor = actor_for(arm, fit.policy, recipe.ensemble)
-            batch = dagger_seeds[it * recipe.dagger_episodes:(it + 1) * recipe.dagger_episodes]
+            first = it * recipe.dagger_episodes
+            batch = dagger_seeds[first:first + recipe.dagger_episodes]
             beta = recipe.beta * recipe.beta_decay ** it
-            recs = [oracle_episode(task, s, driver=actor(), beta=beta, **kw)
-                    for s in tqdm(batch, desc=f"{arm}: DAgger {it + 1}/{recipe.iterations}", disable=not progress,
-                                  leave=False)]
+            recs = [oracle_episode(task, s, robot=robot(first + i), driver=actor(), beta=beta, **kw)
+                    for i, s in enumerate(tqdm(batch, desc=f"{arm}: DAgger {it + 1}/{recipe.iterations}",
+                                               disable=not progress, leave=False))]
             aggregated += recs
             history.append({"iteration": it + 1, "beta": beta, "states": sum(len(r.trajectories) for r in recs),
                             "rollout_success": sum(r.success for r in recs), "rollouts": len(recs),
@@ -274,7 +304,8 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
                         extra={"arm": arm, "seed": seed, "task": task, "recipe": asdict(recipe)})
         heldout_seeds = (layout_seeds(seed, 1) * recipe.heldout if fixed
                          else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout))
-        heldout = [r for r in (oracle_episode(task, s, **kw) for s in heldout_seeds) if r.success]
+        heldout = [r for r in (oracle_episode(task, s, robot=robot(i), **kw) for i, s in enumerate(heldout_seeds))
+                   if r.success]
         offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
         t1 = time.perf_counter()
         outcome = evaluate_trained(arm, fit.policy, seed, recipe, task, camera=camera, progress=progress)
@@ -297,10 +328,11 @@ def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), tas
     arm's layout is the one ``seed`` trained on; the other arms' layouts come from a stream no
     training seed is drawn from, so every checkpoint meets the same 50 layouts.
     """
-    fixed = arm == "fixed"
+    base, every_robot = split_arm(arm)
+    fixed = base == "fixed"
     seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
-    episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble), seeds, recipe, task, images=arm != "state",
-                            jitter=fixed, camera=camera, progress=progress)
+    episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble), seeds, recipe, task, images=base != "state",
+                            jitter=fixed, every_robot=every_robot, camera=camera, progress=progress)
     k = sum(e["success"] for e in episodes)
     lo, hi = wilson_interval(k, len(episodes))
     return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
@@ -319,7 +351,7 @@ def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), 
     from bcz_lib.policy import load_policy
     from bcz_lib.sim.render import Camera
 
-    if arm not in ARMS or arm == "state":
+    if split_arm(arm)[0] == "state":
         raise ValueError(f"only a pixel arm's policy is saved (fixed or random), not {arm!r}")
     loaded = load_policy(Path(folder) / f"{arm}.safetensors")
     if loaded.extra.get("seed") not in (None, seed):
@@ -394,6 +426,6 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
 ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task embedding
 
 
-__all__ = ["ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
-           "evaluate_saved", "evaluate_trained", "evaluation_seeds", "failure_kind", "jitter_start",
-           "layout_seeds", "run_arm", "step0_error", "train_pixel_policy"]
+__all__ = ["ALL_ROBOTS", "ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
+           "episode_robot", "evaluate_saved", "evaluate_trained", "evaluation_seeds", "failure_kind",
+           "jitter_start", "layout_seeds", "run_arm", "split_arm", "step0_error", "train_pixel_policy"]

@@ -338,3 +338,39 @@ def test_evaluate_arm_records_where_and_when_the_hand_first_closed() -> None:
     assert later["close_step"] == 4
     (never,) = evaluate_arm(closes_at(10_000), [5], recipe)
     assert never["close_step"] is None and never["close_offset_cm"] is None
+
+
+def test_an_all_robots_arm_takes_its_episodes_robots_in_turn_from_all_twelve() -> None:
+    from bcz_lib.single_task import Recipe, episode_robot, evaluate_arm, split_arm
+
+    assert split_arm("fixed") == ("fixed", False) and split_arm("random-all-robots") == ("random", True)
+    with pytest.raises(ValueError, match="unknown arm 'state-all'; the arms are fixed, random, state, each also "
+                                         "with the suffix -all-robots"):
+        split_arm("state-all")
+    recipe = Recipe(robot=3)
+    assert [episode_robot(recipe, False, i) for i in range(3)] == [3, 3, 3]
+    assert [episode_robot(recipe, True, i) for i in (0, 1, 11, 12, 25)] == [0, 1, 11, 0, 1]
+
+    def still():  # noqa: ANN202 - an actor maker that never moves
+        return lambda obs, feats: np.zeros(7)
+
+    episodes = evaluate_arm(still, [5, 5, 5], Recipe(episodes=3), every_robot=True, images=True)
+    assert [e["robot"] for e in episodes] == [0, 1, 2]
+    assert [e["robot"] for e in evaluate_arm(still, [5], Recipe(episodes=1))] == [0]
+
+
+def test_bench_learn_robots_all_runs_the_twelve_variant_arm_beside(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+
+    tiny = ["bench", "learn", "--json", "--arms", "state", "--seed", "3", "--demos", "2", "--iterations", "0",
+            "--steps", "30", "--episodes", "2", "--heldout", "1", "--threads", "1"]
+    assert main(tiny + ["--robots", "all"]) == 0
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert list(result) == ["state", "state-all-robots"]
+    assert [e["robot"] for e in result["state"]["per_episode"]] == [0, 0]
+    assert [e["robot"] for e in result["state-all-robots"]["per_episode"]] == [0, 1]
+    assert result["state-all-robots"]["arm"] == "state-all-robots"
+    with pytest.raises(SystemExit, match="unknown arm 'pixel'"):
+        main(tiny[:4] + ["pixel"] + tiny[5:])

@@ -17,11 +17,16 @@ from bcz_lib.info import ensure_headless_gl
 
 def learn_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``bcz bench learn``."""
-    from bcz_lib.single_task import ARMS, Recipe
+    from bcz_lib.single_task import ALL_ROBOTS, ARMS, Recipe
 
     r = Recipe()
     p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
-    p.add_argument("--arms", default=",".join(ARMS), help=f"comma-separated arms of {', '.join(ARMS)}")
+    p.add_argument("--arms", default=",".join(ARMS),
+                   help=f"comma-separated arms of {', '.join(ARMS)}; the suffix {ALL_ROBOTS} (fixed{ALL_ROBOTS}) "
+                        "puts an arm's episodes on all 12 robot variants in turn")
+    p.add_argument("--robots", choices=("0", "all"), default="0",
+                   help="0: every episode on robot variant 0, as App. B's one simulated robot (default); all: also "
+                        f"run each arm's 12-variant version beside it (<arm>{ALL_ROBOTS})")
     p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
     p.add_argument("--noise", type=float, default=r.noise,
                    help="DART: the largest per-episode std of the demonstrations' executed translation noise, metres "
@@ -70,12 +75,16 @@ def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,
 
 def learn_main(args: argparse.Namespace) -> dict:
     """Run the chosen arms (in turn, or side by side with ``--workers``); print each; return ``{arm: result}``."""
-    from bcz_lib.single_task import ARMS, Recipe
+    from bcz_lib.single_task import ALL_ROBOTS, Recipe, split_arm
 
     arms = [a.strip() for a in args.arms.split(",") if a.strip()]
-    unknown = [a for a in arms if a not in ARMS]
-    if unknown:
-        raise SystemExit(f"bcz bench learn: unknown arm(s) {', '.join(unknown)}; the arms are {', '.join(ARMS)}")
+    if args.robots == "all":
+        arms += [f"{a}{ALL_ROBOTS}" for a in arms if not a.endswith(ALL_ROBOTS) and f"{a}{ALL_ROBOTS}" not in arms]
+    for arm in arms:
+        try:
+            split_arm(arm)
+        except ValueError as err:
+            raise SystemExit(f"bcz bench learn: {err}") from None
     if args.workers < 1:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     if args.noise < 0:
