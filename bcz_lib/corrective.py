@@ -52,6 +52,7 @@ class Recording:
     images: list[np.ndarray] = field(default_factory=list)  # camera images (the pixel policy's input)
     trajectories: list[np.ndarray] = field(default_factory=list)  # (10, 7) oracle labels
     masks: list[np.ndarray] = field(default_factory=list)  # (10,) which rows are valid
+    grip_positions: list[np.ndarray] = field(default_factory=list)  # (3,) the grip point there, world frame
     oracle_steps: int = 0  # steps the oracle drove (all of them in a demonstration)
 
     @property
@@ -103,6 +104,7 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                 rec.features.append(feats)
                 rec.trajectories.append(traj)
                 rec.masks.append(mask)
+                rec.grip_positions.append(obs["ee_pos"].copy())
                 if images:
                     rec.images.append(obs["image"].copy())
             expert_action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)

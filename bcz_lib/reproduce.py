@@ -164,6 +164,19 @@ CURVE_METHODS = {  # how the data is made: (what it is, the bench learn flags th
 CURVE_FROM_CHECK = ("dagger", 40)  # that point of the curve is bench-learn-check's arm: the same command
 ABLATION_DEMOS = (200, 1000)  # the single-task ablation's larger arms with the book's recipe (40: bench-learn-check)
 ABLATION_MINUTES = {200: 50, 1000: 90}
+
+
+def curve_result(arm: str, method: str, demos: int) -> str:
+    """The result file (``data/results/<name>.json``, key ``arm``) of one point of chapter 4's curve of success
+    against demonstrations: ``method`` one of :data:`CURVE_METHODS`, ``demos`` one of :data:`CURVE_DEMOS`."""
+    if method not in CURVE_METHODS or demos not in CURVE_DEMOS:
+        raise ValueError(f"no curve point {method!r} at {demos} demos; methods {', '.join(CURVE_METHODS)}, "
+                         f"demos {', '.join(map(str, CURVE_DEMOS))}")
+    if (method, demos) == CURVE_FROM_CHECK:
+        return "ch4_bench_learn_check"
+    return f"ch4_bench_learn_curve_{arm}_{method}_{demos}"
+
+
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 CHECK_SEED = 2094320647  # picked by a helper from the SHA-256 of a phrase of its own, after the recipe was fixed

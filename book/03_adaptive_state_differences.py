@@ -500,6 +500,94 @@ except dataset.HeldoutTaskError as error:
 assert refused
 
 # %% [markdown]
+# ## Corrective labels: what no demonstration shows
+#
+# A labeller for any state changes what a dataset can hold. The scripted operators of
+# chapter 2 never err, so every recorded state lies on the expert's own path, and a policy
+# cloned from them (chapter 4) was taught nothing anywhere else. Its first step is off by
+# about a centimetre; the next state is one no demonstration visited, its next step is
+# off by more, and it drifts. Chapter 4 measures it: on the expert's states the cloned
+# policy's step is 0.9 cm off the label, once it drives on its own 4.2 cm, as large as
+# the label itself.
+#
+# A *corrective label* is the expert's label of a state the expert would not have
+# visited: what to do after a mistake. Two classic ways to collect them both need the
+# oracle (`bcz_lib.corrective`):
+#
+# * **DART** (Laskey et al. 2017): while demonstrating, add noise to the *executed*
+#   action, so the arm wanders off the ideal path, and record every state with the
+#   oracle's *clean* label, which points back.
+# * **DAgger** (Ross et al. 2011): let the policy drive, label the states *it* visits,
+#   add them to the data and retrain; repeat.
+#
+# One episode of the bottle task from the same layout, demonstrated cleanly and with
+# 1 cm of noise on every executed step, seen from above, with the DART episode's labels
+# (where each label would move the hand from its state); on the right, how far each DART
+# state is from the clean path, and how far the hand would be after its label:
+
+# %%
+from bcz_lib.corrective import oracle_episode
+
+clean = oracle_episode("place the bottle in the ceramic bowl", seed=11)
+dart = oracle_episode("place the bottle in the ceramic bowl", seed=11, noise=0.01, rng=np.random.default_rng(2))
+path, wander, moves = (np.array(clean.grip_positions), np.array(dart.grip_positions), dart.labels[:, :3])
+
+
+def off_path(points):
+    """Each point's distance to the nearest state of the clean demonstration, metres."""
+    return np.linalg.norm(path[None] - points[:, None], axis=2).min(axis=1)
+
+
+before, after = off_path(wander), off_path(wander + moves)
+away = before > 0.01
+fig, (top, gap) = plt.subplots(1, 2, figsize=(13, 4))
+top.plot(100 * path[:, 1], 100 * path[:, 0], "-o", ms=3, label="clean demonstration")
+top.plot(100 * wander[:, 1], 100 * wander[:, 0], "-o", ms=3, label="DART: 1 cm of noise per executed step")
+top.quiver(100 * wander[:, 1], 100 * wander[:, 0], 100 * moves[:, 1], 100 * moves[:, 0], angles="xy",
+           scale_units="xy", scale=1, width=0.002, color="C1", alpha=0.5, label="the oracle's label there")
+top.set_xlabel("y, cm")
+top.set_ylabel("x, cm (stretched)")
+top.legend(fontsize=8)
+top.set_title("the hand's path, seen from above")
+gap.plot(100 * before, "-o", ms=3, color="C1", label="the DART state")
+gap.plot(100 * after, "-o", ms=3, color="C2", label="where its label would take the hand")
+gap.set_xlabel("recorded state")
+gap.set_ylabel("distance to the clean path, cm")
+gap.legend(fontsize=8)
+gap.set_title("off the path, and back")
+plt.show()
+print(f"DART states more than 1 cm off the clean path: {away.sum()} of {len(wander)} (at most "
+      f"{100 * before.max():.1f} cm); the label would bring {np.mean(after[away] < before[away]):.0%} of them closer")
+assert dart.success and np.mean(after[away] < before[away]) > 0.5
+
+# %% [markdown]
+# Most labels off the path point back to it (the others point ahead along the task, to
+# a part of the path the noise has not reached yet). These are the states, and the labels,
+# a cloned policy needs after its own small mistakes. What they buy is measured in
+# chapter 4 with `bcz bench learn`, App. B's single-task check, first on a
+# *perception-free* policy (an MLP on the hand's and objects' poses, so that only control
+# is learned): its success over 50 fresh layouts against the number of demonstrations,
+# for plain demonstrations (behaviour cloning), DART demonstrations, and DART plus six
+# rounds of DAgger.
+
+# %%
+from bcz_lib.reproduce import CURVE_DEMOS, CURVE_METHODS, curve_result
+
+curve = {method: [artifacts.load_result(curve_result("state", method, n))["state"] for n in CURVE_DEMOS]
+         for method in CURVE_METHODS}
+print(f"{'state policy, 50 layouts':<28}" + "".join(f"{n:>4} demos" for n in CURVE_DEMOS))
+for method, cells in curve.items():
+    print(f"{method:<28}" + "".join(f"{c['successes']:>6}/{c['episodes']}" for c in cells))
+assert curve["bc"][0]["success"] < 0.2 and curve["dagger"][0]["success"] > 0.9  # what the prose below reads
+print("regenerate:", artifacts.regenerate_command(f"results/{curve_result('state', 'dart', 10)}.json"))
+
+# %% [markdown]
+# With 10 demonstrations, corrective labels make the difference between a policy that
+# almost never succeeds and one that almost always does; with 40, plain demonstrations
+# come close on this easy input. The labels are the same in every row: only *which states*
+# carry them differs. Chapter 4 repeats the curve with pixels.
+
+# %% [markdown]
 # ## The label ablation, trained (§6.3)
 #
 # The paper's sharpest ablation is about these labels: the same multi-task one-hot policy
@@ -607,6 +695,7 @@ plt.show()
 # | rule for N | start at 1, grow until the gripper changes by > 0.01 or the arm joints by > 0.05 (L2); drop labels where nothing moves | the same, strict inequalities, 0 = dropped |
 # | trajectory | current action + 10-step open-loop trajectory | the same, chained by the rule, with a mask |
 # | demonstrations | people in VR, slow and uneven at 10 Hz | scripted operators, steady in free space, slowing near contact and when hesitating |
+# | corrective labels | HG-DAgger: people take over from the policy and their corrections are recorded (§4) | the oracle labels any state, so DART demonstrations and DAgger rounds carry corrective labels (`bcz_lib.corrective`, chapter 4) |
 # | N = 1 ablation | 3% success, against 45% with adaptive (multi-task, one-hot, "place the bottle in the ceramic bowl") | trained and evaluated in "The label ablation, trained" above, with N = 3 as well |
 #
 # Our operators move faster and more evenly than people, so in our data most labels are
@@ -625,6 +714,9 @@ plt.show()
 #   labels with little arm motion).
 # * The policy also predicts the ten next labels chained by the same rule; the waypoints
 #   project into the head camera (`bcz_lib.camera_projection`) and show in meshcat.
+# * The oracle (`bcz_lib.oracle`) labels any state with App. C's label, so corrective labels, the
+#   expert's answer in states the expert never visits, can be collected: DART perturbs the
+#   executed demonstration, DAgger labels where the policy drives.
 # * `TrainingSet.from_catalog` builds the in-memory dataset from a catalog query, splits by
 #   episode, feeds batches through `Loader`, and refuses held-out tasks.
 

@@ -260,6 +260,9 @@ def test_the_dagger_driver_sees_every_frame_also_those_the_oracle_drives() -> No
 
     rec = oracle_episode("place the bottle in the ceramic bowl", 4, driver=driver, beta=1.0)
     assert rec.success and rec.oracle_steps == rec.steps == len(calls)
+    assert len(rec.grip_positions) == len(rec.trajectories)  # the hand's path, one point per labelled state
+    moved = np.linalg.norm(np.diff(np.array(rec.grip_positions), axis=0), axis=1)
+    assert moved.max() < 0.1 and moved.sum() > 0.3  # a continuous path of the hand across the table
 
 
 def test_pixel_actors_are_fresh_per_episode_and_ensemble_one_is_step_zero(tmp_path) -> None:

@@ -186,3 +186,21 @@ def test_list_json_prints_the_graph(capsys):
         assert all(command.startswith("bcz ") for command in row["commands"])
     assert by_name["eval-5-hgdagger"]["needs"] == ["dagger-8"]
     assert doc["archived"] == pipeline.ARCHIVED
+
+
+def test_every_point_of_the_curve_is_a_stage_and_the_dagger_40_point_is_the_checks_command():
+    from bcz_lib.reproduce import CURVE_DEMOS, CURVE_FROM_CHECK, CURVE_METHODS, STAGES, curve_result
+
+    outputs = {o: s for s in STAGES for o in s.outputs}
+    for arm in ("state", "random"):
+        for method in CURVE_METHODS:
+            for n in CURVE_DEMOS:
+                assert f"data/results/{curve_result(arm, method, n)}.json" in outputs
+    from bcz_lib.single_task import Recipe
+
+    (check,) = outputs["data/results/ch4_bench_learn_check.json"].commands()
+    assert check[check.index("--seed") + 1] == str(reproduce.CHECK_SEED) and "random" in check[check.index("--arms") + 1]
+    assert "--demos" not in check and Recipe().demos == CURVE_FROM_CHECK[1]  # 40 demos, the recipe's default
+    assert not {"--noise", "--iterations", "--beta-decay"} & set(check)  # the recipe's DART and DAgger
+    with pytest.raises(ValueError, match="no curve point 'dagger' at 30 demos"):
+        curve_result("random", "dagger", 30)
