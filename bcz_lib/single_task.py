@@ -314,7 +314,8 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             camera.close()
     states = sum(len(r.trajectories) for r in aggregated)
     return {**outcome, "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
-            "corrective_states": states - demo_states, "final_loss": fit.final_loss, "dagger": history,
+            "corrective_states": states - demo_states, "final_loss": fit.final_loss,
+            "loss_shares": fit.loss_shares if pixels else None, "dagger": history,
             "step0_error": offline, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
             "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
 
@@ -380,6 +381,7 @@ class PixelFit:
     final_loss: float
     steps: int
     states: int
+    loss_shares: dict[str, float] | None = None  # each weighted part's share of the loss over the last tenth of steps
 
 
 def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.ndarray, *, steps: int,
@@ -389,14 +391,16 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
 
     The recipe of chapter 4 (App. D's loss :func:`bcz_lib.policy.bc_loss`, crop and photometric
     augmentation, Adam with a cosine schedule) with a constant task embedding (one task).
-    ``init``: a policy to continue from (DAgger fine-tunes rather than retraining).
+    ``init``: a policy to continue from (DAgger fine-tunes rather than retraining). The fit's
+    ``loss_shares`` say how much of the weighted loss xyz, rotation and gripper each carried
+    over the last tenth of the steps (App. D meant its weights to keep the parts comparable).
     """
     import copy
 
     import torch
 
     from bcz_lib.augment import augment_batch
-    from bcz_lib.policy import Policy, PolicyConfig, bc_loss, normalize_actions
+    from bcz_lib.policy import LOSS_WEIGHTS, Policy, PolicyConfig, bc_loss, normalize_actions
 
     torch.manual_seed(seed)
     model = copy.deepcopy(init) if init is not None else Policy(PolicyConfig(
@@ -411,16 +415,23 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     gen = torch.Generator().manual_seed(seed)
     z = torch.ones(batch, 1)
     loss = torch.zeros(())
-    for _ in tqdm(range(steps), desc="train", leave=False, mininterval=5):
+    weighted = dict.fromkeys(LOSS_WEIGHTS, 0.0)  # summed over the last tenth of the steps
+    for step in tqdm(range(steps), desc="train", leave=False, mininterval=5):
         idx = torch.randint(0, len(imgs), (batch,), generator=gen)
         x = augment_batch(imgs[idx], aug, train=True, generator=gen)
-        loss = bc_loss(model(x, z), targets[idx], valid[idx])["loss"]
+        parts = bc_loss(model(x, z), targets[idx], valid[idx])
+        loss = parts["loss"]
+        if step >= steps - max(1, steps // 10):
+            for k, w in LOSS_WEIGHTS.items():
+                weighted[k] += w * float(parts[k].detach())
         opt.zero_grad()
         loss.backward()
         opt.step()
         sched.step()
     model.eval()
-    return PixelFit(model, float(loss.detach()), steps, len(imgs))
+    total = sum(weighted.values())
+    shares = {k: round(v / total, 4) for k, v in weighted.items()} if total > 0 else None
+    return PixelFit(model, float(loss.detach()), steps, len(imgs), shares)
 
 
 ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task embedding

@@ -781,6 +781,46 @@ print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_check
 # off holds the bottle by its edge.
 
 # %% [markdown]
+# ## Success against demonstrations: BC, DART, DAgger
+#
+# Which part of the recipe buys what? The same check (its seed, its 50 test layouts)
+# with 10, 20 and 40 demonstrations, made three ways: plain demonstrations (behaviour
+# cloning, what App. B trained on), DART demonstrations, and DART plus the six DAgger
+# rounds of the recipe; without perception (the state arm) and with pixels over random
+# layouts. Each point is one `bcz bench learn` run; the bars are Wilson 95% intervals.
+
+# %%
+from bcz_lib.reproduce import CURVE_DEMOS, CURVE_METHODS, curve_result
+from bcz_lib.stats import wilson_interval
+
+curves = {arm: {method: [artifacts.load_result(curve_result(arm, method, n))[arm] for n in CURVE_DEMOS]
+                for method in CURVE_METHODS} for arm in ("state", "random")}
+fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
+for ax, (arm, title) in zip(axes, (("state", "without perception (state arm)"),
+                                   ("random", "pixels, random layouts (random arm)"))):
+    for k, (method, points) in enumerate(curves[arm].items()):
+        rate = np.array([p["success"] for p in points])
+        low, high = np.array([wilson_interval(p["successes"], p["episodes"]) for p in points]).T
+        ax.errorbar(np.array(CURVE_DEMOS) * (1 + 0.03 * (k - 1)), 100 * rate,
+                    yerr=[100 * (rate - low), 100 * (high - rate)], marker="o", capsize=3, label=method)
+    ax.set_xscale("log")
+    ax.set_xticks(CURVE_DEMOS, [str(n) for n in CURVE_DEMOS])
+    ax.set_xlabel("demonstrations")
+    ax.set_title(title)
+axes[1].plot([40], [100 * paper.SIM_SINGLE_TASK["randomised scenes, 40 demos"][0]], "k*", ms=12,
+             label="App. B, behaviour cloning")
+axes[0].set_ylabel("success over 50 layouts, %")
+axes[1].legend(fontsize=8)
+plt.tight_layout()
+plt.show()
+for arm, methods in curves.items():
+    for method, points in methods.items():
+        print(f"{arm:>6} {method:<7}" + "".join(f"{p['successes']:>4}/{p['episodes']} "
+                                                f"({p['demo_states'] + p['corrective_states']:>5} states)"
+                                                for p in points))
+print("regenerate:", artifacts.regenerate_command(f"results/{curve_result('random', 'bc', 10)}.json"))
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (App. D) | this book |

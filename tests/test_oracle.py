@@ -230,6 +230,8 @@ def test_train_pixel_policy_fits_seeded_and_continues_from_init() -> None:
     again = train_pixel_policy(images, trajectories, masks, steps=2, width=4, seed=5)
     assert first.final_loss == again.final_loss and first.states == 8
     assert first.policy.config.render_size == 72 and not first.policy.training
+    assert set(first.loss_shares) == {"xyz", "axis_angle", "gripper"}
+    assert sum(first.loss_shares.values()) == pytest.approx(1.0, abs=1e-3) and first.loss_shares["gripper"] > 0
     longer = train_pixel_policy(images, trajectories, masks, steps=60, width=4, seed=5)
     assert longer.final_loss < first.final_loss
     before = longer.policy.stem.weight.detach().clone()
@@ -247,6 +249,7 @@ def test_bench_learn_saves_a_pixel_arms_policy(tmp_path) -> None:
     loaded = load_policy(tmp_path / "random.safetensors")
     assert loaded.extra["arm"] == "random" and loaded.extra["recipe"]["pixel_steps"] == 2
     assert loaded.config.render_size == 72 and r["episodes"] == 1
+    assert sum(r["loss_shares"].values()) == pytest.approx(1.0, abs=1e-3)
 
 
 def test_the_dagger_driver_sees_every_frame_also_those_the_oracle_drives() -> None:
