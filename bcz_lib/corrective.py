@@ -34,6 +34,7 @@ from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.oracle import Oracle
 from bcz_lib.sim.env import make_env
+from bcz_lib.sim.variation import CAMERA_FOVY
 from bcz_lib.state_policy import state_features
 
 LOST_TILT = 0.3  # radians: a picked object tipped this far over is lost (recording stops)
@@ -72,7 +73,7 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                    driver: Driver | None = None, beta: float = 0.0, noise: float = 0.0,
                    rng: np.random.Generator | None = None, images: bool = False, image_size: int = IMAGE_SIZE,
                    trajectory_length: int = TRAJECTORY_LENGTH, camera=None,  # noqa: ANN001
-                   start: Callable | None = None) -> Recording:
+                   start: Callable | None = None, camera_fovy: float = CAMERA_FOVY) -> Recording:
     """One episode labelled by the oracle at every state (see the module docstring).
 
     ``driver=None`` is a demonstration: the oracle's own action is executed,
@@ -83,10 +84,11 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
     camera frames at ``image_size`` (for a pixel policy) as well as the state
     features. ``start(env)``, if given, moves the arm after the reset and before the first
     recorded state (the fixed arm's jittered start, :func:`bcz_lib.single_task.jitter_start`).
+    ``camera_fovy``: the head camera's field of view (:func:`bcz_lib.sim.env.make_env`).
     """
     rng = np.random.default_rng(seed) if rng is None else rng
     env = make_env(task, distractors=distractors, robot=robot, seed=seed, render_images=images,
-                   image_size=image_size, camera=camera)
+                   image_size=image_size, camera=camera, camera_fovy=camera_fovy)
     try:
         obs, _ = env.reset(seed=seed)
         if start is not None:

@@ -380,7 +380,7 @@ def count_parameters(model: nn.Module) -> int:
 
 # --------------------------------------------------------------------------- 4. the loss
 def bc_loss(outputs: dict[str, torch.Tensor], targets: torch.Tensor,
-            mask: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+            mask: torch.Tensor | None = None, weights: dict[str, float] | None = None) -> dict[str, torch.Tensor]:
     """The behaviour-cloning loss of App. D over the masked open-loop trajectory (chapter 4).
 
     Parameters
@@ -393,6 +393,9 @@ def bc_loss(outputs: dict[str, torch.Tensor], targets: torch.Tensor,
     mask
         ``(B, L')`` bool or 0/1 (``ActionTargets.trajectory_mask``); ``None`` = all valid.
         Masked steps contribute nothing, whatever their targets (even NaN).
+    weights
+        The parts' weights, ``{"xyz": ..., "axis_angle": ..., "gripper": ...}``; ``None`` is
+        App. D's :data:`LOSS_WEIGHTS` (chapter 4's loss-weight A/B passes others).
 
     Returns
     -------
@@ -420,7 +423,8 @@ def bc_loss(outputs: dict[str, torch.Tensor], targets: torch.Tensor,
     }
     count = valid.sum().clamp_min(1)
     parts = {k: torch.where(valid, v, torch.zeros_like(v)).sum() / count for k, v in per_step.items()}
-    total = sum(LOSS_WEIGHTS[k] * v for k, v in parts.items())
+    weights = LOSS_WEIGHTS if weights is None else weights
+    total = sum(weights[k] * v for k, v in parts.items())
     return {"loss": total, **parts}
 
 

@@ -161,6 +161,17 @@ CURVE_METHODS = {  # how the data is made: (what it is, the bench learn flags th
              ("--iterations", "0")),
     "dagger": ("DART demonstrations and 6 DAgger rounds (the book's recipe)", ()),
 }
+RECIPE_AB = {  # issue 20's learner A/Bs: one change each to the recipe's random arm on bench-learn-all's seed; the
+    # arm without the change is bench-learn-all-random-beta-decay (the book's recipe, the same seed)
+    "fovy40": ("the head camera's field of view narrowed from 50 to 40 degrees (1.6 times the pixels on the "
+               "table)", ("--camera-fovy", "40")),
+    "loss-balanced": ("loss weights 100 / 400 / 15 instead of App. D's 100 / 10 / 0.5, so that xyz, rotation and "
+                      "gripper carry comparable shares of the loss (each result reports its fit's loss_shares)",
+                      ("--loss-weights", "100,400,15")),
+    "steps2x": ("twice the training steps (8,000 on the demonstrations, 3,000 per DAgger round): is the arm starved "
+                "of epochs?", ("--pixel-steps", "8000", "--pixel-finetune-steps", "3000")),
+}
+RECIPE_AB_MINUTES = {"fovy40": 40, "loss-balanced": 40, "steps2x": 65}
 CURVE_FROM_CHECK = ("dagger", 40)  # that point of the curve is bench-learn-check's arm: the same command
 ABLATION_DEMOS = (200, 1000)  # the single-task ablation's larger arms with the book's recipe (40: bench-learn-check)
 ABLATION_MINUTES = {200: 50, 1000: 90}
@@ -257,6 +268,9 @@ STAGES: tuple[Stage, ...] = (
                    *CURVE_METHODS[method][1], minutes=CURVE_MINUTES[arm, method])
       for arm in ("state", "random") for method in CURVE_METHODS for n in CURVE_DEMOS
       if (method, n) != CURVE_FROM_CHECK),
+    *(_bench_learn(f"bench-learn-ab-random-{change}", f"issue 20's learner A/B: bench-learn-all-random-beta-decay "
+                   f"with {what}", 271828, "random", *flags, minutes=RECIPE_AB_MINUTES[change])
+      for change, (what, flags) in RECIPE_AB.items()),
     *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
                    f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "
                    "(bench-learn-check)", CHECK_SEED, arm, "--demos", str(n), minutes=ABLATION_MINUTES[n])

@@ -39,7 +39,7 @@ a policy saved by ``bench learn --save`` under another rule.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -48,7 +48,7 @@ from tqdm.auto import tqdm
 from bcz_lib.corrective import LOST_TILT, Recording, oracle_episode
 from bcz_lib.evaluate import executed_action, wilson_interval
 from bcz_lib.modes import IMAGE_SIZE, RENDER_SIZE
-from bcz_lib.sim.variation import N_ROBOTS
+from bcz_lib.sim.variation import CAMERA_FOVY, N_ROBOTS
 from bcz_lib.state_policy import state_features, train_state_policy
 from bcz_lib.temporal_ensemble import TemporalEnsemble
 
@@ -77,6 +77,8 @@ class Recipe:
     heldout: int = 20  # noise-free oracle demonstrations on unseen layouts, for the held-out step-0 error
     robot: int = 0
     distractors: int = 1
+    camera_fovy: float = CAMERA_FOVY  # the head camera's field of view, degrees (narrower: more pixels on the table)
+    loss_weights: tuple[float, float, float] = (100.0, 10.0, 0.5)  # pixel policy: xyz, axis-angle, gripper (App. D)
 
 
 def layout_seeds(seed: int, n: int) -> list[int]:
@@ -135,7 +137,7 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
     for i, s in enumerate(tqdm(seeds, desc="evaluate", disable=not progress, leave=False)):
         robot = episode_robot(recipe, every_robot, i)
         env = make_env(task, distractors=recipe.distractors, robot=robot, seed=s, render_images=images,
-                       image_size=RENDER_SIZE, camera=camera)
+                       image_size=RENDER_SIZE, camera=camera, camera_fovy=recipe.camera_fovy)
         try:
             act = actor()
             obs, _ = env.reset(seed=s)
@@ -218,7 +220,8 @@ def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: 
     if split_arm(arm)[0] == "state":
         return train_state_policy(*data, steps=recipe.steps, seed=seed)
     steps = recipe.pixel_steps if init is None else recipe.pixel_finetune_steps
-    return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init)
+    weights = dict(zip(("xyz", "axis_angle", "gripper"), recipe.loss_weights))
+    return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init, loss_weights=weights)
 
 
 def actor_for(arm: str, policy, ensemble: int = 1):  # noqa: ANN001, ANN201
@@ -264,8 +267,8 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         # Fixed scene: every episode starts from a jittered arm, in training as in evaluation (episodes
         # that all began at the exact home pose taught nothing about the starts evaluation draws).
         start = (lambda env: jitter_start(env, rng)) if fixed else None
-        kw = dict(distractors=recipe.distractors, rng=rng, images=pixels,
-                  image_size=RENDER_SIZE, trajectory_length=length, camera=camera, start=start)
+        kw = dict(distractors=recipe.distractors, rng=rng, images=pixels, image_size=RENDER_SIZE,
+                  trajectory_length=length, camera=camera, start=start, camera_fovy=recipe.camera_fovy)
 
         def robot(i: int) -> int:
             return episode_robot(recipe, every_robot, i)
@@ -348,6 +351,7 @@ def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), 
 
     The same checkpoint under another execution rule: ``seed`` must be the one it trained with
     (the fixed arm's layout depends on it); the checkpoint's own recipe and seed are returned beside.
+    The camera is framed as it was in training (the checkpoint recipe's ``camera_fovy``).
     """
     from bcz_lib.policy import load_policy
     from bcz_lib.sim.render import Camera
@@ -358,6 +362,8 @@ def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), 
     if loaded.extra.get("seed") not in (None, seed):
         raise ValueError(f"{folder}/{arm}.safetensors trained with --seed {loaded.extra['seed']}, not {seed}; "
                          f"pass --seed {loaded.extra['seed']}")
+    trained = loaded.extra.get("recipe") or {}
+    recipe = replace(recipe, camera_fovy=float(trained.get("camera_fovy", CAMERA_FOVY)))
     camera = Camera()
     t0 = time.perf_counter()
     try:
@@ -386,14 +392,15 @@ class PixelFit:
 
 def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.ndarray, *, steps: int,
                        width: int = 16, image_size: int = IMAGE_SIZE, batch: int = 32, lr: float = 1e-3, seed: int = 0,
-                       init: object | None = None) -> PixelFit:
+                       init: object | None = None, loss_weights: dict[str, float] | None = None) -> PixelFit:
     """Fit the book's FiLM ResNet-18 (chapter 4) to one task's images and 10-step oracle labels.
 
     The recipe of chapter 4 (App. D's loss :func:`bcz_lib.policy.bc_loss`, crop and photometric
     augmentation, Adam with a cosine schedule) with a constant task embedding (one task).
     ``init``: a policy to continue from (DAgger fine-tunes rather than retraining). The fit's
     ``loss_shares`` say how much of the weighted loss xyz, rotation and gripper each carried
-    over the last tenth of the steps (App. D meant its weights to keep the parts comparable).
+    over the last tenth of the steps (App. D meant its weights to keep the parts comparable);
+    ``loss_weights`` replaces App. D's weights (:data:`bcz_lib.policy.LOSS_WEIGHTS`).
     """
     import copy
 
@@ -415,14 +422,15 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     gen = torch.Generator().manual_seed(seed)
     z = torch.ones(batch, 1)
     loss = torch.zeros(())
+    weights = LOSS_WEIGHTS if loss_weights is None else loss_weights
     weighted = dict.fromkeys(LOSS_WEIGHTS, 0.0)  # summed over the last tenth of the steps
     for step in tqdm(range(steps), desc="train", leave=False, mininterval=5):
         idx = torch.randint(0, len(imgs), (batch,), generator=gen)
         x = augment_batch(imgs[idx], aug, train=True, generator=gen)
-        parts = bc_loss(model(x, z), targets[idx], valid[idx])
+        parts = bc_loss(model(x, z), targets[idx], valid[idx], weights)
         loss = parts["loss"]
         if step >= steps - max(1, steps // 10):
-            for k, w in LOSS_WEIGHTS.items():
+            for k, w in weights.items():
                 weighted[k] += w * float(parts[k].detach())
         opt.zero_grad()
         loss.backward()

@@ -133,3 +133,22 @@ def test_bench_cli_json(capsys):
     assert main(["bench", "stability", "--json", "--steps", "30", "--episode-steps", "15"]) == 0
     res = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert res["nan"] == 0 and res["unstable"] == 0 and res["steps"] == 30
+
+
+def test_a_narrower_head_camera_puts_more_pixels_on_the_table() -> None:
+    from bcz_lib.camera_projection import project_points
+    from bcz_lib.sim.variation import SPAWN_X, SPAWN_Y
+
+    corners = np.array([[x, y, 0.0] for x in SPAWN_X for y in SPAWN_Y])
+    spans, images = {}, {}
+    for fovy in (50.0, 40.0):
+        env = make_env("place the bottle in the ceramic bowl", distractors=1, robot=3, seed=5, image_size=72,
+                       camera_fovy=fovy)
+        obs, _ = env.reset(seed=5)
+        uv = project_points(env.model, env.data, corners, 72).uv
+        spans[fovy], images[fovy] = np.ptp(uv, axis=0), obs["image"]
+        env.close()
+    np.testing.assert_allclose(spans[40.0] / spans[50.0], np.tan(np.radians(25)) / np.tan(np.radians(20)), rtol=0.1)
+    assert not np.array_equal(images[40.0], images[50.0])
+    with pytest.raises(ValueError, match="camera_fovy must be in 10..90 degrees"):
+        make_env("place the bottle in the ceramic bowl", camera_fovy=120)

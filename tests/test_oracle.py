@@ -175,6 +175,10 @@ def test_bench_learn_workers_give_the_result_of_a_run_in_turn(capsys) -> None:
         main(tiny + ["--workers", "0"])
     with pytest.raises(SystemExit, match="--noise must be >= 0"):
         main(tiny + ["--noise", "-0.01"])
+    with pytest.raises(SystemExit, match="--loss-weights takes three weights >= 0, xyz,rot,grip"):
+        main(tiny + ["--loss-weights", "100,10"])
+    with pytest.raises(SystemExit, match="--camera-fovy must be in 10..90 degrees, got 5"):
+        main(tiny + ["--camera-fovy", "5"])
 
 
 def test_bench_learn_noise_zero_gives_plain_demonstrations(capsys) -> None:
@@ -232,6 +236,13 @@ def test_train_pixel_policy_fits_seeded_and_continues_from_init() -> None:
     assert first.policy.config.render_size == 72 and not first.policy.training
     assert set(first.loss_shares) == {"xyz", "axis_angle", "gripper"}
     assert sum(first.loss_shares.values()) == pytest.approx(1.0, abs=1e-3) and first.loss_shares["gripper"] > 0
+    grip_only = train_pixel_policy(images, trajectories, masks, steps=2, width=4, seed=5,
+                                   loss_weights={"xyz": 0.0, "axis_angle": 0.0, "gripper": 1.0})
+    assert grip_only.loss_shares == {"xyz": 0.0, "axis_angle": 0.0, "gripper": 1.0}
+    from bcz_lib.policy import LOSS_WEIGHTS
+    from bcz_lib.single_task import Recipe
+
+    assert Recipe().loss_weights == tuple(LOSS_WEIGHTS.values())  # the recipe's default is App. D's
     longer = train_pixel_policy(images, trajectories, masks, steps=60, width=4, seed=5)
     assert longer.final_loss < first.final_loss
     before = longer.policy.stem.weight.detach().clone()

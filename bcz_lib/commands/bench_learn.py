@@ -45,6 +45,12 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
                    help="oracle demonstrations on unseen layouts for the held-out step-0 error")
     p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
     p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
+    p.add_argument("--camera-fovy", type=float, default=r.camera_fovy,
+                   help=f"the head camera's field of view, degrees (default {r.camera_fovy:g}; narrower puts more "
+                        "pixels on the table, in training and evaluation alike)")
+    p.add_argument("--loss-weights", default=",".join(f"{w:g}" for w in r.loss_weights), metavar="XYZ,ROT,GRIP",
+                   help="pixel policy: the loss weights of xyz, axis-angle and gripper (default App. D's "
+                        f"{','.join(f'{w:g}' for w in r.loss_weights)})")
     p.add_argument("--threads", type=int, default=None, help="torch intra-op threads (default: 2)")
     p.add_argument("--workers", type=int, default=1,
                    help="arms run side by side in this many processes, one torch thread each (default 1: in turn)")
@@ -89,10 +95,19 @@ def learn_main(args: argparse.Namespace) -> dict:
         raise SystemExit(f"bcz bench learn: --workers must be >= 1, got {args.workers}")
     if args.noise < 0:
         raise SystemExit(f"bcz bench learn: --noise must be >= 0 metres, got {args.noise}")
+    try:
+        weights = tuple(float(w) for w in args.loss_weights.split(","))
+    except ValueError:
+        weights = ()
+    if len(weights) != 3 or min(weights) < 0 or max(weights) <= 0:
+        raise SystemExit(f"bcz bench learn: --loss-weights takes three weights >= 0, xyz,rot,grip (App. D's: "
+                         f"100,10,0.5), got {args.loss_weights!r}")
+    if not 10 <= args.camera_fovy <= 90:
+        raise SystemExit(f"bcz bench learn: --camera-fovy must be in 10..90 degrees, got {args.camera_fovy:g}")
     recipe = Recipe(demos=args.demos, noise=args.noise, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                     steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                     episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
-                    heldout=args.heldout)
+                    heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights)
     if args.evaluate:
         return _evaluate_main(args, arms, recipe)
     result = {}

@@ -45,7 +45,7 @@ from bcz_lib.sim.controller import CONTROL_DT, MAX_DAA, MAX_DXYZ, DiffIKControll
 from bcz_lib.sim.objects import ALL_OBJECTS, object_spec
 from bcz_lib.sim.render import Camera
 from bcz_lib.sim.scene import TABLE_HEIGHT, TIMESTEP, Scene
-from bcz_lib.sim.variation import sample_layout
+from bcz_lib.sim.variation import CAMERA_FOVY, sample_layout
 from bcz_lib.success import detector_for
 from bcz_lib.tasks import Task, distractor_pool, get_task, scene_objects
 from bcz_lib.world_state import WorldState
@@ -94,8 +94,12 @@ class BCZEnv(gym.Env):
 
     def __init__(self, task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
                  image_size: int = IMAGE_SIZE, max_steps: int | None = None, render_mode: str | None = "rgb_array",
-                 render_images: bool = True, camera: Camera | None = None) -> None:
+                 render_images: bool = True, camera: Camera | None = None, camera_fovy: float = CAMERA_FOVY) -> None:
         self.task = _resolve_task(task)
+        if not 10.0 <= float(camera_fovy) <= 90.0:
+            raise ValueError(f"camera_fovy must be in 10..90 degrees (the book's head camera has {CAMERA_FOVY:g}), "
+                             f"got {camera_fovy}")
+        self.camera_fovy = float(camera_fovy)
         self.render_images = bool(render_images)
         if not 16 <= int(image_size) <= 480:
             raise ValueError(f"image_size must be in 16..480 (the book uses 64-128), got {image_size}")
@@ -171,7 +175,7 @@ class BCZEnv(gym.Env):
 
     def _build_scene(self, objects: tuple[str, ...]) -> Scene:
         """The compiled scene of one episode's ``objects`` (cached; chapter 6's hand env builds another)."""
-        return _scene.build_scene(objects, self.robot)
+        return _scene.build_scene(objects, self.robot, self.camera_fovy)
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, bool, dict]:
         if self.data is None:
@@ -241,7 +245,7 @@ class BCZEnv(gym.Env):
 
 def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int | None = None,
              image_size: int = IMAGE_SIZE, max_steps: int | None = None, render_images: bool = True,
-             camera: Camera | None = None) -> BCZEnv:
+             camera: Camera | None = None, camera_fovy: float = CAMERA_FOVY) -> BCZEnv:
     """The environment of ``task`` (a sentence of the paper or a :class:`~bcz_lib.tasks.Task`; chapter 1).
 
     ``distractors``: 1, ``"4-5"`` or an int 0-5 (the paper's 1 vs 4-5 setting).
@@ -253,6 +257,8 @@ def make_env(task: Any, *, distractors: int | str = 1, robot: int = 0, seed: int
     for scripted experts measured without a policy, about 3x faster.
     ``camera``: a :class:`~bcz_lib.sim.render.Camera` to render with instead of a
     new one (its GL context costs ~0.2 s to create); the env does not close it.
+    ``camera_fovy``: the head camera's field of view, degrees (default the nominal 50;
+    narrower frames the workspace tighter, every robot variant scaled alike).
     """
     return BCZEnv(task, distractors=distractors, robot=robot, seed=seed, image_size=image_size,
-                  max_steps=max_steps, render_images=render_images, camera=camera)
+                  max_steps=max_steps, render_images=render_images, camera=camera, camera_fovy=camera_fovy)

@@ -38,14 +38,14 @@ import importlib.util
 import math
 import os
 from collections import OrderedDict
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import mujoco
 import numpy as np
 
 from bcz_lib.sim.objects import ALL_OBJECTS, object_spec
-from bcz_lib.sim.variation import RobotVariant, robot_variant
+from bcz_lib.sim.variation import CAMERA_FOVY, RobotVariant, robot_variant
 
 TIMESTEP = 0.002  # seconds of physics per mj_step
 TABLE_HEIGHT = 0.0  # the table top is the plane z = 0; the robot base stands on it
@@ -264,12 +264,14 @@ _CACHE: "OrderedDict[tuple, Scene]" = OrderedDict()
 CACHE_SIZE = 32
 
 
-def build_scene(objects: Sequence[str], robot: int = 0) -> Scene:
+def build_scene(objects: Sequence[str], robot: int = 0, camera_fovy: float = CAMERA_FOVY) -> Scene:
     """The compiled scene with ``objects`` on the table for robot variant ``robot``.
 
-    Cached (LRU, :data:`CACHE_SIZE` entries) by ``(objects, robot)``: a model is
-    compiled once and shared by every environment that uses it. Do not mutate
-    the returned model.
+    ``camera_fovy``: the nominal head camera's vertical field of view, degrees; each
+    variant's own field of view is scaled by ``camera_fovy / CAMERA_FOVY`` (a narrower
+    one puts more pixels on the workspace). Cached (LRU, :data:`CACHE_SIZE` entries) by
+    ``(objects, robot, camera_fovy)``: a model is compiled once and shared by every
+    environment that uses it. Do not mutate the returned model.
     """
     objs = tuple(objects)
     for n in objs:
@@ -277,11 +279,14 @@ def build_scene(objects: Sequence[str], robot: int = 0) -> Scene:
             raise KeyError(f"unknown object {n!r}; known objects: {', '.join(ALL_OBJECTS)}")
     if len(set(objs)) != len(objs):
         raise ValueError(f"duplicate objects in {objs}")
-    key = (objs, int(robot))
+    key = (objs, int(robot), float(camera_fovy))
     if key in _CACHE:
         _CACHE.move_to_end(key)
         return _CACHE[key]
-    scene = _build(objs, robot_variant(robot))
+    variant = robot_variant(robot)
+    if camera_fovy != CAMERA_FOVY:
+        variant = replace(variant, camera_fovy=variant.camera_fovy * float(camera_fovy) / CAMERA_FOVY)
+    scene = _build(objs, variant)
     _CACHE[key] = scene
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
