@@ -37,6 +37,14 @@ from bcz_lib.labels import GRIPPER_THRESHOLD, JOINT_THRESHOLD, TRAJECTORY_LENGTH
 from bcz_lib.sim.controller import clip_action
 
 SUPERVISOR = "ada"  # the operator whose style the oracle labels in
+RESUMABLE_SKILLS = ("pick-place", "grasp", "stack")  # skills whose expert can resume from a state (PickPlaceExpert)
+
+
+def resumable(task) -> bool:  # noqa: ANN001 - a Task or a sentence
+    """Whether the oracle can label ``task``: its expert can re-enter its plan from a state alone."""
+    from bcz_lib.tasks import get_task
+
+    return get_task(task).skill in RESUMABLE_SKILLS
 MAX_HORIZON = 40  # control steps the adaptive search looks ahead before it gives up (nothing moves)
 
 
@@ -87,9 +95,14 @@ class Oracle:
     """
 
     def __init__(self, env, operator: str = SUPERVISOR, max_horizon: int = MAX_HORIZON) -> None:  # noqa: ANN001
+        if not resumable(env.task):
+            raise NotImplementedError(
+                f"the oracle cannot label {env.task.sentence!r} yet: its {env.task.skill} expert cannot resume "
+                f"from a state (only the {', '.join(RESUMABLE_SKILLS)} experts can)")
         self.operator = operator
         self.max_horizon = int(max_horizon)
         self.expert = expert_for(env.task, operator, 0)
+        self.resumed = None  # the expert as resumed from the last labelled state (its phase says what it plans)
         self._shadow = None
         self.reset(env)
 
@@ -139,6 +152,7 @@ class Oracle:
         _sync(self._shadow, env)
         expert = copy.copy(self.expert)
         expert.resume(self._shadow)
+        self.resumed = copy.copy(expert)
         traj = np.zeros((length, 7), np.float32)
         mask = np.zeros(length, bool)
         for k in range(length):
@@ -154,4 +168,48 @@ class Oracle:
         return traj[0].copy() if mask[0] else None
 
 
-__all__ = ["Oracle", "SUPERVISOR", "compose"]
+class OraclePlanner:
+    """The oracle as the supervisor's expert (chapter 5): it plans, and drives, App. C's label of the current state.
+
+    Built like a scripted expert, ``OraclePlanner(task, operator, seed)`` (the ``expert_factory``
+    of :class:`bcz_lib.supervisor.Supervisor`): :meth:`reset` after the env's reset, then
+    :meth:`act` every step. The policy predicts App. C labels, so a gate that compares its
+    action with this plan compares like with like (the recording expert's raw 10 Hz command
+    is not a label). ``phase`` is that of the expert resumed from the current state: a
+    sub-goal reached shows as a change of phase.
+    """
+
+    def __init__(self, task, operator: str = SUPERVISOR, seed: int = 0) -> None:  # noqa: ANN001
+        from bcz_lib.tasks import get_task
+
+        self.task = get_task(task)
+        if not resumable(self.task):
+            raise NotImplementedError(f"the oracle cannot plan {self.task.sentence!r} yet: its {self.task.skill} "
+                                      f"expert cannot resume from a state (only {', '.join(RESUMABLE_SKILLS)})")
+        self.operator = operator
+        self.seed = int(seed)
+        self.oracle: Oracle | None = None
+
+    def reset(self, env) -> None:  # noqa: ANN001
+        """Plan from ``env``'s current state on (a new episode, or a take-over mid-episode)."""
+        if self.oracle is None:
+            self.oracle = Oracle(env, self.operator)
+        else:
+            self.oracle.reset(env)
+
+    def act(self, env) -> np.ndarray:  # noqa: ANN001
+        """The label of the current state (a still, open hand once the task is done)."""
+        label = self.oracle.label(env)
+        return np.zeros(7, np.float32) if label is None else label
+
+    @property
+    def phase(self) -> str:
+        """The resumed expert's phase at the last planned state."""
+        return str(getattr(self.oracle.resumed, "phase", "")) if self.oracle is not None else ""
+
+    @property
+    def grasp_phase(self) -> str | None:
+        return getattr(self.oracle.resumed, "grasp_phase", None) if self.oracle is not None else None
+
+
+__all__ = ["Oracle", "OraclePlanner", "RESUMABLE_SKILLS", "SUPERVISOR", "compose", "resumable"]

@@ -190,6 +190,17 @@ def curve_result(arm: str, method: str, demos: int) -> str:
 
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
+GATE_AUDIT = "data/results/ch5_gate_audit.json"
+
+
+def _gate_tasks() -> list[str]:
+    """The 8-task subset's tasks the oracle can label (its pick tasks; chapter 5's gate audit)."""
+    from bcz_lib.oracle import resumable
+    from bcz_lib.tasks import train_tasks
+
+    return [t.sentence for t in train_tasks("21-task") if t.eight_task and resumable(t)]
+
+
 CHECK_SEED = 2094320647  # picked by a helper from the SHA-256 of a phrase of its own, after the recipe was fixed
 SAVED_RUN = "runs/bench-learn-random-saved"
 SAVED_STEP0 = "data/results/ch4_bench_learn_random_saved_step0.json"
@@ -271,6 +282,12 @@ STAGES: tuple[Stage, ...] = (
     *(_bench_learn(f"bench-learn-ab-random-{change}", f"issue 20's learner A/B: bench-learn-all-random-beta-decay "
                    f"with {what}", 271828, "random", *flags, minutes=RECIPE_AB_MINUTES[change])
       for change, (what, flags) in RECIPE_AB.items()),
+    Stage("bench-gate", "issue 21's gate audit: every gating rule replayed over the same shadow episodes (the noisy "
+          "oracle, the operators, and chapter 4's best one-hot policy driving) on the 8-task subset's pick tasks: "
+          "false alarms and misses (chapter 5)", (GATE_AUDIT,),
+          lambda: [("bench", "gate", "--tasks", *_gate_tasks(), "--episodes", "10", "--checkpoint",
+                    attempt8_checkpoint("onehot"), "--out", GATE_AUDIT)],
+          inputs=(attempt8_checkpoint("onehot"),), minutes=12),
     *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
                    f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "
                    "(bench-learn-check)", CHECK_SEED, arm, "--demos", str(n), minutes=ABLATION_MINUTES[n])

@@ -154,6 +154,29 @@ class Supervisor:
             return intervention_reason(self.recent, self.rule)
         return (imminent_failure(self.recent[-1]) or "gate") if self.gate(list(self.recent)) else None
 
+    def _judge(self, action: np.ndarray, plan: np.ndarray, sensed: dict[str, Any]) -> str | None:
+        """Add this step's :class:`Situation` to the recent ones; why to take over now, or ``None``."""
+        self.recent.append(self.situation(action, plan, sensed))
+        del self.recent[:-HISTORY]
+        return self._reason()
+
+    def watch(self, env: Any, action: np.ndarray) -> str | None:
+        """Judge one step the policy drives *without* taking over (the gate audit's shadow mode).
+
+        Why the rule would take over now (each such moment is also kept in :attr:`takeovers`,
+        0 steps long), or ``None``. The policy keeps driving either way, so a gate can be
+        measured on whole episodes: does it fire on a driver that does not fail (a false
+        alarm), and before the end of one that does (:mod:`bcz_lib.gate_audit`)?
+        """
+        sensed = self._sense(env)
+        plan = np.asarray(self.expert.act(env), np.float32)
+        self.t += 1
+        reason = self._judge(np.asarray(action, np.float32).reshape(7), plan, sensed)
+        if reason is not None:
+            self.takeovers.append(Takeover(self.t - 1, reason, 0))
+            self.recent = []
+        return reason
+
     def step(self, env: Any, obs: dict, policy: Callable[[dict], np.ndarray]) -> tuple[np.ndarray, bool]:
         """This step's action and whether it is an intervention (the clutch held).
 
@@ -173,9 +196,7 @@ class Supervisor:
                 return plan, True
             self.intervening, self.recent = False, []
         action = np.asarray(policy(obs), np.float32).reshape(7)
-        self.recent.append(self.situation(action, plan, sensed))
-        del self.recent[:-HISTORY]
-        reason = self._reason()
+        reason = self._judge(action, plan, sensed)
         if reason is None:
             return action, False
         self.takeovers.append(Takeover(self.t - 1, reason, 1))

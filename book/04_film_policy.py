@@ -821,6 +821,40 @@ for arm, methods in curves.items():
 print("regenerate:", artifacts.regenerate_command(f"results/{curve_result('random', 'bc', 10)}.json"))
 
 # %% [markdown]
+# ## What each change bought
+#
+# Every row is one controlled change: the same arm, seed, demonstrations budget and test
+# layouts, with and without the change (the other rows of this chapter, gathered). The
+# p-value is a two-sided two-proportion test; with 50 episodes per arm a difference of less
+# than about 10 episodes is within the noise.
+
+# %%
+from bcz_lib.stats import two_proportion_p_value
+
+changes = [  # (change, arm, (result without, arm key), (result with, arm key))
+    ("DART noise in the 40 demonstrations", "state", curve_result("state", "bc", 40), curve_result("state", "dart", 40)),
+    ("six DAgger rounds after them", "state", curve_result("state", "dart", 40), curve_result("state", "dagger", 40)),
+    ("DART noise in the 40 demonstrations", "random", curve_result("random", "bc", 40),
+     curve_result("random", "dart", 40)),
+    ("six DAgger rounds after them (step 0)", "random", "ch4_bench_learn_random_demos_only", "ch4_bench_learn_random"),
+    ("six DAgger rounds after them", "random", curve_result("random", "dart", 40), curve_result("random", "dagger", 40)),
+    ("40 DAgger episodes per round, not 20 (step 0)", "random", "ch4_bench_learn_random",
+     "ch4_bench_learn_random_dagger40"),
+    ("temporal ensemble of 10, the same checkpoint", "random", "ch4_bench_learn_random_saved_step0",
+     "ch4_bench_learn_random_saved_ensembled"),
+    ("temporal ensemble of 10", "fixed", "ch4_bench_learn_all_fixed_step0", "ch4_bench_learn_all"),
+    ("beta halved every DAgger round", "fixed", "ch4_bench_learn_all", "ch4_bench_learn_all_fixed_beta_decay"),
+    ("beta halved every DAgger round", "random", "ch4_bench_learn_all", "ch4_bench_learn_all_random_beta_decay"),
+]
+print(f"{'change':<48} {'arm':>6} {'seed':>10} {'without':>17} {'with':>17} {'p':>6}")
+for change, arm, without, with_ in changes:
+    a, b = artifacts.load_result(without)[arm], artifacts.load_result(with_)[arm]
+    assert a["seed"] == b["seed"] and a["episodes"] == b["episodes"]
+    cells = [f"{r['successes']:2d}/{r['episodes']} [{r['wilson_low']:.0%}-{r['wilson_high']:.0%}]" for r in (a, b)]
+    p = two_proportion_p_value(a["successes"], a["episodes"], b["successes"], b["episodes"])
+    print(f"{change:<48} {arm:>6} {a['seed']:>10} {cells[0]:>17} {cells[1]:>17} {p:6.3f}")
+
+# %% [markdown]
 # ## Paper vs ours
 #
 # | | paper (App. D) | this book |

@@ -77,7 +77,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("catalog", "catalog_search", "pool", "collect", "human_videos"),
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
-    ("rollout_recording", "evaluate", "gate", "supervisor", "live_metric", "aggregate", "shared_autonomy", "dagger",
+    ("rollout_recording", "evaluate", "gate", "supervisor", "gate_audit", "live_metric", "aggregate", "shared_autonomy", "dagger",
      "video_encoder", "video_training", "video_embeddings", "video_diagnosis", "view", "single_task", "recipes", "reproduce_dagger",
      "reproduce_video", "reproduce", "artifacts",
      "episode_pictures", "browse"),

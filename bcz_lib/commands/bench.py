@@ -48,6 +48,12 @@ yours there):
   runs the arms side by side, one process and one torch thread each; a result
   is the same whether its arm ran alone or beside the others.
 
+* ``bcz bench gate --checkpoint CKPT`` -- every gating rule of
+  :mod:`bcz_lib.gate_audit` replayed over the same shadow episodes: its
+  false-alarm rate on drivers that do not fail (the noisy oracle, the
+  operators; goal <= 2 %) and its miss rate on the policy's failures (chapter 5,
+  :mod:`bcz_lib.commands.bench_gate`).
+
 Torch benchmarks run on ``--threads`` intra-op threads (default
 ``$BCZ_TORCH_THREADS``, else 2; :func:`bcz_lib.policy.set_threads`).
 """
@@ -64,6 +70,7 @@ from typing import Callable
 import numpy as np
 
 from bcz_lib import runs
+from bcz_lib.commands.bench_gate import gate_arguments, gate_main
 from bcz_lib.commands.bench_learn import learn_arguments, learn_main
 from bcz_lib.modes import IMAGE_SIZE
 
@@ -497,6 +504,7 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "loader": (_loader_args, _loader_main, "training-set loader: samples/s and train steps fed by it vs synthetic (ch 3)"),
     "oracle": (_oracle_args, _oracle_main, "the oracle executed one App. C label at a time: success per task (ch 3)"),
     "learn": (learn_arguments, learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
+    "gate": (gate_arguments, gate_main, "a gating rule's false alarms on good drivers and misses on a policy (ch 5)"),
 }
 
 

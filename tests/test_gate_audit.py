@@ -1,0 +1,63 @@
+"""The gate audit of chapter 5: shadow episodes, rules replayed over them, false alarms and misses."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from bcz_lib.gate import GatingRule, Situation  # noqa: E402
+from bcz_lib.gate_audit import ShadowEpisode, rule_report, shadow_episode, shadow_fires  # noqa: E402
+
+TASK = "place the bottle in the ceramic bowl"
+
+
+def _step(moved: float) -> Situation:  # the plan moves 1 cm along x; the policy the same way
+    return Situation(policy_move=np.array([0.01, 0, 0]), expert_move=np.array([0.01, 0, 0]), moved=moved)
+
+
+def test_shadow_fires_restart_judging_after_each_fire() -> None:
+    stalled = [_step(0.0)] * 9
+    rule = GatingRule(patience=4)
+    assert shadow_fires(stalled, rule) == [(3, "stalled"), (7, "stalled")]
+    assert shadow_fires([_step(0.01)] * 9, rule) == []
+    assert shadow_fires(stalled[:3] + [_step(0.01)] + stalled[:3], rule) == []  # never 4 wrong steps in a row
+
+
+def test_rule_report_counts_false_alarms_on_good_drivers_and_misses_on_failures() -> None:
+    quiet, noisy = [_step(0.01)] * 6, [_step(0.0)] * 6
+    episodes = [ShadowEpisode(TASK, 0, "oracle", True, 6, {"oracle": quiet}),
+                ShadowEpisode(TASK, 1, "oracle", True, 6, {"oracle": noisy}),
+                ShadowEpisode(TASK, 2, "oracle", False, 6, {"oracle": noisy}),  # a failure: not a false alarm
+                ShadowEpisode(TASK, 3, "policy", False, 6, {"oracle": quiet}),  # missed
+                ShadowEpisode(TASK, 4, "policy", False, 6, {"oracle": noisy}),  # caught at step 3
+                ShadowEpisode(TASK, 5, "policy", True, 6, {"oracle": noisy})]
+    report = rule_report(episodes, {"r": ("oracle", GatingRule(patience=4))})["r"]
+    assert report["oracle"]["false_alarm"]["count"] == 1 and report["oracle"]["false_alarm"]["of"] == 2
+    assert report["policy"]["miss"]["count"] == 1 and report["policy"]["miss"]["of"] == 2
+    assert report["policy"]["fired_in_successes"]["count"] == 1
+    assert report["policy"]["first_fire_step_in_failures"] == 3.0
+    assert report["oracle"]["reasons"] == {"stalled": 2} and "operator" not in report
+
+
+def test_an_oracle_judged_gate_is_quiet_on_the_oracle_and_the_raw_command_gate_is_not() -> None:
+    ep = shadow_episode(TASK, 11, "oracle", noise=0.0)
+    assert ep.success and len(ep.streams["oracle"]) == len(ep.streams["expert"]) == ep.steps
+    assert shadow_fires(ep.streams["oracle"], GatingRule()) == []  # judged against its own labels: nothing to fault
+    s = ep.streams["oracle"][5]
+    np.testing.assert_allclose(s.policy_move, s.expert_move, atol=1e-6)  # the driver executed the plan exactly
+
+
+def test_the_audit_refuses_tasks_the_oracle_cannot_label(capsys) -> None:
+    from bcz_lib.commands import main
+    from bcz_lib.oracle import OraclePlanner
+
+    with pytest.raises(NotImplementedError, match="cannot plan 'knock the bottle over' yet: its knock-over expert"):
+        OraclePlanner("knock the bottle over")
+    with pytest.raises(SystemExit, match="the oracle cannot label 'knock the bottle over' \\(knock-over\\)"):
+        main(["bench", "gate", "--tasks", "knock the bottle over"])
+    with pytest.raises(SystemExit, match="checkpoint runs/none/policy.safetensors does not exist"):
+        main(["bench", "gate", "--episodes", "1", "--checkpoint", "runs/none/policy.safetensors"])
