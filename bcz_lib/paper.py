@@ -82,6 +82,11 @@ ABLATION_1TASK: dict[str, Rate] = {
     "single-task, 1000 demos": (0.05, 0.028),
     "multi-task, one-hot, N = 1": (0.03, 0.023),  # "no adaptive state-diff"
 }
+#: table:ablation-results, right: equal data, 100 % expert demonstrations vs 50 % expert + 50 % HG-DAgger.
+ABLATION_HGDAGGER: dict[tuple[str, str], Rate] = {
+    ("1task", "expert"): (0.27, 0.052), ("1task", "hgdagger"): (0.53, 0.058),
+    ("8task", "expert"): (0.23, 0.042), ("8task", "hgdagger"): (0.47, 0.052),
+}
 #: App. B, "Inter-task Variability": single-task BC on the same task in the paper's simulation.
 SIM_SINGLE_TASK: dict[str, Rate] = {
     "fixed scene, 37 demos": (0.972, 0.007),

@@ -74,6 +74,29 @@ print("bcz_lib", bcz_lib.__version__, "| mode:", modes.mode())
 print(modes.sizes())
 
 # %% [markdown]
+# ## Where the reproduction stands
+#
+# Before the details, the book's headline results beside the paper's, read from the result
+# files this book ships in `data/results/` (each row names the chapter that measures it;
+# `bcz info --glance` prints the same table). "Within noise" means ours is below the paper's
+# figure but the paper's figure lies inside our 95% interval. Read it as a map of what works
+# here and what does not yet: App. B's single-task check, learned with corrective labels
+# (chapters 3 and 4), and the 21-task family reach the paper's numbers; behaviour cloning
+# alone, HG-DAgger, the video encoder and zero-shot generalisation do not yet.
+
+# %%
+from IPython.display import Markdown, display
+
+from bcz_lib import glance
+
+at_a_glance = glance.glance_rows()
+display(Markdown(glance.glance_markdown(at_a_glance)))
+verdicts = {r["what"]: r["reproduced"] for r in at_a_glance}  # what the prose above says, checked
+assert all(v == "yes" for w, v in verdicts.items() if w.startswith("App. B") and "alone" not in w)
+assert all(v != "not yet" for w, v in verdicts.items() if w.startswith("21-task family, ") and "video" not in w)
+assert all(v == "not yet" for w, v in verdicts.items() if "alone" in w or w.startswith(("HG-DAgger", "video", "zero")))
+
+# %% [markdown]
 # ## The map of the book
 #
 # | ch | chapter | paper | `bcz_lib` |

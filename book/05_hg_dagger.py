@@ -244,8 +244,7 @@ for r in rows:
 # iterations of 500 fine-tuning steps, then 3,000 steps from scratch per arm, 20 episodes).
 
 # %%
-PAPER = {("1task", "expert"): (0.27, 0.052), ("1task", "hgdagger"): (0.53, 0.058),
-         ("8task", "expert"): (0.23, 0.042), ("8task", "hgdagger"): (0.47, 0.052)}  # table:ablation-results, right
+PAPER = paper.ABLATION_HGDAGGER  # table:ablation-results, right
 print(f"{'dataset':<30}{'ours 1-task':>14}{'paper':>12}{'ours 8-task':>14}{'paper':>12}")
 for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-DAgger")):
     row = []

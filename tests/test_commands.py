@@ -79,6 +79,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
     ("rollout_recording", "evaluate", "gate", "supervisor", "gate_audit", "live_metric", "aggregate", "shared_autonomy", "dagger",
      "video_encoder", "video_training", "video_embeddings", "video_diagnosis", "view", "single_task", "recipes", "reproduce_dagger",
+     "glance",
      "reproduce_video", "reproduce", "artifacts",
      "episode_pictures", "browse"),
     ("commands", "exercises"),  # and the book on top

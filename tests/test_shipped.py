@@ -193,3 +193,27 @@ def test_shipped_video_diagnosis_carries_its_sets_intervals_and_provenance():
         c = s["accuracy"]
         assert c["n"] == doc["videos"][name] > 0 and c["low"] <= c["accuracy"] <= c["high"]
     assert len(doc["per_task"]) == 100 and set(doc["correlation"]) == {"train", "val"}
+
+
+def test_the_readmes_results_at_a_glance_are_drawn_from_the_shipped_results(tmp_path) -> None:
+    from bcz_lib import glance
+    from bcz_lib.runs import repo_root
+
+    assert glance.readme_is_current(repo_root() / "README.md"), (
+        "README.md's results at a glance are stale: run `bcz info --glance --write-readme`")
+    rows = glance.glance_rows()
+    assert len(rows) == len(glance.HEADLINES) and all(0 <= r["ours"] <= 1 and r["trials"] > 0 for r in rows)
+    stale = tmp_path / "README.md"
+    stale.write_text(f"# x\n{glance.README_MARKERS[0]}\n| old |\n{glance.README_MARKERS[1]}\ntail\n")
+    assert not glance.readme_is_current(stale)
+    glance.write_readme(stale)
+    assert glance.readme_is_current(stale) and stale.read_text().endswith("tail\n")
+    with pytest.raises(ValueError, match="no results-at-a-glance block"):
+        glance.readme_block("# a README without the markers")
+
+
+def test_a_verdict_is_yes_at_or_above_the_paper_and_within_noise_inside_our_interval() -> None:
+    from bcz_lib.glance import verdict
+
+    assert verdict(21, 50, 0.42) == "yes" and verdict(20, 50, 0.42) == "within noise"
+    assert verdict(10, 50, 0.42) == "not yet" and verdict(0, 20, 0.05) == "within noise"
