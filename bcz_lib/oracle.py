@@ -14,6 +14,12 @@ supervisor that can label *any* state, the policy's own included:
    :func:`bcz_lib.labels.labels_for_episode` computes on a recorded demo;
 4. keep rolling for the 10-step trajectory the policy also predicts (§5.3).
 
+The pick-family experts resume (:meth:`~bcz_lib.experts.pick_place.PickPlaceExpert.resume`),
+and of the contact experts those of push and knock over
+(:meth:`~bcz_lib.experts.contact_base.ContactExpert.resume`: the episode's plan kept,
+the phase read off the scene); :data:`RESUMABLE_SKILLS` lists them, and the oracle
+refuses any other task with a clear error.
+
 Resuming the expert from the state, rather than carrying the recording
 machine's phase and timers along, is what makes the label a *function of the
 state*: two visits to the same state get the same label, whatever happened
@@ -37,14 +43,20 @@ from bcz_lib.labels import GRIPPER_THRESHOLD, JOINT_THRESHOLD, TRAJECTORY_LENGTH
 from bcz_lib.sim.controller import clip_action
 
 SUPERVISOR = "ada"  # the operator whose style the oracle labels in
-RESUMABLE_SKILLS = ("pick-place", "grasp", "stack")  # skills whose expert can resume from a state (PickPlaceExpert)
 
 
 def resumable(task) -> bool:  # noqa: ANN001 - a Task or a sentence
     """Whether the oracle can label ``task``: its expert can re-enter its plan from a state alone."""
-    from bcz_lib.tasks import get_task
+    return bool(expert_for(task, SUPERVISOR, 0).can_resume)
 
-    return get_task(task).skill in RESUMABLE_SKILLS
+
+def _resumable_skills() -> tuple[str, ...]:
+    from bcz_lib.tasks import all_tasks
+
+    return tuple(sorted({t.skill for t in all_tasks() if resumable(t)}))
+
+
+RESUMABLE_SKILLS = _resumable_skills()  # the skills whose expert can resume: the tasks the oracle labels
 MAX_HORIZON = 40  # control steps the adaptive search looks ahead before it gives up (nothing moves)
 
 

@@ -55,9 +55,9 @@ def test_the_audit_refuses_tasks_the_oracle_cannot_label(capsys) -> None:
     from bcz_lib.commands import main
     from bcz_lib.oracle import OraclePlanner
 
-    with pytest.raises(NotImplementedError, match="cannot plan 'knock the bottle over' yet: its knock-over expert"):
-        OraclePlanner("knock the bottle over")
-    with pytest.raises(SystemExit, match="the oracle cannot label 'knock the bottle over' \\(knock-over\\)"):
-        main(["bench", "gate", "--tasks", "knock the bottle over"])
+    with pytest.raises(NotImplementedError, match="cannot plan 'wipe the white sponge on the table' yet: its wipe expert"):
+        OraclePlanner("wipe the white sponge on the table")
+    with pytest.raises(SystemExit, match="the oracle cannot label 'wipe the white sponge on the table' \\(wipe\\)"):
+        main(["bench", "gate", "--tasks", "wipe the white sponge on the table"])
     with pytest.raises(SystemExit, match="checkpoint runs/none/policy.safetensors does not exist"):
         main(["bench", "gate", "--episodes", "1", "--checkpoint", "runs/none/policy.safetensors"])

@@ -391,3 +391,36 @@ def test_bench_learn_robots_all_runs_the_twelve_variant_arm_beside(capsys) -> No
     assert result["state-all-robots"]["arm"] == "state-all-robots"
     with pytest.raises(SystemExit, match="unknown arm 'pixel'"):
         main(tiny[:4] + ["pixel"] + tiny[5:])
+
+
+@pytest.mark.parametrize("task", ["push the eraser across the table", "knock the bottle over"])
+def test_a_contact_expert_resumes_mid_push_and_the_oracle_solves_its_task(task) -> None:
+    import copy
+
+    from bcz_lib.experts import expert_for
+    from bcz_lib.oracle import Oracle, resumable
+
+    assert resumable(task)
+    env = make_env(task, distractors=1, robot=0, seed=3, render_images=False)
+    env.reset(seed=3)
+    expert = expert_for(task, "ada", 0)
+    expert.reset(env)
+    for _ in range(env.max_steps):  # the recording expert drives until it is pushing
+        env.step(expert.act(env))
+        if expert.phase == "push":
+            break
+    resumed = copy.copy(expert)
+    resumed.resume(env)
+    assert expert.phase == resumed.phase == "push"  # read off the scene, not remembered
+    env.close()
+    env = make_env(task, distractors=1, robot=0, seed=3, render_images=False)
+    env.reset(seed=3)
+    oracle, ok = Oracle(env), False
+    for _ in range(env.max_steps):  # one oracle label per step, closed loop
+        label = oracle.label(env)
+        *_, info = env.step(np.zeros(7) if label is None else label)
+        ok |= info["success"]
+        if ok:
+            break
+    env.close()
+    assert ok

@@ -20,7 +20,7 @@ DEFAULT_TASK = "place the bottle in the ceramic bowl"
 def gate_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``bcz bench gate``."""
     p.add_argument("--tasks", nargs="+", default=[DEFAULT_TASK],
-                   help="task sentences (skills the oracle can label: pick-place, grasp, stack)")
+                   help="task sentences (skills the oracle can label: bcz_lib.oracle.RESUMABLE_SKILLS)")
     p.add_argument("--episodes", type=int, default=20, help="episodes per task and driver")
     p.add_argument("--checkpoint", default=None,
                    help="a policy checkpoint to drive the `policy` episodes (its failures measure the misses); "

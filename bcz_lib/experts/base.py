@@ -46,6 +46,9 @@ def yaw_for_axis(axis: np.ndarray) -> float:
 class Expert:
     """A closed-loop scripted teleoperator for one task."""
 
+    #: whether the expert can ``resume(env)``: re-enter its plan from a state alone (the oracle needs it)
+    can_resume = False
+
     def __init__(self, task: Task, operator: Operator, seed: int = 0) -> None:
         self.task = task
         self.operator = operator

@@ -187,6 +187,26 @@ class ContactExpert(Expert):
     def setup(self, env) -> None:  # noqa: ANN001
         """Per-episode planning after reset (subclasses)."""
 
+    #: whether :meth:`infer_phase` is written for this skill (the oracle labels only skills that can resume)
+    can_resume = False
+
+    def resume(self, env) -> None:  # noqa: ANN001 - a BCZEnv
+        """Re-enter the state machine from the current world state (chapter 3's oracle; App. C).
+
+        The episode's plan, made by :meth:`setup` at the reset (which way to push, where the
+        goal is), is kept, as a teleoperator remembers the task; the phase and its timers
+        are forgotten and the phase is read off the scene (:meth:`infer_phase`), so the same
+        state always gets the same next action.
+        """
+        self.rng = np.random.default_rng(self.seed)
+        self._pause_left = 0
+        self.gripper = CLOSED if self.closure(env) > 0.5 else OPEN
+        self.goto(self.infer_phase(env, env.world_state()))
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """The phase the current state is in (subclasses that can resume)."""
+        raise NotImplementedError(f"{type(self).__name__} cannot resume from a state yet")
+
     def goto(self, phase: str) -> None:
         """Enter ``phase``."""
         self.phase, self.phase_steps = phase, 0

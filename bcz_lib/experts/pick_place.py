@@ -252,6 +252,8 @@ class PickPlaceExpert(Expert):
             return down and inside(obj, target, rim_tolerance=tol)
         return down and state.touching(p.obj, p.target) and on_top_of(obj, target)
 
+    can_resume = True
+
     def resume(self, env) -> None:  # noqa: ANN001 - a BCZEnv
         """Re-enter the state machine from the current world state alone (chapter 3's oracle; App. C).
 

@@ -32,6 +32,7 @@ class PushExpert(ContactExpert):
 
     PUSH_LENGTH = 0.24
     PUSH_SPEED = 0.3  # fraction of the 5 cm/step limit: faster pushes make objects hop
+    RESUMED_BACKOFF = 0.01  # metres: the resumed machine's extra distance behind a small object
 
     def setup(self, env) -> None:  # noqa: ANN001
         state = env.world_state()
@@ -61,13 +62,34 @@ class PushExpert(ContactExpert):
         r = extent_along(obj, d)
         return obj.pos[:2] - d * (r + 0.015 + self.backoff), MIN_GRIP_Z + 0.008
 
-    def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+    can_resume = True
+
+    def _geometry(self, env, state: WorldState) -> tuple:  # noqa: ANN001
+        """(push direction, contact point, pushing height, grip position, hover height) now."""
         obj = state.objects[self.name]
         to_goal = self.goal - obj.pos[:2]
         d = unit(to_goal) if np.linalg.norm(to_goal) > 0.02 else self.direction
         point, z = self.contact_point(obj, d)
-        pos = self.grip_pos(env)
-        hover = float(obj.pos[2] + footprint_z(obj)) + self.operator.approach_height
+        return d, point, z, self.grip_pos(env), float(obj.pos[2] + footprint_z(obj)) + self.operator.approach_height
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """``push`` with the fingers at the contact point and height, ``down`` right above it,
+        ``retreat`` (straight up) when low anywhere else, else ``above``. The recorder backs off 1 cm
+        more after a finger came down on the object; resumed, with no memory of that, it keeps
+        :data:`RESUMED_BACKOFF` from the start."""
+        self.backoff = self.RESUMED_BACKOFF
+        d, point, z, pos, hover = self._geometry(env, state)
+        offset = pos[:2] - point
+        lateral = offset - d * float(offset @ d)
+        if (np.linalg.norm(lateral) < (0.03 if self.inside else 0.015) and abs(pos[2] - z) < 0.015
+                and -0.02 < float(offset @ d) < 0.03):
+            return "push"
+        if np.linalg.norm(offset) < 0.012 and pos[2] > z:
+            return "down"
+        return "retreat" if pos[2] < hover - 0.03 else "above"
+
+    def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        d, point, z, pos, hover = self._geometry(env, state)
         if self.phase == "above":
             goal = np.r_[point, hover]
             if np.linalg.norm(pos[:2] - point) < 0.012 and abs(pos[2] - hover) < 0.03:

@@ -52,7 +52,10 @@ class KnockOverExpert(ContactExpert):
     PUSH_AT = 0.85  # fraction of the object's height where the fingertips push
     BEHIND = 0.02  # gap between the object's face and the fingers' centre line when coming down
 
-    def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+    can_resume = True
+
+    def _geometry(self, env, state: WorldState) -> tuple:  # noqa: ANN001
+        """(pushing height, the point behind the object, grip position, hover height) now."""
         obj = state.objects[self.name]
         d = self.direction
         height = 2 * footprint_z(obj)
@@ -61,8 +64,28 @@ class KnockOverExpert(ContactExpert):
         # finger) slides a squat block such as the eraser (3.2 cm wide, 3.4 cm tall) instead of tipping it
         z = bottom + self.PUSH_AT * height + self.FINGERTIP if obj.tilt < 0.3 else 0.02
         point = obj.pos[:2] - d * (extent_along(obj, d) + self.BEHIND)
-        pos = self.grip_pos(env)
-        hover = float(obj.pos[2] + footprint_z(obj)) + self.operator.approach_height
+        return z, point, self.grip_pos(env), float(obj.pos[2] + footprint_z(obj)) + self.operator.approach_height
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """``push`` with the fingertips at pushing height behind (or against) the object, ``down``
+        right above the point behind it, ``retreat`` (up) when low anywhere else, else ``above``."""
+        z, point, pos, hover = self._geometry(env, state)
+        obj = state.objects[self.name]
+        offset = pos[:2] - point
+        along = float(offset @ self.direction)
+        lateral = offset - self.direction * along
+        if obj.tilt >= 0.3 and np.linalg.norm(pos[:2] - obj.pos[:2]) < 0.12:  # tipping under the fingers: go on
+            return "push"
+        if np.linalg.norm(lateral) < 0.015 and abs(pos[2] - z) < 0.015 and -0.015 < along < 0.1:
+            return "push"
+        if np.linalg.norm(offset) < 0.012 and pos[2] > z:
+            return "down"
+        return "retreat" if pos[2] < hover - 0.03 else "above"
+
+    def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
+        obj = state.objects[self.name]
+        d = self.direction
+        z, point, pos, hover = self._geometry(env, state)
         yaw = math.atan2(d[1], d[0]) + math.pi / 2
         if self.phase == "above":
             if np.linalg.norm(pos[:2] - point) < 0.012 and abs(pos[2] - hover) < 0.03:
