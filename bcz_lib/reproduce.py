@@ -194,7 +194,7 @@ GATE_AUDIT = "data/results/ch5_gate_audit.json"
 
 
 def _gate_tasks() -> list[str]:
-    """The 8-task subset's tasks the oracle can label (all but the drag; chapter 5's gate audit)."""
+    """The 8-task subset's tasks the oracle can label (all eight since drag, push and knock over resume)."""
     from bcz_lib.oracle import resumable
     from bcz_lib.tasks import train_tasks
 
@@ -288,7 +288,7 @@ STAGES: tuple[Stage, ...] = (
           "false alarms and misses (chapter 5)", (GATE_AUDIT,),
           lambda: [("bench", "gate", "--tasks", *_gate_tasks(), "--episodes", "10", "--checkpoint",
                     attempt8_checkpoint("onehot"), "--out", GATE_AUDIT)],
-          inputs=(attempt8_checkpoint("onehot"),), minutes=15),
+          inputs=(attempt8_checkpoint("onehot"),), minutes=18),
     *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
                    f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "
                    "(bench-learn-check)", CHECK_SEED, arm, "--demos", str(n), minutes=ABLATION_MINUTES[n])

@@ -393,8 +393,10 @@ def test_bench_learn_robots_all_runs_the_twelve_variant_arm_beside(capsys) -> No
         main(tiny[:4] + ["pixel"] + tiny[5:])
 
 
-@pytest.mark.parametrize("task", ["push the eraser across the table", "knock the bottle over"])
-def test_a_contact_expert_resumes_mid_push_and_the_oracle_solves_its_task(task) -> None:
+@pytest.mark.parametrize(("task", "phase"), [("push the eraser across the table", "push"),
+                                             ("knock the bottle over", "push"),
+                                             ("drag the pepper across the table", "slide")])
+def test_a_contact_expert_resumes_mid_motion_and_the_oracle_solves_its_task(task, phase) -> None:
     import copy
 
     from bcz_lib.experts import expert_for
@@ -405,13 +407,13 @@ def test_a_contact_expert_resumes_mid_push_and_the_oracle_solves_its_task(task) 
     env.reset(seed=3)
     expert = expert_for(task, "ada", 0)
     expert.reset(env)
-    for _ in range(env.max_steps):  # the recording expert drives until it is pushing
+    for _ in range(env.max_steps):  # the recording expert drives until it is pushing (sliding)
         env.step(expert.act(env))
-        if expert.phase == "push":
+        if expert.phase == phase:
             break
     resumed = copy.copy(expert)
     resumed.resume(env)
-    assert expert.phase == resumed.phase == "push"  # read off the scene, not remembered
+    assert expert.phase == resumed.phase == phase  # read off the scene, not remembered
     env.close()
     env = make_env(task, distractors=1, robot=0, seed=3, render_images=False)
     env.reset(seed=3)

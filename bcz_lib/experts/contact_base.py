@@ -262,6 +262,38 @@ class ContactExpert(Expert):
         return (state.touching(name, "gripper") and self.closure(env) < 0.97
                 and float(np.linalg.norm(point[:2] - self.grip_pos(env)[:2])) < 0.05)
 
+    def _grasp_geometry(self, state: WorldState, name: str,
+                        above_bottom: float | None = None) -> tuple[np.ndarray, float, float, float]:
+        """(grasp point, finger yaw, grip height, the object's top) of the top-down grasp of ``name`` now."""
+        obj = state.objects[name]
+        point, yaw = grasp_pose(obj)
+        point = point.copy()
+        point[:2] += self.grasp_offset
+        grip_z = max(float(point[2]), MIN_GRIP_Z)
+        if above_bottom is not None:  # tools: high enough that the tool's bottom sticks out below the fingers
+            grip_z = max(float(obj.pos[2] - footprint_z(obj)) + above_bottom, MIN_GRIP_Z)
+        return point, yaw, grip_z, float(obj.pos[2] + footprint_z(obj))
+
+    def infer_grasp_phase(self, env, state: WorldState, name: str, *, lift: float,  # noqa: ANN001
+                          above_bottom: float | None = None) -> str:
+        """The sub-phase of :meth:`grasp_step` the scene shows (for :meth:`resume`): ``lift`` when the
+        object is held (to ``lift`` above the table: the recorder's target, fixed when it closed, is
+        not remembered), ``close`` with the open hand at the grasp point, ``descend`` right above
+        it, else ``above``."""
+        point, _, grip_z, _ = self._grasp_geometry(state, name, above_bottom)
+        pos = self.grip_pos(env)
+        self.close_steps = 0
+        if self.holding(env, state, name):  # lift until its bottom is ``lift`` above the table, as from rest
+            obj = state.objects[name]
+            self.lift_z = float(pos[2]) + state.table_height + lift - float(obj.pos[2] - footprint_z(obj))
+            return "lift"
+        xy = float(np.linalg.norm(pos[:2] - point[:2]))
+        if xy < 0.01 and abs(pos[2] - grip_z) < 0.006:
+            return "close"
+        if xy < 0.012 and pos[2] > grip_z:
+            return "descend"
+        return "above"
+
     def grasp_step(self, env, state: WorldState, name: str, *, lift: float,  # noqa: ANN001
                    above_bottom: float | None = None) -> np.ndarray | None:
         """One step of the top-down grasp of ``name``; ``None`` once it is held ``lift`` metres up.
@@ -270,13 +302,7 @@ class ContactExpert(Expert):
         over from "above" when the object moved away from the fingers.
         """
         obj = state.objects[name]
-        point, yaw = grasp_pose(obj)
-        point = point.copy()
-        point[:2] += self.grasp_offset
-        grip_z = max(float(point[2]), MIN_GRIP_Z)
-        if above_bottom is not None:  # tools: high enough that the tool's bottom sticks out below the fingers
-            grip_z = max(float(obj.pos[2] - footprint_z(obj)) + above_bottom, MIN_GRIP_Z)
-        top = float(obj.pos[2] + footprint_z(obj))
+        point, yaw, grip_z, top = self._grasp_geometry(state, name, above_bottom)
         phase = getattr(self, "grasp_phase", "above")
         pos = self.grip_pos(env)
         if phase == "above":

@@ -125,6 +125,16 @@ class DragExpert(ContactExpert):
     """
 
     LENGTH = 0.22
+    LIFT = 0.01  # metres above the grasp height while sliding
+    can_resume = True
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """``slide`` once held at sliding height, else ``grasp`` in the sub-phase the scene shows."""
+        self.grasp_phase = self.infer_grasp_phase(env, state, self.name, lift=self.LIFT)
+        if self.grasp_phase == "lift" and self.grip_pos(env)[2] >= self.lift_z - 0.008:
+            self.slide_z = self.lift_z
+            return "slide"
+        return "grasp"
 
     def setup(self, env) -> None:  # noqa: ANN001
         state = env.world_state()
@@ -136,7 +146,7 @@ class DragExpert(ContactExpert):
 
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         if self.phase == "grasp":
-            act = self.grasp_step(env, state, self.name, lift=0.01)
+            act = self.grasp_step(env, state, self.name, lift=self.LIFT)
             if act is not None:
                 return act
             self.slide_z = self.grip_pos(env)[2]
