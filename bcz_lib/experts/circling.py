@@ -58,6 +58,26 @@ class CircleExpert(ContactExpert):
             self.goto("above")
         self.angle = self.start_angle
 
+    can_resume = True
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """Arm only: ``circle`` on the circle at its height, else ``rise``. With the bowl: ``circle``
+        with the closed fingers low inside it, ``down`` right above the point inside, ``retreat``
+        when low anywhere else, else ``above``."""
+        pos = self.grip_pos(env)
+        if self.name is None:
+            on_radius = abs(float(np.linalg.norm(pos[:2] - self.centre)) - self.radius) < 0.015
+            return "circle" if on_radius and abs(float(pos[2]) - self.height) < 0.015 else "rise"
+        bowl = state.objects[self.name]
+        inner = container_inner(bowl)
+        z = float(bowl.pos[2] + bowl.container.floor_z) + 0.02
+        hover = float(bowl.pos[2] + footprint_z(bowl)) + self.operator.approach_height
+        if np.linalg.norm(pos[:2] - bowl.pos[:2]) < inner + 0.01 and abs(float(pos[2]) - z) < 0.015:
+            return "circle"
+        if np.linalg.norm(pos[:2] - bowl.pos[:2]) < inner and pos[2] > z:
+            return "down"
+        return "retreat" if pos[2] < hover - 0.03 else "above"
+
     def plan(self, env, state: WorldState) -> np.ndarray:  # noqa: ANN001
         pos = self.grip_pos(env)
         if self.name is None:
