@@ -793,6 +793,7 @@ print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_check
 from bcz_lib.reproduce import CURVE_DEMOS, CURVE_METHODS, curve_result
 from bcz_lib.stats import wilson_interval
 
+METHOD_NAMES = {"bc": "behaviour cloning", "dart": "DART", "dagger": "DART + 6 DAgger rounds"}
 curves = {arm: {method: [artifacts.load_result(curve_result(arm, method, n))[arm] for n in CURVE_DEMOS]
                 for method in CURVE_METHODS} for arm in ("state", "random")}
 fig, axes = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
@@ -802,8 +803,9 @@ for ax, (arm, title) in zip(axes, (("state", "without perception (state arm)"),
         rate = np.array([p["success"] for p in points])
         low, high = np.array([wilson_interval(p["successes"], p["episodes"]) for p in points]).T
         ax.errorbar(np.array(CURVE_DEMOS) * (1 + 0.03 * (k - 1)), 100 * rate,
-                    yerr=[100 * (rate - low), 100 * (high - rate)], marker="o", capsize=3, label=method)
+                    yerr=[100 * (rate - low), 100 * (high - rate)], marker="o", capsize=3, label=METHOD_NAMES[method])
     ax.set_xscale("log")
+    ax.minorticks_off()
     ax.set_xticks(CURVE_DEMOS, [str(n) for n in CURVE_DEMOS])
     ax.set_xlabel("demonstrations")
     ax.set_title(title)
@@ -819,6 +821,25 @@ for arm, methods in curves.items():
                                                 f"({p['demo_states'] + p['corrective_states']:>5} states)"
                                                 for p in points))
 print("regenerate:", artifacts.regenerate_command(f"results/{curve_result('random', 'bc', 10)}.json"))
+random_bc40, random_dagger10 = curves["random"]["bc"][2], curves["random"]["dagger"][0]
+assert random_dagger10["successes"] > random_bc40["successes"]  # what the prose below reads
+assert random_bc40["wilson_high"] < paper.SIM_SINGLE_TASK["randomised scenes, 40 demos"][0]
+
+# %% [markdown]
+# Three readings.
+#
+# * **DAgger buys the result.** With 10 demonstrations and six rounds of 20 rollouts whose
+#   states the oracle labels, the pixel policy wins 26 of 50 random layouts, more than
+#   behaviour cloning from 40 demonstrations (18 of 50); without perception 10
+#   demonstrations and DAgger already win 49 of 50. The DAgger arms are not equal-data
+#   arms: their rollouts add some 6,000 labelled states, collected where the policy goes.
+# * **DART noise alone buys little.** A clear gain only for the state policy with 10
+#   demonstrations (14 against 3 of 50); everywhere else the two curves are within each
+#   other's intervals.
+# * **Behaviour cloning from 40 demonstrations, App. B's own protocol, falls short**: 36%
+#   [24%, 50%] over random layouts, and App. B's 56% lies above the interval. At equal data
+#   our pixel learner is weaker than the paper's (64 px images against about 200, a network a
+#   quarter as wide, one CPU core); the corrective labels more than make up for it.
 
 # %% [markdown]
 # ## What each change bought
@@ -847,12 +868,24 @@ changes = [  # (change, arm, (result without, arm key), (result with, arm key))
     ("beta halved every DAgger round", "random", "ch4_bench_learn_all", "ch4_bench_learn_all_random_beta_decay"),
 ]
 print(f"{'change':<48} {'arm':>6} {'seed':>10} {'without':>17} {'with':>17} {'p':>6}")
+outside_noise = set()
 for change, arm, without, with_ in changes:
     a, b = artifacts.load_result(without)[arm], artifacts.load_result(with_)[arm]
     assert a["seed"] == b["seed"] and a["episodes"] == b["episodes"]
     cells = [f"{r['successes']:2d}/{r['episodes']} [{r['wilson_low']:.0%}-{r['wilson_high']:.0%}]" for r in (a, b)]
     p = two_proportion_p_value(a["successes"], a["episodes"], b["successes"], b["episodes"])
     print(f"{change:<48} {arm:>6} {a['seed']:>10} {cells[0]:>17} {cells[1]:>17} {p:6.3f}")
+    if p < 0.05:
+        outside_noise.add(change)
+assert {c.split(" (")[0].split(",")[0] for c in outside_noise} == {"six DAgger rounds after them", "temporal ensemble of 10"}
+
+# %% [markdown]
+# Three changes are outside the noise (p < 0.05): DAgger rounds, for every arm and seed they
+# were measured on, and the temporal ensemble, for the same checkpoint and for a retrained
+# one. DART noise, twice the DAgger episodes per round and the β schedule are not
+# distinguishable from no change at 50 episodes; they stay in the recipe (DART and the β
+# schedule, as their papers prescribe) or out of it (40 episodes per round, twice as slow)
+# on that footing, not on a measured gain.
 
 # %% [markdown]
 # ## Paper vs ours
@@ -895,6 +928,9 @@ for change, arm, without, with_ in changes:
 #   DAgger whose oracle share halves every round) and the temporal ensemble: 100% in a fixed
 #   scene, 72% over random layouts, 100% for the perception-free arm, on a seed picked by
 #   someone else, in 30 minutes (the paper: 97% and 56%).
+# * What bought it is DAgger: with 10 demonstrations and six DAgger rounds the pixel policy
+#   beats behaviour cloning from 40 (52% against 36% over random layouts); DART noise alone,
+#   and behaviour cloning alone, stay below App. B's 56%.
 # * The loss weights position, rotation and gripper 100 / 10 / 0.5.
 # * `bcz train` writes reproducible, resumable runs; `bcz eval` measures closed-loop success
 #   with its standard deviation.
