@@ -135,6 +135,43 @@ class StandUprightExpert(ContactExpert):
         self.grasp_phase = "above"
         self.goto("grasp")
 
+    can_resume = True
+    TURNED = 0.15  # radians: a cap heading this close to the chosen one counts as turned (resumed machine)
+    BACKED_OFF = 0.08  # metres from the upright bottle: a hand this far away has backed off (resumed machine)
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """Held: ``grasp`` (its lift) until 20 cm up while the bottle lies, then ``turn``, ``raise`` once
+        the cap points the chosen way or the bottle is rising, ``lower`` once upright, ``release`` once
+        down on its base. Let go: upright
+        on the table with the hand near it, ``release`` while the fingers are still closed, then
+        ``back`` and ``up``; lying, ``grasp``. The hold position is where the hand is."""
+        obj = state.objects[self.name]
+        pos = self.grip_pos(env)
+        u = obj.rotation[:, 2]
+        tilt = math.acos(float(np.clip(u[2], -1.0, 1.0)))
+        self.hold_pos = pos.copy()
+        if self.holding(env, state, self.name):
+            if tilt < self.UPRIGHT_ENOUGH:  # down on its base: let go (else on down)
+                on_table = state.touching(self.name, "table") or float(obj.pos[2] - footprint_z(obj)) < 0.002
+                return "release" if on_table else "lower"
+            if tilt > 1.2:  # still lying: lifted (near enough) the full 20 cm yet?
+                self.grasp_phase = self.infer_grasp_phase(env, state, self.name, lift=self.LIFT)
+                if pos[2] < self.lift_z - 0.03:
+                    return "grasp"
+                self.turn_offset = self.choose_turn(state, pos) if self.TURN_OFFSET is None else self.TURN_OFFSET
+                outward = unit(pos[:2])
+                err = math.atan2(outward[1], outward[0]) + self.turn_offset - math.atan2(u[1], u[0])
+                return "raise" if abs((err + math.pi) % (2 * math.pi) - math.pi) < self.TURNED else "turn"
+            return "raise"
+        near = float(np.linalg.norm(pos[:2] - obj.pos[:2])) < self.BACKED_OFF
+        if tilt < self.UPRIGHT_ENOUGH and state.touching(self.name, "table") and near:
+            self.back_from = pos.copy()
+            return "release" if self.closure(env) > 0.5 else "back"
+        if tilt < self.UPRIGHT_ENOUGH and not near:
+            return "up"
+        self.grasp_phase = self.infer_grasp_phase(env, state, self.name, lift=self.LIFT)
+        return "grasp"
+
     def choose_turn(self, state: WorldState, grip: np.ndarray) -> float:
         """The cap heading (offset from "away from the robot") whose upright pose leaves the hand clearest.
 
