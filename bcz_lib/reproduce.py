@@ -191,6 +191,16 @@ def curve_result(arm: str, method: str, demos: int) -> str:
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 GATE_AUDIT = "data/results/ch5_gate_audit.json"
+ORACLE_CONTACT = "data/results/ch3_oracle_contact.json"
+
+
+def _contact_tasks() -> list[str]:
+    """The 21-task family's contact tasks (not pick-family) the oracle can label."""
+    from bcz_lib.oracle import resumable
+    from bcz_lib.tasks import train_tasks
+
+    pick = ("pick-place", "grasp", "stack")
+    return [t.sentence for t in train_tasks("21-task") if t.skill not in pick and resumable(t)]
 
 
 def _gate_tasks() -> list[str]:
@@ -229,6 +239,10 @@ STAGES: tuple[Stage, ...] = (
           lambda: [("bench", "oracle", "--episodes", "40", "--tasks", "place the bottle in the ceramic bowl",
                     "place the pepper in the ceramic bowl", "pick up the ceramic cup",
                     "--out", "data/results/ch3_oracle.json")], minutes=3),
+    Stage("oracle-contact", "the same check on the 21-task family's contact tasks whose expert resumes (push, drag, "
+                            "knock over, circle, stand upright; issue 21's oracle), 40 episodes each",
+          (ORACLE_CONTACT,), lambda: [("bench", "oracle", "--episodes", "40", "--tasks", *_contact_tasks(),
+                                       "--out", ORACLE_CONTACT)], minutes=10),
     _bench_learn("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART "
                  "demos, 6 DAgger rounds, 50 fresh layouts (chapter 4)", 1, "state", *CONSTANT_BETA, minutes=10),
     _bench_learn("bench-learn-state-seed2", "bench-learn-state on another seed (other demos, DAgger rounds and "
