@@ -15,9 +15,9 @@ supervisor that can label *any* state, the policy's own included:
 4. keep rolling for the 10-step trajectory the policy also predicts (§5.3).
 
 The pick-family experts resume (:meth:`~bcz_lib.experts.pick_place.PickPlaceExpert.resume`),
-and of the contact experts those of push, drag, knock over, circle and stand upright
-(:meth:`~bcz_lib.experts.contact_base.ContactExpert.resume`: the episode's plan kept,
-the phase read off the scene); :data:`RESUMABLE_SKILLS` lists them, and the oracle
+and so do the contact experts (:meth:`~bcz_lib.experts.contact_base.ContactExpert.resume`:
+the episode's plan kept, the phase read off the scene); :data:`RESUMABLE_SKILLS` lists
+the skills whose expert can, and the oracle
 refuses any other task with a clear error.
 
 Resuming the expert from the state, rather than carrying the recording

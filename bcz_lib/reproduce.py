@@ -239,8 +239,8 @@ STAGES: tuple[Stage, ...] = (
           lambda: [("bench", "oracle", "--episodes", "40", "--tasks", "place the bottle in the ceramic bowl",
                     "place the pepper in the ceramic bowl", "pick up the ceramic cup",
                     "--out", "data/results/ch3_oracle.json")], minutes=3),
-    Stage("oracle-contact", "the same check on the 21-task family's contact tasks whose expert resumes (push, drag, "
-                            "knock over, circle, stand upright; issue 21's oracle), 40 episodes each",
+    Stage("oracle-contact", "the same check on the 21-task family's nine contact tasks (push, drag, knock over, "
+                            "circle, stand upright, wipe: issue 21's oracle), 40 episodes each",
           (ORACLE_CONTACT,), lambda: [("bench", "oracle", "--episodes", "40", "--tasks", *_contact_tasks(),
                                        "--out", ORACLE_CONTACT)], minutes=10),
     _bench_learn("bench-learn-state", "App. B's single-task check, perception-free arm: 40 oracle-labelled DART "

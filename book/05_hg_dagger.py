@@ -77,6 +77,36 @@ print("mode:", modes.mode())
 print(json.dumps(asdict(gate.DEFAULT_RULE), indent=1))
 
 # %% [markdown]
+# ## Is the gate right? False alarms and misses
+#
+# A gate is only as good as the moments it picks. One that fires on a driver that would
+# have succeeded costs the person's time and records states the policy already handles;
+# one that stays quiet while a policy fails records no correction at all. `bcz bench gate`
+# (`bcz_lib.gate_audit`) measures both in *shadow mode*: a driver drives whole episodes of
+# the 8-task subset while the supervisor only watches, and every rule is replayed over the
+# same recorded steps. Two drivers that do not fail (chapter 3's oracle with 6 mm of noise
+# on every step, and chapter 2's seven scripted operators) give the false alarms; chapter
+# 4's best one-hot policy gives the misses (its failed episodes in which a rule never
+# fired). Four rules: the thresholds above judged against the recording expert's next raw
+# command (`expert`, this chapter's first gate), and the same thresholds, a stricter and a
+# more lenient set judged against the oracle's App. C label of the current state, the label
+# a policy is trained to predict (`oracle`, `oracle-strict`, `oracle-lenient`).
+
+# %%
+audit = artifacts.load_result("ch5_gate_audit")
+print(f"{'rule':>15} {'false alarms: oracle':>22} {'operators':>16} {'misses: policy':>18}   take-overs per episode")
+for name, cells in audit["rules"].items():
+    fa = [cells[d]["false_alarm"] for d in ("oracle", "operator")]
+    miss = cells["policy"]["miss"]
+    print(f"{name:>15} " + " ".join(f"{r['count']:>4}/{r['of']:<3} = {r['rate']:4.0%}   " for r in fa)
+          + f"{miss['count']:>4}/{miss['of']:<3} = {miss['rate']:4.0%}   "
+          + " / ".join(f"{cells[d]['takeovers_per_episode']:.1f}" for d in ("oracle", "operator", "policy")))
+print(f"{len(audit['tasks'])} tasks x {audit['episodes_per_task']} episodes per driver; "
+      f"the policy succeeded in {audit['rules']['oracle']['policy']['successes']} of "
+      f"{audit['rules']['oracle']['policy']['episodes']}")
+print("regenerate:", artifacts.regenerate_command("results/ch5_gate_audit.json"))
+
+# %% [markdown]
 # ## One shared-autonomy episode
 #
 # Chapter 4's first shipped language policy (attempt 3: 80 demonstrations per task) drives "place the bottle in the ceramic bowl";

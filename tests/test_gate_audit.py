@@ -51,10 +51,12 @@ def test_an_oracle_judged_gate_is_quiet_on_the_oracle_and_the_raw_command_gate_i
     np.testing.assert_allclose(s.policy_move, s.expert_move, atol=1e-6)  # the driver executed the plan exactly
 
 
-def test_the_audit_refuses_tasks_the_oracle_cannot_label(capsys) -> None:
+def test_the_audit_refuses_tasks_the_oracle_cannot_label(monkeypatch) -> None:
     from bcz_lib.commands import main
+    from bcz_lib.experts.wiping import WipeExpert
     from bcz_lib.oracle import OraclePlanner
 
+    monkeypatch.setattr(WipeExpert, "can_resume", False)  # every skill resumes now: pretend one does not
     with pytest.raises(NotImplementedError, match="cannot plan 'wipe the white sponge on the table' yet: its wipe expert"):
         OraclePlanner("wipe the white sponge on the table")
     with pytest.raises(SystemExit, match="the oracle cannot label 'wipe the white sponge on the table' \\(wipe\\)"):

@@ -397,7 +397,8 @@ def test_bench_learn_robots_all_runs_the_twelve_variant_arm_beside(capsys) -> No
                                              ("knock the bottle over", "push"),
                                              ("drag the pepper across the table", "slide"),
                                              ("drag the ceramic bowl in a circle", "circle"),
-                                             ("stand the bottle upright", "lower")])
+                                             ("stand the bottle upright", "lower"),
+                                             ("wipe the white sponge on the table", "stroke")])
 def test_a_contact_expert_resumes_mid_motion_and_the_oracle_solves_its_task(task, phase) -> None:
     import copy
 

@@ -76,7 +76,33 @@ class WipeExpert(ContactExpert):
         self.above_bottom = min(self.GRASP_ABOVE_BOTTOM, 2 * footprint_z(tool) + 0.003)
         if self.target is None:
             self.axis = clear_direction(state, self.tool, 0.08, behind=0.08, rng=self.rng)
+        self.start_xy = tool.pos[:2].copy()  # where a table wipe's strokes centre when resumed
         self.goto("grasp")
+
+    can_resume = True
+
+    def infer_phase(self, env, state: WorldState) -> str:  # noqa: ANN001
+        """``stroke`` with the tool on the surface between the (loose) fingers, ``press`` held right
+        above the wiping spot, ``carry`` held elsewhere, else ``grasp`` in the sub-phase the scene
+        shows. Resumed, the strokes run about the spot where the tool started (on the table), their
+        direction is where the controller is heading, and the pressing height is the commanded one."""
+        tool = state.objects[self.tool]
+        pos = self.grip_pos(env)
+        self.press_z, self.in_bowl, self.last_xy, self.stall = None, None, None, 0
+        self.table_spot = self.start_xy
+        between = float(np.linalg.norm(grasp_pose(tool)[0][:2] - pos[:2])) < 0.04 and tool.tilt <= 0.5
+        if between and state.touching(self.tool, self.contact_name) and state.touching(self.tool, "gripper"):
+            centre, axis, _, surface = self.spot(env, state)
+            heading = float((self.commanded(env)[:2] - pos[:2]) @ axis)
+            self.sign = 1.0 if heading >= 0 else -1.0
+            self.press_z = max(float(self.commanded(env)[2]), surface + self.FINGER_CLEARANCE)
+            self.loose = float(np.clip(self.closure(env), 0.0, 1.0))
+            return "stroke"
+        if self.holding(env, state, self.tool):
+            centre, _, _, _ = self.spot(env, state)
+            return "press" if float(np.linalg.norm(pos[:2] - centre)) < 0.015 else "carry"
+        self.grasp_phase = self.infer_grasp_phase(env, state, self.tool, lift=0.05, above_bottom=self.above_bottom)
+        return "grasp"
 
     def spot(self, env, state: WorldState) -> tuple[np.ndarray, np.ndarray, float, float]:  # noqa: ANN001
         """(centre xy of the strokes, stroke axis, stroke half-length, height of the surface)."""
