@@ -866,6 +866,10 @@ changes = [  # (change, arm, (result without, arm key), (result with, arm key))
     ("temporal ensemble of 10", "fixed", "ch4_bench_learn_all_fixed_step0", "ch4_bench_learn_all"),
     ("beta halved every DAgger round", "fixed", "ch4_bench_learn_all", "ch4_bench_learn_all_fixed_beta_decay"),
     ("beta halved every DAgger round", "random", "ch4_bench_learn_all", "ch4_bench_learn_all_random_beta_decay"),
+    ("head camera narrowed from 50 to 40 degrees", "random", "ch4_bench_learn_all_random_beta_decay",
+     "ch4_bench_learn_ab_random_fovy40"),
+    ("loss weights 100 / 400 / 15, not 100 / 10 / 0.5", "random", "ch4_bench_learn_all_random_beta_decay",
+     "ch4_bench_learn_ab_random_loss_balanced"),
 ]
 print(f"{'change':<48} {'arm':>6} {'seed':>10} {'without':>17} {'with':>17} {'p':>6}")
 outside_noise = set()
@@ -877,15 +881,25 @@ for change, arm, without, with_ in changes:
     print(f"{change:<48} {arm:>6} {a['seed']:>10} {cells[0]:>17} {cells[1]:>17} {p:6.3f}")
     if p < 0.05:
         outside_noise.add(change)
-assert {c.split(" (")[0].split(",")[0] for c in outside_noise} == {"six DAgger rounds after them", "temporal ensemble of 10"}
+assert {c.split(" (")[0].split(",")[0] for c in outside_noise} == {
+    "six DAgger rounds after them", "temporal ensemble of 10", "loss weights 100 / 400 / 15"}
+shares = {name: artifacts.load_result(f"ch4_bench_learn_ab_random_{name}")["random"]["loss_shares"]
+          for name in ("fovy40", "loss_balanced")}
+for name, share in shares.items():
+    print(f"loss shares at the end of training, {name}: " + ", ".join(f"{k} {v:.0%}" for k, v in share.items()))
 
 # %% [markdown]
 # Three changes are outside the noise (p < 0.05): DAgger rounds, for every arm and seed they
-# were measured on, and the temporal ensemble, for the same checkpoint and for a retrained
-# one. DART noise, twice the DAgger episodes per round and the β schedule are not
+# were measured on; the temporal ensemble, for the same checkpoint and for a retrained one;
+# and, the wrong way, loss weights that give the three parts comparable shares. With App.
+# D's weights xyz carries over 90% of the loss (the first line of shares above: the framing
+# run, App. D's weights); weighted so that each part carries a third or so, the rotation, which
+# this task barely needs, takes the largest share and success falls from 34 to 22 of 50. App.
+# D's weights stay. DART noise, twice the DAgger episodes per round, the β schedule and a
+# tighter camera framing (1.6 times the pixels on the table: 38 against 34 of 50) are not
 # distinguishable from no change at 50 episodes; they stay in the recipe (DART and the β
-# schedule, as their papers prescribe) or out of it (40 episodes per round, twice as slow)
-# on that footing, not on a measured gain.
+# schedule, as their papers prescribe) or out of it (40 episodes per round, twice as slow;
+# the framing, until a second seed says more) on that footing, not on a measured gain.
 
 # %% [markdown]
 # ## Paper vs ours

@@ -105,6 +105,24 @@ print(f"{len(audit['tasks'])} tasks x {audit['episodes_per_task']} episodes per 
       f"the policy succeeded in {audit['rules']['oracle']['policy']['successes']} of "
       f"{audit['rules']['oracle']['policy']['episodes']}")
 print("regenerate:", artifacts.regenerate_command("results/ch5_gate_audit.json"))
+rate = {(n, d): c[d]["false_alarm" if d != "policy" else "miss"]["rate"] for n, c in audit["rules"].items()
+        for d in ("oracle", "operator", "policy")}
+assert rate["oracle", "oracle"] == 0 and rate["expert", "oracle"] > 0.5 and rate["oracle", "operator"] > 0.3
+assert rate["oracle-lenient", "operator"] < rate["oracle", "operator"] and rate["oracle-lenient", "policy"] > 0.1
+
+# %% [markdown]
+# Judged against the oracle's label, the chapter's thresholds stop firing on an
+# expert-quality driver: no false alarm in 80 episodes of the noisy oracle, where the
+# raw-command gate fired in four of five (a label over the adaptive horizon is not the
+# recording expert's next 10 Hz command, and a policy predicts labels). They still fire on
+# about half of the operators' demonstrations: slow and hesitating operators look
+# "stalled", other approach heights "off course", against a teacher that moves at full
+# speed; and they miss a few of the policy's failures. The lenient set (90 degrees, 8 steps
+# of patience) fires on few operators but misses one failure in five; the strict set fires
+# on nearly every operator. So no rule yet meets the goal of at most 2% false alarms on
+# every good driver while missing little; on the oracle-like driver, the one a policy
+# trained on oracle labels resembles, the default thresholds do. The HG-DAgger runs below
+# were made with the raw-command gate, before this audit.
 
 # %% [markdown]
 # ## One shared-autonomy episode
