@@ -350,6 +350,31 @@ for task, cell in shipped_oracle["tasks"].items():
 print("regenerate:", artifacts.regenerate_command("results/ch3_oracle.json"))
 
 # %% [markdown]
+# Resuming is written per skill. For the pick family it reads "placed", "held", "at the
+# grasp point" off the scene; the contact experts of chapter 2 keep the plan they made at the
+# reset (which way to push, where the strokes go) and read their phase off the scene in the
+# same way (`ContactExpert.resume`). The same closed-loop check on the family's nine
+# contact tasks:
+
+# %%
+contact_oracle = artifacts.load_result("ch3_oracle_contact")
+for task, cell in contact_oracle["tasks"].items():
+    print(f"shipped: {task!r}: {cell['successes']}/{contact_oracle['episodes']} "
+          f"[{100 * cell['wilson_low']:.0f}%, {100 * cell['wilson_high']:.0f}%] closed loop")
+print("regenerate:", artifacts.regenerate_command("results/ch3_oracle_contact.json"))
+weak = sorted(t for t, c in contact_oracle["tasks"].items() if c["success"] < 0.9)
+assert weak == ["push the ceramic bowl across the table", "stand the bottle upright"]  # the prose below names them
+
+# %% [markdown]
+# Seven of the nine are solved every time. Two are not, and they show what a label executed
+# one step at a time costs. Pushing the bowl from inside: a label spans the adaptive horizon,
+# several of the expert's slow pushing steps, and executed in one step it pushes faster than
+# the expert does, so the bowl rocks past the 3 cm the detector allows. Standing the bottle
+# up: when the turning wrist reaches its joint limit, the recording expert turns the other way
+# once and remembers it; an oracle that remembers nothing cannot, and some episodes run out of
+# time turning.
+
+# %% [markdown]
 # ## The 10-step open-loop trajectory
 #
 # Besides the current action the policy predicts the next ten, chained by the same rule
