@@ -481,6 +481,33 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 # paper (52% vs 45%), but here at 0% (the first policies) and 5% and 15% (the best ones).
 
 # %% [markdown]
+# ### The same ablation with the book's single-task recipe
+#
+# The arms above are behaviour cloning from scripted demonstrations, the recipe of this
+# chapter's first policies, and their fixed scene still varied the robot. The recipe that
+# meets App. B's check (the sections below: oracle labels, DART demonstrations, six DAgger
+# rounds, the temporal ensemble) on the same protocol as that check: robot variant 0 for
+# every episode, as in App. B's one simulated robot, 1 distractor, 50 test layouts (the fixed
+# arm: its one layout, from a jittered start), and the same training steps whatever the
+# number of demonstrations (4,000 on the demonstrations, 1,500 after each DAgger round), so
+# larger arms see each demonstration fewer times.
+
+# %%
+from bcz_lib.reproduce import CHECK_SEED
+
+recipe_arms = [(arm, n, "ch4_bench_learn_check" if n == 40 else f"ch4_bench_learn_ablation_{arm}_{n}")
+               for arm in ("fixed", "random") for n in (40, 200)]
+print(f"{'arm':>6} {'demos':>6} {'success':>20} {'demo states':>12} {'epochs on them':>15} {'corrective':>11}")
+for arm, n, name in recipe_arms:
+    r = artifacts.load_result(name)[arm]
+    assert r["seed"] == CHECK_SEED and r["demos_attempted"] == n
+    epochs = r["recipe"]["pixel_steps"] * 32 / r["demo_states"]
+    print(f"{arm:>6} {n:>6} {r['successes']:>8}/{r['episodes']} [{r['wilson_low']:.0%}, {r['wilson_high']:.0%}] "
+          f"{r['demo_states']:>12} {epochs:>15.0f} {r['corrective_states']:>11}")
+for name in ("ch4_bench_learn_ablation_fixed_200", "ch4_bench_learn_ablation_random_200"):
+    print("regenerate:", artifacts.regenerate_command(f"results/{name}.json"))
+
+# %% [markdown]
 # ## Why cloning the experts failed, and a supervisor that labels any state (App. B, DART, DAgger)
 #
 # The scripted experts succeed on every task, yet every policy above fails most episodes.

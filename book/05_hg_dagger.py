@@ -114,7 +114,10 @@ assert rate["oracle-lenient", "operator"] < rate["oracle", "operator"] and rate[
 # Judged against the oracle's label, the chapter's thresholds stop firing on an
 # expert-quality driver: no false alarm in 80 episodes of the noisy oracle, where the
 # raw-command gate fired in four of five (a label over the adaptive horizon is not the
-# recording expert's next 10 Hz command, and a policy predicts labels). They still fire on
+# recording expert's next 10 Hz command, and a policy predicts labels). That driver executes
+# the very label the rule judges against, plus 6 mm of noise, so its zero says the thresholds
+# tolerate that much noise, no more; and a watcher's expert is operator "ada", so the
+# raw-command gate judges ada's own episodes (one in seven) against themselves. They still fire on
 # about half of the operators' demonstrations: slow and hesitating operators look
 # "stalled", other approach heights "off course", against a teacher that moves at full
 # speed; and they miss a few of the policy's failures. The lenient set (90 degrees, 8 steps
