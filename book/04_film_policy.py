@@ -494,6 +494,7 @@ print("\n20 episodes per arm, 1 distractor, seed 0; paper rows marked 'sim:' are
 
 # %%
 from bcz_lib.reproduce import CHECK_SEED
+from bcz_lib.stats import two_proportion_p_value
 
 recipe_arms = [(arm, n, "ch4_bench_learn_check" if n == 40 else f"ch4_bench_learn_ablation_{arm}_{n}")
                for arm in ("fixed", "random") for n in (40, 200)]
@@ -506,6 +507,20 @@ for arm, n, name in recipe_arms:
           f"{r['demo_states']:>12} {epochs:>15.0f} {r['corrective_states']:>11}")
 for name in ("ch4_bench_learn_ablation_fixed_200", "ch4_bench_learn_ablation_random_200"):
     print("regenerate:", artifacts.regenerate_command(f"results/{name}.json"))
+by_arm = {(arm, n): artifacts.load_result(name)[arm] for arm, n, name in recipe_arms}
+assert by_arm["random", 200]["successes"] > by_arm["random", 40]["successes"]  # what the prose below reads
+assert by_arm["random", 200]["wilson_low"] >= 0.75
+assert two_proportion_p_value(by_arm["fixed", 40]["successes"], 50, by_arm["fixed", 200]["successes"], 50) > 0.05
+
+# %% [markdown]
+# With the recipe, the ablation reads as App. B's: the variety of the scenes is what costs,
+# and data pays for it. In the fixed scene 40 demonstrations are already enough (50 of 50;
+# 47 of 50 with 200, within the noise). Over random layouts 200 demonstrations lift the
+# pixel policy from 36 to 45 of 50 [79%, 96%], past the 80% this book aims at beyond the
+# paper, at the same training steps (15 epochs on the demonstrations instead of 77). The
+# 1000-demonstration arms (`bcz reproduce --stage bench-learn-ablation-random-1000`, about 90
+# minutes each) and the 12-variant arms beside them (`bench-learn-check-*-all-robots`) are
+# not run yet.
 
 # %% [markdown]
 # ## Why cloning the experts failed, and a supervisor that labels any state (App. B, DART, DAgger)
