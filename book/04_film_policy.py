@@ -519,8 +519,22 @@ assert two_proportion_p_value(by_arm["fixed", 40]["successes"], 50, by_arm["fixe
 # pixel policy from 36 to 45 of 50 [79%, 96%], past the 80% this book aims at beyond the
 # paper, at the same training steps (15 epochs on the demonstrations instead of 77). The
 # 1000-demonstration arms (`bcz reproduce --stage bench-learn-ablation-random-1000`, about 90
-# minutes each) and the 12-variant arms beside them (`bench-learn-check-*-all-robots`) are
-# not run yet.
+# minutes each) are not run yet. Beside App. B's one robot, the book's 12 variants (camera
+# pose, colours, lighting): the random arm with its demonstrations, DAgger rollouts and test
+# episodes on the 12 robots in turn, 40 demonstrations (the fixed arm's is not run yet):
+
+# %%
+varied = artifacts.load_result("ch4_bench_learn_check_random_all_robots")["random-all-robots"]
+print(f"random, all 12 robots: {varied['successes']}/{varied['episodes']} [{varied['wilson_low']:.0%}, "
+      f"{varied['wilson_high']:.0%}]  against robot 0: {by_arm['random', 40]['successes']}/50; failures "
+      f"{varied['failures']}")
+print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_check_random_all_robots.json"))
+assert varied["successes"] < by_arm["random", 40]["successes"]
+
+# %% [markdown]
+# The robots cost the pixel policy a third of its successes at 40 demonstrations: the camera
+# moves by a few centimetres and degrees between variants, and the colours change, so the
+# same layout looks different to it; the paper's 25,877 demonstrations came from 12 robots.
 
 # %% [markdown]
 # ## Why cloning the experts failed, and a supervisor that labels any state (App. B, DART, DAgger)
