@@ -41,10 +41,7 @@ def gate_main(args: argparse.Namespace) -> dict:
 
     tasks = []
     for t in args.tasks:
-        try:
-            task = get_task(t)
-        except (KeyError, ValueError) as err:
-            raise SystemExit(f"bcz bench gate: {err}") from None
+        task = get_task(t)  # an unknown sentence: the command line's own clear error (UnknownTaskError)
         if not resumable(task):
             raise SystemExit(f"bcz bench gate: the oracle cannot label {task.sentence!r} ({task.skill}); pass tasks "
                              f"of the skills {', '.join(RESUMABLE_SKILLS)}")
