@@ -196,11 +196,11 @@ ORACLE_CONTACT = "data/results/ch3_oracle_contact.json"
 
 def _contact_tasks() -> list[str]:
     """The 21-task family's contact tasks (not pick-family) the oracle can label."""
+    from bcz_lib.corrective import PICK_SKILLS
     from bcz_lib.oracle import resumable
     from bcz_lib.tasks import train_tasks
 
-    pick = ("pick-place", "grasp", "stack")
-    return [t.sentence for t in train_tasks("21-task") if t.skill not in pick and resumable(t)]
+    return [t.sentence for t in train_tasks("21-task") if t.skill not in PICK_SKILLS and resumable(t)]
 
 
 def _gate_tasks() -> list[str]:
