@@ -188,8 +188,12 @@ class OraclePlanner:
     :meth:`act` every step. The policy predicts App. C labels, so a gate that compares its
     action with this plan compares like with like (the recording expert's raw 10 Hz command
     is not a label). ``phase`` is that of the expert resumed from the current state: a
-    sub-goal reached shows as a change of phase.
+    sub-goal reached shows as a change of phase. The supervisor keeps one planner for the
+    whole episode (``labels_any_state``): a take-over does not reset it, so the episode's
+    plan made at the first :meth:`reset` holds.
     """
+
+    labels_any_state = True  # a take-over keeps this planner (bcz_lib.supervisor.Supervisor._new_expert)
 
     def __init__(self, task, operator: str = SUPERVISOR, seed: int = 0) -> None:  # noqa: ANN001
         from bcz_lib.tasks import get_task

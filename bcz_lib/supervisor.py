@@ -7,7 +7,10 @@ privileged simulator state (like the person watching the robot), asks the gate
 scripted experts are closed-loop planners that re-read the world every step;
 at each take-over the supervisor builds and resets a fresh expert, so it plans
 from wherever the policy left the arm and the objects (checked in the tests:
-the experts finish from mid-episode states reached by random motion). Each
+the experts finish from mid-episode states reached by random motion). The
+oracle planner (:class:`bcz_lib.oracle.OraclePlanner`) is the exception: it
+labels any state already, so one is kept for the whole episode and its plan
+holds across take-overs. Each
 take-over is a :class:`Takeover` (when, why, how long).
 """
 
@@ -120,7 +123,15 @@ class Supervisor:
         self._new_expert(env)
 
     def _new_expert(self, env: Any) -> None:
-        """Build and reset an expert that plans from the current state (a fresh plan at every take-over)."""
+        """Build and reset an expert that plans from the current state (a fresh plan at every take-over).
+
+        A planner that labels any state (``labels_any_state``, the oracle) is built once per
+        episode and kept across take-overs: its label is already a function of the current
+        state, and a reset mid-episode would re-make the episode's plan (which way to push,
+        where the goal is) from wherever the policy left the objects.
+        """
+        if self.expert is not None and self.takeovers and getattr(self.expert, "labels_any_state", False):
+            return
         self.expert = self.expert_factory(self.task, self.operator, self.seed + len(self.takeovers))
         self.expert.reset(env)
 

@@ -63,3 +63,31 @@ def test_the_audit_refuses_tasks_the_oracle_cannot_label(monkeypatch) -> None:
         main(["bench", "gate", "--tasks", "wipe the white sponge on the table"])
     with pytest.raises(SystemExit, match="checkpoint runs/none/policy.safetensors does not exist"):
         main(["bench", "gate", "--episodes", "1", "--checkpoint", "runs/none/policy.safetensors"])
+
+
+def test_a_takeover_keeps_the_oracle_planner_and_the_episodes_plan() -> None:
+    """The oracle planner is built once per episode: a take-over mid-episode must not re-plan the push."""
+    from bcz_lib.oracle import OraclePlanner
+    from bcz_lib.sim.env import make_env
+    from bcz_lib.supervisor import Supervisor
+
+    task = "push the eraser across the table"
+    env = make_env(task, distractors=0, seed=3, render_images=False)
+    try:
+        obs, _ = env.reset(seed=3)
+        sup = Supervisor(task, seed=3, expert_factory=OraclePlanner, gate=lambda recent: len(recent) >= 3)
+        sup.reset(env)
+        planner = sup.expert
+        goal, direction = planner.oracle.expert.goal.copy(), planner.oracle.expert.direction.copy()
+        push = np.array([0.0, 0.03, 0.0, 0.0, 0.0, 0.0, 0.0])  # the "policy" slides the arm sideways
+        held = []
+        for _ in range(8):
+            action, intervening = sup.step(env, obs, lambda o: push)
+            held.append(intervening)
+            obs, *_ = env.step(action)
+        assert held[:2] == [False, False] and held[2] and len(sup.takeovers) == 1
+        assert sup.expert is planner  # the same planner, not a fresh one reset at the take-over
+        np.testing.assert_array_equal(planner.oracle.expert.goal, goal)
+        np.testing.assert_array_equal(planner.oracle.expert.direction, direction)
+    finally:
+        env.close()
