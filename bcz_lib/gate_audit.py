@@ -191,6 +191,69 @@ def _reasons(fires: Sequence[list[tuple[int, str]]]) -> dict[str, int]:
     return dict(sorted(counts.items()))
 
 
+_VECTORS = ("policy_move", "expert_move")
+_SCALARS = ("policy_grip", "expert_grip", "moved")
+_FLAGS = ("dropped", "out_of_reach")
+
+
+def save_shadow_episodes(path: str, episodes: Sequence[ShadowEpisode], meta: dict | None = None) -> None:
+    """Write shadow episodes to one ``.npz`` (every plan's situations, flattened), so that a new rule can be
+    scored on them later without driving a single episode again (:func:`load_shadow_episodes`); ``meta``
+    (JSON-able: the command's settings) travels with them."""
+    import json
+    from pathlib import Path
+
+    streams = [(i, plan, e.streams[plan]) for i, e in enumerate(episodes) for plan in sorted(e.streams)]
+    flat = [s for _, _, st in streams for s in st]
+    arrays: dict[str, np.ndarray] = {
+        "task": np.array([e.task for e in episodes]), "seed": np.array([e.seed for e in episodes], np.int64),
+        "driver": np.array([e.driver for e in episodes]), "success": np.array([e.success for e in episodes]),
+        "steps": np.array([e.steps for e in episodes], np.int64),
+        "stream_episode": np.array([i for i, _, _ in streams], np.int64),
+        "stream_plan": np.array([plan for _, plan, _ in streams]),
+        "stream_length": np.array([len(st) for _, _, st in streams], np.int64),
+        "phase": np.array([s.phase for s in flat] or [""])[:len(flat)], "meta": np.array(json.dumps(meta or {}))}
+    for name in _VECTORS:
+        arrays[name] = np.array([getattr(s, name) for s in flat], np.float64).reshape(-1, 3)
+    for name in _SCALARS:
+        arrays[name] = np.array([getattr(s, name) for s in flat], np.float64)
+    for name in _FLAGS:
+        arrays[name] = np.array([getattr(s, name) for s in flat], bool)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    tmp = f"{path}.part.npz"
+    np.savez_compressed(tmp, **arrays)
+    Path(tmp).replace(path)
+
+
+def load_shadow_episodes(path: str) -> tuple[list[ShadowEpisode], dict]:
+    """The shadow episodes :func:`save_shadow_episodes` wrote and their ``meta`` (a clear error for a missing
+    or corrupt file)."""
+    import json
+    from pathlib import Path
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"no shadow episodes at {path}: write them with `bcz bench gate --save-episodes {path}`")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+        episodes = [ShadowEpisode(str(t), int(sd), str(d), bool(ok), int(n), {})
+                    for t, sd, d, ok, n in zip(a["task"], a["seed"], a["driver"], a["success"], a["steps"])]
+        start = 0
+        for ep, plan, length in zip(a["stream_episode"], a["stream_plan"], a["stream_length"]):
+            rows = range(start, start + int(length))
+            episodes[int(ep)].streams[str(plan)] = [
+                Situation(policy_move=a["policy_move"][i].copy(), expert_move=a["expert_move"][i].copy(),
+                          policy_grip=float(a["policy_grip"][i]), expert_grip=float(a["expert_grip"][i]),
+                          moved=float(a["moved"][i]), dropped=bool(a["dropped"][i]),
+                          out_of_reach=bool(a["out_of_reach"][i]), phase=str(a["phase"][i])) for i in rows]
+            start += int(length)
+        meta = json.loads(str(a["meta"]))
+    except (KeyError, ValueError, IndexError, OSError) as err:
+        raise ValueError(f"{path} is not a file of shadow episodes ({err}); write it again with "
+                         "`bcz bench gate --save-episodes`") from None
+    return episodes, meta
+
+
 def audit_gate(tasks: Sequence[str], episodes: int, *, policy_path: str | None = None, seed: int = 0,
                distractors: int | str = 1, progress: bool = True) -> tuple[dict, list[ShadowEpisode]]:
     """``episodes`` shadow episodes per task and driver (the ``policy`` driver only with ``policy_path``),
@@ -223,5 +286,5 @@ def audit_gate(tasks: Sequence[str], episodes: int, *, policy_path: str | None =
     return rule_report(done), done
 
 
-__all__ = ["DRIVERS", "ORACLE_NOISE", "PLANS", "RULES", "ShadowEpisode", "audit_gate", "rule_report",
-           "shadow_episode", "shadow_fires"]
+__all__ = ["DRIVERS", "ORACLE_NOISE", "PLANS", "RULES", "ShadowEpisode", "audit_gate", "load_shadow_episodes",
+           "rule_report", "save_shadow_episodes", "shadow_episode", "shadow_fires"]

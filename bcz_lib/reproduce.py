@@ -191,6 +191,7 @@ def curve_result(arm: str, method: str, demos: int) -> str:
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 GATE_AUDIT = "data/results/ch5_gate_audit.json"
+GATE_EPISODES = f"{RUNS}/gate_audit/episodes.npz"  # its shadow episodes: `bcz bench gate --replay` scores a new rule
 ORACLE_CONTACT = "data/results/ch3_oracle_contact.json"
 
 
@@ -301,7 +302,7 @@ STAGES: tuple[Stage, ...] = (
           "labels: "
           "false alarms and misses (chapter 5)", (GATE_AUDIT,),
           lambda: [("bench", "gate", "--tasks", *_gate_tasks(), "--episodes", "10", "--checkpoint",
-                    attempt8_checkpoint("onehot"), "--out", GATE_AUDIT)],
+                    attempt8_checkpoint("onehot"), "--save-episodes", GATE_EPISODES, "--out", GATE_AUDIT)],
           inputs=(attempt8_checkpoint("onehot"),), minutes=18),
     *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
                    f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -91,3 +92,33 @@ def test_a_takeover_keeps_the_oracle_planner_and_the_episodes_plan() -> None:
         np.testing.assert_array_equal(planner.oracle.expert.direction, direction)
     finally:
         env.close()
+
+
+def test_saved_shadow_episodes_replay_to_the_same_report(tmp_path) -> None:
+    from bcz_lib.commands import main
+    from bcz_lib.gate_audit import load_shadow_episodes, save_shadow_episodes
+
+    rough = [Situation(policy_move=np.array([0.0, 0.01, 0]), expert_move=np.array([0.01, 0, 0]), moved=0.0,
+                       policy_grip=0.2, expert_grip=0.9, phase="descend")] * 5
+    episodes = [ShadowEpisode(TASK, 0, "oracle", True, 6, {"oracle": [_step(0.01)] * 6, "expert": rough[:2]}),
+                ShadowEpisode(TASK, 1, "policy", False, 5, {"oracle": rough, "expert": [_step(float("nan"))]})]
+    path = str(tmp_path / "streams.npz")
+    save_shadow_episodes(path, episodes, {"tasks": [TASK], "episodes_per_task": 1, "checkpoint": "x"})
+    again, meta = load_shadow_episodes(path)
+    assert meta == {"tasks": [TASK], "episodes_per_task": 1, "checkpoint": "x"}
+    assert [(e.task, e.seed, e.driver, e.success, e.steps) for e in again] == \
+        [(e.task, e.seed, e.driver, e.success, e.steps) for e in episodes]
+    s = again[1].streams["oracle"][2]
+    np.testing.assert_array_equal(s.policy_move, [0.0, 0.01, 0])
+    assert (s.policy_grip, s.expert_grip, s.phase) == (0.2, 0.9, "descend") and np.isnan(again[1].streams["expert"][0].moved)
+    same = json.dumps(rule_report(episodes), sort_keys=True)  # as text: a rate of 0 of 0 is NaN
+    assert json.dumps(rule_report(again), sort_keys=True) == same
+    out = tmp_path / "report.json"
+    main(["bench", "gate", "--replay", path, "--out", str(out)])
+    result = json.loads(out.read_text())
+    assert json.dumps(result["rules"], sort_keys=True) == same and result["replayed"] == path and out.is_file()
+    with pytest.raises(SystemExit, match="no shadow episodes at .*--save-episodes"):
+        main(["bench", "gate", "--replay", str(tmp_path / "none.npz")])
+    (tmp_path / "bad.npz").write_bytes(b"not a zip")
+    with pytest.raises(SystemExit, match="is not a file of shadow episodes"):
+        main(["bench", "gate", "--replay", str(tmp_path / "bad.npz")])

@@ -28,12 +28,18 @@ def gate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--distractors", default="1", help="1, 4-5 or an int 0-5")
     p.add_argument("--seed", type=int, default=0, help="seeds the episodes' layouts")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (batch-1 inference: 1)")
+    p.add_argument("--save-episodes", default=None, metavar="FILE.npz",
+                   help="also keep every shadow episode's situations here, to score other rules later (--replay)")
+    p.add_argument("--replay", default=None, metavar="FILE.npz",
+                   help="score the rules on episodes saved by --save-episodes instead of driving new ones")
     p.add_argument("--out", default=None, help="also write the result JSON (with its command and commit) here")
 
 
 def gate_main(args: argparse.Namespace) -> dict:
     """Audit every rule; print one line per rule and driver; return the report."""
-    from bcz_lib.gate_audit import audit_gate
+    if args.replay:
+        return _replay(args)
+    from bcz_lib.gate_audit import audit_gate, save_shadow_episodes
     from bcz_lib.info import ensure_headless_gl
     from bcz_lib.oracle import RESUMABLE_SKILLS, resumable
     from bcz_lib.policy import CheckpointError, set_threads
@@ -51,10 +57,35 @@ def gate_main(args: argparse.Namespace) -> dict:
     ensure_headless_gl()
     set_threads(args.threads)
     try:
-        report, _ = audit_gate(tasks, args.episodes, policy_path=args.checkpoint, seed=args.seed,
-                               distractors=args.distractors)
+        report, episodes = audit_gate(tasks, args.episodes, policy_path=args.checkpoint, seed=args.seed,
+                                      distractors=args.distractors)
     except CheckpointError as err:
         raise SystemExit(f"bcz bench gate: {err}") from None
+    settings = {"tasks": tasks, "episodes_per_task": args.episodes, "checkpoint": args.checkpoint}
+    if args.save_episodes:
+        save_shadow_episodes(args.save_episodes, episodes, settings)
+    _print_report(report)
+    result = {**settings, "rules": report}
+    runs.write_result(args, result)
+    return result
+
+
+def _replay(args: argparse.Namespace) -> dict:
+    """``--replay``: the rules scored on saved shadow episodes (nothing is driven)."""
+    from bcz_lib.gate_audit import load_shadow_episodes, rule_report
+
+    try:
+        episodes, settings = load_shadow_episodes(args.replay)
+    except (FileNotFoundError, ValueError) as err:
+        raise SystemExit(f"bcz bench gate: {err}") from None
+    report = rule_report(episodes)
+    _print_report(report)
+    result = {**settings, "replayed": args.replay, "rules": report}
+    runs.write_result(args, result)
+    return result
+
+
+def _print_report(report: dict) -> None:
     for name, cells in report.items():
         for driver in ("oracle", "operator", "policy"):
             c = cells.get(driver)
@@ -65,6 +96,3 @@ def gate_main(args: argparse.Namespace) -> dict:
             print(f"{name:>15} on {driver:<8}: {key.replace('_', ' ')} {r['count']}/{r['of']} = {r['rate']:.0%} "
                   f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}], {c['takeovers_per_episode']:.2f} take-overs "
                   f"per episode {c['reasons']}", flush=True)
-    result = {"tasks": tasks, "episodes_per_task": args.episodes, "checkpoint": args.checkpoint, "rules": report}
-    runs.write_result(args, result)
-    return result
