@@ -15,8 +15,17 @@ at each 10 Hz step, a :class:`Situation`. The supervisor
 (c) **wrong gripper**: the policy's gripper command differs from the plan's
     by more than ``max_grip_gap`` (closing in mid-air, not closing on the object).
 
+and, judged on the plan alone,
+
+(d) **no progress on the plan**: the plan's phase (its sub-goal: approach,
+    lift, ...) has not changed for more than ``max_phase_steps`` steps (off at
+    0). A policy that hovers near the object, or grasps and loses it again and
+    again, moves roughly the right way at every step and so never faults (a)-(c)
+    for long, yet never gets anywhere (chapter 5's gate audit: such episodes
+    were most of what the step rules missed).
+
 It takes over (:func:`should_intervene`) after ``patience`` consecutive wrong
-steps, or at once on an **imminent failure**: the carried object was let go in
+steps, on (d), or at once on an **imminent failure**: the carried object was let go in
 mid-air away from its target (``dropped``), or a task object is being pushed
 off the reachable table (``out_of_reach``). It hands back
 (:func:`should_hand_back`) once the expert has driven at least
@@ -83,15 +92,21 @@ class GatingRule:
     hand_back_after: int = 10  # the expert drives at least this many steps ...
     max_control: int = 60  # ... and hands back on a sub-goal reached, or after this many anyway
     trust_backoff: float = 2.0  # each further take-over in an episode multiplies both by this
+    max_phase_steps: int = 0  # (d) no progress: the plan's phase unchanged for more than this many steps (0: off)
 
     def __post_init__(self) -> None:
         if int(self.patience) < 1 or int(self.hand_back_after) < 1 or int(self.max_control) < int(self.hand_back_after):
             raise ValueError(f"need patience >= 1 and 1 <= hand_back_after <= max_control, got {self}")
+        if int(self.max_phase_steps) < 0:
+            raise ValueError(f"max_phase_steps must be >= 0 (0 = off), got {self.max_phase_steps}")
         if float(self.trust_backoff) < 1.0:
             raise ValueError(f"trust_backoff must be >= 1 (1 = the same hold every time), got {self.trust_backoff}")
 
 
 DEFAULT_RULE = GatingRule()
+#: The rule of HG-DAgger with the oracle as supervisor (chapter 5's gate audit): judged against the oracle's
+#: label, lenient per step (90 degrees, 1.5 s of consecutive faults) and strict on progress (5 s in one phase).
+ORACLE_RULE = GatingRule(max_angle_deg=90.0, patience=15, max_phase_steps=50)
 
 
 def _norm(v: np.ndarray) -> float:
@@ -144,14 +159,29 @@ def step_fault(s: Situation, rule: GatingRule = DEFAULT_RULE) -> str | None:
     return None
 
 
+def phase_steps(recent: Sequence[Situation]) -> int:
+    """How many of the last situations, counting back from the newest, share its plan phase."""
+    recent = list(recent)
+    if not recent:
+        return 0
+    n = 0
+    for s in reversed(recent):
+        if s.phase != recent[-1].phase:
+            break
+        n += 1
+    return n
+
+
 def intervention_reason(recent: Sequence[Situation], rule: GatingRule = DEFAULT_RULE) -> str | None:
-    """Why the supervisor takes over now, or ``None``: an imminent failure at the last step, or
-    ``patience`` consecutive wrong steps (the reason of the most recent one)."""
+    """Why the supervisor takes over now, or ``None``: an imminent failure at the last step, no progress
+    on the plan (d), or ``patience`` consecutive wrong steps (the reason of the most recent one)."""
     if not recent:
         return None
     urgent = imminent_failure(recent[-1])
     if urgent:
         return urgent
+    if rule.max_phase_steps and recent[-1].phase and phase_steps(recent) > rule.max_phase_steps:
+        return "no-progress"
     last = list(recent)[-int(rule.patience):]
     if len(last) < rule.patience:
         return None
@@ -227,6 +257,6 @@ def intervention_stats(flags: Sequence[np.ndarray], failing: Sequence[np.ndarray
     return takeovers / len(flags), int(false_alarms)
 
 
-__all__ = ["DEFAULT_RULE", "GatingRule", "Situation", "angle_deg", "imminent_failure", "intervention_reason",
-           "intervention_stats", "off_course", "replay_gate", "should_hand_back", "should_intervene", "stalled",
-           "step_fault", "wrong_grip"]
+__all__ = ["DEFAULT_RULE", "ORACLE_RULE", "GatingRule", "Situation", "angle_deg", "imminent_failure",
+           "intervention_reason", "intervention_stats", "off_course", "phase_steps", "replay_gate", "should_hand_back",
+           "should_intervene", "stalled", "step_fault", "wrong_grip"]

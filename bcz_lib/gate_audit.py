@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from bcz_lib.gate import DEFAULT_RULE, GatingRule, Situation, intervention_reason
+from bcz_lib.gate import DEFAULT_RULE, ORACLE_RULE, GatingRule, Situation, intervention_reason
 from bcz_lib.stats import wilson_interval
 
 ORACLE_NOISE = 0.006  # metres per axis and step: the oracle driven with it succeeds as often as without (chapter 3)
@@ -46,6 +46,7 @@ RULES: dict[str, tuple[str, GatingRule]] = {  # name: (what the driver is judged
     "oracle": ("oracle", GatingRule()),  # chapter 5's thresholds, judged against the oracle's label
     "oracle-strict": ("oracle", GatingRule(max_angle_deg=45.0, patience=3)),
     "oracle-lenient": ("oracle", GatingRule(max_angle_deg=90.0, patience=8)),
+    "oracle-progress": ("oracle", ORACLE_RULE),  # the shipped rule: lenient per step, plus no progress (d)
     "expert": ("expert", DEFAULT_RULE),  # chapter 5's first gate: the recording expert's raw command
 }
 

@@ -192,6 +192,8 @@ CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 GATE_AUDIT = "data/results/ch5_gate_audit.json"
 GATE_EPISODES = f"{RUNS}/gate_audit/episodes.npz"  # its shadow episodes: `bcz bench gate --replay` scores a new rule
+GATE_AUDIT_CHECK = "data/results/ch5_gate_audit_check.json"  # the same audit on fresh episodes (seed 1)
+GATE_EPISODES_CHECK = f"{RUNS}/gate_audit/episodes_check.npz"
 ORACLE_CONTACT = "data/results/ch3_oracle_contact.json"
 
 
@@ -303,6 +305,12 @@ STAGES: tuple[Stage, ...] = (
           "false alarms and misses (chapter 5)", (GATE_AUDIT,),
           lambda: [("bench", "gate", "--tasks", *_gate_tasks(), "--episodes", "10", "--checkpoint",
                     attempt8_checkpoint("onehot"), "--save-episodes", GATE_EPISODES, "--out", GATE_AUDIT)],
+          inputs=(attempt8_checkpoint("onehot"),), minutes=18),
+    Stage("bench-gate-check", "the gate audit again on fresh episodes (another seed: other layouts, noise and "
+          "operators' draws): the rule chosen on bench-gate's episodes (oracle-progress) measured where it was not "
+          "chosen (chapter 5)", (GATE_AUDIT_CHECK,),
+          lambda: [("bench", "gate", "--tasks", *_gate_tasks(), "--episodes", "10", "--seed", "1", "--checkpoint",
+                    attempt8_checkpoint("onehot"), "--save-episodes", GATE_EPISODES_CHECK, "--out", GATE_AUDIT_CHECK)],
           inputs=(attempt8_checkpoint("onehot"),), minutes=18),
     *(_bench_learn(f"bench-learn-ablation-{arm}-{n}", f"chapter 4's single-task ablation with the book's recipe: "
                    f"the {arm} arm from {n} demonstrations, the same training steps and DAgger rounds as with 40 "

@@ -77,8 +77,9 @@ class Takeover:
     steps: int = 0
 
 
-#: Situations the supervisor keeps while the policy drives (what a custom ``gate`` can look back on).
-HISTORY = 50
+#: Situations the supervisor keeps while the policy drives (what a custom ``gate`` can look back on; more
+#: than any rule's ``max_phase_steps``).
+HISTORY = 200
 
 
 class Supervisor:

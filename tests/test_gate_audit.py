@@ -122,3 +122,22 @@ def test_saved_shadow_episodes_replay_to_the_same_report(tmp_path) -> None:
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
     with pytest.raises(SystemExit, match="is not a file of shadow episodes"):
         main(["bench", "gate", "--replay", str(tmp_path / "bad.npz")])
+
+
+def test_no_progress_fires_once_the_plan_sits_in_one_phase_too_long() -> None:
+    from bcz_lib.gate import intervention_reason, phase_steps
+
+    def at(phase: str) -> Situation:  # on course and moving: no step fault at all
+        return Situation(policy_move=np.array([0.01, 0, 0]), expert_move=np.array([0.01, 0, 0]), moved=0.01,
+                         phase=phase)
+
+    rule = GatingRule(max_phase_steps=5, patience=100)
+    stream = [at("approach")] * 5 + [at("lift")] * 6
+    assert phase_steps(stream) == 6 and phase_steps([]) == 0
+    assert intervention_reason(stream[:5], rule) is None  # 5 steps in approach: not more than 5
+    assert intervention_reason(stream[:-1], rule) is None  # the phase changed: counting starts again
+    assert intervention_reason(stream, rule) == "no-progress"
+    assert intervention_reason(stream, GatingRule(patience=100)) is None  # off by default
+    assert shadow_fires([at("approach")] * 13, rule) == [(5, "no-progress"), (11, "no-progress")]
+    with pytest.raises(ValueError, match="max_phase_steps must be >= 0"):
+        GatingRule(max_phase_steps=-1)
