@@ -31,6 +31,10 @@ episode -- letting operators choose biased the data towards easy scenes (App. B,
 * Unknown task sentences fail before any work starts
   (:class:`~bcz_lib.tasks.UnknownTaskError` naming the closest tasks).
 
+``--expert oracle`` records DART demonstrations (:class:`bcz_lib.corrective.DartDemonstrator`):
+the oracle's label of each state plus per-episode noise (std uniform in 0 .. ``--dart-noise``)
+is executed, and the oracle's trajectory label of every state is kept in the episode file
+(``oracle_trajectory``), which the dataset then trains on (operator ``oracle`` in the catalog).
 ``--expert scripted`` (default) uses :func:`bcz_lib.experts.expert_for`;
 ``--expert stand-in`` uses :class:`StandInExpert`, a trivial "move above the
 first object and close the gripper" operator for tests and benchmarks that
@@ -62,7 +66,7 @@ from bcz_lib.pool import remove_debris, run_jobs, shared_camera
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.tasks import Task, get_task
 
-EXPERTS: tuple[str, ...] = ("scripted", "stand-in")
+EXPERTS: tuple[str, ...] = ("scripted", "stand-in", "oracle")
 MANIFEST = "collect.json"
 EPISODE_DIR = "episodes"
 
@@ -148,14 +152,19 @@ class StandInExpert:
         return np.r_[delta, 0.0, 0.0, 0.0, 1.0 if norm < 0.02 else 0.0].astype(np.float32)
 
 
-def make_expert(kind: str, task: str, operator: str, seed: int) -> Any:
-    """The operator that drives one episode: a scripted expert or the stand-in."""
+def make_expert(kind: str, task: str, operator: str, seed: int, dart_noise: float | None = None) -> Any:
+    """The operator that drives one episode: a scripted expert, the stand-in, or the oracle with DART noise
+    (:class:`bcz_lib.corrective.DartDemonstrator`, std up to ``dart_noise`` metres)."""
     if kind == "stand-in":
         return StandInExpert(task, operator, seed)
     if kind == "scripted":
         from bcz_lib.experts import expert_for
 
         return expert_for(task, operator, seed)
+    if kind == "oracle":
+        from bcz_lib.corrective import DART_NOISE, DART_OPERATOR, DartDemonstrator
+
+        return DartDemonstrator(task, DART_OPERATOR, seed, DART_NOISE if dart_noise is None else dart_noise)
     raise ValueError(f"expert must be one of {EXPERTS}, got {kind!r}")
 
 
@@ -170,8 +179,9 @@ def _collect_one(job: tuple[EpisodeSpec, dict, str]) -> tuple[int, str, float]:
     env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.world_seed,
                    image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=shared_camera())
     try:
-        expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed)
-        session = TeleopSession(env, operator=spec.operator, kind="expert", split=spec.split)
+        expert = make_expert(cfg["expert"], spec.task, spec.operator, spec.seed, cfg.get("dart_noise"))
+        operator = expert.operator if cfg["expert"] == "oracle" else spec.operator  # DART: the oracle drives
+        session = TeleopSession(env, operator=operator, kind="expert", split=spec.split)
         record_scripted(session, expert, seed=spec.world_seed, path=Path(out) / spec.relpath, mislabel=spec.mislabel)
     except Exception as e:  # noqa: BLE001 - name the episode; the finished ones stay catalogued
         raise RuntimeError(f"episode {spec.index} ({spec.task!r}, operator {spec.operator}, robot {spec.robot}, "
@@ -268,7 +278,7 @@ def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: s
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
             distractors: int | str = "4-5", image_size: int = IMAGE_SIZE, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
-            scene_seed: int | None = None, progress: bool = True) -> CollectResult:
+            scene_seed: int | None = None, dart_noise: float | None = None, progress: bool = True) -> CollectResult:
     """Collect (or resume collecting) ``episodes_per_task`` demonstrations of each task into ``out``.
 
     See the module docstring. Raises :class:`~bcz_lib.tasks.UnknownTaskError`
@@ -288,6 +298,9 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
                                     f"to 'heldout-eval'), got {split!r}")
     if expert not in EXPERTS:
         raise CollectArgumentsError(f"--expert must be one of {EXPERTS}, got {expert!r}")
+    if dart_noise is not None and (expert != "oracle" or dart_noise < 0):
+        raise CollectArgumentsError(f"--dart-noise (a std in metres, >= 0) goes with --expert oracle only; got "
+                                    f"{dart_noise} with --expert {expert}")
     lo, hi = parse_distractors(distractors)
     if scene_seed is not None and lo != hi:
         raise CollectArgumentsError(f"a fixed scene (--scene-seed) needs a fixed number of distractors "
@@ -295,7 +308,7 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
     distractors = str(lo) if lo == hi else f"{lo}-{hi}"
     for t in resolved:  # an expert that cannot be built fails now too
         try:
-            make_expert(expert, t.sentence, OPERATORS[0].name, 0)
+            make_expert(expert, t.sentence, OPERATORS[0].name, 0, dart_noise)
         except Exception as e:  # noqa: BLE001 - reported as bad arguments, before any work
             raise CollectArgumentsError(f"no {expert} expert for {t.sentence!r} ({type(e).__name__}: {e}); "
                                         f"`--expert stand-in` runs without the scripted experts") from e
@@ -310,6 +323,10 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
            "mislabel_rate": float(mislabel_rate)}
     if scene_seed is not None:  # only then: older collections' manifests stay valid
         cfg["scene_seed"] = int(scene_seed)
+    if expert == "oracle":
+        from bcz_lib.corrective import DART_NOISE
+
+        cfg["dart_noise"] = float(DART_NOISE if dart_noise is None else dart_noise)
     specs = schedule(resolved, episodes_per_task, seed, split=split, mislabel_rate=mislabel_rate,
                      scene_seed=scene_seed)
     cat = open_collection(out, cfg)

@@ -130,4 +130,65 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
         env.close()
 
 
-__all__ = ["LOST_TILT", "Recording", "object_lost", "oracle_episode"]
+DART_NOISE = 0.01  # metres: the largest per-episode std of the executed translation noise (bench learn's recipe)
+DART_OPERATOR = "oracle"  # the operator name of a DART demonstration in the catalog
+
+
+class DartDemonstrator:
+    """DART's operator for ``bcz collect --expert oracle`` (chapter 3; Laskey et al. 2017; App. C).
+
+    Built like a scripted expert, ``DartDemonstrator(task, operator, seed)``; every step it labels
+    the current state with the oracle (:meth:`bcz_lib.oracle.Oracle.trajectory`), keeps that
+    label in :attr:`last_label` (the session records it as the episode's ``oracle_trajectory``),
+    and returns the label's step 0 plus N(0, :attr:`scale`) metres on each translation axis:
+    the executed path wanders off the clean one and back, and every state on it carries the
+    clean label. :attr:`scale` is drawn per episode, uniform in 0 .. ``noise``, from ``seed``
+    (as in ``bcz bench learn``). Once a pick's object has tipped over (:func:`object_lost`) the
+    states are still driven but masked out: they teach nothing about the task.
+    """
+
+    def __init__(self, task, operator: str = DART_OPERATOR, seed: int = 0, noise: float = DART_NOISE) -> None:  # noqa: ANN001
+        from bcz_lib.tasks import get_task
+
+        if noise < 0:
+            raise ValueError(f"the DART noise is a standard deviation in metres, >= 0; got {noise}")
+        from bcz_lib.oracle import RESUMABLE_SKILLS, resumable
+
+        self.task = get_task(task)
+        if not resumable(self.task):
+            raise NotImplementedError(f"no DART demonstrations of {self.task.sentence!r}: the oracle cannot label its "
+                                      f"{self.task.skill} states (it labels {', '.join(RESUMABLE_SKILLS)})")
+        self.operator, self.seed = operator, int(seed)
+        self.rng = np.random.default_rng([self.seed, 0xDA27])
+        self.scale = float(self.rng.uniform(0.0, noise)) if noise else 0.0
+        self.oracle: Oracle | None = None
+        self.last_label: tuple[np.ndarray, np.ndarray] | None = None
+        self._start_tilt = 0.0
+        self._lost = False
+
+    @property
+    def episode_notes(self) -> dict:
+        """What the episode's metadata records about its making."""
+        return {"labels": "oracle", "dart_noise": self.scale}
+
+    def reset(self, env) -> None:  # noqa: ANN001
+        self.oracle = Oracle(env)
+        objects = env.task.objects
+        self._start_tilt = env.world_state().objects[objects[0]].tilt if objects else 0.0
+        self._lost = False
+        self.last_label = None
+
+    def act(self, env) -> np.ndarray:  # noqa: ANN001
+        if self.oracle is None:
+            raise RuntimeError("call reset(env) after the env's reset first")
+        traj, mask = self.oracle.trajectory(env)
+        action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)
+        self._lost = self._lost or object_lost(env, self._start_tilt)
+        self.last_label = (traj, np.zeros_like(mask) if self._lost else mask)
+        if self.scale:
+            action[:3] += self.rng.normal(0.0, self.scale, 3)
+        return action
+
+
+__all__ = ["DART_NOISE", "DART_OPERATOR", "LOST_TILT", "DartDemonstrator", "Recording", "object_lost",
+           "oracle_episode"]

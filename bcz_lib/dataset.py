@@ -67,6 +67,27 @@ COLLECT_HINT = ("make demonstrations with `bcz collect --tasks SENTENCE ... --ep
                 "(or `bcz collect --all-train ...`) and pass that DIR / its catalog.sqlite")
 
 
+def episode_targets(episode: Any, labels: str, n: int, trajectory_length: int = TRAJECTORY_LENGTH) -> Any:
+    """What one episode's states are trained towards (chapter 3; App. C): the oracle's stored labels when the
+    episode has them (a DART demonstration, :mod:`bcz_lib.episodes`), else :func:`bcz_lib.labels.labels_for_episode`
+    (``labels``, ``n``) from its commanded poses. Either way: ``keep`` (T + 1,), ``trajectory`` (T + 1, L, 7) and
+    ``trajectory_mask`` (T + 1, L), the final state (no future) never kept."""
+    from types import SimpleNamespace
+
+    if getattr(episode, "oracle_trajectory", None) is None:
+        return labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
+    traj = np.asarray(episode.oracle_trajectory, np.float32)
+    mask = np.asarray(episode.oracle_mask, bool)
+    if traj.shape[1] < trajectory_length:
+        raise DatasetError(f"the episode's oracle labels are {traj.shape[1]} steps long, the policy predicts "
+                           f"{trajectory_length}; collect it again")
+    traj, mask = traj[:, :trajectory_length], mask[:, :trajectory_length]
+    t = len(traj)
+    trajectory = np.zeros((t + 1, trajectory_length, 7), np.float32)
+    trajectory_mask = np.zeros((t + 1, trajectory_length), bool)
+    trajectory[:t], trajectory_mask[:t] = np.where(mask[..., None], traj, 0.0), mask
+    return SimpleNamespace(keep=trajectory_mask[:, 0].copy(), trajectory=trajectory, trajectory_mask=trajectory_mask)
+
 class DatasetError(ValueError):
     """A training set that cannot be built: no catalog, nothing matches the query, bad arguments."""
 
@@ -250,7 +271,7 @@ class TrainingSet:
         traj, masks, eps, steps, ep_ids, ep_slots, sides = [], [], [], [], [], [], []
         for e, row in enumerate(tqdm(rows, desc="load episodes", unit="ep", disable=not progress)):
             episode = read_episode(row["abspath"])
-            targets = labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
+            targets = episode_targets(episode, labels, n, trajectory_length)
             kept = np.flatnonzero(targets.keep)  # the final state (no future) is never kept
             if row["kind"] == "hgdagger" and hgdagger_steps == "interventions":
                 kept = kept[np.asarray(episode.interventions, bool)[kept]]  # the supervisor's steps only
@@ -539,5 +560,5 @@ class Loader:
             pass
 
 
-__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "first_per_task",
-           "resolve_tasks", "select_episodes"]
+__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "episode_targets",
+           "first_per_task", "resolve_tasks", "select_episodes"]

@@ -24,6 +24,14 @@ member              shape, dtype      meaning
 ``metadata``        () str            JSON object, see below
 ==================  ================  =============================================
 
+Two optional members, written together, hold the labels of a supervisor that
+labels any state (the oracle, chapter 3): ``oracle_trajectory`` (T, L, 7) f32, the
+oracle's L-step App. C trajectory from each recorded state, and ``oracle_mask``
+(T, L) bool, which of its rows are valid (a row-0 False: the oracle had nothing
+to do there, or the state is not to be learned from). A DART demonstration has
+them (its executed actions are perturbed, so its commanded poses are not the
+labels); the dataset then trains on them instead of the commanded-pose labels.
+
 Observation ``t`` is the state in which action ``t`` was chosen; the extra last
 observation is where the episode ended (App. C's adaptive state differences look
 ahead to it). The JSON ``metadata`` holds ``format_version``, ``task`` (the
@@ -74,6 +82,7 @@ STEP_FIELDS: dict[str, tuple[str, tuple[int, ...]]] = {
 #: what a damaged archive raises while a member is read.
 _READ_ERRORS = (zipfile.BadZipFile, ValueError, OSError, EOFError, zlib.error)
 MEMBERS: tuple[str, ...] = ("images", *STATE_FIELDS, *STEP_FIELDS, "timestamps", "metadata")
+OPTIONAL_MEMBERS: tuple[str, ...] = ("oracle_trajectory", "oracle_mask")  # the oracle's labels, both or neither
 
 
 class CorruptEpisodeError(Exception):
@@ -111,6 +120,8 @@ class Episode:
     engaged: np.ndarray
     timestamps: np.ndarray
     metadata: dict[str, Any] = field(default_factory=dict)
+    oracle_trajectory: np.ndarray | None = None  # (T, L, 7) float32, the oracle's label of each state (optional)
+    oracle_mask: np.ndarray | None = None  # (T, L) bool, its valid rows
 
     @property
     def length(self) -> int:
@@ -139,6 +150,18 @@ class Episode:
         for key in ("task", "kind", "success"):
             if key not in self.metadata:
                 return f"metadata lacks {key!r}"
+        return self._oracle_problem()
+
+    def _oracle_problem(self) -> str | None:
+        if (self.oracle_trajectory is None) != (self.oracle_mask is None):
+            return "oracle_trajectory and oracle_mask come together: one of them is missing"
+        if self.oracle_trajectory is None:
+            return None
+        traj, mask, t = np.asarray(self.oracle_trajectory), np.asarray(self.oracle_mask), self.length
+        if traj.dtype != np.float32 or traj.ndim != 3 or traj.shape[0] != t or traj.shape[2] != 7:
+            return f"oracle_trajectory has shape {traj.shape} {traj.dtype}, expected ({t}, L, 7) float32"
+        if mask.dtype != np.bool_ or mask.shape != traj.shape[:2]:
+            return f"oracle_mask has shape {mask.shape} {mask.dtype}, expected {traj.shape[:2]} bool"
         return None
 
     def validate(self) -> None:
@@ -187,6 +210,8 @@ def write_episode(path: str | os.PathLike, episode: Episode) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.parent / f".{path.name}.{secrets.token_hex(4)}{TMP_SUFFIX}"
     arrays = {name: np.asarray(getattr(episode, name)) for name in MEMBERS if name != "metadata"}
+    if episode.oracle_trajectory is not None:
+        arrays.update({name: np.asarray(getattr(episode, name)) for name in OPTIONAL_MEMBERS})
     arrays["timestamps"] = arrays["timestamps"].astype(np.float64)
     try:
         with open(tmp, "wb") as f:
@@ -251,6 +276,12 @@ def read_episode(path: str | os.PathLike) -> Episode:
                 raise CorruptEpisodeError(path, f"member {name!r} missing") from None
             except _READ_ERRORS as e:
                 raise CorruptEpisodeError(path, f"member {name!r} unreadable: {e}") from None
+        for name in OPTIONAL_MEMBERS:
+            if name in z.files:
+                try:
+                    arrays[name] = z[name]
+                except _READ_ERRORS as e:
+                    raise CorruptEpisodeError(path, f"member {name!r} unreadable: {e}") from None
     episode = Episode(**arrays, metadata=meta)
     problem = episode.problem()
     if problem:
@@ -260,5 +291,5 @@ def read_episode(path: str | os.PathLike) -> Episode:
     return episode
 
 
-__all__ = ["FORMAT_VERSION", "KINDS", "CorruptEpisodeError", "Episode", "count_interventions", "is_temp_file",
+__all__ = ["FORMAT_VERSION", "KINDS", "OPTIONAL_MEMBERS", "CorruptEpisodeError", "Episode", "count_interventions", "is_temp_file",
            "read_episode", "read_metadata", "write_episode"]

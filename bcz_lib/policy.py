@@ -110,6 +110,11 @@ BLOCKS_PER_STAGE = (2, 2, 2, 2)  # ResNet-18
 
 
 # --------------------------------------------------------------------------- 1. config
+#: The narrowest first stage laid out channels-last. With fewer than 8 channels, oneDNN's NHWC
+#: convolution backward in torch 2.13 corrupts the heap on AVX2-only CPUs (measured: widths 4 and
+#: 6 abort in a few training steps, 8, 12 and 16 run), so narrower toys use NCHW.
+MIN_CHANNELS_LAST_WIDTH = 8
+
 @dataclass(frozen=True)
 class PolicyConfig:
     """Everything that shapes a :class:`Policy` (chapter 4). Stored in every checkpoint.
@@ -286,13 +291,15 @@ class Policy(nn.Module):
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
-        self.set_memory_format(torch.channels_last)
+        narrow = config.width < MIN_CHANNELS_LAST_WIDTH
+        self.set_memory_format(torch.contiguous_format if narrow else torch.channels_last)
 
     def set_memory_format(self, memory_format: torch.memory_format) -> "Policy":
         """Lay weights and activations out as ``memory_format``; the numbers are the same either way.
 
         Channels-last (NHWC, the default) makes the CPU's convolutions faster than PyTorch's
         usual ``torch.contiguous_format`` (NCHW); ``bcz bench train`` measures both in one run.
+        Networks narrower than :data:`MIN_CHANNELS_LAST_WIDTH` (the tests' toys) stay NCHW.
         """
         self.memory_format = memory_format
         return self.to(memory_format=memory_format)

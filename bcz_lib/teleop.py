@@ -130,7 +130,8 @@ class TeleopSession:
             self.reset()
         self.recording = True
         self._detector_success = False
-        self._buf = {"obs": [self.obs], "actions": [], "interventions": [], "engaged": []}
+        self._buf = {"obs": [self.obs], "actions": [], "interventions": [], "engaged": [], "labels": []}
+        self.notes: dict[str, Any] = {}  # what the episode's metadata records besides (an oracle demonstrator's)
 
     def mark_success(self, path: str | os.PathLike | None = None) -> Recorded | None:
         """End the recording labelled success (button A while recording); ``None`` if not recording."""
@@ -203,14 +204,18 @@ class TeleopSession:
         raise ValueError(f"a command is a 7-vector [dx dy dz dax day daz closure] or a 6-vector pose delta, "
                          f"got shape {c.shape}")
 
-    def step(self, command: np.ndarray | None = None, policy_action: np.ndarray | Policy | None = None) -> np.ndarray:
+    def step(self, command: np.ndarray | None = None, policy_action: np.ndarray | Policy | None = None,
+             label: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """One 10 Hz control step; return the executed action.
 
         ``command``: the person's 7-vector (or a 6-vector pose delta; the
         gripper comes from the trigger), used while the clutch is held.
         ``policy_action``: the policy's action or an ``obs -> action``
         callable (default: the session's ``policy``), used while autonomy is
-        engaged and the clutch is not held.
+        engaged and the clutch is not held. ``label``: the oracle's
+        ``(trajectory (L, 7), mask (L,))`` of the state before this step; an
+        episode whose every step has one keeps them (``oracle_trajectory``,
+        :mod:`bcz_lib.episodes`).
         """
         if self.obs is None:
             raise RuntimeError("reset the session first (button B / reset())")
@@ -230,6 +235,7 @@ class TeleopSession:
             self._buf["interventions"].append(person)
             self._buf["engaged"].append(self.engaged)
             self._buf["obs"].append(obs)
+            self._buf["labels"].append(label)
             self._detector_success |= bool(info.get("success", False))
         self.obs, self.info = obs, info
         self.done = self.done or bool(terminated or truncated)
@@ -258,10 +264,15 @@ class TeleopSession:
             "robot": int(getattr(env, "robot", 0)), "seed": self.seed,
             "distractors": None if lo is None else (str(lo) if lo == hi else f"{lo}-{hi}"),
             "success": bool(success), "detector_success": bool(self._detector_success),
-            "created_at": now(),
+            "created_at": now(), **getattr(self, "notes", {}),
         }
+        labels = b.get("labels", [])
+        oracle = {}
+        if n and len(labels) == n and all(lab is not None for lab in labels):
+            oracle = {"oracle_trajectory": np.stack([np.asarray(lab[0], np.float32) for lab in labels]),
+                      "oracle_mask": np.stack([np.asarray(lab[1], bool) for lab in labels])}
         return Episode(
-            images=stack("image").astype(np.uint8), ee_pos=stack("ee_pos").astype(np.float32),
+            **oracle, images=stack("image").astype(np.uint8), ee_pos=stack("ee_pos").astype(np.float32),
             ee_quat=stack("ee_quat").astype(np.float32), gripper=stack("gripper").astype(np.float32),
             joints=stack("joints").astype(np.float32),
             actions=np.asarray(b["actions"], np.float32).reshape(n, 7),
@@ -305,9 +316,11 @@ def record_scripted(session: TeleopSession, expert: Any, *, seed: int | None = N
     session.reset(seed=seed)
     expert.reset(session.env)
     session.start_recording()
+    session.notes = dict(getattr(expert, "episode_notes", {}))  # e.g. a DART demonstration's noise
     session.hold_clutch()
     while not session.done:
-        session.step(expert.act(session.env))
+        command = expert.act(session.env)
+        session.step(command, label=getattr(expert, "last_label", None))  # an oracle demonstrator's label
     session.release_clutch()
     success = session.detector_success != bool(mislabel)
     result = session.mark_success(path) if success else session.mark_failure(path)

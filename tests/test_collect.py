@@ -166,3 +166,31 @@ def test_relative_out_directory(tmp_path, monkeypatch):
 
     cat = Catalog(tmp_path / "rel" / "demos" / "catalog.sqlite")
     assert len(cat.query("SELECT id FROM episodes")) == 2 and cat.check().ok
+
+
+def test_dart_demonstrations_keep_the_oracles_labels_and_train_on_them(tmp_path):
+    """--expert oracle: the executed path is noisy, every state is labelled by the oracle, the dataset uses them."""
+    from bcz_lib.dataset import TrainingSet
+
+    task = "place the bottle in the ceramic bowl"
+    res = collect([task], 2, tmp_path / "dart", expert="oracle", dart_noise=0.02, max_steps=12, image_size=32,
+                  distractors=1, progress=False)
+    assert res.collected == 2
+    cat = Catalog(tmp_path / "dart")
+    rows = cat.query("SELECT operator, path FROM episodes ORDER BY id")
+    assert [r[0] for r in rows] == ["oracle", "oracle"]
+    eps = [read_episode(tmp_path / "dart" / r[1]) for r in rows]
+    for e in eps:
+        assert e.oracle_trajectory.shape == (12, 10, 7) and e.oracle_mask.shape == (12, 10)
+        assert e.metadata["labels"] == "oracle" and 0.0 <= e.metadata["dart_noise"] <= 0.02
+        assert e.oracle_mask[:, 0].all()  # the approach: the oracle always has something to do
+    noisy = max(eps, key=lambda e: e.metadata["dart_noise"])
+    executed, clean = noisy.actions[:, :3], noisy.oracle_trajectory[:, 0, :3]
+    assert np.abs(executed - clean).max() > 1e-3  # the noise was executed ...
+    np.testing.assert_allclose(noisy.actions[:, 3:], noisy.oracle_trajectory[:, 0, 3:], atol=1e-6)  # ... on xyz only
+    data = TrainingSet.from_catalog(tmp_path / "dart" / "catalog.sqlite", success=None)
+    assert len(data) == 24  # every state, the final one has no future
+    first = data.step == 0
+    np.testing.assert_allclose(data.trajectory[first], np.stack([e.oracle_trajectory[0] for e in eps]), atol=1e-6)
+    with pytest.raises(CollectArgumentsError, match="--dart-noise .* goes with --expert oracle only"):
+        collect([task], 1, tmp_path / "bad", expert="scripted", dart_noise=0.01, progress=False)

@@ -74,9 +74,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("experts", "experts.base", "experts.grasping", "experts.pick_place", "experts.stack", "experts.pick",
      "experts.contact_base", "experts.sliding", "experts.tipping", "experts.wiping", "experts.circling",
      "experts.contact", "teleop"),
-    ("catalog", "catalog_search", "pool", "collect", "human_videos"),
+    ("catalog", "catalog_search", "pool"),
     ("labels", "dataset", "replay", "oracle"),
     ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
+    ("collect", "human_videos"),  # collection: the scripted experts, or the oracle with DART noise (corrective)
     ("rollout_recording", "evaluate", "gate", "supervisor", "gate_audit", "live_metric", "aggregate", "shared_autonomy", "dagger",
      "video_encoder", "video_training", "video_embeddings", "video_diagnosis", "view", "single_task", "recipes", "reproduce_dagger",
      "glance",

@@ -122,3 +122,20 @@ def test_missing_member_and_version(tmp_path):
 def test_temp_file_names():
     assert ep.is_temp_file(".000001.npz.ab12cd34.tmp") and not ep.is_temp_file("000001.npz")
     assert not ep.is_temp_file(os.path.join(".hidden", "x.npz"))
+
+
+def test_oracle_labels_round_trip_and_come_in_pairs(tmp_path):
+    e = make_episode(t=5)
+    assert read_episode(write_episode(tmp_path / "plain.npz", e)).oracle_trajectory is None  # optional
+    rng = np.random.default_rng(1)
+    e.oracle_trajectory = rng.normal(size=(5, 10, 7)).astype(np.float32)
+    e.oracle_mask = np.arange(10)[None, :] < np.array([10, 10, 3, 0, 10])[:, None]
+    back = read_episode(write_episode(tmp_path / "dart.npz", e))
+    np.testing.assert_array_equal(back.oracle_trajectory, e.oracle_trajectory)
+    np.testing.assert_array_equal(back.oracle_mask, e.oracle_mask)
+    e.oracle_mask = None
+    with pytest.raises(ValueError, match="oracle_trajectory and oracle_mask come together"):
+        write_episode(tmp_path / "half.npz", e)
+    e.oracle_mask = np.ones((4, 10), bool)
+    with pytest.raises(ValueError, match=r"oracle_mask has shape \(4, 10\) bool, expected \(5, 10\) bool"):
+        write_episode(tmp_path / "short.npz", e)

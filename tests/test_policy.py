@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -328,7 +330,12 @@ def test_bench_train_reports_its_share_of_the_matmul_ceiling(capsys) -> None:
 
 
 def test_channels_last_is_the_layout_and_changes_no_number(tmp_path) -> None:
-    model = _model().train()
+    from bcz_lib.policy import MIN_CHANNELS_LAST_WIDTH
+
+    assert SMALL.width >= MIN_CHANNELS_LAST_WIDTH
+    toy = Policy(dataclasses.replace(SMALL, width=MIN_CHANNELS_LAST_WIDTH // 2))  # a toy too narrow for oneDNN's NHWC kernels
+    assert toy.memory_format == torch.contiguous_format and toy.stem.weight.is_contiguous()
+    model = _model().train()  # SMALL is wide enough
     images, z, targets = _batch(SMALL, b=4)
     assert model.stem.weight.is_contiguous(memory_format=torch.channels_last)
     assert model.preprocess(images).is_contiguous(memory_format=torch.channels_last)

@@ -40,7 +40,12 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", default="train", choices=("train", "val"),
                         help="split of training tasks' episodes (held-out tasks always go to heldout-eval)")
     parser.add_argument("--expert", default="scripted", choices=EXPERTS,
-                        help="scripted: bcz_lib.experts; stand-in: a trivial operator for tests and benchmarks")
+                        help="scripted: bcz_lib.experts; stand-in: a trivial operator for tests and benchmarks; "
+                             "oracle: DART demonstrations, the oracle's label plus noise executed and every state "
+                             "labelled by the oracle (chapter 3)")
+    parser.add_argument("--dart-noise", type=float, default=None, metavar="METRES",
+                        help="--expert oracle: the largest per-episode std of the executed translation noise "
+                             "(default 0.01; each episode draws its own, uniform in 0 .. this, kept in its metadata)")
     parser.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode (default: per skill)")
     parser.add_argument("--mislabel-rate", type=float, default=0.0,
                         help="probability that the operator presses the wrong label button (App. G exercise)")
@@ -57,7 +62,7 @@ def main(args: argparse.Namespace) -> int:
         res = collect(tasks, args.episodes_per_task, args.out, workers=args.workers, distractors=args.distractors,
                       image_size=args.image_size, seed=args.seed, expert=args.expert, max_steps=args.max_steps,
                       split=args.split, mislabel_rate=args.mislabel_rate, scene_seed=args.scene_seed,
-                      progress=not args.no_progress)
+                      dart_noise=args.dart_noise, progress=not args.no_progress)
     except (UnknownTaskError, CollectArgumentsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
