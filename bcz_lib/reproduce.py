@@ -106,6 +106,10 @@ def _demos_100_argv() -> tuple[str, ...]:
             "--distractors", "1-5", "--image-size", str(RENDER_SIZE), "--seed", "0", "--out", DEMOS_100, "--no-progress")
 
 
+DEMOS_21_DART = f"{RUNS}/demos21_dart"  # DART demonstrations of the 21 tasks, oracle-labelled (bcz collect --expert oracle)
+DART_PER_TASK_21 = 40  # App. B's single-task check's 40, per task
+
+
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
 _ARM_N = {"n3": 3, "adaptive": None}  # chapter 3's family label arms kept in runs/ (N = 1 is shipped)
 
@@ -231,6 +235,11 @@ STAGES: tuple[Stage, ...] = (
     Stage("demos-21", f"expert demonstrations of the 21-task family: {DEMOS_PER_TASK_21} per task, 1-5 distractors, "
                       f"{RENDER_SIZE} px",
           (f"{DEMOS_21}/catalog.sqlite",), lambda: [_demos_argv()], minutes=7),
+    Stage("demos-21-dart", f"DART demonstrations of the 21-task family (issue 21's policy of record): "
+                           f"{DART_PER_TASK_21} per task, the oracle's label plus per-episode noise executed and every "
+                           f"state labelled by the oracle, 1-5 distractors, {RENDER_SIZE} px",
+          (f"{DEMOS_21_DART}/catalog.sqlite",),
+          lambda: [(*_demos_argv(DART_PER_TASK_21, DEMOS_21_DART), "--expert", "oracle")], minutes=35),
     Stage("labels-retrace", "chapter 3's retrace check: 42 of those demos replayed from their labels, per labelling",
           ("data/results/ch3_label_retrace.json",),
           lambda: [("bench", "labels", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--episodes", "42",
