@@ -87,26 +87,33 @@ print(json.dumps(asdict(gate.DEFAULT_RULE), indent=1))
 # same recorded steps. Two drivers that do not fail (chapter 3's oracle with 6 mm of noise
 # on every step, and chapter 2's seven scripted operators) give the false alarms; chapter
 # 4's best one-hot policy gives the misses (its failed episodes in which a rule never
-# fired). Four rules: the thresholds above judged against the recording expert's next raw
+# fired). Five rules: the thresholds above judged against the recording expert's next raw
 # command (`expert`, this chapter's first gate), and the same thresholds, a stricter and a
 # more lenient set judged against the oracle's App. C label of the current state, the label
-# a policy is trained to predict (`oracle`, `oracle-strict`, `oracle-lenient`).
+# a policy is trained to predict (`oracle`, `oracle-strict`, `oracle-lenient`), and the rule
+# this section arrives at (`oracle-progress`, read on below).
 
 # %%
+def gate_table(audit: dict) -> dict:
+    """Print one audit's rules: false alarms per good driver, misses on the policy; return the rates."""
+    print(f"{'rule':>15} {'false alarms: oracle':>22} {'operators':>16} {'misses: policy':>18}   take-overs per episode")
+    for name, cells in audit["rules"].items():
+        fa = [cells[d]["false_alarm"] for d in ("oracle", "operator")]
+        miss = cells["policy"]["miss"]
+        print(f"{name:>15} " + " ".join(f"{r['count']:>4}/{r['of']:<3} = {r['rate']:4.0%}   " for r in fa)
+              + f"{miss['count']:>4}/{miss['of']:<3} = {miss['rate']:4.0%}   "
+              + " / ".join(f"{cells[d]['takeovers_per_episode']:.1f}" for d in ("oracle", "operator", "policy")))
+    print(f"{len(audit['tasks'])} tasks x {audit['episodes_per_task']} episodes per driver; "
+          f"the policy succeeded in {audit['rules']['oracle']['policy']['successes']} of "
+          f"{audit['rules']['oracle']['policy']['episodes']}")
+    return {(n, d): c[d]["false_alarm" if d != "policy" else "miss"] for n, c in audit["rules"].items()
+            for d in ("oracle", "operator", "policy")}
+
+
 audit = artifacts.load_result("ch5_gate_audit")
-print(f"{'rule':>15} {'false alarms: oracle':>22} {'operators':>16} {'misses: policy':>18}   take-overs per episode")
-for name, cells in audit["rules"].items():
-    fa = [cells[d]["false_alarm"] for d in ("oracle", "operator")]
-    miss = cells["policy"]["miss"]
-    print(f"{name:>15} " + " ".join(f"{r['count']:>4}/{r['of']:<3} = {r['rate']:4.0%}   " for r in fa)
-          + f"{miss['count']:>4}/{miss['of']:<3} = {miss['rate']:4.0%}   "
-          + " / ".join(f"{cells[d]['takeovers_per_episode']:.1f}" for d in ("oracle", "operator", "policy")))
-print(f"{len(audit['tasks'])} tasks x {audit['episodes_per_task']} episodes per driver; "
-      f"the policy succeeded in {audit['rules']['oracle']['policy']['successes']} of "
-      f"{audit['rules']['oracle']['policy']['episodes']}")
+found = gate_table(audit)
 print("regenerate:", artifacts.regenerate_command("results/ch5_gate_audit.json"))
-rate = {(n, d): c[d]["false_alarm" if d != "policy" else "miss"]["rate"] for n, c in audit["rules"].items()
-        for d in ("oracle", "operator", "policy")}
+rate = {k: v["rate"] for k, v in found.items()}
 assert rate["oracle", "oracle"] == 0 and rate["expert", "oracle"] > 0.5 and rate["oracle", "operator"] > 0.3
 assert rate["oracle-lenient", "operator"] < rate["oracle", "operator"] and rate["oracle-lenient", "policy"] > 0.1
 
@@ -120,12 +127,42 @@ assert rate["oracle-lenient", "operator"] < rate["oracle", "operator"] and rate[
 # raw-command gate judges ada's own episodes (one in seven) against themselves. They still fire on
 # about half of the operators' demonstrations: slow and hesitating operators look
 # "stalled", other approach heights "off course", against a teacher that moves at full
-# speed; and they miss a few of the policy's failures. The lenient set (90 degrees, 8 steps
-# of patience) fires on few operators but misses one failure in five; the strict set fires
-# on nearly every operator. So no rule yet meets the goal of at most 2% false alarms on
-# every good driver while missing little; on the oracle-like driver, the one a policy
-# trained on oracle labels resembles, the default thresholds do. The HG-DAgger runs below
-# were made with the raw-command gate, before this audit.
+# speed. The lenient set (90 degrees, 8 steps of patience) fires on few operators but misses
+# one failure in five; the strict set fires on nearly every operator.
+#
+# **What the step rules miss.** The audit keeps every episode's situations
+# (`--save-episodes`), so a new rule is scored on them in a second, without driving again
+# (`bcz bench gate --replay`). The failures the lenient set missed were nearly all of one
+# kind: the policy hovers over the object, or grasps and loses it again and again, for the
+# whole episode; at each step it moves roughly the right way, so no step rule fires for long.
+# What gives it away is the plan: the oracle's sub-goal (approach, lift, carry) never
+# changes. Rule (d) takes over when the plan has sat in one phase for more than 50 steps
+# (5 s). Replayed over these episodes with a grid of thresholds, the best rule that fires on
+# at most one good episode per driver is `oracle-progress` (`bcz_lib.gate.ORACLE_RULE`: 90
+# degrees and 15 steps of patience per step, plus (d)). Chosen on these episodes, its
+# figures here flatter it; the audit below measures it on fresh ones (another seed: other
+# layouts, noise and operators' draws), where nothing was chosen.
+
+# %%
+check = artifacts.load_result("ch5_gate_audit_check")
+held = gate_table(check)
+print("regenerate:", artifacts.regenerate_command("results/ch5_gate_audit_check.json"))
+good = [held["oracle-progress", d] for d in ("oracle", "operator")]
+pooled = sum(r["count"] for r in good), sum(r["of"] for r in good)
+print(f"oracle-progress on fresh episodes: {pooled[0]}/{pooled[1]} = {pooled[0] / pooled[1]:.1%} false alarms over "
+      f"both good drivers; misses {held['oracle-progress', 'policy']['count']}/{held['oracle-progress', 'policy']['of']}")
+assert [r["count"] for r in good] == [2, 1] and pooled[1] == 160 and held["oracle-progress", "policy"]["count"] == 2
+assert held["oracle-lenient", "policy"]["count"] == 10 and held["oracle", "policy"]["count"] == 5
+
+# %% [markdown]
+# On fresh episodes the rule keeps most of its promise: it fires in 3 of 160 good episodes
+# (1.9%; 2 of 80 noisy-oracle episodes, 2.5%, where the noise made a grasp or a carry take
+# more than 5 s, and 1 of 80 operators) and misses 2 of 68 policy failures, where the
+# lenient set misses 10 and the chapter's thresholds 5. Pooled over the good drivers it
+# meets the goal of at most 2% false alarms; per driver the oracle's 2 of 80 is just above
+# it, and with 80 episodes a driver the interval runs to 9%. It is the rule the oracle
+# supervisor uses (`ORACLE_RULE`); the HG-DAgger runs below were made with the raw-command
+# gate, before this audit.
 
 # %% [markdown]
 # ## One shared-autonomy episode
