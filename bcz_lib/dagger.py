@@ -156,13 +156,16 @@ class DaggerConfig:
     max_steps: int | None = None
     rule: dict[str, Any] = field(default_factory=lambda: asdict(DEFAULT_RULE))
     train_overrides: dict[str, Any] = field(default_factory=dict)
+    supervisor: str = "expert"  # bcz_lib.shared_autonomy.SUPERVISORS: "oracle" plans, judges and labels with the oracle
 
     #: Fields that may differ when a run is continued (they do not change its data).
     RESUMABLE = ("iterations",)
 
     def defining(self) -> dict[str, Any]:
-        """The fields a rerun must repeat (all but :attr:`RESUMABLE`)."""
-        return {k: v for k, v in asdict(self).items() if k not in self.RESUMABLE}
+        """The fields a rerun must repeat (all but :attr:`RESUMABLE`; ``supervisor`` only when not the expert,
+        so that runs made before it existed continue)."""
+        return {k: v for k, v in asdict(self).items()
+                if k not in self.RESUMABLE and not (k == "supervisor" and v == "expert")}
 
 
 def _check_manifest(config: DaggerConfig, out: Path) -> None:
@@ -208,7 +211,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     stats = collect_iteration(dataset, k, config.tasks, config.episodes, deployed, seed=config.seed,
                               distractors=config.distractors, image_size=config.image_size,
                               max_steps=config.max_steps, rule=GatingRule(**config.rule), workers=workers,
-                              embeddings=embeddings, progress=progress)
+                              embeddings=embeddings, supervisor=config.supervisor, progress=progress)
     state["collect_wall_s"] = round(state["collect_wall_s"] + stats.wall_s, 3)
     state["collected"] += stats.collected
     write_json(state_path, state, sort_keys=True)

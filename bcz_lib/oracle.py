@@ -218,6 +218,11 @@ class OraclePlanner:
         label = self.oracle.label(env)
         return np.zeros(7, np.float32) if label is None else label
 
+    def trajectory(self, env, length: int = TRAJECTORY_LENGTH) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        """The current state's whole App. C trajectory label and its mask (:meth:`Oracle.trajectory`): what an
+        HG-DAgger take-over records for the policy to learn (its row 0 is :meth:`act`'s label)."""
+        return self.oracle.trajectory(env, length)
+
     @property
     def phase(self) -> str:
         """The resumed expert's phase at the last planned state."""

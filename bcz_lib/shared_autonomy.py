@@ -27,7 +27,8 @@ import numpy as np
 
 from bcz_lib.aggregate import DAGGER_DIR, DaggerError
 from bcz_lib.conditioning import embedding_table, infer_conditioning
-from bcz_lib.gate import DEFAULT_RULE, GatingRule
+from bcz_lib.gate import DEFAULT_RULE, ORACLE_RULE, GatingRule
+from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.live_metric import AutonomySummary, summarize
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.supervisor import Supervisor, Takeover
@@ -70,19 +71,24 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
     with the expert; at the end it labels the episode as the success detector
     says (A or X). ``session`` should be a :class:`~bcz_lib.teleop.TeleopSession`
     with ``kind="hgdagger"``; with a catalog the episode is catalogued there.
+    A supervisor whose planner labels any state (the oracle, ``supervisor="oracle"``)
+    records its App. C trajectory label at every step it drives (``oracle_trajectory``:
+    what the policy then learns), and a masked-out row at the policy's own steps.
     """
     t0 = time.perf_counter()
     session.reset(seed=seed)
     supervisor.reset(session.env)
     session.engage()
     session.start_recording()
+    labels = bool(getattr(supervisor.expert, "labels_any_state", False))  # the oracle: label what it drives
+    unlabelled = (np.zeros((TRAJECTORY_LENGTH, 7), np.float32), np.zeros(TRAJECTORY_LENGTH, bool)) if labels else None
     while not session.done:
         action, intervening = supervisor.step(session.env, session.obs, policy)
         session.set_clutch(intervening)
         if intervening:
-            session.step(command=action)
+            session.step(command=action, label=supervisor.expert.trajectory(session.env) if labels else None)
         else:
-            session.step(policy_action=action)
+            session.step(policy_action=action, label=unlabelled)  # the policy's own steps: not learned from
     session.release_clutch()
     result = session.mark_success(path) if session.detector_success else session.mark_failure(path)
     assert result is not None
@@ -90,6 +96,22 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
                            int(np.count_nonzero(result.episode.interventions)), int(result.length),
                            list(supervisor.takeovers), time.perf_counter() - t0,
                            None if result.path is None else str(result.path), result.episode_id)
+
+
+SUPERVISORS = ("expert", "oracle")  # who plans, judges and drives a take-over (chapter 5)
+
+
+def make_supervisor(kind: str, task: str, operator: str, seed: int, rule: GatingRule | None = None) -> Supervisor:
+    """The scripted person at the clutch: ``"expert"``, the recording expert of style ``operator`` judged
+    by its raw command (chapter 5's first gate, :data:`~bcz_lib.gate.DEFAULT_RULE`); ``"oracle"``, the
+    oracle, judged by its App. C label and labelling what it drives (:data:`~bcz_lib.gate.ORACLE_RULE`)."""
+    if kind == "expert":
+        return Supervisor(task, operator, seed, DEFAULT_RULE if rule is None else rule)
+    if kind == "oracle":
+        from bcz_lib.oracle import OraclePlanner
+
+        return Supervisor(task, operator, seed, ORACLE_RULE if rule is None else rule, expert_factory=OraclePlanner)
+    raise ValueError(f"unknown supervisor {kind!r}; the supervisors are {', '.join(SUPERVISORS)}")
 
 
 def policy_function(policy: Any, embedding: np.ndarray) -> Callable[[dict], np.ndarray]:
@@ -137,7 +159,8 @@ def _dagger_one(job: tuple[Any, dict, str, str]) -> tuple[int, str, dict]:
     try:
         policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32))
         session = TeleopSession(env, operator=spec.operator, kind="hgdagger", split=spec.split)
-        supervisor = Supervisor(spec.task, spec.operator, spec.seed, GatingRule(**cfg["rule"]))
+        supervisor = make_supervisor(cfg.get("supervisor", "expert"), spec.task, spec.operator, spec.seed,
+                                     GatingRule(**cfg["rule"]))
         outcome = run_shared_autonomy(session, policy, supervisor, seed=spec.seed, path=Path(root) / relpath)
     except Exception as e:  # noqa: BLE001 - name the episode; the finished ones stay catalogued
         raise RuntimeError(f"shared-autonomy episode {spec.index} ({spec.task!r}, seed {spec.seed}) failed: "
@@ -166,7 +189,7 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
                       policy: str | os.PathLike, *, seed: int = 0, distractors: int | str = "1-5",
                       image_size: int = IMAGE_SIZE, max_steps: int | None = None, rule: GatingRule = DEFAULT_RULE,
                       workers: int = 1, embeddings: dict[str, np.ndarray] | None = None,
-                      progress: bool = True) -> CollectStats:
+                      supervisor: str = "expert", progress: bool = True) -> CollectStats:
     """Collect (or finish collecting) iteration ``iteration``'s shared-autonomy episodes into ``dataset``.
 
     ``episodes`` per task, scheduled like ``bcz collect`` (:func:`bcz_lib.collect.schedule`,
@@ -176,7 +199,10 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     complete uncatalogued files catalogued, temp files and unreadable files
     redone -- an interrupted iteration continues without duplicating episodes.
     Workers (``spawn``, :func:`bcz_lib.pool.run_jobs`) write the files; the parent alone writes the catalog.
+    ``supervisor``: :func:`make_supervisor`'s kind (``rule`` is its gate).
     """
+    if supervisor not in SUPERVISORS:
+        raise ValueError(f"unknown supervisor {supervisor!r}; the supervisors are {', '.join(SUPERVISORS)}")
     from bcz_lib.info import ensure_headless_gl
 
     ensure_headless_gl()
@@ -197,7 +223,8 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
         embeddings = dict(zip(tasks, embedding_table(tasks, infer_conditioning(loaded.config, loaded.extra))))
     cfg = {"distractors": distractors, "image_size": int(image_size), "max_steps": max_steps, "rule": asdict(rule),
            "policy": str(Path(policy).resolve()), "embeddings": {s: np.asarray(v).tolist() for s, v in embeddings.items()},
-           "threads": 1}  # batch-1 inference gains nothing from a second thread, and oversubscription costs 10x
+           "threads": 1,  # batch-1 inference gains nothing from a second thread, and oversubscription costs 10x
+           "supervisor": supervisor}
     cat = Catalog(root)
     try:
         catalogued = cat.paths()
@@ -255,5 +282,5 @@ def iteration_summary(dataset: str | os.PathLike, iteration: int) -> tuple[Auton
     return overall, per_task
 
 
-__all__ = ["AutonomyOutcome", "CollectStats", "collect_iteration", "episode_relpath", "iteration_seed",
-           "iteration_summary", "policy_function", "run_shared_autonomy"]
+__all__ = ["SUPERVISORS", "AutonomyOutcome", "CollectStats", "collect_iteration", "episode_relpath", "iteration_seed",
+           "iteration_summary", "make_supervisor", "policy_function", "run_shared_autonomy"]

@@ -348,3 +348,34 @@ def test_intervention_stats_exercise():
     assert not grade.passed and "runs" in grade.message
     flags = [np.array([0, 1, 1, 0, 1], bool)]
     assert gate.intervention_stats(flags, [np.array([0, 1, 1, 0, 0], bool)]) == (2.0, 1)
+
+
+def test_the_oracle_supervisor_labels_the_states_it_drives(tmp_path):
+    """supervisor="oracle": judged by the oracle's label, its take-overs keep that label; the policy's steps none."""
+    from bcz_lib.dataset import episode_targets
+
+    task = "place the bottle in the ceramic bowl"
+    def policy(obs):  # a policy that does nothing: the oracle's plan moves, the arm does not (stalled)
+        return np.zeros(7, np.float32)
+
+    sup = shared_autonomy.make_supervisor("oracle", task, "ada", 4,
+                                          GatingRule(max_angle_deg=90, patience=2, hand_back_after=3, max_control=8))
+    assert type(sup.expert).__name__ == "NoneType" and sup.rule.patience == 2
+    env = make_env(task, distractors=1, seed=4, image_size=32, max_steps=30)
+    try:
+        out = shared_autonomy.run_shared_autonomy(TeleopSession(env, operator="ada", kind="hgdagger"), policy, sup,
+                                                  seed=4, path=tmp_path / "e.npz")
+    finally:
+        env.close()
+    ep = read_episode(tmp_path / "e.npz")
+    inter = ep.interventions
+    assert out.interventions >= 1 and inter.any() and (~inter).any()
+    assert ep.oracle_mask[inter, 0].all() and not ep.oracle_mask[~inter].any()
+    np.testing.assert_allclose(ep.actions[inter, :6], ep.oracle_trajectory[inter, 0, :6], atol=1e-5)  # it drove its label
+    assert np.array_equal(np.flatnonzero(episode_targets(ep, "adaptive", 1).keep), np.flatnonzero(inter))
+    assert shared_autonomy.make_supervisor("oracle", task, "ada", 0).rule == gate.ORACLE_RULE
+    with pytest.raises(ValueError, match="unknown supervisor 'person'"):
+        shared_autonomy.make_supervisor("person", task, "ada", 0)
+    cfg = dagger.DaggerConfig(catalog="c", tasks=[task], out="o", policy="p")
+    assert "supervisor" not in cfg.defining()  # runs made before the oracle supervisor continue
+    assert dagger.DaggerConfig(**{**cfg.__dict__, "supervisor": "oracle"}).defining()["supervisor"] == "oracle"

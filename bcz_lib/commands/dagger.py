@@ -43,6 +43,10 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                         help="expert episodes per task to aggregate with (default: all in the catalog)")
     parser.add_argument("--final-steps", type=int, default=0,
                         help="then train one policy from scratch on the final aggregate (the ablation; 0 = no)")
+    parser.add_argument("--supervisor", choices=("expert", "oracle"), default="expert",
+                        help="who watches and takes over: the recording expert, judged by its raw command "
+                             "(chapter 5's first gate), or the oracle, judged by its App. C label with "
+                             "bcz_lib.gate.ORACLE_RULE, labelling every state it drives")
     parser.add_argument("--workers", type=int, default=1, help="worker processes collecting episodes")
     parser.add_argument("--distractors", default=None, help="1, 4-5 or 1-5 (default: as the catalog was collected)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: as the catalog)")
@@ -74,7 +78,17 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         policy=policy, iterations=args.iterations, episodes=args.episodes, seed=args.seed,
                         train_steps=args.train_steps, init=args.init, expert_episodes=args.expert_episodes,
                         final_steps=args.final_steps, distractors=str(lo) if lo == hi else f"{lo}-{hi}",
-                        image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps)
+                        image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps,
+                        **_supervision(getattr(args, "supervisor", "expert")))
+
+
+def _supervision(supervisor: str) -> dict:
+    """The config fields of a supervisor: the oracle comes with its own gate (``ORACLE_RULE``)."""
+    from dataclasses import asdict
+
+    from bcz_lib.gate import ORACLE_RULE
+
+    return {"supervisor": "oracle", "rule": asdict(ORACLE_RULE)} if supervisor == "oracle" else {}
 
 
 def main(args: argparse.Namespace) -> int:
