@@ -545,6 +545,12 @@ assert refused
 # * **DAgger** (Ross et al. 2011): let the policy drive, label the states *it* visits,
 #   add them to the data and retrain; repeat.
 #
+# Both write ordinary episode files that also keep the oracle's label of every state
+# (`oracle_trajectory`, chapter 2's format), which training then uses instead of the
+# commanded poses: `bcz collect --expert oracle` records DART demonstrations of any task
+# into a catalog, and `bcz dagger --supervisor oracle` lets the oracle watch, take over and
+# label (chapter 5).
+#
 # One episode of the bottle task from the same layout, demonstrated cleanly and with
 # 1 cm of noise on every executed step, seen from above, with the DART episode's labels
 # (where each label would move the hand from its state); on the right, how far each DART
