@@ -310,8 +310,10 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
         try:
             make_expert(expert, t.sentence, OPERATORS[0].name, 0, dart_noise)
         except Exception as e:  # noqa: BLE001 - reported as bad arguments, before any work
+            hint = ("drop it from --tasks, or collect it with --expert scripted" if expert == "oracle" else
+                    "`--expert stand-in` runs without the scripted experts")
             raise CollectArgumentsError(f"no {expert} expert for {t.sentence!r} ({type(e).__name__}: {e}); "
-                                        f"`--expert stand-in` runs without the scripted experts") from e
+                                        f"{hint}") from e
     os.environ.setdefault("MUJOCO_GL", "egl")
     os.environ.setdefault("LP_NUM_THREADS", "1")
 

@@ -162,10 +162,13 @@ class DaggerConfig:
     RESUMABLE = ("iterations",)
 
     def defining(self) -> dict[str, Any]:
-        """The fields a rerun must repeat (all but :attr:`RESUMABLE`; ``supervisor`` only when not the expert,
-        so that runs made before it existed continue)."""
-        return {k: v for k, v in asdict(self).items()
-                if k not in self.RESUMABLE and not (k == "supervisor" and v == "expert")}
+        """The fields a rerun must repeat (all but :attr:`RESUMABLE`). Fields added since, at their off value,
+        are left out (``supervisor`` "expert", the rule's ``max_phase_steps`` 0), so that runs made before them
+        continue."""
+        out = {k: v for k, v in asdict(self).items()
+               if k not in self.RESUMABLE and not (k == "supervisor" and v == "expert")}
+        out["rule"] = {k: v for k, v in out["rule"].items() if not (k == "max_phase_steps" and not v)}
+        return out
 
 
 def _check_manifest(config: DaggerConfig, out: Path) -> None:

@@ -70,12 +70,17 @@ COLLECT_HINT = ("make demonstrations with `bcz collect --tasks SENTENCE ... --ep
 def episode_targets(episode: Any, labels: str, n: int, trajectory_length: int = TRAJECTORY_LENGTH) -> Any:
     """What one episode's states are trained towards (chapter 3; App. C): the oracle's stored labels when the
     episode has them (a DART demonstration, :mod:`bcz_lib.episodes`), else :func:`bcz_lib.labels.labels_for_episode`
-    (``labels``, ``n``) from its commanded poses. Either way: ``keep`` (T + 1,), ``trajectory`` (T + 1, L, 7) and
+    (``labels``, ``n``) from its commanded poses. An oracle-labelled shared-autonomy episode has labels only where
+    the oracle drove (its take-overs), whatever ``hgdagger_steps`` asks for. Either way: ``keep`` (T + 1,), ``trajectory`` (T + 1, L, 7) and
     ``trajectory_mask`` (T + 1, L), the final state (no future) never kept."""
     from types import SimpleNamespace
 
     if getattr(episode, "oracle_trajectory", None) is None:
         return labels_for_episode(episode, labels, n, trajectory_length=trajectory_length)
+    if labels != "adaptive":
+        raise DatasetError(f"episode {episode.metadata.get('task')!r} ({episode.metadata.get('operator')}) is labelled "
+                           f"by the oracle (adaptive App. C labels, stored in the file); labels={labels!r} cannot "
+                           "apply to it: use labels='adaptive', or a catalog of plain demonstrations for the ablation")
     traj = np.asarray(episode.oracle_trajectory, np.float32)
     mask = np.asarray(episode.oracle_mask, bool)
     if traj.shape[1] < trajectory_length:

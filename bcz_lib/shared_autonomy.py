@@ -107,10 +107,10 @@ def make_supervisor(kind: str, task: str, operator: str, seed: int, rule: Gating
     oracle, judged by its App. C label and labelling what it drives (:data:`~bcz_lib.gate.ORACLE_RULE`)."""
     if kind == "expert":
         return Supervisor(task, operator, seed, DEFAULT_RULE if rule is None else rule)
-    if kind == "oracle":
-        from bcz_lib.oracle import OraclePlanner
+    if kind == "oracle":  # one consistent teacher, whatever operator the schedule drew (bcz_lib.oracle.SUPERVISOR)
+        from bcz_lib.oracle import SUPERVISOR, OraclePlanner
 
-        return Supervisor(task, operator, seed, ORACLE_RULE if rule is None else rule, expert_factory=OraclePlanner)
+        return Supervisor(task, SUPERVISOR, seed, ORACLE_RULE if rule is None else rule, expert_factory=OraclePlanner)
     raise ValueError(f"unknown supervisor {kind!r}; the supervisors are {', '.join(SUPERVISORS)}")
 
 

@@ -260,11 +260,11 @@ class TeleopSession:
         task = env.task
         lo, hi = getattr(env, "distractor_range", (None, None))
         meta = {
-            "task": task.sentence, "family": task.family, "kind": self.kind, "operator": self.operator,
+            **getattr(self, "notes", {}), "task": task.sentence, "family": task.family, "kind": self.kind, "operator": self.operator,
             "robot": int(getattr(env, "robot", 0)), "seed": self.seed,
             "distractors": None if lo is None else (str(lo) if lo == hi else f"{lo}-{hi}"),
             "success": bool(success), "detector_success": bool(self._detector_success),
-            "created_at": now(), **getattr(self, "notes", {}),
+            "created_at": now(),
         }
         labels = b.get("labels", [])
         oracle = {}

@@ -38,6 +38,12 @@ def synthetic_train_throughput(config: PolicyConfig = PolicyConfig(), batch: int
     size + :func:`bc_loss` + backward + Adam; no data loading, no augmentation.
     The loader benchmark divides its own samples/s by this.
     """
+    from bcz_lib.policy import MIN_CHANNELS_LAST_WIDTH
+
+    if memory_format == torch.channels_last and config.width < MIN_CHANNELS_LAST_WIDTH:
+        raise ValueError(f"a width-{config.width} network cannot be timed channels-last (oneDNN's NHWC kernels "
+                         f"corrupt memory below {MIN_CHANNELS_LAST_WIDTH} channels); pass --width "
+                         f"{MIN_CHANNELS_LAST_WIDTH} or more")
     g = torch.Generator().manual_seed(seed)
     torch.manual_seed(seed)
     model = Policy(config).set_memory_format(memory_format).train()

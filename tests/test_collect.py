@@ -194,3 +194,12 @@ def test_dart_demonstrations_keep_the_oracles_labels_and_train_on_them(tmp_path)
     np.testing.assert_allclose(data.trajectory[first], np.stack([e.oracle_trajectory[0] for e in eps]), atol=1e-6)
     with pytest.raises(CollectArgumentsError, match="--dart-noise .* goes with --expert oracle only"):
         collect([task], 1, tmp_path / "bad", expert="scripted", dart_noise=0.01, progress=False)
+
+
+def test_oracle_labels_refuse_a_fixed_n_ablation(tmp_path):
+    from bcz_lib.dataset import DatasetError, TrainingSet
+
+    collect(["pick up the ceramic cup"], 1, tmp_path / "d", expert="oracle", max_steps=3, image_size=32,
+            distractors=1, progress=False)
+    with pytest.raises(DatasetError, match="labelled by the oracle .* labels='fixed' cannot apply"):
+        TrainingSet.from_catalog(tmp_path / "d" / "catalog.sqlite", success=None, labels="fixed", n=3)

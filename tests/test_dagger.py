@@ -8,6 +8,7 @@ the iteration trains it 10 steps on a stand-in catalog. One torch thread through
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import sqlite3
@@ -360,7 +361,7 @@ def test_the_oracle_supervisor_labels_the_states_it_drives(tmp_path):
 
     sup = shared_autonomy.make_supervisor("oracle", task, "ada", 4,
                                           GatingRule(max_angle_deg=90, patience=2, hand_back_after=3, max_control=8))
-    assert type(sup.expert).__name__ == "NoneType" and sup.rule.patience == 2
+    assert sup.rule.patience == 2
     env = make_env(task, distractors=1, seed=4, image_size=32, max_steps=30)
     try:
         out = shared_autonomy.run_shared_autonomy(TeleopSession(env, operator="ada", kind="hgdagger"), policy, sup,
@@ -379,3 +380,13 @@ def test_the_oracle_supervisor_labels_the_states_it_drives(tmp_path):
     cfg = dagger.DaggerConfig(catalog="c", tasks=[task], out="o", policy="p")
     assert "supervisor" not in cfg.defining()  # runs made before the oracle supervisor continue
     assert dagger.DaggerConfig(**{**cfg.__dict__, "supervisor": "oracle"}).defining()["supervisor"] == "oracle"
+
+
+def test_the_oracle_supervisor_teaches_in_one_style_and_old_runs_continue():
+    sup = shared_autonomy.make_supervisor("oracle", "place the bottle in the ceramic bowl", "gus", 0)
+    assert sup.operator == "ada"  # bcz_lib.oracle.SUPERVISOR, whatever operator the schedule drew
+    cfg = dagger.DaggerConfig(catalog="c", tasks=[EASY], out="o", policy="p")
+    old_rule = {k: v for k, v in cfg.rule.items() if k != "max_phase_steps"}  # a dagger.json made before rule (d)
+    assert cfg.defining()["rule"] == old_rule
+    oracle = dagger.DaggerConfig(**{**cfg.__dict__, "rule": dataclasses.asdict(gate.ORACLE_RULE)})
+    assert oracle.defining()["rule"]["max_phase_steps"] == 50

@@ -327,6 +327,8 @@ def test_bench_train_reports_its_share_of_the_matmul_ceiling(capsys) -> None:
     assert 0 < out["ratio_to_ceiling"] < 1.5
     assert out["samples_per_s_nchw"] > 0
     assert abs(out["channels_last_speedup"] - out["samples_per_s"] / out["samples_per_s_nchw"]) < 0.01
+    with pytest.raises(SystemExit, match="width-4 network cannot be timed channels-last .* pass --width 8"):
+        main(["bench", "train", "--width", "4", "--steps", "1", "--threads", "1"])
 
 
 def test_channels_last_is_the_layout_and_changes_no_number(tmp_path) -> None:

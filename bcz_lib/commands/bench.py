@@ -359,7 +359,10 @@ def _train_main(args: argparse.Namespace) -> dict:
 
     threads = set_threads(args.threads)
     config = PolicyConfig(width=args.width, image_size=args.image_size)
-    rate = synthetic_train_throughput(config, args.batch, args.steps)
+    try:
+        rate = synthetic_train_throughput(config, args.batch, args.steps)
+    except ValueError as err:
+        raise SystemExit(f"bcz bench train: {err}") from None
     nchw = synthetic_train_throughput(config, args.batch, args.steps, memory_format=torch.contiguous_format)
     raw = torch.randint(0, 256, (args.batch, 96, 96, 3), dtype=torch.uint8)
     g = torch.Generator().manual_seed(0)

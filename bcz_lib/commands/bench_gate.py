@@ -62,8 +62,9 @@ def gate_main(args: argparse.Namespace) -> dict:
     except CheckpointError as err:
         raise SystemExit(f"bcz bench gate: {err}") from None
     settings = {"tasks": tasks, "episodes_per_task": args.episodes, "checkpoint": args.checkpoint}
+    saved = {**settings, "seed": args.seed, "distractors": args.distractors}  # what a --replay says it replays
     if args.save_episodes:
-        save_shadow_episodes(args.save_episodes, episodes, settings)
+        save_shadow_episodes(args.save_episodes, episodes, saved)
     _print_report(report)
     result = {**settings, "rules": report}
     runs.write_result(args, result)
