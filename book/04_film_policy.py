@@ -926,6 +926,8 @@ changes = [  # (change, arm, (result without, arm key), (result with, arm key))
      "ch4_bench_learn_ab_random_fovy40"),
     ("loss weights 100 / 400 / 15, not 100 / 10 / 0.5", "random", "ch4_bench_learn_all_random_beta_decay",
      "ch4_bench_learn_ab_random_loss_balanced"),
+    ("twice the training steps (8,000; 3,000 a round)", "random", "ch4_bench_learn_all_random_beta_decay",
+     "ch4_bench_learn_ab_random_steps2x"),
 ]
 print(f"{'change':<48} {'arm':>6} {'seed':>10} {'without':>17} {'with':>17} {'p':>6}")
 outside_noise = set()
@@ -943,6 +945,13 @@ shares = {name: artifacts.load_result(f"ch4_bench_learn_ab_random_{name}")["rand
           for name in ("fovy40", "loss_balanced")}
 for name, share in shares.items():
     print(f"loss shares at the end of training, {name}: " + ", ".join(f"{k} {v:.0%}" for k, v in share.items()))
+longer, base = (artifacts.load_result(n)["random"] for n in ("ch4_bench_learn_ab_random_steps2x",
+                                                            "ch4_bench_learn_all_random_beta_decay"))
+passes = [r["recipe"]["pixel_steps"] * 32 / r["demo_states"] for r in (base, longer)]
+print(f"passes over the demonstrations' states: {passes[0]:.0f} (recipe), {passes[1]:.0f} (twice the steps); "
+      f"training time {base['train_s'] / 60:.0f} and {longer['train_s'] / 60:.0f} min")
+assert round(passes[0]) == 74 and round(passes[1]) == 143 and round(longer["train_s"] / base["train_s"], 1) == 1.5
+assert (longer["successes"], base["successes"]) == (36, 34)
 
 # %% [markdown]
 # Three changes are outside the noise (p < 0.05): DAgger rounds, for every arm and seed they
@@ -951,11 +960,14 @@ for name, share in shares.items():
 # D's weights xyz carries over 90% of the loss (the first line of shares above: the framing
 # run, App. D's weights); weighted so that each part carries a third or so, the rotation, which
 # this task barely needs, takes the largest share and success falls from 34 to 22 of 50. App.
-# D's weights stay. DART noise, twice the DAgger episodes per round, the β schedule and a
-# tighter camera framing (1.6 times the pixels on the table: 38 against 34 of 50) are not
+# D's weights stay. DART noise, twice the DAgger episodes per round, the β schedule, a
+# tighter camera framing (1.6 times the pixels on the table: 38 against 34 of 50) and twice
+# the training steps (36 against 34 of 50, in 1.5 times the training time) are not
 # distinguishable from no change at 50 episodes; they stay in the recipe (DART and the β
-# schedule, as their papers prescribe) or out of it (40 episodes per round, twice as slow;
-# the framing, until a second seed says more) on that footing, not on a measured gain.
+# schedule, as their papers prescribe) or out of it (40 episodes per round and twice the
+# steps, each slower; the framing, until a second seed says more) on that footing, not on
+# a measured gain. The recipe's 4,000 steps are about 74 passes over the 40 demonstrations'
+# states (143 with twice the steps): the arm is not starved of epochs.
 
 # %% [markdown]
 # ## Paper vs ours
