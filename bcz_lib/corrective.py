@@ -131,7 +131,7 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
 
 
 DART_NOISE = 0.01  # metres: the largest per-episode std of the executed translation noise (bench learn's recipe)
-DART_OPERATOR = "oracle"  # the operator name of a DART demonstration in the catalog
+DART_OPERATOR = "oracle"  # the catalog's operator of the oracle's episodes: DART demonstrations, its HG-DAgger take-overs
 
 
 class DartDemonstrator:

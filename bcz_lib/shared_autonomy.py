@@ -27,6 +27,7 @@ import numpy as np
 
 from bcz_lib.aggregate import DAGGER_DIR, DaggerError
 from bcz_lib.conditioning import embedding_table, infer_conditioning
+from bcz_lib.corrective import DART_OPERATOR
 from bcz_lib.gate import DEFAULT_RULE, ORACLE_RULE, GatingRule
 from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.live_metric import AutonomySummary, summarize
@@ -158,7 +159,9 @@ def _dagger_one(job: tuple[Any, dict, str, str]) -> tuple[int, str, dict]:
                    image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=shared_camera())
     try:
         policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32))
-        session = TeleopSession(env, operator=spec.operator, kind="hgdagger", split=spec.split)
+        # the catalog's operator is who held the clutch: the oracle, or the scripted person of the drawn style
+        operator = DART_OPERATOR if cfg.get("supervisor") == "oracle" else spec.operator
+        session = TeleopSession(env, operator=operator, kind="hgdagger", split=spec.split)
         supervisor = make_supervisor(cfg.get("supervisor", "expert"), spec.task, spec.operator, spec.seed,
                                      GatingRule(**cfg["rule"]))
         outcome = run_shared_autonomy(session, policy, supervisor, seed=spec.seed, path=Path(root) / relpath)

@@ -390,3 +390,19 @@ def test_the_oracle_supervisor_teaches_in_one_style_and_old_runs_continue():
     assert cfg.defining()["rule"] == old_rule
     oracle = dagger.DaggerConfig(**{**cfg.__dict__, "rule": dataclasses.asdict(gate.ORACLE_RULE)})
     assert oracle.defining()["rule"]["max_phase_steps"] == 50
+
+
+def test_an_oracle_supervised_iteration_is_catalogued_as_the_oracles(tiny_policy, tmp_path):
+    task = "place the bottle in the ceramic bowl"
+    stats = shared_autonomy.collect_iteration(tmp_path / "ds", 1, [task], 2, tiny_policy, distractors=1, image_size=32,
+                                              max_steps=12, supervisor="oracle", progress=False)
+    assert stats.collected == 2
+    with Catalog(tmp_path / "ds") as cat:
+        rows = cat.query("SELECT operator, path FROM episodes")
+    assert [r[0] for r in rows] == ["oracle", "oracle"]
+    for _, path in rows:
+        ep = read_episode(tmp_path / "ds" / path)
+        assert ep.oracle_mask is not None and ep.oracle_mask.shape == (ep.length, 10)
+        assert not ep.oracle_mask[~ep.interventions].any()  # labels only where the oracle drove
+    with pytest.raises(ValueError, match="unknown supervisor 'person'"):
+        shared_autonomy.collect_iteration(tmp_path / "x", 1, [task], 1, tiny_policy, supervisor="person")
