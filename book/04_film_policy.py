@@ -526,20 +526,25 @@ assert two_proportion_p_value(by_arm["fixed", 40]["successes"], 50, by_arm["fixe
 # two hours on this machine, most of it collecting) is not run yet. Beside App. B's one
 # robot, the book's 12 variants (camera
 # pose, colours, lighting): the random arm with its demonstrations, DAgger rollouts and test
-# episodes on the 12 robots in turn, 40 demonstrations (the fixed arm's is not run yet):
+# episodes on the 12 robots in turn, 40 demonstrations, for both arms:
 
 # %%
-varied = artifacts.load_result("ch4_bench_learn_check_random_all_robots")["random-all-robots"]
-print(f"random, all 12 robots: {varied['successes']}/{varied['episodes']} [{varied['wilson_low']:.0%}, "
-      f"{varied['wilson_high']:.0%}]  against robot 0: {by_arm['random', 40]['successes']}/50; failures "
-      f"{varied['failures']}")
-print("regenerate:", artifacts.regenerate_command("results/ch4_bench_learn_check_random_all_robots.json"))
-assert varied["successes"] < by_arm["random", 40]["successes"]
+varied = {}
+for arm in ("fixed", "random"):
+    varied[arm] = v = artifacts.load_result(f"ch4_bench_learn_check_{arm}_all_robots")[f"{arm}-all-robots"]
+    print(f"{arm}, all 12 robots: {v['successes']}/{v['episodes']} [{v['wilson_low']:.0%}, {v['wilson_high']:.0%}]  "
+          f"against robot 0: {by_arm[arm, 40]['successes']}/50; failures {v['failures']}")
+    print("regenerate:", artifacts.regenerate_command(f"results/ch4_bench_learn_check_{arm}_all_robots.json"))
+assert (varied["random"]["successes"], by_arm["random", 40]["successes"]) == (25, 36)
+assert (varied["fixed"]["successes"], by_arm["fixed", 40]["successes"]) == (48, 50)
 
 # %% [markdown]
-# The robots cost the pixel policy a third of its successes at 40 demonstrations: the camera
-# moves by a few centimetres and degrees between variants, and the colours change, so the
-# same layout looks different to it; the paper's 25,877 demonstrations came from 12 robots.
+# The robots cost the random arm a third of its successes at 40 demonstrations (25 against
+# 36 of 50): the camera moves by a few centimetres and degrees between variants, and the
+# colours change, so the same layout looks different to it; the paper's 25,877
+# demonstrations came from 12 robots. The fixed arm barely notices (48 against 50 of 50):
+# with one layout to learn, 40 demonstrations spread over 12 robots still show it each
+# robot's view of that layout three times or so.
 
 # %% [markdown]
 # ## Why cloning the experts failed, and a supervisor that labels any state (App. B, DART, DAgger)
