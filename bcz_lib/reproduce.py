@@ -178,7 +178,7 @@ RECIPE_AB = {  # issue 20's learner A/Bs: one change each to the recipe's random
 RECIPE_AB_MINUTES = {"fovy40": 40, "loss-balanced": 40, "steps2x": 65}
 CURVE_FROM_CHECK = ("dagger", 40)  # that point of the curve is bench-learn-check's arm: the same command
 ABLATION_DEMOS = (200, 1000)  # the single-task ablation's larger arms with the book's recipe (40: bench-learn-check)
-ABLATION_MINUTES = {200: 50, 1000: 120}  # 1000: 155 min measured beside two other jobs
+ABLATION_MINUTES = {200: 50, 1000: 90}  # random 1000: 89 min measured beside other jobs
 
 
 def curve_result(arm: str, method: str, demos: int) -> str:

@@ -523,7 +523,7 @@ assert two_proportion_p_value(by_arm["fixed", 40]["successes"], 50, by_arm["fixe
 # paper, and 1000 to 47 of 50 [84%, 98%], at the same training steps (15 epochs on the
 # demonstrations instead of 77, and 3 with 1000: more scenes seen fewer times each still
 # pay). The fixed arm's 1000 (`bcz reproduce --stage bench-learn-ablation-fixed-1000`, about
-# two hours on this machine, most of it collecting) is not run yet. Beside App. B's one
+# 90 minutes on this machine, as the random arm's took) is not run yet. Beside App. B's one
 # robot, the book's 12 variants (camera
 # pose, colours, lighting): the random arm with its demonstrations, DAgger rollouts and test
 # episodes on the 12 robots in turn, 40 demonstrations, for both arms:
