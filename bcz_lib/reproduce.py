@@ -110,6 +110,15 @@ DEMOS_21_DART = f"{RUNS}/demos21_dart"  # DART demonstrations of the 21 tasks, o
 DART_PER_TASK_21 = 40  # App. B's single-task check's 40, per task
 
 
+def _dart_run(conditioning: str) -> str:
+    return f"{RUNS}/ch4_{conditioning}_dart"
+
+
+def _dart_train_argv(conditioning: str) -> tuple[str, ...]:
+    """The shipped 21-task recipe (:func:`bcz_lib.recipes.train_argv`) on the DART demonstrations."""
+    return train_argv(conditioning, out=_dart_run(conditioning), demos=DEMOS_21_DART)
+
+
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
 _ARM_N = {"n3": 3, "adaptive": None}  # chapter 3's family label arms kept in runs/ (N = 1 is shipped)
 
@@ -381,6 +390,17 @@ STAGES: tuple[Stage, ...] = (
             lambda c=c: [_eval_argv(c, attempt8_checkpoint(c), f"data/results/{ATTEMPT_8}_{c}_ensemble.json",
                                     "--ensemble", "10")],
             inputs=(attempt8_checkpoint(c),), minutes=5)
+      for c in ("language", "onehot")),
+    *(Stage(f"train-21-{c}-dart", f"issue 21's first step to a policy of record: the {c} recipe ({TRAIN_STEPS_21} "
+                                  "steps) on demos-21-dart's DART demonstrations, trained on the oracle's labels",
+            (f"{_dart_run(c)}/policy.safetensors",), lambda c=c: [_dart_train_argv(c)],
+            inputs=(catalog_file(DEMOS_21_DART),), minutes=30)
+      for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}-dart", "that policy on the 21 tasks, chapter 4's protocol, through the temporal ensemble",
+            (f"data/results/ch4_21task_{c}_dart.json",),
+            lambda c=c: [_eval_argv(c, f"{_dart_run(c)}/policy.safetensors", f"data/results/ch4_21task_{c}_dart.json",
+                                    "--ensemble", "10")],
+            inputs=(f"{_dart_run(c)}/policy.safetensors",), minutes=8)
       for c in ("language", "onehot")),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
