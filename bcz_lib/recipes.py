@@ -29,6 +29,8 @@ WARMUP_STEPS_21 = 500
 DEMOS_100 = f"{RUNS}/demos100"
 TRAIN_STEPS_100 = 20000
 ONE_TASK = "place the bottle in the ceramic bowl"
+DEMOS_21_DART = f"{RUNS}/demos21_dart"  # DART demonstrations of the 21 tasks, oracle-labelled (bcz collect --expert oracle)
+DART_PER_TASK_21 = 40  # App. B's single-task check's 40, per task
 
 
 def label_flags(fixed_n: int | None) -> tuple[str, ...]:
@@ -56,6 +58,11 @@ def train_argv(conditioning: str, chapter: int = 4, fixed_n: int | None = None,
 
 def run_dir(conditioning: str, chapter: int, fixed_n: int | None = None) -> str:
     return f"{RUNS}/ch{chapter}_{conditioning}" + (f"_n{fixed_n}" if fixed_n else "")
+
+
+def dart_run(conditioning: str) -> str:
+    """The run folder of the 21-task recipe trained on :data:`DEMOS_21_DART` (``train-21-<conditioning>-dart``)."""
+    return f"{RUNS}/ch4_{conditioning}_dart"
 
 
 def shipped_checkpoint(conditioning: str, chapter: int = 4) -> str:
@@ -92,6 +99,6 @@ def catalog_file(folder: str) -> str:
     return f"{folder}/catalog.sqlite"
 
 
-__all__ = ["DEMOS_100", "DEMOS_21", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS", "TRAIN_STEPS_100", "TRAIN_STEPS_21",
-           "WARMUP_STEPS_21", "catalog_file", "export_checkpoint", "label_flags", "run_dir", "ship",
+__all__ = ["DART_PER_TASK_21", "DEMOS_100", "DEMOS_21", "DEMOS_21_DART", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS", "TRAIN_STEPS_100", "TRAIN_STEPS_21",
+           "WARMUP_STEPS_21", "catalog_file", "dart_run", "export_checkpoint", "label_flags", "run_dir", "ship",
            "shipped_checkpoint", "train_argv"]

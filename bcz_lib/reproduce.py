@@ -31,8 +31,9 @@ from collections.abc import Callable
 from bcz_lib import reproduce_dagger, reproduce_video
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
-from bcz_lib.recipes import (DEMOS_21, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS, TRAIN_STEPS_21,
-                             TRAIN_STEPS_100, catalog_file, label_flags, ship, shipped_checkpoint, train_argv)
+from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS,
+                             TRAIN_STEPS_21, TRAIN_STEPS_100, catalog_file, dart_run, label_flags, ship,
+                             shipped_checkpoint, train_argv)
 
 DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, with the steps to match
 DEMOS_PER_TASK_21_MORE = 200
@@ -106,17 +107,9 @@ def _demos_100_argv() -> tuple[str, ...]:
             "--distractors", "1-5", "--image-size", str(RENDER_SIZE), "--seed", "0", "--out", DEMOS_100, "--no-progress")
 
 
-DEMOS_21_DART = f"{RUNS}/demos21_dart"  # DART demonstrations of the 21 tasks, oracle-labelled (bcz collect --expert oracle)
-DART_PER_TASK_21 = 40  # App. B's single-task check's 40, per task
-
-
-def _dart_run(conditioning: str) -> str:
-    return f"{RUNS}/ch4_{conditioning}_dart"
-
-
 def _dart_train_argv(conditioning: str) -> tuple[str, ...]:
     """The shipped 21-task recipe (:func:`bcz_lib.recipes.train_argv`) on the DART demonstrations."""
-    return train_argv(conditioning, out=_dart_run(conditioning), demos=DEMOS_21_DART)
+    return train_argv(conditioning, out=dart_run(conditioning), demos=DEMOS_21_DART)
 
 
 N1_CHECKPOINT = "data/checkpoints/policy_onehot_n1.safetensors"  # chapter 3's rollout pair
@@ -393,14 +386,14 @@ STAGES: tuple[Stage, ...] = (
       for c in ("language", "onehot")),
     *(Stage(f"train-21-{c}-dart", f"issue 21's first step to a policy of record: the {c} recipe ({TRAIN_STEPS_21} "
                                   "steps) on demos-21-dart's DART demonstrations, trained on the oracle's labels",
-            (f"{_dart_run(c)}/policy.safetensors",), lambda c=c: [_dart_train_argv(c)],
+            (f"{dart_run(c)}/policy.safetensors",), lambda c=c: [_dart_train_argv(c)],
             inputs=(catalog_file(DEMOS_21_DART),), minutes=30)
       for c in ("language", "onehot")),
     *(Stage(f"eval-21-{c}-dart", "that policy on the 21 tasks, chapter 4's protocol, through the temporal ensemble",
             (f"data/results/ch4_21task_{c}_dart.json",),
-            lambda c=c: [_eval_argv(c, f"{_dart_run(c)}/policy.safetensors", f"data/results/ch4_21task_{c}_dart.json",
+            lambda c=c: [_eval_argv(c, f"{dart_run(c)}/policy.safetensors", f"data/results/ch4_21task_{c}_dart.json",
                                     "--ensemble", "10")],
-            inputs=(f"{_dart_run(c)}/policy.safetensors",), minutes=8)
+            inputs=(f"{dart_run(c)}/policy.safetensors",), minutes=8)
       for c in ("language", "onehot")),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "

@@ -7,7 +7,14 @@ aggregate; ``dagger-live`` runs three on the four tasks the shipped policy
 sometimes does alone (the live metric); ``dagger-1`` repeats the ablation on
 the paper's one task. Each iteration's deployed policy is evaluated
 autonomously, and the expert-only arms get the same amount of data and the
-same recipe (:mod:`bcz_lib.recipes`). :data:`STAGES` is this chapter's part of
+same recipe (:mod:`bcz_lib.recipes`).
+
+``dagger-21-<conditioning>-oracle-<k>`` (issue 21) runs HG-DAgger over the
+whole 21-task family with the oracle as supervisor (``--supervisor oracle``:
+judged by :data:`bcz_lib.gate.ORACLE_RULE`, its take-overs labelled by the
+oracle), from the policy trained on the DART demonstrations
+(``train-21-<conditioning>-dart``), one iteration per stage, so that each fits
+a session and a cut one resumes. :data:`STAGES` is this chapter's part of
 :data:`bcz_lib.reproduce.STAGES`.
 """
 
@@ -15,9 +22,10 @@ from __future__ import annotations
 
 import json
 import shlex
+from pathlib import Path
 
 from bcz_lib.pipeline import Stage
-from bcz_lib.recipes import DEMOS_21, ONE_TASK, RUNS, catalog_file, shipped_checkpoint
+from bcz_lib.recipes import DEMOS_21, DEMOS_21_DART, ONE_TASK, RUNS, catalog_file, dart_run, shipped_checkpoint
 from bcz_lib.runs import data_dir, repo_relative, repo_root
 
 DAGGER_ITERATIONS = 4
@@ -29,6 +37,9 @@ LIVE_TASKS = ("knock the bottle over", "push the ceramic bowl across the table",
 LIVE_RUN = f"{RUNS}/ch5_dagger_live"
 ONE_RUN = f"{RUNS}/ch5_dagger1"
 ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and the session's budget
+ORACLE_ITERATIONS_21 = 6  # HG-DAgger iterations over the 21-task family with the oracle supervising (issue 21)
+ORACLE_EPISODES_21 = 10  # shared-autonomy episodes per task per iteration: 210 an iteration
+ORACLE_TRAIN_STEPS_21 = 3000  # fine-tuning steps per iteration on the aggregate (the 12,000-step recipe's quarter)
 
 
 def _iteration_checkpoint(k: int) -> str:
@@ -96,6 +107,39 @@ def _one_eval_argv(arm: str) -> tuple[str, ...]:
             f"data/results/ch5_ablation_{arm}_1task.json")
 
 
+def _oracle21_run(conditioning: str) -> str:
+    return f"{RUNS}/ch5_dagger21_{conditioning}_oracle"
+
+
+def _oracle21_checkpoint(conditioning: str, k: int) -> str:
+    """The policy the oracle-supervised run trains in iteration ``k`` (``k = 0``: the DART policy it starts from)."""
+    return (f"{dart_run(conditioning)}/policy.safetensors" if k == 0 else
+            f"{_oracle21_run(conditioning)}/iter_{k:02d}/train/policy.safetensors")
+
+
+def _oracle21_result(conditioning: str, k: int) -> str:
+    return f"data/results/ch5_dagger21_{conditioning}_oracle/iteration_{k:02d}.json"
+
+
+def _oracle21_argv(conditioning: str, k: int) -> tuple[str, ...]:
+    """``bcz dagger`` run to iteration ``k``: it skips the iterations already in the run folder, so each stage
+    adds one (resumable within it, as ``bcz dagger`` is)."""
+    return ("dagger", "--catalog", DEMOS_21_DART, "--family", "21-task", "--policy",
+            _oracle21_checkpoint(conditioning, 0), "--supervisor", "oracle", "--iterations", str(k), "--episodes",
+            str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21), "--seed", "0", "--workers", "1",
+            "--out", _oracle21_run(conditioning), "--no-progress")
+
+
+def _ship_iteration(conditioning: str, k: int) -> None:
+    """Copy iteration ``k``'s row of the oracle-supervised run into ``data/results``, paths repo-relative."""
+    doc = json.loads((repo_root() / _oracle21_run(conditioning) / "iterations.json").read_text())
+    row = next(r for r in doc["iterations"] if int(r["iteration"]) == k)
+    out = repo_relative({"config": doc["config"], **row, "command": "bcz " + shlex.join(_oracle21_argv(conditioning, k))})
+    dest = data_dir() / Path(_oracle21_result(conditioning, k)).relative_to("data")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    dest.write_text(json.dumps(out, indent=1))
+
+
 def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
     """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
     src = repo_root() / run / "iterations.json"
@@ -128,6 +172,15 @@ def _iteration_eval_argv(k: int) -> tuple[str, ...]:
 
 
 STAGES: tuple[Stage, ...] = (
+    *(Stage(f"dagger-21-{c}-oracle-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
+                                         f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
+                                         f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from the {c} DART policy",
+            (_oracle21_result(c, k),), lambda c=c, k=k: [_oracle21_argv(c, k)],
+            after=lambda c=c, k=k: _ship_iteration(c, k),
+            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), _oracle21_checkpoint(c, 0),
+                                        _oracle21_checkpoint(c, k - 1)))), leaves=(_oracle21_checkpoint(c, k),),
+            minutes=35)
+      for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],
@@ -172,4 +225,4 @@ STAGES: tuple[Stage, ...] = (
 
 
 __all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
-           "ONE_FINAL_STEPS", "ONE_RUN", "STAGES"]
+           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_TRAIN_STEPS_21", "STAGES"]

@@ -134,13 +134,18 @@ def test_the_order_puts_every_stage_after_the_stages_that_make_its_inputs():
 
 
 def test_every_file_a_command_reads_is_a_declared_input():
+    """What the flags name, plus (for a command that continues a run, ``bcz dagger --iterations k``) files inside
+    its own ``--out`` folder that an earlier stage left there."""
     for stage in reproduce.STAGES:
-        read = set()
+        read, outs = set(), set()
         for argv in stage.commands():
             for flag, value in zip(argv, argv[1:]):
                 if flag in READS:
                     read.add(value if value.endswith((".sqlite", ".safetensors", ".npz")) else f"{value}/catalog.sqlite")
-        assert read == set(stage.inputs), stage.name
+                if flag == "--out":
+                    outs.add(value.rstrip("/") + "/")
+        assert read <= set(stage.inputs), stage.name
+        assert all(path.startswith(tuple(outs)) for path in set(stage.inputs) - read), stage.name
 
 
 def test_every_data_file_has_a_stage_or_an_archive_entry():
