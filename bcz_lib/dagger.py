@@ -31,7 +31,9 @@ Here the person is a scripted supervisor, and the pieces are one module each:
    them with the expert data, retrain, and append a row to
    ``iterations.json``. Training on an ``hgdagger`` episode uses its
    **intervention steps only** (HG-DAgger aggregates the supervisor's
-   corrections, not the policy's own actions; :mod:`bcz_lib.dataset`).
+   corrections, not the policy's own actions; :mod:`bcz_lib.dataset`) --
+   except with ``supervisor="oracle-dagger"``, full DAgger: the oracle also
+   labels every state the policy drives, and training uses them all.
 
 The command line, ``bcz dagger``, is :mod:`bcz_lib.commands.dagger`.
 
@@ -157,6 +159,7 @@ class DaggerConfig:
     rule: dict[str, Any] = field(default_factory=lambda: asdict(DEFAULT_RULE))
     train_overrides: dict[str, Any] = field(default_factory=dict)
     supervisor: str = "expert"  # bcz_lib.shared_autonomy.SUPERVISORS: "oracle" plans, judges and labels with the oracle
+    # ("oracle-dagger": and labels the policy's own states too)
 
     #: Fields that may differ when a run is continued (they do not change its data).
     RESUMABLE = ("iterations",)

@@ -12,7 +12,8 @@ Read top to bottom:
    (tasks, kind, success label, split), read them, label every state
    (``labels="adaptive"`` or the ``"fixed"`` N ablation) and keep the states
    that have a label (of a shared-autonomy ``hgdagger`` episode, only the
-   supervisor's intervention steps: chapter 5). **Held-out tasks are refused**: naming one raises
+   supervisor's intervention steps, chapter 5, unless the oracle labelled
+   the episode: then the states it labelled, which in full DAgger are all). **Held-out tasks are refused**: naming one raises
    :class:`HeldoutTaskError`, and a selection that would contain one raises
    too, so zero-shot evaluation (§6) never sees a trained-on sentence.
 2. The arrays of a :class:`TrainingSet`, one row per kept state::
@@ -70,8 +71,9 @@ COLLECT_HINT = ("make demonstrations with `bcz collect --tasks SENTENCE ... --ep
 def episode_targets(episode: Any, labels: str, n: int, trajectory_length: int = TRAJECTORY_LENGTH) -> Any:
     """What one episode's states are trained towards (chapter 3; App. C): the oracle's stored labels when the
     episode has them (a DART demonstration, :mod:`bcz_lib.episodes`), else :func:`bcz_lib.labels.labels_for_episode`
-    (``labels``, ``n``) from its commanded poses. An oracle-labelled shared-autonomy episode has labels only where
-    the oracle drove (its take-overs), whatever ``hgdagger_steps`` asks for. Either way: ``keep`` (T + 1,), ``trajectory`` (T + 1, L, 7) and
+    (``labels``, ``n``) from its commanded poses. An oracle-labelled shared-autonomy episode has labels where the
+    oracle was asked (its take-overs in HG-DAgger, every state in full DAgger), whatever ``hgdagger_steps`` asks
+    for. Either way: ``keep`` (T + 1,), ``trajectory`` (T + 1, L, 7) and
     ``trajectory_mask`` (T + 1, L), the final state (no future) never kept."""
     from types import SimpleNamespace
 
@@ -257,7 +259,10 @@ class TrainingSet:
             are kept: ``"interventions"`` (default) only those where the
             supervisor held the clutch -- HG-DAgger aggregates the corrections,
             not the policy's own actions (paper §4) -- or ``"all"``. Expert
-            episodes always keep every labelled state.
+            episodes always keep every labelled state, and so does an episode
+            the oracle labelled (:func:`episode_targets`): its labels already
+            say which states were asked about (the take-overs in HG-DAgger,
+            every state in full DAgger, ``supervisor="oracle-dagger"``).
         """
         from tqdm import tqdm
 
@@ -278,7 +283,8 @@ class TrainingSet:
             episode = read_episode(row["abspath"])
             targets = episode_targets(episode, labels, n, trajectory_length)
             kept = np.flatnonzero(targets.keep)  # the final state (no future) is never kept
-            if row["kind"] == "hgdagger" and hgdagger_steps == "interventions":
+            oracle_labelled = getattr(episode, "oracle_trajectory", None) is not None
+            if row["kind"] == "hgdagger" and hgdagger_steps == "interventions" and not oracle_labelled:
                 kept = kept[np.asarray(episode.interventions, bool)[kept]]  # the supervisor's steps only
             images = episode.images[kept]
             sides.append(int(images.shape[1]))

@@ -74,7 +74,9 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
     with ``kind="hgdagger"``; with a catalog the episode is catalogued there.
     A supervisor whose planner labels any state (the oracle, ``supervisor="oracle"``)
     records its App. C trajectory label at every step it drives (``oracle_trajectory``:
-    what the policy then learns), and a masked-out row at the policy's own steps.
+    what the policy then learns), and a masked-out row at the policy's own steps; one
+    that :attr:`~bcz_lib.supervisor.Supervisor.labels_policy_steps` (``"oracle-dagger"``)
+    records the label at the policy's steps as well (DAgger's labels, Ross et al. 2011).
     """
     t0 = time.perf_counter()
     session.reset(seed=seed)
@@ -82,14 +84,16 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
     session.engage()
     session.start_recording()
     labels = bool(getattr(supervisor.expert, "labels_any_state", False))  # the oracle: label what it drives
+    everywhere = labels and supervisor.labels_policy_steps  # full DAgger: the policy's own states too
     unlabelled = (np.zeros((TRAJECTORY_LENGTH, 7), np.float32), np.zeros(TRAJECTORY_LENGTH, bool)) if labels else None
     while not session.done:
-        action, intervening = supervisor.step(session.env, session.obs, policy)
+        action, intervening = supervisor.step(session.env, session.obs, policy)  # (plans; does not step the env)
         session.set_clutch(intervening)
+        label = supervisor.expert.trajectory(session.env) if labels and (intervening or everywhere) else unlabelled
         if intervening:
-            session.step(command=action, label=supervisor.expert.trajectory(session.env) if labels else None)
+            session.step(command=action, label=label)
         else:
-            session.step(policy_action=action, label=unlabelled)  # the policy's own steps: not learned from
+            session.step(policy_action=action, label=label)  # HG-DAgger: the policy's own steps are not learned from
     session.release_clutch()
     result = session.mark_success(path) if session.detector_success else session.mark_failure(path)
     assert result is not None
@@ -99,19 +103,23 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
                            None if result.path is None else str(result.path), result.episode_id)
 
 
-SUPERVISORS = ("expert", "oracle")  # who plans, judges and drives a take-over (chapter 5)
+SUPERVISORS = ("expert", "oracle", "oracle-dagger")  # who plans, judges and drives a take-over (chapter 5)
+ORACLE_SUPERVISORS = ("oracle", "oracle-dagger")  # those that are the oracle (one teacher, its gate, its labels)
 
 
 def make_supervisor(kind: str, task: str, operator: str, seed: int, rule: GatingRule | None = None) -> Supervisor:
     """The scripted person at the clutch: ``"expert"``, the recording expert of style ``operator`` judged
     by its raw command (chapter 5's first gate, :data:`~bcz_lib.gate.DEFAULT_RULE`); ``"oracle"``, the
-    oracle, judged by its App. C label and labelling what it drives (:data:`~bcz_lib.gate.ORACLE_RULE`)."""
+    oracle, judged by its App. C label and labelling what it drives (:data:`~bcz_lib.gate.ORACLE_RULE`);
+    ``"oracle-dagger"``, the same oracle, that also labels every state the policy drives (full DAgger's
+    labels, requested at every step; its take-overs keep an episode where the labels are worth having)."""
     if kind == "expert":
         return Supervisor(task, operator, seed, DEFAULT_RULE if rule is None else rule)
-    if kind == "oracle":  # one consistent teacher, whatever operator the schedule drew (bcz_lib.oracle.SUPERVISOR)
+    if kind in ORACLE_SUPERVISORS:  # one consistent teacher, whatever operator the schedule drew (bcz_lib.oracle.SUPERVISOR)
         from bcz_lib.oracle import SUPERVISOR, OraclePlanner
 
-        return Supervisor(task, SUPERVISOR, seed, ORACLE_RULE if rule is None else rule, expert_factory=OraclePlanner)
+        return Supervisor(task, SUPERVISOR, seed, ORACLE_RULE if rule is None else rule, expert_factory=OraclePlanner,
+                          labels_policy_steps=kind == "oracle-dagger")
     raise ValueError(f"unknown supervisor {kind!r}; the supervisors are {', '.join(SUPERVISORS)}")
 
 
@@ -160,7 +168,7 @@ def _dagger_one(job: tuple[Any, dict, str, str]) -> tuple[int, str, dict]:
     try:
         policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32))
         # the catalog's operator is who held the clutch: the oracle, or the scripted person of the drawn style
-        operator = DART_OPERATOR if cfg.get("supervisor") == "oracle" else spec.operator
+        operator = DART_OPERATOR if cfg.get("supervisor") in ORACLE_SUPERVISORS else spec.operator
         session = TeleopSession(env, operator=operator, kind="hgdagger", split=spec.split)
         supervisor = make_supervisor(cfg.get("supervisor", "expert"), spec.task, spec.operator, spec.seed,
                                      GatingRule(**cfg["rule"]))
@@ -285,5 +293,5 @@ def iteration_summary(dataset: str | os.PathLike, iteration: int) -> tuple[Auton
     return overall, per_task
 
 
-__all__ = ["SUPERVISORS", "AutonomyOutcome", "CollectStats", "collect_iteration", "episode_relpath", "iteration_seed",
+__all__ = ["ORACLE_SUPERVISORS", "SUPERVISORS", "AutonomyOutcome", "CollectStats", "collect_iteration", "episode_relpath", "iteration_seed",
            "iteration_summary", "make_supervisor", "policy_function", "run_shared_autonomy"]

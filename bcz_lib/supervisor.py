@@ -89,13 +89,16 @@ class Supervisor:
     plans (every step, from the current state) and drives while intervening
     (default :func:`bcz_lib.experts.expert_for`). ``gate(recent) -> bool``
     replaces the take-over rule (a reader's own, chapter 5's exercise; the
-    hand-back rule stays ``rule``'s). Call :meth:`reset` after the env's
-    reset, then :meth:`step` once per 10 Hz step.
+    hand-back rule stays ``rule``'s). ``labels_policy_steps``: the episode
+    records the planner's label at the policy's own steps too (full DAgger,
+    with a planner that labels any state; HG-DAgger records only the
+    take-overs). Call :meth:`reset` after the env's reset, then :meth:`step`
+    once per 10 Hz step.
     """
 
     def __init__(self, task: "Task | str", operator: str = "ada", seed: int = 0, rule: GatingRule = DEFAULT_RULE,
                  expert_factory: Callable[..., Any] | None = None,
-                 gate: Callable[[Sequence[Situation]], bool] | None = None) -> None:
+                 gate: Callable[[Sequence[Situation]], bool] | None = None, labels_policy_steps: bool = False) -> None:
         from bcz_lib.tasks import get_task
 
         self.task = get_task(task)
@@ -106,6 +109,7 @@ class Supervisor:
             from bcz_lib.experts import expert_for as expert_factory
         self.expert_factory = expert_factory
         self.gate = gate
+        self.labels_policy_steps = bool(labels_policy_steps)
         self.expert: Any = None
         self.recent: list[Situation] = []
         self.takeovers: list[Takeover] = []

@@ -382,6 +382,45 @@ def test_the_oracle_supervisor_labels_the_states_it_drives(tmp_path):
     assert dagger.DaggerConfig(**{**cfg.__dict__, "supervisor": "oracle"}).defining()["supervisor"] == "oracle"
 
 
+def test_full_dagger_labels_every_state_and_trains_on_them_all(tmp_path):
+    """supervisor="oracle-dagger": the same gate and take-overs, and the oracle's label at the policy's steps too;
+    the training set keeps every labelled state (HG-DAgger's, from the same kind of episode, only the take-overs)."""
+    from bcz_lib.dataset import TrainingSet
+
+    task = "place the bottle in the ceramic bowl"
+    rule = GatingRule(max_angle_deg=90, patience=2, hand_back_after=3, max_control=8)
+    lengths = {}
+    for kind in ("oracle", "oracle-dagger"):
+        sup = shared_autonomy.make_supervisor(kind, task, "ada", 4, rule)
+        assert sup.labels_policy_steps == (kind == "oracle-dagger") and sup.rule == rule
+        cat = Catalog(tmp_path / kind)
+        env = make_env(task, distractors=1, seed=4, image_size=32, max_steps=30)
+        try:
+            out = shared_autonomy.run_shared_autonomy(TeleopSession(env, cat, operator="oracle", kind="hgdagger"),
+                                                      lambda obs: np.zeros(7, np.float32), sup, seed=4)
+        finally:
+            env.close()
+            cat.close()
+        ep = read_episode(out.path)
+        assert out.interventions >= 1 and (~ep.interventions).any()  # it took over, and let the policy drive
+        labelled = ep.oracle_mask[:, 0]
+        assert labelled[ep.interventions].all()
+        assert labelled[~ep.interventions].all() == (kind == "oracle-dagger")
+        assert labelled[~ep.interventions].any() == (kind == "oracle-dagger")
+        data = TrainingSet.from_catalog(tmp_path / kind, success=None)
+        assert sorted(data.step.tolist()) == np.flatnonzero(labelled).tolist()
+        lengths[kind] = len(data)
+    assert lengths["oracle-dagger"] > lengths["oracle"]
+    from bcz_lib.commands import build_parser
+    from bcz_lib.commands.dagger import config_from_args
+
+    args = build_parser("dagger").parse_args(["dagger", "--catalog", str(tmp_path / "oracle"), "--tasks", task, "--policy", "p",
+                                      "--supervisor", "oracle-dagger", "--out", str(tmp_path / "run")])
+    cfg = config_from_args(args)
+    assert cfg.supervisor == "oracle-dagger" and cfg.rule == dataclasses.asdict(gate.ORACLE_RULE)
+    assert cfg.defining()["supervisor"] == "oracle-dagger"
+
+
 def test_the_oracle_supervisor_teaches_in_one_style_and_old_runs_continue():
     sup = shared_autonomy.make_supervisor("oracle", "place the bottle in the ceramic bowl", "gus", 0)
     assert sup.operator == "ada"  # bcz_lib.oracle.SUPERVISOR, whatever operator the schedule drew

@@ -19,6 +19,7 @@ from pathlib import Path
 from bcz_lib.aggregate import FAMILIES, DaggerError, catalog_defaults, open_source_catalog, resolve_tasks
 from bcz_lib.dagger import INITS, ITERATIONS, DaggerConfig, run_dagger
 from bcz_lib.modes import IMAGE_SIZE
+from bcz_lib.shared_autonomy import ORACLE_SUPERVISORS, SUPERVISORS
 
 
 def arguments(parser: argparse.ArgumentParser) -> None:
@@ -43,10 +44,11 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                         help="expert episodes per task to aggregate with (default: all in the catalog)")
     parser.add_argument("--final-steps", type=int, default=0,
                         help="then train one policy from scratch on the final aggregate (the ablation; 0 = no)")
-    parser.add_argument("--supervisor", choices=("expert", "oracle"), default="expert",
+    parser.add_argument("--supervisor", choices=SUPERVISORS, default="expert",
                         help="who watches and takes over: the recording expert, judged by its raw command "
-                             "(chapter 5's first gate), or the oracle, judged by its App. C label with "
-                             "bcz_lib.gate.ORACLE_RULE, labelling every state it drives")
+                             "(chapter 5's first gate); the oracle, judged by its App. C label with "
+                             "bcz_lib.gate.ORACLE_RULE, labelling every state it drives; oracle-dagger, the same "
+                             "oracle labelling every state the policy drives as well (full DAgger)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes collecting episodes")
     parser.add_argument("--distractors", default=None, help="1, 4-5 or 1-5 (default: as the catalog was collected)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: as the catalog)")
@@ -88,7 +90,7 @@ def _supervision(supervisor: str) -> dict:
 
     from bcz_lib.gate import ORACLE_RULE
 
-    return {"supervisor": "oracle", "rule": asdict(ORACLE_RULE)} if supervisor == "oracle" else {}
+    return {"supervisor": supervisor, "rule": asdict(ORACLE_RULE)} if supervisor in ORACLE_SUPERVISORS else {}
 
 
 def main(args: argparse.Namespace) -> int:
