@@ -395,6 +395,13 @@ STAGES: tuple[Stage, ...] = (
                                     "--ensemble", "10")],
             inputs=(f"{dart_run(c)}/policy.safetensors",), minutes=8)
       for c in ("language", "onehot")),
+    *(Stage(f"eval-21-{c}-oracle-{k}", f"the policy HG-DAgger iteration {k} trained (dagger-21-{c}-oracle-{k}) on "
+                                        "the 21 tasks, chapter 4's protocol, through the temporal ensemble",
+            (reproduce_dagger.oracle21_eval_result(c, k),),
+            lambda c=c, k=k: [_eval_argv(c, reproduce_dagger.oracle21_checkpoint(c, k),
+                                         reproduce_dagger.oracle21_eval_result(c, k), "--ensemble", "10")],
+            inputs=(reproduce_dagger.oracle21_checkpoint(c, k),), minutes=8)
+      for c in ("onehot", "language") for k in range(1, reproduce_dagger.ORACLE_ITERATIONS_21 + 1)),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        f"1-5 distractors, {RENDER_SIZE} px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],

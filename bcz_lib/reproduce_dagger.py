@@ -111,7 +111,7 @@ def _oracle21_run(conditioning: str) -> str:
     return f"{RUNS}/ch5_dagger21_{conditioning}_oracle"
 
 
-def _oracle21_checkpoint(conditioning: str, k: int) -> str:
+def oracle21_checkpoint(conditioning: str, k: int) -> str:
     """The policy the oracle-supervised run trains in iteration ``k`` (``k = 0``: the DART policy it starts from)."""
     return (f"{dart_run(conditioning)}/policy.safetensors" if k == 0 else
             f"{_oracle21_run(conditioning)}/iter_{k:02d}/train/policy.safetensors")
@@ -121,11 +121,16 @@ def _oracle21_result(conditioning: str, k: int) -> str:
     return f"data/results/ch5_dagger21_{conditioning}_oracle/iteration_{k:02d}.json"
 
 
+def oracle21_eval_result(conditioning: str, k: int) -> str:
+    """Where chapter 4's evaluation of iteration ``k``'s policy goes (stage ``eval-21-<conditioning>-oracle-<k>``)."""
+    return f"data/results/ch5_dagger21_{conditioning}_oracle/eval_iteration_{k:02d}.json"
+
+
 def _oracle21_argv(conditioning: str, k: int) -> tuple[str, ...]:
     """``bcz dagger`` run to iteration ``k``: it skips the iterations already in the run folder, so each stage
     adds one (resumable within it, as ``bcz dagger`` is)."""
     return ("dagger", "--catalog", DEMOS_21_DART, "--family", "21-task", "--policy",
-            _oracle21_checkpoint(conditioning, 0), "--supervisor", "oracle", "--iterations", str(k), "--episodes",
+            oracle21_checkpoint(conditioning, 0), "--supervisor", "oracle", "--iterations", str(k), "--episodes",
             str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21), "--seed", "0", "--workers", "1",
             "--out", _oracle21_run(conditioning), "--no-progress")
 
@@ -177,8 +182,8 @@ STAGES: tuple[Stage, ...] = (
                                          f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from the {c} DART policy",
             (_oracle21_result(c, k),), lambda c=c, k=k: [_oracle21_argv(c, k)],
             after=lambda c=c, k=k: _ship_iteration(c, k),
-            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), _oracle21_checkpoint(c, 0),
-                                        _oracle21_checkpoint(c, k - 1)))), leaves=(_oracle21_checkpoint(c, k),),
+            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), oracle21_checkpoint(c, 0),
+                                        oracle21_checkpoint(c, k - 1)))), leaves=(oracle21_checkpoint(c, k),),
             minutes=35)
       for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
@@ -225,4 +230,5 @@ STAGES: tuple[Stage, ...] = (
 
 
 __all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
-           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_TRAIN_STEPS_21", "STAGES"]
+           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_TRAIN_STEPS_21", "STAGES",
+           "oracle21_checkpoint", "oracle21_eval_result"]
