@@ -430,3 +430,31 @@ def test_a_contact_expert_resumes_mid_motion_and_the_oracle_solves_its_task(task
             break
     env.close()
     assert ok
+
+
+def test_the_oracle_opens_a_hand_closed_on_nothing_at_the_grasp_point() -> None:
+    """A policy that closed the hand at the grasp point with the object not between the fingers: the oracle's
+    label opens it to approach again (a resumed "close" would hold the empty fist still for ever)."""
+    from bcz_lib.experts import expert_for
+    from bcz_lib.experts.contact_base import EMPTY_CLOSURE, MIN_GRIP_Z, grasp_pose
+
+    task = "drag the pepper across the table"
+    env = make_env(task, distractors=1, robot=0, seed=3, render_images=False)
+    try:
+        env.reset(seed=3)
+        name = env.task.objects[0]
+        expert = expert_for(task, "ada", 0)
+        expert.reset(env)
+        obj = env.world_state().objects[name]
+        point, _ = grasp_pose(obj)
+        point = point + np.r_[expert.grasp_offset, 0.0]
+        goal = np.r_[point[:2] + [0.0, 0.12], max(float(point[2]), MIN_GRIP_Z)]  # grip height, beside the pepper
+        for _ in range(60):  # a closed hand down there
+            env.step(np.r_[np.clip(goal - expert.grip_pos(env), -0.02, 0.02), 0.0, 0.0, 0.0, 1.0])
+        assert expert.closure(env) >= EMPTY_CLOSURE and np.linalg.norm(expert.grip_pos(env) - goal) < 0.003
+        env.set_object_pose(name, obj.pos + np.r_[expert.grip_pos(env)[:2] - point[:2], 0.0], obj.quat)
+        oracle = Oracle(env)
+        label = oracle.label(env)
+        assert oracle.resumed.grasp_phase == "above" and label[6] == 0.0  # open the hand (was: "close", still, shut)
+    finally:
+        env.close()

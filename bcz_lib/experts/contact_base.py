@@ -26,6 +26,9 @@ from bcz_lib.tasks import Task
 from bcz_lib.world_state import ObjectState, WorldState
 
 OPEN, CLOSED = 0.0, 1.0
+EMPTY_CLOSURE = 0.97  # measured closure at or above which the fingers hold nothing between them
+RESUME_YAW = 0.2  # radians: a resumed grasp descends or closes only with the fingers this near the grasp's yaw
+# (the approach turns them to within 0.1 before descending; the margin keeps a resumed descent going)
 #: Grip-site orientation pointing down with the finger axis along world +y rotated by -pi/2 (home pose).
 DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 REACH_X = (0.30, 0.74)  # where pushed/dragged objects may be sent (metres, world x)
@@ -117,6 +120,11 @@ def finger_yaw(env) -> float:  # noqa: ANN001 - a BCZEnv
     """Yaw (world) of the axis joining the two fingers."""
     axis = env.data.site_xmat[env.scene.grip_site].reshape(3, 3)[:, 1]
     return math.atan2(axis[1], axis[0])
+
+
+def yaw_error(env, yaw: float) -> float:  # noqa: ANN001
+    """How far (radians, 0 .. pi/2) the finger axis is from ``yaw``, as a line (``yaw + pi`` is the same grip)."""
+    return abs((yaw - finger_yaw(env) + math.pi / 2) % math.pi - math.pi / 2)
 
 
 def down_rotation(yaw: float) -> np.ndarray:
@@ -259,7 +267,7 @@ class ContactExpert(Expert):
         """The fingers are closed on ``name`` and it sits between them."""
         obj = state.objects[name]
         point, _ = grasp_pose(obj)
-        return (state.touching(name, "gripper") and self.closure(env) < 0.97
+        return (state.touching(name, "gripper") and self.closure(env) < EMPTY_CLOSURE
                 and float(np.linalg.norm(point[:2] - self.grip_pos(env)[:2])) < 0.05)
 
     def _grasp_geometry(self, state: WorldState, name: str,
@@ -278,19 +286,24 @@ class ContactExpert(Expert):
                           above_bottom: float | None = None) -> str:
         """The sub-phase of :meth:`grasp_step` the scene shows (for :meth:`resume`): ``lift`` when the
         object is held (to ``lift`` above the table: the recorder's target, fixed when it closed, is
-        not remembered), ``close`` with the open hand at the grasp point, ``descend`` right above
-        it, else ``above``."""
-        point, _, grip_z, _ = self._grasp_geometry(state, name, above_bottom)
+        not remembered); ``above`` when the hand is closed on nothing (open it and approach again: a
+        "close" there would hold the empty fist still for ever, as the resumed expert's close count
+        starts at 0 at every state); ``close`` with the hand at the grasp point, ``descend`` right
+        above it, both with the fingers turned to the grasp (within :data:`RESUME_YAW`); else ``above``."""
+        point, yaw, grip_z, _ = self._grasp_geometry(state, name, above_bottom)
         pos = self.grip_pos(env)
         self.close_steps = 0
         if self.holding(env, state, name):  # lift until its bottom is ``lift`` above the table, as from rest
             obj = state.objects[name]
             self.lift_z = float(pos[2]) + state.table_height + lift - float(obj.pos[2] - footprint_z(obj))
             return "lift"
+        if self.closure(env) >= EMPTY_CLOSURE:
+            return "above"
         xy = float(np.linalg.norm(pos[:2] - point[:2]))
-        if xy < 0.01 and abs(pos[2] - grip_z) < 0.006:
+        turned = yaw_error(env, yaw) < RESUME_YAW
+        if xy < 0.01 and abs(pos[2] - grip_z) < 0.006 and turned:
             return "close"
-        if xy < 0.012 and pos[2] > grip_z:
+        if xy < 0.012 and pos[2] > grip_z and turned:
             return "descend"
         return "above"
 
@@ -308,7 +321,7 @@ class ContactExpert(Expert):
         if phase == "above":
             goal = np.r_[point[:2], top + self.operator.approach_height]
             act = self.move(env, goal, OPEN, rotation=yaw_action(env, yaw))
-            yaw_err = abs((yaw - finger_yaw(env) + math.pi / 2) % math.pi - math.pi / 2)
+            yaw_err = yaw_error(env, yaw)
             # wide objects (the 6 cm towel in the 8 cm hand) need the fingers centred more precisely
             tol = float(np.clip((0.08 - 2 * extent_along(obj, self.finger_axis(env))) / 2 - 0.003, 0.005, 0.012))
             if np.linalg.norm(pos[:2] - point[:2]) < tol and abs(pos[2] - goal[2]) < 0.03 and yaw_err < 0.1:
