@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import sqlite3
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from bcz_lib.catalog import Catalog, QueryTimeoutError, ReadOnlyQueryError, Rows
@@ -39,10 +40,12 @@ class SearchResult:
 
 
 def episode_filter(kind: str | list[str], *, success: bool | None = None, split: str | list[str] | None = None,
-                   tasks: list[str] | None = None) -> tuple[str, list]:
+                   tasks: list[str] | None = None, failed_kinds: Sequence[str] = ()) -> tuple[str, list]:
     """The ``WHERE`` condition and its parameters that select episodes by kind, success, split and task sentence.
 
     ``kind`` and ``split`` are one value or several; ``None`` (success, split, tasks) selects any.
+    ``failed_kinds``: with ``success=True``, episodes of these kinds are taken whatever their success
+    (HG-DAgger's take-overs are corrections however the episode ended).
     The one query builder of the training sets (:mod:`bcz_lib.dataset`) and the video sets
     (:mod:`bcz_lib.video_encoder`).
     """
@@ -56,8 +59,12 @@ def episode_filter(kind: str | list[str], *, success: bool | None = None, split:
 
     one_of("kind", kind)
     if success is not None:
-        where.append("success = ?")
-        params.append(int(bool(success)))
+        if success and failed_kinds:
+            where.append(f"(success = 1 OR kind IN ({', '.join('?' * len(failed_kinds))}))")
+            params.extend(failed_kinds)
+        else:
+            where.append("success = ?")
+            params.append(int(bool(success)))
     if split is not None:
         one_of("split", split)
     if tasks is not None:

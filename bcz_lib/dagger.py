@@ -140,6 +140,9 @@ class DaggerConfig:
     ``"scratch"``. ``final_steps``: if > 0, train one more policy from scratch
     on the final aggregate for that many steps (the ablation's policy).
     ``iterations`` may grow between runs (more iterations continue the run).
+    ``failed_takeovers``: train on the take-overs of the shared-autonomy episodes
+    that failed as well (the oracle's labels are right however the episode
+    ended; by default only successful episodes are trained on, as demonstrations are).
     """
 
     catalog: str
@@ -160,18 +163,24 @@ class DaggerConfig:
     train_overrides: dict[str, Any] = field(default_factory=dict)
     supervisor: str = "expert"  # bcz_lib.shared_autonomy.SUPERVISORS: "oracle" plans, judges and labels with the oracle
     # ("oracle-dagger": and labels the policy's own states too)
+    failed_takeovers: bool = False  # train on the take-overs of episodes that failed too (else successes only)
 
     #: Fields that may differ when a run is continued (they do not change its data).
     RESUMABLE = ("iterations",)
 
     def defining(self) -> dict[str, Any]:
         """The fields a rerun must repeat (all but :attr:`RESUMABLE`). Fields added since, at their off value,
-        are left out (``supervisor`` "expert", the rule's ``max_phase_steps`` 0), so that runs made before them
-        continue."""
-        out = {k: v for k, v in asdict(self).items()
-               if k not in self.RESUMABLE and not (k == "supervisor" and v == "expert")}
+        are left out (``supervisor`` "expert", ``failed_takeovers`` off, the rule's ``max_phase_steps`` 0), so
+        that runs made before them continue."""
+        off = {"supervisor": "expert", "failed_takeovers": False}
+        out = {k: v for k, v in asdict(self).items() if k not in self.RESUMABLE and not (k in off and v == off[k])}
         out["rule"] = {k: v for k, v in out["rule"].items() if not (k == "max_phase_steps" and not v)}
         return out
+
+
+def _overrides(config: DaggerConfig) -> dict[str, Any]:
+    """The run's training overrides, with ``failed_kinds`` when its failed episodes' take-overs are kept."""
+    return {**({"failed_kinds": ["hgdagger"]} if config.failed_takeovers else {}), **config.train_overrides}
 
 
 def _check_manifest(config: DaggerConfig, out: Path) -> None:
@@ -225,7 +234,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
 
     fine_tune = config.init == "previous"
     tcfg = train_config(dataset, config.tasks, loaded.config, conditioning, config.train_steps, config.seed + k,
-                        folder / "train", fine_tune=fine_tune, overrides=config.train_overrides, progress=progress)
+                        folder / "train", fine_tune=fine_tune, overrides=_overrides(config), progress=progress)
     t0 = time.perf_counter()
     policy = retrain(tcfg, init_from=deployed if fine_tune else None)
     run_info = json.loads((folder / "train" / "run.json").read_text())
@@ -314,7 +323,7 @@ def train_final(config: DaggerConfig, loaded: Any, *, progress: bool = True) -> 
     out = Path(config.out)
     tcfg = train_config(out / DATASET_DIR, config.tasks, loaded.config, infer_conditioning(loaded.config, loaded.extra),
                         config.final_steps, config.seed, out / "final", fine_tune=False,
-                        overrides=config.train_overrides, progress=progress)
+                        overrides=_overrides(config), progress=progress)
     policy = retrain(tcfg)
     run_info = json.loads((out / "final" / "run.json").read_text())
     return {"policy": str(policy), "train_run": str(out / "final"), "steps": int(config.final_steps),

@@ -138,17 +138,19 @@ def _open_catalog(catalog: Any) -> tuple[Any, bool]:
 
 def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
                     kind: str | Sequence[str] = ("expert", "hgdagger"), success: bool | None = True,
-                    split: str | None = "train", per_task: int | None = None) -> list[dict[str, Any]]:
+                    split: str | None = "train", per_task: int | None = None,
+                    failed_kinds: Sequence[str] = ()) -> list[dict[str, Any]]:
     """Catalog rows (``id``, ``task``, ``path``, ...) of the episodes a training set uses, by id.
 
-    ``success=None`` takes successes and failures; ``split=None`` any split.
+    ``success=None`` takes successes and failures; ``split=None`` any split;
+    ``failed_kinds``: kinds whose failed episodes ``success=True`` takes too.
     ``per_task`` keeps the first so many matching episodes of each task (by
     id, so 40 demos are a subset of 200: the demo-count ablation of chapter 4,
     paper §6.3); a task with fewer raises :class:`DatasetError`.
     Raises :class:`HeldoutTaskError` if a held-out task is named or selected.
     """
     sentences = resolve_tasks(tasks)
-    where, params = episode_filter(kind, success=success, split=split, tasks=sentences)
+    where, params = episode_filter(kind, success=success, split=split, tasks=sentences, failed_kinds=failed_kinds)
     cat, opened = _open_catalog(catalog)
     try:
         rows = cat.query("SELECT id, task, family, kind, success, split, length, path FROM episodes WHERE "
@@ -232,7 +234,8 @@ class TrainingSet:
                      split: str | None = "train", labels: Literal["adaptive", "fixed"] = "adaptive", n: int = 1,
                      per_task: int | None = None, image_size: int | None = None, trajectory_length: int = TRAJECTORY_LENGTH,
                      progress: bool = False,
-                     hgdagger_steps: Literal["interventions", "all"] = "interventions") -> "TrainingSet":
+                     hgdagger_steps: Literal["interventions", "all"] = "interventions",
+                     failed_kinds: Sequence[str] = ()) -> "TrainingSet":
         """Query the catalog, read the episodes, label and keep their states (chapter 3; §5.2, App. C).
 
         Parameters
@@ -246,6 +249,10 @@ class TrainingSet:
         kind, success, split
             Catalog filters; ``success=None`` / ``split=None`` take everything.
             The catalog's (re-annotated) success label is the one used.
+        failed_kinds
+            Kinds whose failed episodes ``success=True`` keeps too (chapter 5:
+            ``("hgdagger",)``, the take-overs of shared-autonomy episodes that
+            failed are corrections all the same).
         labels, n
             ``"adaptive"`` horizons (App. C) or ``"fixed"`` with ``N = n`` (the ablation).
         per_task
@@ -270,7 +277,8 @@ class TrainingSet:
 
         if hgdagger_steps not in ("interventions", "all"):
             raise DatasetError(f"hgdagger_steps must be 'interventions' or 'all', got {hgdagger_steps!r}")
-        rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split, per_task=per_task)
+        rows = select_episodes(catalog, tasks=tasks, kind=kind, success=success, split=split, per_task=per_task,
+                               failed_kinds=failed_kinds)
         sentences = tuple(dict.fromkeys(r["task"] for r in rows))
         slot_of = {s: i for i, s in enumerate(sentences)}
         # Frames go straight into one preallocated uint8 array (the catalog knows every episode's length,

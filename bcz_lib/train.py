@@ -82,7 +82,8 @@ class TrainConfig:
     Data: ``catalog`` (a ``.sqlite`` or its directory, made by ``bcz
     collect``), ``tasks`` (sentences) or ``family`` (``"21-task"``,
     ``"79-task"``; neither = every training task in the catalog), ``kind``,
-    ``success`` (``None``: failures too), ``split``, ``labels`` / ``n``
+    ``success`` (``None``: failures too), ``failed_kinds`` (kinds whose failed
+    episodes are kept all the same: HG-DAgger's take-overs), ``split``, ``labels`` / ``n``
     (adaptive, or the fixed-N ablation), ``episodes_per_task`` (only the
     first so many episodes of each task: the demo-count ablation), ``val_fraction`` (episodes held out
     for the validation loss, per task), ``balanced`` (task-balanced sampling).
@@ -112,6 +113,7 @@ class TrainConfig:
     family: str | None = None
     kind: list[str] = field(default_factory=lambda: ["expert", "hgdagger"])
     success: bool | None = True
+    failed_kinds: list[str] = field(default_factory=list)
     split: str = "train"
     labels: str = "adaptive"
     n: int = 1
@@ -338,7 +340,8 @@ def _dataset(config: TrainConfig, augment_size: int) -> tuple[TrainingSet, Train
     """The training and validation states of ``config`` (split by episode), frames stored at ``augment_size``."""
     tasks = config.tasks if config.tasks is not None else config.family
     data = TrainingSet.from_catalog(config.catalog, tasks=tasks, kind=tuple(config.kind), success=config.success,
-                                    split=config.split, labels=config.labels, n=config.n,  # type: ignore[arg-type]
+                                    failed_kinds=tuple(config.failed_kinds), split=config.split,
+                                    labels=config.labels, n=config.n,  # type: ignore[arg-type]
                                     per_task=config.episodes_per_task, image_size=augment_size,
                                     progress=config.progress)
     return data.split(config.val_fraction, seed=config.seed)

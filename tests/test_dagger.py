@@ -182,7 +182,7 @@ def test_summary_numbers():
 
 
 def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_policy, tmp_path):
-    from bcz_lib.dataset import TrainingSet
+    from bcz_lib.dataset import DatasetError, TrainingSet
 
     loaded = load_policy(tiny_policy)
     policy = shared_autonomy.policy_function(loaded, embedding_table([EASY], "onehot")[0])
@@ -197,6 +197,18 @@ def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_pol
     assert len(data) > 0 and np.all(episode.interventions[data.step])
     everything = TrainingSet.from_catalog(tmp_path / "data", success=None, hgdagger_steps="all")
     assert len(everything) > len(data)
+    with Catalog(tmp_path / "data") as cat:  # a failed episode: its take-overs only with failed_kinds
+        cat.relabel(out.episode_id, False)
+    with pytest.raises(DatasetError, match="no episodes"):
+        TrainingSet.from_catalog(tmp_path / "data")
+    kept = TrainingSet.from_catalog(tmp_path / "data", failed_kinds=("hgdagger",))
+    assert np.array_equal(kept.step, data.step)
+    with pytest.raises(DatasetError, match="no episodes"):  # ... of those kinds only
+        TrainingSet.from_catalog(tmp_path / "data", failed_kinds=("expert",))
+    cfg = dagger.DaggerConfig(catalog="c", tasks=[EASY], out="o", policy="p")
+    assert "failed_takeovers" not in cfg.defining() and dagger._overrides(cfg) == {}  # old runs continue
+    kept_cfg = dataclasses.replace(cfg, failed_takeovers=True)
+    assert kept_cfg.defining()["failed_takeovers"] and dagger._overrides(kept_cfg) == {"failed_kinds": ["hgdagger"]}
 
 
 # --------------------------------------------------------------------------- 3. one tiny iteration

@@ -49,6 +49,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                              "(chapter 5's first gate); the oracle, judged by its App. C label with "
                              "bcz_lib.gate.ORACLE_RULE, labelling every state it drives; oracle-dagger, the same "
                              "oracle labelling every state the policy drives as well (full DAgger)")
+    parser.add_argument("--failed-takeovers", action="store_true",
+                        help="train on the take-overs of episodes that failed too (default: successful ones only)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes collecting episodes")
     parser.add_argument("--distractors", default=None, help="1, 4-5 or 1-5 (default: as the catalog was collected)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: as the catalog)")
@@ -81,6 +83,7 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         train_steps=args.train_steps, init=args.init, expert_episodes=args.expert_episodes,
                         final_steps=args.final_steps, distractors=str(lo) if lo == hi else f"{lo}-{hi}",
                         image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps,
+                        failed_takeovers=bool(getattr(args, "failed_takeovers", False)),
                         **_supervision(getattr(args, "supervisor", "expert")))
 
 
