@@ -143,6 +143,8 @@ class DaggerConfig:
     ``failed_takeovers``: train on the take-overs of the shared-autonomy episodes
     that failed as well (the oracle's labels are right however the episode
     ended; by default only successful episodes are trained on, as demonstrations are).
+    ``ensemble``: the deployed policy drives through a temporal ensemble of its
+    last so many predicted trajectories, as chapter 4 evaluates it (1: step 0 alone).
     """
 
     catalog: str
@@ -164,15 +166,16 @@ class DaggerConfig:
     supervisor: str = "expert"  # bcz_lib.shared_autonomy.SUPERVISORS: "oracle" plans, judges and labels with the oracle
     # ("oracle-dagger": and labels the policy's own states too)
     failed_takeovers: bool = False  # train on the take-overs of episodes that failed too (else successes only)
+    ensemble: int = 1  # the deployed policy drives through a temporal ensemble of this many predictions (1: step 0)
 
     #: Fields that may differ when a run is continued (they do not change its data).
     RESUMABLE = ("iterations",)
 
     def defining(self) -> dict[str, Any]:
         """The fields a rerun must repeat (all but :attr:`RESUMABLE`). Fields added since, at their off value,
-        are left out (``supervisor`` "expert", ``failed_takeovers`` off, the rule's ``max_phase_steps`` 0), so
-        that runs made before them continue."""
-        off = {"supervisor": "expert", "failed_takeovers": False}
+        are left out (``supervisor`` "expert", ``failed_takeovers`` off, ``ensemble`` 1, the rule's
+        ``max_phase_steps`` 0), so that runs made before them continue."""
+        off = {"supervisor": "expert", "failed_takeovers": False, "ensemble": 1}
         out = {k: v for k, v in asdict(self).items() if k not in self.RESUMABLE and not (k in off and v == off[k])}
         out["rule"] = {k: v for k, v in out["rule"].items() if not (k == "max_phase_steps" and not v)}
         return out
@@ -226,7 +229,8 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     stats = collect_iteration(dataset, k, config.tasks, config.episodes, deployed, seed=config.seed,
                               distractors=config.distractors, image_size=config.image_size,
                               max_steps=config.max_steps, rule=GatingRule(**config.rule), workers=workers,
-                              embeddings=embeddings, supervisor=config.supervisor, progress=progress)
+                              embeddings=embeddings, supervisor=config.supervisor, ensemble=config.ensemble,
+                              progress=progress)
     state["collect_wall_s"] = round(state["collect_wall_s"] + stats.wall_s, 3)
     state["collected"] += stats.collected
     write_json(state_path, state, sort_keys=True)
@@ -291,6 +295,9 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
         raise DaggerError(f"init must be one of {INITS}, got {config.init!r}")
     if int(config.iterations) < 0 or int(config.episodes) < 1 or int(config.train_steps) < 1:
         raise DaggerError("need --iterations >= 0, --episodes >= 1 and --train-steps >= 1")
+    if not 1 <= int(config.ensemble) <= 10:
+        raise DaggerError(f"--ensemble is the number of predicted trajectories averaged, 1 to the policy's 10 steps; "
+                          f"got {config.ensemble}")
     loaded = load_policy(config.policy)  # a missing or corrupt checkpoint fails here, before any work
     _check_manifest(config, out)
     prepare_dataset(config.catalog, out / DATASET_DIR, config.tasks, expert_episodes=config.expert_episodes)

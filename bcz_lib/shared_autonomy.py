@@ -80,6 +80,8 @@ def run_shared_autonomy(session: "TeleopSession", policy: Callable[[dict], np.nd
     """
     t0 = time.perf_counter()
     session.reset(seed=seed)
+    if hasattr(policy, "reset"):
+        policy.reset()
     supervisor.reset(session.env)
     session.engage()
     session.start_recording()
@@ -123,10 +125,36 @@ def make_supervisor(kind: str, task: str, operator: str, seed: int, rule: Gating
     raise ValueError(f"unknown supervisor {kind!r}; the supervisors are {', '.join(SUPERVISORS)}")
 
 
-def policy_function(policy: Any, embedding: np.ndarray) -> Callable[[dict], np.ndarray]:
+class EnsembledDriver:
+    """``obs -> action`` through a temporal ensemble (:mod:`bcz_lib.temporal_ensemble`): the policy
+    drives in shared autonomy the way chapter 4 evaluates it. It must see every frame, also those the
+    supervisor drives (:attr:`sees_every_frame`), so that its memory is of consecutive steps."""
+
+    sees_every_frame = True
+
+    def __init__(self, model: Any, embedding: np.ndarray, horizon: int) -> None:
+        from bcz_lib.evaluate import executed_action
+        from bcz_lib.temporal_ensemble import TemporalEnsemble
+
+        self.model, self.z = model, np.asarray(embedding, np.float32)[None]
+        self.ensemble, self._executed = TemporalEnsemble(int(horizon)), executed_action
+
+    def reset(self) -> None:
+        """A new episode: forget the predictions of the last one."""
+        self.ensemble.reset()
+
+    def __call__(self, obs: dict) -> np.ndarray:
+        trajectory = self.model.predict(np.asarray(obs["image"])[None], self.z)[0]
+        return self._executed(self.ensemble, trajectory).astype(np.float32)
+
+
+def policy_function(policy: Any, embedding: np.ndarray, ensemble: int = 1) -> Callable[[dict], np.ndarray]:
     """``obs -> action`` for a :class:`~bcz_lib.policy.Policy` (or ``load_policy``'s result) and one task
-    embedding: the first action of the predicted trajectory, closed loop (§5.3)."""
+    embedding: the first action of the predicted trajectory, closed loop (§5.3), or with ``ensemble`` > 1
+    the mean of what the last ``ensemble`` predicted trajectories say about this step (:class:`EnsembledDriver`)."""
     model = getattr(policy, "policy", policy)
+    if int(ensemble) > 1:
+        return EnsembledDriver(model, embedding, int(ensemble))
     z = np.asarray(embedding, np.float32)
     return lambda obs: model.act(obs["image"], z)
 
@@ -166,7 +194,8 @@ def _dagger_one(job: tuple[Any, dict, str, str]) -> tuple[int, str, dict]:
     env = make_env(spec.task, distractors=cfg["distractors"], robot=spec.robot, seed=spec.seed,
                    image_size=cfg["image_size"], max_steps=cfg["max_steps"], camera=shared_camera())
     try:
-        policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32))
+        policy = policy_function(_cached_policy(cfg["policy"]), np.asarray(cfg["embeddings"][spec.task], np.float32),
+                                 cfg.get("ensemble", 1))
         # the catalog's operator is who held the clutch: the oracle, or the scripted person of the drawn style
         operator = DART_OPERATOR if cfg.get("supervisor") in ORACLE_SUPERVISORS else spec.operator
         session = TeleopSession(env, operator=operator, kind="hgdagger", split=spec.split)
@@ -200,7 +229,7 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
                       policy: str | os.PathLike, *, seed: int = 0, distractors: int | str = "1-5",
                       image_size: int = IMAGE_SIZE, max_steps: int | None = None, rule: GatingRule = DEFAULT_RULE,
                       workers: int = 1, embeddings: dict[str, np.ndarray] | None = None,
-                      supervisor: str = "expert", progress: bool = True) -> CollectStats:
+                      supervisor: str = "expert", ensemble: int = 1, progress: bool = True) -> CollectStats:
     """Collect (or finish collecting) iteration ``iteration``'s shared-autonomy episodes into ``dataset``.
 
     ``episodes`` per task, scheduled like ``bcz collect`` (:func:`bcz_lib.collect.schedule`,
@@ -210,7 +239,8 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     complete uncatalogued files catalogued, temp files and unreadable files
     redone -- an interrupted iteration continues without duplicating episodes.
     Workers (``spawn``, :func:`bcz_lib.pool.run_jobs`) write the files; the parent alone writes the catalog.
-    ``supervisor``: :func:`make_supervisor`'s kind (``rule`` is its gate).
+    ``supervisor``: :func:`make_supervisor`'s kind (``rule`` is its gate). ``ensemble``: the policy
+    drives through a temporal ensemble of its last so many predictions (:func:`policy_function`).
     """
     if supervisor not in SUPERVISORS:
         raise ValueError(f"unknown supervisor {supervisor!r}; the supervisors are {', '.join(SUPERVISORS)}")
@@ -235,7 +265,7 @@ def collect_iteration(dataset: str | os.PathLike, iteration: int, tasks: Sequenc
     cfg = {"distractors": distractors, "image_size": int(image_size), "max_steps": max_steps, "rule": asdict(rule),
            "policy": str(Path(policy).resolve()), "embeddings": {s: np.asarray(v).tolist() for s, v in embeddings.items()},
            "threads": 1,  # batch-1 inference gains nothing from a second thread, and oversubscription costs 10x
-           "supervisor": supervisor}
+           "supervisor": supervisor, "ensemble": int(ensemble)}
     cat = Catalog(root)
     try:
         catalogued = cat.paths()
@@ -293,5 +323,6 @@ def iteration_summary(dataset: str | os.PathLike, iteration: int) -> tuple[Auton
     return overall, per_task
 
 
-__all__ = ["ORACLE_SUPERVISORS", "SUPERVISORS", "AutonomyOutcome", "CollectStats", "collect_iteration", "episode_relpath", "iteration_seed",
-           "iteration_summary", "make_supervisor", "policy_function", "run_shared_autonomy"]
+__all__ = ["ORACLE_SUPERVISORS", "SUPERVISORS", "AutonomyOutcome", "CollectStats", "EnsembledDriver",
+           "collect_iteration", "episode_relpath", "iteration_seed", "iteration_summary", "make_supervisor",
+           "policy_function", "run_shared_autonomy"]

@@ -197,7 +197,8 @@ class Supervisor:
         """This step's action and whether it is an intervention (the clutch held).
 
         The expert plans from the current state; while intervening its plan is
-        executed until :func:`should_hand_back`; otherwise the policy's action
+        executed until :func:`should_hand_back` (a policy that ``sees_every_frame``, a
+        temporal ensemble, is shown the frame all the same); otherwise the policy's action
         is judged (:func:`intervention_reason`) and, on a take-over, a fresh
         expert plans and drives from this very step.
         """
@@ -209,6 +210,8 @@ class Supervisor:
                                     len(self.takeovers)):
                 self._control += 1
                 self.takeovers[-1].steps = self._control
+                if getattr(policy, "sees_every_frame", False):  # a driver with a memory of consecutive frames
+                    policy(obs)
                 return plan, True
             self.intervening, self.recent = False, []
         action = np.asarray(policy(obs), np.float32).reshape(7)

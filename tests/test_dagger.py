@@ -457,3 +457,48 @@ def test_an_oracle_supervised_iteration_is_catalogued_as_the_oracles(tiny_policy
         assert not ep.oracle_mask[~ep.interventions].any()  # labels only where the oracle drove
     with pytest.raises(ValueError, match="unknown supervisor 'person'"):
         shared_autonomy.collect_iteration(tmp_path / "x", 1, [task], 1, tiny_policy, supervisor="person")
+
+
+def test_an_ensembled_driver_sees_every_frame_and_drives_as_the_evaluation_does(tiny_policy, tmp_path):
+    """--ensemble K: the policy drives through a temporal ensemble, is shown the frames the supervisor drives
+    too (its memory is of consecutive steps), and starts each episode afresh."""
+    from bcz_lib.evaluate import executed_action
+    from bcz_lib.temporal_ensemble import TemporalEnsemble
+
+    loaded = load_policy(tiny_policy)
+    z = embedding_table([EASY], "onehot")[0]
+    driver = shared_autonomy.policy_function(loaded, z, ensemble=4)
+    assert isinstance(driver, shared_autonomy.EnsembledDriver) and driver.sees_every_frame
+    env = make_env(EASY, distractors=1, seed=0, image_size=32, max_steps=20)
+    try:
+        obs, _ = env.reset(seed=0)
+        frames = [obs["image"]]
+        for _ in range(5):
+            obs, *_ = env.step(np.r_[np.random.default_rng(len(frames)).normal(0, 0.01, 3), 0, 0, 0, 0])
+            frames.append(obs["image"])
+        reference = TemporalEnsemble(4)
+        for frame in frames:
+            want = executed_action(reference, loaded.policy.predict(frame[None], z[None])[0])
+            np.testing.assert_allclose(driver({"image": frame}), want, atol=1e-6)
+        driver.reset()
+        first = loaded.policy.predict(frames[0][None], z[None])[0, 0]
+        np.testing.assert_allclose(driver({"image": frames[0]}), first, atol=1e-6)  # a fresh memory: step 0
+
+        seen = []
+
+        class Counting(shared_autonomy.EnsembledDriver):
+            def __call__(self, obs):
+                seen.append(1)
+                return super().__call__(obs)
+
+        counting = Counting(loaded.policy, z, 4)
+        sup = Supervisor(EASY, "ben", 0, GatingRule(max_angle_deg=1, patience=1, hand_back_after=3, max_control=5))
+        out = shared_autonomy.run_shared_autonomy(TeleopSession(env, operator="ben", kind="hgdagger"), counting, sup,
+                                                  seed=0, path=tmp_path / "e.npz")
+        assert out.intervention_steps > 0 and len(seen) == out.length  # asked at every step, take-overs included
+    finally:
+        env.close()
+    assert "ensemble" not in dagger.DaggerConfig(catalog="c", tasks=[EASY], out="o", policy="p").defining()
+    with pytest.raises(dagger.DaggerError, match="--ensemble"):
+        dagger.run_dagger(dagger.DaggerConfig(catalog="c", tasks=[EASY], out=str(tmp_path / "r"), policy=tiny_policy,
+                                              ensemble=11))

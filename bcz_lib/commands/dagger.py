@@ -51,6 +51,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                              "oracle labelling every state the policy drives as well (full DAgger)")
     parser.add_argument("--failed-takeovers", action="store_true",
                         help="train on the take-overs of episodes that failed too (default: successful ones only)")
+    parser.add_argument("--ensemble", type=int, default=1,
+                        help="the policy drives through a temporal ensemble of its last K predicted trajectories, "
+                             "as `bcz eval --ensemble K` (default 1: step 0 alone)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes collecting episodes")
     parser.add_argument("--distractors", default=None, help="1, 4-5 or 1-5 (default: as the catalog was collected)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: as the catalog)")
@@ -84,6 +87,7 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         final_steps=args.final_steps, distractors=str(lo) if lo == hi else f"{lo}-{hi}",
                         image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps,
                         failed_takeovers=bool(getattr(args, "failed_takeovers", False)),
+                        ensemble=int(getattr(args, "ensemble", 1)),
                         **_supervision(getattr(args, "supervisor", "expert")))
 
 
