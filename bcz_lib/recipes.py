@@ -70,6 +70,15 @@ def shipped_checkpoint(conditioning: str, chapter: int = 4) -> str:
     return f"data/checkpoints/policy{'' if chapter == 4 else '100'}_{conditioning}.safetensors"
 
 
+def attempt8_checkpoint(conditioning: str) -> str:
+    """Chapter 4's best policy, attempt 8, as shipped: ``data/checkpoints/policy_<conditioning>_400demos.safetensors``.
+
+    Chapter 4's first shipped policies (attempt 3, :func:`shipped_checkpoint`) stay beside it: chapters 3, 5
+    and 7 start from them or compare with them.
+    """
+    return f"data/checkpoints/policy_{conditioning}_400demos.safetensors"
+
+
 def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Path:
     """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts."""
     from bcz_lib.policy import load_policy, save_policy
@@ -99,6 +108,6 @@ def catalog_file(folder: str) -> str:
     return f"{folder}/catalog.sqlite"
 
 
-__all__ = ["DART_PER_TASK_21", "DEMOS_100", "DEMOS_21", "DEMOS_21_DART", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS", "TRAIN_STEPS_100", "TRAIN_STEPS_21",
-           "WARMUP_STEPS_21", "catalog_file", "dart_run", "export_checkpoint", "label_flags", "run_dir", "ship",
-           "shipped_checkpoint", "train_argv"]
+__all__ = ["DART_PER_TASK_21", "DEMOS_100", "DEMOS_21", "DEMOS_21_DART", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS",
+           "TRAIN_STEPS_100", "TRAIN_STEPS_21", "WARMUP_STEPS_21", "attempt8_checkpoint", "catalog_file", "dart_run",
+           "export_checkpoint", "label_flags", "run_dir", "ship", "shipped_checkpoint", "train_argv"]

@@ -32,8 +32,8 @@ from bcz_lib import reproduce_dagger, reproduce_video
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
 from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS,
-                             TRAIN_STEPS_21, TRAIN_STEPS_100, catalog_file, dart_run, label_flags, ship,
-                             shipped_checkpoint, train_argv)
+                             TRAIN_STEPS_21, TRAIN_STEPS_100, attempt8_checkpoint, catalog_file, dart_run,
+                             label_flags, ship, shipped_checkpoint, train_argv)
 
 DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, with the steps to match
 DEMOS_PER_TASK_21_MORE = 200
@@ -91,15 +91,6 @@ def _attempt8_argv(conditioning: str) -> tuple[str, ...]:
 
 def _attempt8_run(conditioning: str) -> str:
     return f"{RUNS}/ch4_{conditioning}_x400"
-
-
-def attempt8_checkpoint(conditioning: str) -> str:
-    """Chapter 4's best policy, attempt 8, as shipped: ``data/checkpoints/policy_<conditioning>_400demos.safetensors``.
-
-    Chapter 4's first shipped policies (attempt 3, :func:`shipped_checkpoint`) stay beside it: chapters 3, 5
-    and 7 start from them or compare with them.
-    """
-    return f"data/checkpoints/policy_{conditioning}_400demos.safetensors"
 
 
 def _demos_100_argv() -> tuple[str, ...]:
@@ -395,13 +386,15 @@ STAGES: tuple[Stage, ...] = (
                                     "--ensemble", "10")],
             inputs=(f"{dart_run(c)}/policy.safetensors",), minutes=8)
       for c in ("language", "onehot")),
-    *(Stage(f"eval-21-{c}-oracle-{k}", f"the policy HG-DAgger iteration {k} trained (dagger-21-{c}-oracle-{k}) on "
-                                        "the 21 tasks, chapter 4's protocol, through the temporal ensemble",
-            (reproduce_dagger.oracle21_eval_result(c, k),),
-            lambda c=c, k=k: [_eval_argv(c, reproduce_dagger.oracle21_checkpoint(c, k),
-                                         reproduce_dagger.oracle21_eval_result(c, k), "--ensemble", "10")],
-            inputs=(reproduce_dagger.oracle21_checkpoint(c, k),), minutes=8)
-      for c in ("onehot", "language") for k in range(1, reproduce_dagger.ORACLE_ITERATIONS_21 + 1)),
+    *(Stage(f"eval-21-{c}-{start}-{k}", f"the policy HG-DAgger iteration {k} trained (dagger-21-{c}-{start}-{k}) on "
+                                         "the 21 tasks, chapter 4's protocol, through the temporal ensemble",
+            (reproduce_dagger.oracle21_eval_result(c, k, start),),
+            lambda c=c, k=k, start=start: [_eval_argv(c, reproduce_dagger.oracle21_checkpoint(c, k, start),
+                                                      reproduce_dagger.oracle21_eval_result(c, k, start),
+                                                      "--ensemble", "10")],
+            inputs=(reproduce_dagger.oracle21_checkpoint(c, k, start),), minutes=8)
+      for start in reproduce_dagger.ORACLE_STARTS for c in ("onehot", "language")
+      for k in range(1, reproduce_dagger.ORACLE_ITERATIONS_21 + 1)),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        f"1-5 distractors, {RENDER_SIZE} px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],

@@ -25,7 +25,8 @@ import shlex
 from pathlib import Path
 
 from bcz_lib.pipeline import Stage
-from bcz_lib.recipes import DEMOS_21, DEMOS_21_DART, ONE_TASK, RUNS, catalog_file, dart_run, shipped_checkpoint
+from bcz_lib.recipes import (DEMOS_21, DEMOS_21_DART, ONE_TASK, RUNS, attempt8_checkpoint, catalog_file, dart_run,
+                             shipped_checkpoint)
 from bcz_lib.runs import data_dir, repo_relative, repo_root
 
 DAGGER_ITERATIONS = 4
@@ -40,6 +41,14 @@ ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and 
 ORACLE_ITERATIONS_21 = 6  # HG-DAgger iterations over the 21-task family with the oracle supervising (issue 21)
 ORACLE_EPISODES_21 = 10  # shared-autonomy episodes per task per iteration: 210 an iteration
 ORACLE_TRAIN_STEPS_21 = 3000  # fine-tuning steps per iteration on the aggregate (the 12,000-step recipe's quarter)
+#: The oracle-supervised runs over the 21-task family: what each starts from, its flags beyond the
+#: oracle's, its minutes per iteration (collection and fine-tuning, beside one other job).
+ORACLE_STARTS: dict[str, tuple[str, tuple[str, ...], int]] = {
+    "oracle": ("the DART policy (train-21-<c>-dart); successful episodes' take-overs, step 0 executed", (), 35),
+    "x400": ("chapter 4's best policy (attempt 8, 400 demos per task); the take-overs of failed episodes too, "
+             "the policy driving through the temporal ensemble it is evaluated with",
+             ("--failed-takeovers", "--ensemble", "10"), 45),
+}
 
 
 def _iteration_checkpoint(k: int) -> str:
@@ -107,40 +116,43 @@ def _one_eval_argv(arm: str) -> tuple[str, ...]:
             f"data/results/ch5_ablation_{arm}_1task.json")
 
 
-def _oracle21_run(conditioning: str) -> str:
-    return f"{RUNS}/ch5_dagger21_{conditioning}_oracle"
+def _oracle21_run(conditioning: str, start: str) -> str:
+    return f"{RUNS}/ch5_dagger21_{conditioning}_{start}"
 
 
-def oracle21_checkpoint(conditioning: str, k: int) -> str:
-    """The policy the oracle-supervised run trains in iteration ``k`` (``k = 0``: the DART policy it starts from)."""
-    return (f"{dart_run(conditioning)}/policy.safetensors" if k == 0 else
-            f"{_oracle21_run(conditioning)}/iter_{k:02d}/train/policy.safetensors")
+def oracle21_checkpoint(conditioning: str, k: int, start: str = "oracle") -> str:
+    """The policy the oracle-supervised run ``start`` (:data:`ORACLE_STARTS`) trains in iteration ``k``
+    (``k = 0``: the policy it starts from)."""
+    if k == 0:
+        return f"{dart_run(conditioning)}/policy.safetensors" if start == "oracle" else attempt8_checkpoint(conditioning)
+    return f"{_oracle21_run(conditioning, start)}/iter_{k:02d}/train/policy.safetensors"
 
 
-def _oracle21_result(conditioning: str, k: int) -> str:
-    return f"data/results/ch5_dagger21_{conditioning}_oracle/iteration_{k:02d}.json"
+def _oracle21_result(conditioning: str, k: int, start: str) -> str:
+    return f"data/results/ch5_dagger21_{conditioning}_{start}/iteration_{k:02d}.json"
 
 
-def oracle21_eval_result(conditioning: str, k: int) -> str:
-    """Where chapter 4's evaluation of iteration ``k``'s policy goes (stage ``eval-21-<conditioning>-oracle-<k>``)."""
-    return f"data/results/ch5_dagger21_{conditioning}_oracle/eval_iteration_{k:02d}.json"
+def oracle21_eval_result(conditioning: str, k: int, start: str = "oracle") -> str:
+    """Where chapter 4's evaluation of iteration ``k``'s policy goes (stage ``eval-21-<conditioning>-<start>-<k>``)."""
+    return f"data/results/ch5_dagger21_{conditioning}_{start}/eval_iteration_{k:02d}.json"
 
 
-def _oracle21_argv(conditioning: str, k: int) -> tuple[str, ...]:
+def _oracle21_argv(conditioning: str, k: int, start: str) -> tuple[str, ...]:
     """``bcz dagger`` run to iteration ``k``: it skips the iterations already in the run folder, so each stage
     adds one (resumable within it, as ``bcz dagger`` is)."""
     return ("dagger", "--catalog", DEMOS_21_DART, "--family", "21-task", "--policy",
-            oracle21_checkpoint(conditioning, 0), "--supervisor", "oracle", "--iterations", str(k), "--episodes",
-            str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21), "--seed", "0", "--workers", "1",
-            "--out", _oracle21_run(conditioning), "--no-progress")
+            oracle21_checkpoint(conditioning, 0, start), "--supervisor", "oracle", *ORACLE_STARTS[start][1],
+            "--iterations", str(k), "--episodes", str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21),
+            "--seed", "0", "--workers", "1", "--out", _oracle21_run(conditioning, start), "--no-progress")
 
 
-def _ship_iteration(conditioning: str, k: int) -> None:
+def _ship_iteration(conditioning: str, k: int, start: str) -> None:
     """Copy iteration ``k``'s row of the oracle-supervised run into ``data/results``, paths repo-relative."""
-    doc = json.loads((repo_root() / _oracle21_run(conditioning) / "iterations.json").read_text())
+    doc = json.loads((repo_root() / _oracle21_run(conditioning, start) / "iterations.json").read_text())
     row = next(r for r in doc["iterations"] if int(r["iteration"]) == k)
-    out = repo_relative({"config": doc["config"], **row, "command": "bcz " + shlex.join(_oracle21_argv(conditioning, k))})
-    dest = data_dir() / Path(_oracle21_result(conditioning, k)).relative_to("data")
+    argv = _oracle21_argv(conditioning, k, start)
+    out = repo_relative({"config": doc["config"], **row, "command": "bcz " + shlex.join(argv)})
+    dest = data_dir() / Path(_oracle21_result(conditioning, k, start)).relative_to("data")
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(out, indent=1))
 
@@ -177,15 +189,15 @@ def _iteration_eval_argv(k: int) -> tuple[str, ...]:
 
 
 STAGES: tuple[Stage, ...] = (
-    *(Stage(f"dagger-21-{c}-oracle-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
-                                         f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
-                                         f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from the {c} DART policy",
-            (_oracle21_result(c, k),), lambda c=c, k=k: [_oracle21_argv(c, k)],
-            after=lambda c=c, k=k: _ship_iteration(c, k),
-            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), oracle21_checkpoint(c, 0),
-                                        oracle21_checkpoint(c, k - 1)))), leaves=(oracle21_checkpoint(c, k),),
-            minutes=35)
-      for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
+    *(Stage(f"dagger-21-{c}-{start}-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
+                                           f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
+                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from {ORACLE_STARTS[start][0]}",
+            (_oracle21_result(c, k, start),), lambda c=c, k=k, start=start: [_oracle21_argv(c, k, start)],
+            after=lambda c=c, k=k, start=start: _ship_iteration(c, k, start),
+            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), oracle21_checkpoint(c, 0, start),
+                                        oracle21_checkpoint(c, k - 1, start)))),
+            leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start][2])
+      for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],
@@ -230,5 +242,6 @@ STAGES: tuple[Stage, ...] = (
 
 
 __all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
-           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_TRAIN_STEPS_21", "STAGES",
+           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS", "ORACLE_TRAIN_STEPS_21",
+           "STAGES",
            "oracle21_checkpoint", "oracle21_eval_result"]
