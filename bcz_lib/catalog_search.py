@@ -58,6 +58,7 @@ def episode_filter(kind: str | list[str], *, success: bool | None = None, split:
         params.extend(values)
 
     one_of("kind", kind)
+    failed_kinds = [failed_kinds] if isinstance(failed_kinds, str) else list(failed_kinds)
     if success is not None:
         if success and failed_kinds:
             where.append(f"(success = 1 OR kind IN ({', '.join('?' * len(failed_kinds))}))")

@@ -74,7 +74,8 @@ from bcz_lib.gate import DEFAULT_RULE, GatingRule
 from bcz_lib.live_metric import iteration_points
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, now, stamp, write_json
-from bcz_lib.shared_autonomy import collect_iteration, iteration_seed, iteration_summary
+from bcz_lib.labels import TRAJECTORY_LENGTH
+from bcz_lib.shared_autonomy import ORACLE_SUPERVISORS, collect_iteration, iteration_seed, iteration_summary
 
 MANIFEST = "dagger.json"
 ITERATIONS = "iterations.json"
@@ -295,9 +296,15 @@ def run_dagger(config: DaggerConfig, *, workers: int = 1, progress: bool = True)
         raise DaggerError(f"init must be one of {INITS}, got {config.init!r}")
     if int(config.iterations) < 0 or int(config.episodes) < 1 or int(config.train_steps) < 1:
         raise DaggerError("need --iterations >= 0, --episodes >= 1 and --train-steps >= 1")
-    if not 1 <= int(config.ensemble) <= 10:
-        raise DaggerError(f"--ensemble is the number of predicted trajectories averaged, 1 to the policy's 10 steps; "
-                          f"got {config.ensemble}")
+    if not 1 <= int(config.ensemble) <= TRAJECTORY_LENGTH:
+        raise DaggerError(f"--ensemble is the number of predicted trajectories averaged, 1 to the policy's "
+                          f"{TRAJECTORY_LENGTH} steps; got {config.ensemble}")
+    if config.failed_takeovers and config.supervisor not in ORACLE_SUPERVISORS:
+        raise DaggerError("--failed-takeovers keeps the take-overs of failed episodes because the oracle's labels are "
+                          "right however the episode ended; the recording expert's are its own commands there: use "
+                          "--supervisor oracle (or oracle-dagger), or leave --failed-takeovers out")
+    if config.failed_takeovers and "failed_kinds" in config.train_overrides:
+        raise DaggerError("give failed_takeovers or train_overrides['failed_kinds'], not both")
     loaded = load_policy(config.policy)  # a missing or corrupt checkpoint fails here, before any work
     _check_manifest(config, out)
     prepare_dataset(config.catalog, out / DATASET_DIR, config.tasks, expert_episodes=config.expert_episodes)

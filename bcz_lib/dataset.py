@@ -150,6 +150,8 @@ def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
     Raises :class:`HeldoutTaskError` if a held-out task is named or selected.
     """
     sentences = resolve_tasks(tasks)
+    failed_kinds = [failed_kinds] if isinstance(failed_kinds, str) else list(failed_kinds)
+    kept_failed = f", and failed ones of kind {failed_kinds}" if failed_kinds else ""
     where, params = episode_filter(kind, success=success, split=split, tasks=sentences, failed_kinds=failed_kinds)
     cat, opened = _open_catalog(catalog)
     try:
@@ -171,8 +173,8 @@ def select_episodes(catalog: Any, *, tasks: str | Sequence[str] | None = None,
             f"no episodes in {source} match tasks={sentences if sentences is not None else 'any'}, "
             f"kind={[kind] if isinstance(kind, str) else list(kind)}, "
             f"success={success}, split={split!r}"
-            + (" (only successful episodes are kept: success=None, or `--include-failures`, takes failures too)"
-               if success else "")
+            + (f" (only successful episodes are kept{kept_failed}: success=None, or `--include-failures`, "
+               "takes failures too)" if success else "")
             + f"; {COLLECT_HINT}")
     if per_task is not None:
         rows = first_per_task(rows, int(per_task), source)

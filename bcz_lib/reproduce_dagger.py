@@ -9,12 +9,14 @@ the paper's one task. Each iteration's deployed policy is evaluated
 autonomously, and the expert-only arms get the same amount of data and the
 same recipe (:mod:`bcz_lib.recipes`).
 
-``dagger-21-<conditioning>-oracle-<k>`` (issue 21) runs HG-DAgger over the
+``dagger-21-<conditioning>-<start>-<k>`` (issue 21) runs HG-DAgger over the
 whole 21-task family with the oracle as supervisor (``--supervisor oracle``:
 judged by :data:`bcz_lib.gate.ORACLE_RULE`, its take-overs labelled by the
-oracle), from the policy trained on the DART demonstrations
-(``train-21-<conditioning>-dart``), one iteration per stage, so that each fits
-a session and a cut one resumes. :data:`STAGES` is this chapter's part of
+oracle), one iteration per stage, so that each fits a session and a cut one
+resumes; ``<start>`` is one of :data:`ORACLE_STARTS`: ``oracle`` from the
+policy trained on the DART demonstrations (``train-21-<conditioning>-dart``),
+``x400`` from chapter 4's best policy (attempt 8), deployed through its
+temporal ensemble. :data:`STAGES` is this chapter's part of
 :data:`bcz_lib.reproduce.STAGES`.
 """
 
@@ -22,7 +24,9 @@ from __future__ import annotations
 
 import json
 import shlex
+from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 from bcz_lib.pipeline import Stage
 from bcz_lib.recipes import (DEMOS_21, DEMOS_21_DART, ONE_TASK, RUNS, attempt8_checkpoint, catalog_file, dart_run,
@@ -41,13 +45,25 @@ ONE_FINAL_STEPS = 3000  # a shorter recipe than the 8-task arms': one task, and 
 ORACLE_ITERATIONS_21 = 6  # HG-DAgger iterations over the 21-task family with the oracle supervising (issue 21)
 ORACLE_EPISODES_21 = 10  # shared-autonomy episodes per task per iteration: 210 an iteration
 ORACLE_TRAIN_STEPS_21 = 3000  # fine-tuning steps per iteration on the aggregate (the 12,000-step recipe's quarter)
-#: The oracle-supervised runs over the 21-task family: what each starts from, its flags beyond the
-#: oracle's, its minutes per iteration (collection and fine-tuning, beside one other job).
-ORACLE_STARTS: dict[str, tuple[str, tuple[str, ...], int]] = {
-    "oracle": ("the DART policy (train-21-<c>-dart); successful episodes' take-overs, step 0 executed", (), 35),
-    "x400": ("chapter 4's best policy (attempt 8, 400 demos per task); the take-overs of failed episodes too, "
-             "the policy driving through the temporal ensemble it is evaluated with",
-             ("--failed-takeovers", "--ensemble", "10"), 45),
+
+
+class OracleStart(NamedTuple):
+    """One oracle-supervised run over the 21-task family: what it starts from and how it differs."""
+
+    describe: str
+    checkpoint: Callable[[str], str]  # conditioning -> the policy deployed in iteration 1
+    flags: tuple[str, ...]  # ``bcz dagger`` flags beyond the oracle's
+    minutes: int  # per iteration (collection and fine-tuning), beside one other job
+
+
+#: The oracle-supervised runs, by the suffix of their stages and run folders. Both aggregate the take-overs
+#: with demos-21-dart's DART demonstrations (attempt 8's own 400 demos per task are not kept in ``runs/``).
+ORACLE_STARTS: dict[str, OracleStart] = {
+    "oracle": OracleStart("the DART policy (train-21-<c>-dart); successful episodes' take-overs, step 0 executed",
+                          lambda c: f"{dart_run(c)}/policy.safetensors", (), 35),
+    "x400": OracleStart("chapter 4's best policy (attempt 8, 400 demos per task); the take-overs of failed episodes "
+                        "too, the policy driving through the temporal ensemble it is evaluated with",
+                        attempt8_checkpoint, ("--failed-takeovers", "--ensemble", "10"), 45),
 }
 
 
@@ -124,7 +140,7 @@ def oracle21_checkpoint(conditioning: str, k: int, start: str = "oracle") -> str
     """The policy the oracle-supervised run ``start`` (:data:`ORACLE_STARTS`) trains in iteration ``k``
     (``k = 0``: the policy it starts from)."""
     if k == 0:
-        return f"{dart_run(conditioning)}/policy.safetensors" if start == "oracle" else attempt8_checkpoint(conditioning)
+        return ORACLE_STARTS[start].checkpoint(conditioning)
     return f"{_oracle21_run(conditioning, start)}/iter_{k:02d}/train/policy.safetensors"
 
 
@@ -141,7 +157,7 @@ def _oracle21_argv(conditioning: str, k: int, start: str) -> tuple[str, ...]:
     """``bcz dagger`` run to iteration ``k``: it skips the iterations already in the run folder, so each stage
     adds one (resumable within it, as ``bcz dagger`` is)."""
     return ("dagger", "--catalog", DEMOS_21_DART, "--family", "21-task", "--policy",
-            oracle21_checkpoint(conditioning, 0, start), "--supervisor", "oracle", *ORACLE_STARTS[start][1],
+            oracle21_checkpoint(conditioning, 0, start), "--supervisor", "oracle", *ORACLE_STARTS[start].flags,
             "--iterations", str(k), "--episodes", str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21),
             "--seed", "0", "--workers", "1", "--out", _oracle21_run(conditioning, start), "--no-progress")
 
@@ -191,12 +207,12 @@ def _iteration_eval_argv(k: int) -> tuple[str, ...]:
 STAGES: tuple[Stage, ...] = (
     *(Stage(f"dagger-21-{c}-{start}-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
                                            f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
-                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from {ORACLE_STARTS[start][0]}",
+                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from {ORACLE_STARTS[start].describe}",
             (_oracle21_result(c, k, start),), lambda c=c, k=k, start=start: [_oracle21_argv(c, k, start)],
             after=lambda c=c, k=k, start=start: _ship_iteration(c, k, start),
             inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), oracle21_checkpoint(c, 0, start),
                                         oracle21_checkpoint(c, k - 1, start)))),
-            leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start][2])
+            leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start].minutes)
       for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
@@ -242,6 +258,6 @@ STAGES: tuple[Stage, ...] = (
 
 
 __all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
-           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS", "ORACLE_TRAIN_STEPS_21",
+           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS", "ORACLE_TRAIN_STEPS_21", "OracleStart",
            "STAGES",
            "oracle21_checkpoint", "oracle21_eval_result"]

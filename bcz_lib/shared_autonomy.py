@@ -114,7 +114,8 @@ def make_supervisor(kind: str, task: str, operator: str, seed: int, rule: Gating
     by its raw command (chapter 5's first gate, :data:`~bcz_lib.gate.DEFAULT_RULE`); ``"oracle"``, the
     oracle, judged by its App. C label and labelling what it drives (:data:`~bcz_lib.gate.ORACLE_RULE`);
     ``"oracle-dagger"``, the same oracle, that also labels every state the policy drives (full DAgger's
-    labels, requested at every step; its take-overs keep an episode where the labels are worth having)."""
+    labels, requested at every step; it still takes over, so that an episode does not wander far into
+    states no task passes through)."""
     if kind == "expert":
         return Supervisor(task, operator, seed, DEFAULT_RULE if rule is None else rule)
     if kind in ORACLE_SUPERVISORS:  # one consistent teacher, whatever operator the schedule drew (bcz_lib.oracle.SUPERVISOR)
@@ -153,6 +154,9 @@ def policy_function(policy: Any, embedding: np.ndarray, ensemble: int = 1) -> Ca
     embedding: the first action of the predicted trajectory, closed loop (§5.3), or with ``ensemble`` > 1
     the mean of what the last ``ensemble`` predicted trajectories say about this step (:class:`EnsembledDriver`)."""
     model = getattr(policy, "policy", policy)
+    if not 1 <= int(ensemble) <= TRAJECTORY_LENGTH:
+        raise ValueError(f"ensemble is the number of predicted trajectories averaged, 1 to {TRAJECTORY_LENGTH}; "
+                         f"got {ensemble}")
     if int(ensemble) > 1:
         return EnsembledDriver(model, embedding, int(ensemble))
     z = np.asarray(embedding, np.float32)

@@ -126,6 +126,9 @@ class Supervisor:
         self._last_grip: np.ndarray | None = None
         self._carried = False
         self._new_expert(env)
+        if self.labels_policy_steps and not getattr(self.expert, "labels_any_state", False):
+            raise ValueError(f"labels_policy_steps needs a planner that labels any state (the oracle, "
+                             f"bcz_lib.oracle.OraclePlanner); {type(self.expert).__name__} labels only its own path")
 
     def _new_expert(self, env: Any) -> None:
         """Build and reset an expert that plans from the current state (a fresh plan at every take-over).

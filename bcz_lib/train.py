@@ -160,6 +160,8 @@ class TrainConfig:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
         if isinstance(self.kind, str):
             self.kind = [self.kind]
+        if isinstance(self.failed_kinds, str):
+            self.failed_kinds = [self.failed_kinds]
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

@@ -203,12 +203,24 @@ def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_pol
         TrainingSet.from_catalog(tmp_path / "data")
     kept = TrainingSet.from_catalog(tmp_path / "data", failed_kinds=("hgdagger",))
     assert np.array_equal(kept.step, data.step)
-    with pytest.raises(DatasetError, match="no episodes"):  # ... of those kinds only
-        TrainingSet.from_catalog(tmp_path / "data", failed_kinds=("expert",))
+    assert np.array_equal(TrainingSet.from_catalog(tmp_path / "data", failed_kinds="hgdagger").step, data.step)
+    for other in ({"failed_kinds": ("expert",)}, {"kind": "expert", "failed_kinds": ("hgdagger",)},
+                  {"split": "val", "failed_kinds": ("hgdagger",)}):  # the OR binds inside the other conditions
+        with pytest.raises(DatasetError, match="no episodes"):
+            TrainingSet.from_catalog(tmp_path / "data", **other)
     cfg = dagger.DaggerConfig(catalog="c", tasks=[EASY], out="o", policy="p")
     assert "failed_takeovers" not in cfg.defining() and dagger._overrides(cfg) == {}  # old runs continue
-    kept_cfg = dataclasses.replace(cfg, failed_takeovers=True)
+    kept_cfg = dataclasses.replace(cfg, failed_takeovers=True, supervisor="oracle")
     assert kept_cfg.defining()["failed_takeovers"] and dagger._overrides(kept_cfg) == {"failed_kinds": ["hgdagger"]}
+    tcfg = dagger.train_config(tmp_path / "data", [EASY], loaded.config, "onehot", 5, 0, tmp_path / "t",
+                               fine_tune=True, overrides=dagger._overrides(kept_cfg))
+    from bcz_lib.train import TrainConfig
+
+    tcfg.out = str(tmp_path / "t")
+    (tmp_path / "c.json").write_text(json.dumps({"train": tcfg.to_dict()}))
+    assert TrainConfig.from_file(tmp_path / "c.json").failed_kinds == ["hgdagger"]  # what a resumed run reads
+    with pytest.raises(dagger.DaggerError, match="--supervisor oracle"):  # the expert's labels are its own path
+        dagger.run_dagger(dataclasses.replace(cfg, failed_takeovers=True, out=str(tmp_path / "r")))
 
 
 # --------------------------------------------------------------------------- 3. one tiny iteration
@@ -423,6 +435,13 @@ def test_full_dagger_labels_every_state_and_trains_on_them_all(tmp_path):
         assert sorted(data.step.tolist()) == np.flatnonzero(labelled).tolist()
         lengths[kind] = len(data)
     assert lengths["oracle-dagger"] > lengths["oracle"]
+    env = make_env(task, distractors=1, seed=4, image_size=32, max_steps=30)
+    try:
+        env.reset(seed=4)
+        with pytest.raises(ValueError, match="labels any state"):  # the recording expert labels only its own path
+            Supervisor(task, "ada", 0, labels_policy_steps=True).reset(env)
+    finally:
+        env.close()
     from bcz_lib.commands import build_parser
     from bcz_lib.commands.dagger import config_from_args
 
@@ -491,14 +510,26 @@ def test_an_ensembled_driver_sees_every_frame_and_drives_as_the_evaluation_does(
                 seen.append(1)
                 return super().__call__(obs)
 
+            def reset(self):
+                resets.append(len(self.ensemble._history))
+                super().reset()
+
+        resets = []
         counting = Counting(loaded.policy, z, 4)
-        sup = Supervisor(EASY, "ben", 0, GatingRule(max_angle_deg=1, patience=1, hand_back_after=3, max_control=5))
-        out = shared_autonomy.run_shared_autonomy(TeleopSession(env, operator="ben", kind="hgdagger"), counting, sup,
-                                                  seed=0, path=tmp_path / "e.npz")
-        assert out.intervention_steps > 0 and len(seen) == out.length  # asked at every step, take-overs included
+        for episode in range(2):  # one driver, two episodes: each starts with a fresh memory
+            seen.clear()
+            sup = Supervisor(EASY, "ben", 0, GatingRule(max_angle_deg=1, patience=3, hand_back_after=3, max_control=5))
+            out = shared_autonomy.run_shared_autonomy(TeleopSession(env, operator="ben", kind="hgdagger"), counting,
+                                                      sup, seed=episode, path=tmp_path / f"e{episode}.npz")
+            flags = read_episode(tmp_path / f"e{episode}.npz").interventions
+            assert out.intervention_steps > 0 and len(seen) == out.length  # asked at every step, take-overs included
+            assert np.any(flags[:-1] & ~flags[1:])  # handed back, and the policy drove on
+        assert len(resets) == 2 and resets[1] == 4  # the second episode's reset forgot the first's predictions
     finally:
         env.close()
     assert "ensemble" not in dagger.DaggerConfig(catalog="c", tasks=[EASY], out="o", policy="p").defining()
+    with pytest.raises(ValueError, match="ensemble"):
+        shared_autonomy.policy_function(loaded, z, ensemble=0)
     with pytest.raises(dagger.DaggerError, match="--ensemble"):
         dagger.run_dagger(dagger.DaggerConfig(catalog="c", tasks=[EASY], out=str(tmp_path / "r"), policy=tiny_policy,
                                               ensemble=11))

@@ -456,5 +456,13 @@ def test_the_oracle_opens_a_hand_closed_on_nothing_at_the_grasp_point() -> None:
         oracle = Oracle(env)
         label = oracle.label(env)
         assert oracle.resumed.grasp_phase == "above" and label[6] == 0.0  # open the hand (was: "close", still, shut)
+        phases, done = [], False
+        for _ in range(60):  # and from there, closed loop, it grasps again and drags the pepper
+            *_, info = env.step(oracle.label(env))
+            phases.append(oracle.resumed.grasp_phase)
+            if info["success"]:
+                done = True
+                break
+        assert done and "descend" in phases and "close" in phases
     finally:
         env.close()
