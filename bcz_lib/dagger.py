@@ -73,7 +73,7 @@ from bcz_lib.conditioning import embedding_table, infer_conditioning
 from bcz_lib.gate import DEFAULT_RULE, GatingRule
 from bcz_lib.live_metric import iteration_points
 from bcz_lib.modes import IMAGE_SIZE
-from bcz_lib.runs import git_commit, now, stamp, write_json
+from bcz_lib.runs import now, run_commit, stamp, write_json
 from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.shared_autonomy import ORACLE_SUPERVISORS, collect_iteration, iteration_seed, iteration_summary
 
@@ -243,7 +243,7 @@ def run_iteration(config: DaggerConfig, k: int, deployed: str | os.PathLike, *, 
     t0 = time.perf_counter()
     policy = retrain(tcfg, init_from=deployed if fine_tune else None)
     run_info = json.loads((folder / "train" / "run.json").read_text())
-    commit, dirty = git_commit()
+    commit, dirty = run_commit()
     return {
         "iteration": k, "policy_deployed": str(deployed), "policy_trained": str(policy),
         "train_run": str(folder / "train"), "init": config.init, "seed": iteration_seed(config.seed, k),

@@ -128,6 +128,13 @@ def write_json(path: str | os.PathLike, obj: Any, *, indent: int = 1, sort_keys:
 
 
 # --------------------------------------------------------------------------- 6. the stamp
+def run_commit() -> tuple[str, bool]:
+    """``(commit, dirty)`` of the code this ``bcz`` command runs: :func:`git_commit` when it started
+    (:func:`invocation`), or now outside one. A result written at the end of a long run names the code
+    it ran, not a commit made while it ran."""
+    return _started_at if _started_at is not None else git_commit()
+
+
 def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     """``result`` with the provenance fields of :data:`PROVENANCE` (a new dict; ``result`` is not changed).
 
@@ -136,7 +143,7 @@ def stamp(result: Mapping[str, Any]) -> dict[str, Any]:
     process's unless ``result`` already states them (a resumed document keeps
     those it was started with); ``written_at`` is always now.
     """
-    commit, dirty = _started_at if _started_at is not None else git_commit()
+    commit, dirty = run_commit()
     given = {"commit": commit, "dirty": dirty, "command": command_line()}
     return {**result, **{k: v for k, v in given.items() if result.get(k) is None}, "written_at": now()}
 
@@ -158,4 +165,4 @@ def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
 
 
 __all__ = ["PROVENANCE", "command_line", "config_from_dict", "git_commit", "invocation", "now", "repo_relative",
-           "repo_root", "stamp", "write_json"]
+           "repo_root", "run_commit", "stamp", "write_json"]

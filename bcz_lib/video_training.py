@@ -39,7 +39,7 @@ import torch.nn.functional as F
 
 from bcz_lib.conditioning import embedding_table
 from bcz_lib.modes import IMAGE_SIZE
-from bcz_lib.runs import git_commit, stamp, write_json
+from bcz_lib.runs import run_commit, stamp, write_json
 from bcz_lib.video_embeddings import video_accuracy
 from bcz_lib.video_encoder import (VideoEncoder, VideoEncoderConfig, VideoSet, augment_videos, clips_of,
                                    save_video_encoder)
@@ -404,7 +404,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         bar.close()
         acc = accuracy()
         metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
-    commit, dirty = git_commit()
+    commit, dirty = run_commit()
     extra = {"step": trainer.step, "loss": config.loss, "batch_mode": config.batch_mode, "seed": config.seed,
              "tasks": trainer.sentences, "commit": commit, "dirty": dirty, "video_accuracy": acc}
     save_video_encoder(run_dir / "encoder.safetensors", trainer.encoder, extra)

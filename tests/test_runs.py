@@ -64,6 +64,7 @@ def test_a_command_stamps_the_commit_it_started_at(monkeypatch):
     monkeypatch.setattr(runs, "git_commit", lambda: next(heads))
     with runs.invocation(["bench", "learn"]):  # git_commit() once, now: "started"
         stamped = runs.stamp({})  # an hour later the checkout is at another commit; the stamp keeps the first
+        assert runs.run_commit() == ("started", False)  # what an HG-DAgger iteration's row records at its end
     assert (stamped["commit"], stamped["dirty"]) == ("started", False)
     assert runs.stamp({})["commit"] == "committed-meanwhile"  # outside a command: the commit now
 
