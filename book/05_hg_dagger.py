@@ -161,8 +161,8 @@ assert held["oracle-lenient", "policy"]["count"] == 10 and held["oracle", "polic
 # lenient set misses 10 and the chapter's thresholds 5. Pooled over the good drivers it
 # meets the goal of at most 2% false alarms; per driver the oracle's 2 of 80 is just above
 # it, and with 80 episodes a driver the interval runs to 9%. It is the rule the oracle
-# supervisor uses (`ORACLE_RULE`); the HG-DAgger runs below were made with the raw-command
-# gate, before this audit.
+# supervisor uses (`ORACLE_RULE`); the first HG-DAgger runs below were made with the
+# raw-command gate, before this audit, the 21-task runs after them with this one.
 
 # %% [markdown]
 # ## One shared-autonomy episode
@@ -257,6 +257,59 @@ for r in rows:
 # mostly corrected back to the demonstrations it already had, and 2,000 fine-tuning steps
 # per iteration on a few hundred intervention steps do not change that. The paper ran 16
 # iterations on a policy that already succeeded a third of the time.
+
+# %% [markdown]
+# ## HG-DAgger over the 21-task family, the oracle at the clutch
+#
+# The runs above judged the policy against the recording expert's raw command, the gate
+# the audit above retired, and deployed chapter 4's *first* policy. The runs of this
+# section change the supervisor: the oracle watches (`ORACLE_RULE`), drives a take-over
+# with its own App. C labels and records them, the very targets the policy is trained on
+# (`bcz dagger --supervisor oracle`). They cover the whole 21-task family, 10 episodes per
+# task and iteration, and fine-tune 3,000 steps on the aggregate, whose demonstrations are
+# chapter 4's 40 DART episodes per task (`bcz reproduce --stage dagger-21-onehot-oracle-1`,
+# 34 minutes). The first run starts from the one-hot policy trained on those DART
+# demonstrations alone (11% in chapter 4's protocol). Per task: take-overs per episode
+# while collecting, the episodes that succeeded with none (the paper's *autonomous
+# success*) and with the oracle's help, and chapter 4's evaluation of the policy deployed
+# (before) and of the one the iteration trained (after).
+
+# %%
+def iteration_table(row: dict, before: dict, after: dict) -> None:
+    """One oracle-supervised iteration per task, beside the deployed and the trained policy evaluated alone."""
+    print(f"{'task':<44}{'take-overs':>11}{'autonomous':>11}{'with help':>10}{'alone: before':>15}{'after':>7}")
+    for task, cell in row["per_task"].items():
+        print(f"{task:<44}{cell['intervention_rate']:>11.1f}{cell['autonomous_success']:>11.0%}{cell['success']:>10.0%}"
+              f"{before['tasks'][task]['success']:>15.0%}{after['tasks'][task]['success']:>7.0%}")
+    print(f"{'all 21':<44}{row['intervention_rate']:>11.2f}{row['autonomous_success']:>11.0%}{row['success']:>10.0%}"
+          f"{before['mean_success']:>15.0%}{after['mean_success']:>7.0%}   take-overs: {row['takeover_reasons']}")
+
+
+oracle_run = artifacts.load_result("ch5_dagger21_onehot_oracle/iteration_01")
+dart_before = artifacts.load_result("ch4_21task_onehot_dart")
+dart_after = artifacts.load_result("ch5_dagger21_onehot_oracle/eval_iteration_01")
+iteration_table(oracle_run, dart_before, dart_after)
+print("regenerate:", artifacts.regenerate_command("results/ch5_dagger21_onehot_oracle/iteration_01.json"))
+alone = [round(210 * d["mean_success"]) for d in (dart_before, dart_after)]
+assert alone == [23, 23] and oracle_run["episodes"] == 210 and round(100 * oracle_run["success"]) == 55
+assert round(oracle_run["intervention_rate"], 2) == 1.85 and round(100 * oracle_run["autonomous_success"]) == 7
+assert oracle_run["interventions"] == 389 and oracle_run["train_states"] == 34210
+assert oracle_run["dataset"]["hgdagger_successful"] == 116
+
+# %% [markdown]
+# **Reading the oracle's first iteration.** The oracle's gate asks for less than the first
+# gate did: 1.85 take-overs per episode instead of about three, most of them "off-course"
+# (the policy heads away from the label) and "no-progress" or "stalled" (it hovers), and
+# 7% of the episodes needed none. With its help 55% of the episodes finish, and that is
+# the trouble: a take-over hands back once the oracle's plan reaches its next sub-goal,
+# and the policy, on its own again, loses the task as it did before. The iteration
+# recorded 389 take-overs, but it trained only on those of the 116 episodes that succeeded:
+# 34,210 training states, of which about 2,900 are its own and the rest the DART
+# demonstrations' (31,267 in the DART policy's run). Evaluated alone, the policy it
+# trained does exactly as well as the one deployed: 23 of 210 episodes before and after,
+# the arm circle solved, most picks never.
+# One iteration this size is no lever for a policy this weak; the next run changes what it
+# starts from and what it keeps.
 
 # %% [markdown]
 # ## The intervention rate as a live metric
