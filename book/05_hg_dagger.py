@@ -56,7 +56,7 @@ import numpy as np
 from bcz_lib import artifacts, conditioning, gate, live_metric, modes, paper, policy, shared_autonomy, teleop
 from bcz_lib.exercises import ch5 as exercises
 from bcz_lib.sim.env import make_env
-from bcz_lib.stats import format_rate
+from bcz_lib.stats import format_rate, two_proportion_p_value
 from bcz_lib.supervisor import Supervisor
 
 SIZES = modes.sizes()
@@ -312,6 +312,47 @@ assert oracle_run["dataset"]["hgdagger_successful"] == 116
 # starts from and what it keeps.
 
 # %% [markdown]
+# The second run starts from chapter 4's best one-hot policy (attempt 8, 400 scripted
+# demonstrations per task: 41% through its temporal ensemble), the regime the paper ran
+# HG-DAgger in, a policy that already does a third of its episodes. Two more things change
+# with it, each because the first run did them wrong, not as tuning: the policy drives
+# through the same temporal ensemble it is evaluated with (`--ensemble 10`; the first run
+# executed step 0 alone, a worse policy than the one evaluated), and the take-overs of the
+# episodes that failed are kept (`--failed-takeovers`: the oracle's label of a state is
+# right however the episode ended; the first run dropped 46% of its episodes). The
+# aggregate's demonstrations are still the 40 DART episodes per task, not the 400 this
+# policy was trained on (`bcz reproduce --stage dagger-21-onehot-x400-1`, 24 minutes).
+
+# %%
+x400_run = artifacts.load_result("ch5_dagger21_onehot_x400/iteration_01")
+x400_before = artifacts.load_result("ch4_21task_400demos_onehot_ensemble")
+x400_after = artifacts.load_result("ch5_dagger21_onehot_x400/eval_iteration_01")
+iteration_table(x400_run, x400_before, x400_after)
+print("regenerate:", artifacts.regenerate_command("results/ch5_dagger21_onehot_x400/iteration_01.json"))
+moved = {t: (x400_before["tasks"][t]["successes"], x400_after["tasks"][t]["successes"]) for t in x400_before["tasks"]}
+print("the largest moves:", sorted(moved.items(), key=lambda kv: abs(kv[1][1] - kv[1][0]))[-4:])
+print("before vs after: p =", round(two_proportion_p_value(86, 210, 88, 210), 2))
+assert [round(210 * d["mean_success"]) for d in (x400_before, x400_after)] == [86, 88]
+assert round(x400_run["intervention_rate"], 2) == 0.92 and round(100 * x400_run["autonomous_success"]) == 33
+assert round(100 * x400_run["success"]) == 76 and x400_run["interventions"] == 193
+assert moved["drag the ceramic bowl in a circle"] == (0, 9) and moved["place the pepper in the ceramic cup"] == (8, 3)
+
+# %% [markdown]
+# **Reading the second run.** A better policy asks for half the help: 0.92 take-overs per
+# episode, a third of the episodes done with none, three in four done with the oracle's.
+# Its take-overs are no longer mostly "off-course": as many are "no-progress" and
+# "stalled", a policy that is on the way but does not get there. Evaluated alone, the
+# fine-tuned policy does 88 of 210 episodes against attempt 8's 86 (p = 0.84): no change
+# overall, but not for want of change per task. Dragging the bowl in a circle went from 0
+# to 9 of 10, and other tasks lost: placing the pepper in the cup from 8 to 3, in the bowl
+# from 9 to 5. The fine-tuning set explains both: 3,000 steps on the aggregate, whose
+# demonstrations are 40 DART episodes per task and not the 400 the policy learnt from, pull
+# the policy towards what 40 episodes teach, better on the tasks whose DART demonstrations
+# are good, worse where attempt 8's skill came from its 400. The next run aggregates the
+# take-overs with the policy's own demonstrations (`bcz reproduce --stage demos-21x400`
+# regenerates them).
+
+# %% [markdown]
 # ## The intervention rate as a live metric
 #
 # Is the intervention rate, counted for free while collecting, an estimate of how well the
@@ -373,6 +414,50 @@ for r in rows:
 # different road, failing or not, and long tasks give it more steps to object to. A
 # gating rule that fires only when failure is imminent would make the rate a better proxy
 # for success; exercise 5.2 measures exactly that trade-off, in false alarms.
+
+# %% [markdown]
+# **With the oracle at the clutch.** The oracle's gate fires when the policy's step departs
+# from the label it is trained to predict, or its plan stops progressing, not whenever it
+# takes another road; on good drivers it fired in 2% of the episodes. So its take-overs
+# should track failure, and "success without any take-over" during collection, the paper's
+# own measure, is no longer zero nearly everywhere. The cells: every task of the two
+# oracle-supervised runs' first iteration, the DART policy and chapter 4's best one (the
+# next section), each from 10 episodes while collecting, beside the deployed policy's
+# success in chapter 4's evaluation.
+
+# %%
+oracle_cells = {"DART policy": (oracle_run, dart_before), "attempt 8": (x400_run, x400_before)}
+plt.figure(figsize=(5, 3.6))
+xs, ys, alone = [], [], []
+for name, (row, evaluated) in oracle_cells.items():
+    rate, auto = live_metric.iteration_points({"iterations": [row]}, per_task=True)
+    plt.scatter(rate, 100 * np.array(auto), alpha=0.6, label=f"{name} ({len(rate)} tasks)")
+    xs += rate
+    ys += auto
+    alone += [evaluated["tasks"][t]["success"] for t in row["per_task"]]
+r_oracle = live_metric.intervention_success_correlation(xs, ys)
+r_alone = live_metric.intervention_success_correlation(xs, alone)
+plt.xlabel("take-overs per episode (while collecting)")
+plt.ylabel("autonomous success while collecting (%)")
+plt.title(f"Pearson r = {r_oracle:.2f} over {len(xs)} (policy, task) cells", fontsize=9)
+plt.legend(fontsize=7)
+plt.show()
+print(f"r (take-overs, autonomous success while collecting) = {r_oracle:.2f} over {len(xs)} cells; "
+      f"(take-overs, success alone in chapter 4's evaluation) = {r_alone:.2f}; paper: strongly negative")
+r_attempt8 = live_metric.intervention_success_correlation(*live_metric.iteration_points({"iterations": [x400_run]},
+                                                                                      per_task=True))
+print(f"attempt 8's 21 cells alone: r = {r_attempt8:.2f}")
+assert len(xs) == 42 and round(r_oracle, 2) == -0.82 and round(r_alone, 2) == -0.74 and round(r_attempt8, 2) == -0.78
+
+# %% [markdown]
+# With a gate that fires on failure rather than on difference, the intervention rate
+# becomes the live metric the paper describes: r = −0.82 between a (policy, task) cell's
+# take-overs per episode and its autonomous success while collecting, over 42 cells that
+# run from 0 to 100%, and −0.74 against the deployed policy's success alone in chapter 4's
+# separate evaluation. It is not only the arm circle (no take-over, every episode done)
+# pulling the line: attempt 8's 21 cells alone, most of them between 0 and 80%, give
+# r = −0.78. The paper's figure has one point per policy over its whole task mix; with
+# 10 episodes a cell, ours are noisier and more of them.
 
 # %% [markdown]
 # ## The equal-data ablation (§6.3, App. K)
