@@ -501,8 +501,40 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 # * A cloned policy drifts to states its data never covered; HG-DAgger labels exactly those,
 #   with a person (here a scripted supervisor) taking over only when needed.
 # * Every step of a shared-autonomy episode records who was in control; only the
-#   supervisor's steps are trained on.
-# * The intervention rate is a free live estimate of policy quality.
+#   supervisor's steps are trained on (all the oracle labelled, with `--supervisor
+#   oracle-dagger`: full DAgger).
+# * A gate judged against the label the policy learns, plus a no-progress rule, fires on
+#   2% of good episodes; with it the intervention rate is a live estimate of policy
+#   quality (r = −0.82).
+# * One oracle-supervised iteration over the 21 tasks did not change either policy's
+#   success alone; the paper ran 16.
+#
+# **The paper and this book, chapter 5.** Every figure of ours below is read from
+# `data/results/`.
+
+# %%
+ablation = {(arm, setting): artifacts.load_result(f"ch5_ablation_{arm}_{setting}")["mean_success"]
+            for arm in ("expert", "hgdagger") for setting in ("1task", "8task")}
+box = [
+    ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
+    ("HG-DAgger iterations over the family", "16", "1 per run, 2 runs (21 tasks); 4 on the 8-task subset"),
+    ("intervention rate vs autonomous success", "negative (figure)", f"r = {r_oracle:.2f}, {len(xs)} cells"),
+    ("21-task one-hot after HG-DAgger", "42%", f"{x400_after['mean_success']:.0%} (attempt 8 + 1 iteration)"),
+    ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{ablation['expert', '1task']:.0%} / "
+                                                            f"{ablation['hgdagger', '1task']:.0%} (first gate)"),
+    ("equal data, 8-task subset: expert / 50-50", "23% / 47%", f"{ablation['expert', '8task']:.0%} / "
+                                                               f"{ablation['hgdagger', '8task']:.0%} (first gate)"),
+]
+for what, theirs, ours in box:
+    print(f"{what:<44}{theirs:>20}   {ours}")
+assert [round(v, 2) for v in ablation.values()] == [0.05, 0.0, 0.0, 0.0]
+
+# %% [markdown]
+# What reproduces: the live metric, once the gate fires on failure. What does not yet:
+# HG-DAgger's gain. The equal-data ablation was measured with the first gate on policies
+# that could not grasp, and is not re-measured here; a single iteration of either oracle run
+# left success alone where it was; and neither the 16 iterations nor full DAgger at equal
+# labelling effort has been run.
 
 # %% [markdown]
 # ## Exercises
