@@ -29,6 +29,7 @@ WARMUP_STEPS_21 = 500
 DEMOS_100 = f"{RUNS}/demos100"
 TRAIN_STEPS_100 = 20000
 ONE_TASK = "place the bottle in the ceramic bowl"
+DEMOS_21_MOST = f"{RUNS}/demos21x400"  # attempt 8: twice attempt 7's demos, continuing attempt 7's policy
 DEMOS_21_DART = f"{RUNS}/demos21_dart"  # DART demonstrations of the 21 tasks, oracle-labelled (bcz collect --expert oracle)
 DART_PER_TASK_21 = 40  # App. B's single-task check's 40, per task
 
@@ -108,6 +109,7 @@ def catalog_file(folder: str) -> str:
     return f"{folder}/catalog.sqlite"
 
 
-__all__ = ["DART_PER_TASK_21", "DEMOS_100", "DEMOS_21", "DEMOS_21_DART", "DEMOS_PER_TASK_21", "ONE_TASK", "RUNS",
-           "TRAIN_STEPS_100", "TRAIN_STEPS_21", "WARMUP_STEPS_21", "attempt8_checkpoint", "catalog_file", "dart_run",
-           "export_checkpoint", "label_flags", "run_dir", "ship", "shipped_checkpoint", "train_argv"]
+__all__ = ["DART_PER_TASK_21", "DEMOS_100", "DEMOS_21", "DEMOS_21_DART", "DEMOS_21_MOST", "DEMOS_PER_TASK_21",
+           "ONE_TASK", "RUNS", "TRAIN_STEPS_100", "TRAIN_STEPS_21", "WARMUP_STEPS_21", "attempt8_checkpoint",
+           "catalog_file", "dart_run", "export_checkpoint", "label_flags", "run_dir", "ship", "shipped_checkpoint",
+           "train_argv"]

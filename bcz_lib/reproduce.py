@@ -31,7 +31,7 @@ from collections.abc import Callable
 from bcz_lib import reproduce_dagger, reproduce_video
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
-from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS,
+from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_21_MOST, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS,
                              TRAIN_STEPS_21, TRAIN_STEPS_100, attempt8_checkpoint, catalog_file, dart_run,
                              label_flags, ship, shipped_checkpoint, train_argv)
 
@@ -39,7 +39,6 @@ DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, 
 DEMOS_PER_TASK_21_MORE = 200
 TRAIN_STEPS_21_MORE = 32000
 ATTEMPT_7 = "ch4_attempts/7_200demos_32k"  # + _<conditioning>.json
-DEMOS_21_MOST = f"{RUNS}/demos21x400"  # attempt 8: twice attempt 7's demos, continuing attempt 7's policy
 DEMOS_PER_TASK_21_MOST = 400
 TRAIN_STEPS_21_WARM = 24000
 LR_21_WARM = 5e-4  # a warm restart at half the peak rate: the policy starts trained

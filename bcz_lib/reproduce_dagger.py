@@ -16,7 +16,8 @@ oracle), one iteration per stage, so that each fits a session and a cut one
 resumes; ``<start>`` is one of :data:`ORACLE_STARTS`: ``oracle`` from the
 policy trained on the DART demonstrations (``train-21-<conditioning>-dart``),
 ``x400`` from chapter 4's best policy (attempt 8), deployed through its
-temporal ensemble. :data:`STAGES` is this chapter's part of
+temporal ensemble, and ``own400`` the same aggregated with attempt 8's own
+demonstrations. :data:`STAGES` is this chapter's part of
 :data:`bcz_lib.reproduce.STAGES`.
 """
 
@@ -29,8 +30,8 @@ from pathlib import Path
 from typing import NamedTuple
 
 from bcz_lib.pipeline import Stage
-from bcz_lib.recipes import (DEMOS_21, DEMOS_21_DART, ONE_TASK, RUNS, attempt8_checkpoint, catalog_file, dart_run,
-                             shipped_checkpoint)
+from bcz_lib.recipes import (DEMOS_21, DEMOS_21_DART, DEMOS_21_MOST, ONE_TASK, RUNS, attempt8_checkpoint,
+                             catalog_file, dart_run, shipped_checkpoint)
 from bcz_lib.runs import data_dir, repo_relative, repo_root
 
 DAGGER_ITERATIONS = 4
@@ -52,18 +53,23 @@ class OracleStart(NamedTuple):
 
     describe: str
     checkpoint: Callable[[str], str]  # conditioning -> the policy deployed in iteration 1
+    catalog: str  # the demonstrations the take-overs are aggregated with
     flags: tuple[str, ...]  # ``bcz dagger`` flags beyond the oracle's
     minutes: int  # per iteration (collection and fine-tuning), beside one other job
 
 
-#: The oracle-supervised runs, by the suffix of their stages and run folders. Both aggregate the take-overs
-#: with demos-21-dart's DART demonstrations (attempt 8's own 400 demos per task are not kept in ``runs/``).
+DEPLOY_AS_EVALUATED = ("--failed-takeovers", "--ensemble", "10")  # the x400 runs' flags (chapter 5 says why)
+
+#: The oracle-supervised runs, by the suffix of their stages and run folders.
 ORACLE_STARTS: dict[str, OracleStart] = {
-    "oracle": OracleStart("the DART policy (train-21-<c>-dart); successful episodes' take-overs, step 0 executed",
-                          lambda c: f"{dart_run(c)}/policy.safetensors", (), 35),
-    "x400": OracleStart("chapter 4's best policy (attempt 8, 400 demos per task); the take-overs of failed episodes "
-                        "too, the policy driving through the temporal ensemble it is evaluated with",
-                        attempt8_checkpoint, ("--failed-takeovers", "--ensemble", "10"), 45),
+    "oracle": OracleStart("the DART policy (train-21-<c>-dart), aggregated with its DART demos; successful "
+                          "episodes' take-overs, step 0 executed",
+                          lambda c: f"{dart_run(c)}/policy.safetensors", DEMOS_21_DART, (), 35),
+    "x400": OracleStart("chapter 4's best policy (attempt 8, 400 demos per task), aggregated with the 40 DART demos "
+                        "per task; the take-overs of failed episodes too, the policy driving through the temporal "
+                        "ensemble it is evaluated with", attempt8_checkpoint, DEMOS_21_DART, DEPLOY_AS_EVALUATED, 45),
+    "own400": OracleStart("attempt 8 as x400, aggregated with its own 400 scripted demos per task (demos-21x400)",
+                          attempt8_checkpoint, DEMOS_21_MOST, DEPLOY_AS_EVALUATED, 50),
 }
 
 
@@ -156,7 +162,7 @@ def oracle21_eval_result(conditioning: str, k: int, start: str = "oracle") -> st
 def _oracle21_argv(conditioning: str, k: int, start: str) -> tuple[str, ...]:
     """``bcz dagger`` run to iteration ``k``: it skips the iterations already in the run folder, so each stage
     adds one (resumable within it, as ``bcz dagger`` is)."""
-    return ("dagger", "--catalog", DEMOS_21_DART, "--family", "21-task", "--policy",
+    return ("dagger", "--catalog", ORACLE_STARTS[start].catalog, "--family", "21-task", "--policy",
             oracle21_checkpoint(conditioning, 0, start), "--supervisor", "oracle", *ORACLE_STARTS[start].flags,
             "--iterations", str(k), "--episodes", str(ORACLE_EPISODES_21), "--train-steps", str(ORACLE_TRAIN_STEPS_21),
             "--seed", "0", "--workers", "1", "--out", _oracle21_run(conditioning, start), "--no-progress")
@@ -207,10 +213,11 @@ def _iteration_eval_argv(k: int) -> tuple[str, ...]:
 STAGES: tuple[Stage, ...] = (
     *(Stage(f"dagger-21-{c}-{start}-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
                                            f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
-                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from {ORACLE_STARTS[start].describe}",
+                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from "
+                                           f"{ORACLE_STARTS[start].describe}",
             (_oracle21_result(c, k, start),), lambda c=c, k=k, start=start: [_oracle21_argv(c, k, start)],
             after=lambda c=c, k=k, start=start: _ship_iteration(c, k, start),
-            inputs=tuple(dict.fromkeys((catalog_file(DEMOS_21_DART), oracle21_checkpoint(c, 0, start),
+            inputs=tuple(dict.fromkeys((catalog_file(ORACLE_STARTS[start].catalog), oracle21_checkpoint(c, 0, start),
                                         oracle21_checkpoint(c, k - 1, start)))),
             leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start].minutes)
       for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
@@ -257,7 +264,6 @@ STAGES: tuple[Stage, ...] = (
 )
 
 
-__all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN", "LIVE_TASKS",
-           "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS", "ORACLE_TRAIN_STEPS_21", "OracleStart",
-           "STAGES",
-           "oracle21_checkpoint", "oracle21_eval_result"]
+__all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN",
+           "LIVE_TASKS", "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS",
+           "ORACLE_TRAIN_STEPS_21", "OracleStart", "STAGES", "oracle21_checkpoint", "oracle21_eval_result"]
