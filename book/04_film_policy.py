@@ -497,7 +497,8 @@ from bcz_lib.reproduce import CHECK_SEED
 from bcz_lib.stats import two_proportion_p_value
 
 recipe_arms = [(arm, n, "ch4_bench_learn_check" if n == 40 else f"ch4_bench_learn_ablation_{arm}_{n}")
-               for arm, n in (("fixed", 40), ("fixed", 200), ("random", 40), ("random", 200), ("random", 1000))]
+               for arm, n in (("fixed", 40), ("fixed", 200), ("fixed", 1000), ("random", 40), ("random", 200),
+                              ("random", 1000))]
 print(f"{'arm':>6} {'demos':>6} {'success':>20} {'demo states':>12} {'epochs on them':>15} {'corrective':>11}")
 for arm, n, name in recipe_arms:
     r = artifacts.load_result(name)[arm]
@@ -505,8 +506,8 @@ for arm, n, name in recipe_arms:
     epochs = r["recipe"]["pixel_steps"] * 32 / r["demo_states"]
     print(f"{arm:>6} {n:>6} {r['successes']:>8}/{r['episodes']} [{r['wilson_low']:.0%}, {r['wilson_high']:.0%}] "
           f"{r['demo_states']:>12} {epochs:>15.0f} {r['corrective_states']:>11}")
-for name in ("ch4_bench_learn_ablation_fixed_200", "ch4_bench_learn_ablation_random_200",
-             "ch4_bench_learn_ablation_random_1000"):
+for name in ("ch4_bench_learn_ablation_fixed_200", "ch4_bench_learn_ablation_fixed_1000",
+             "ch4_bench_learn_ablation_random_200", "ch4_bench_learn_ablation_random_1000"):
     print("regenerate:", artifacts.regenerate_command(f"results/{name}.json"))
 by_arm = {(arm, n): artifacts.load_result(name)[arm] for arm, n, name in recipe_arms}
 assert by_arm["random", 200]["successes"] > by_arm["random", 40]["successes"]  # what the prose below reads
@@ -514,19 +515,23 @@ assert by_arm["random", 200]["wilson_low"] >= 0.75
 assert (by_arm["random", 1000]["successes"], round(by_arm["random", 1000]["wilson_low"], 2)) == (47, 0.84)
 assert round(4000 * 32 / by_arm["random", 1000]["demo_states"]) == 3
 assert two_proportion_p_value(by_arm["fixed", 40]["successes"], 50, by_arm["fixed", 200]["successes"], 50) > 0.05
+assert (by_arm["fixed", 1000]["successes"], by_arm["fixed", 1000]["demos"]) == (49, 998)
+assert round(4000 * 32 / by_arm["fixed", 1000]["demo_states"]) == 3
+assert [round(by_arm[arm, 1000]["train_s"] / 60) for arm in ("fixed", "random")] == [109, 87]
 
 # %% [markdown]
 # With the recipe, the ablation reads as App. B's: the variety of the scenes is what costs,
 # and data pays for it. In the fixed scene 40 demonstrations are already enough (50 of 50;
-# 47 of 50 with 200, within the noise). Over random layouts 200 demonstrations lift the
+# 47 of 50 with 200 and 49 of 50 with 1000, within the noise). Over random layouts 200 demonstrations lift the
 # pixel policy from 36 to 45 of 50 [79%, 96%], past the 80% this book aims at beyond the
 # paper, and 1000 to 47 of 50 [84%, 98%], at the same training steps (15 epochs on the
 # demonstrations instead of 77, and 3 with 1000: more scenes seen fewer times each still
-# pay). The fixed arm's 1000 (`bcz reproduce --stage bench-learn-ablation-fixed-1000`, about
-# 90 minutes on this machine, as the random arm's took) is not run yet. Beside App. B's one
-# robot, the book's 12 variants (camera
-# pose, colours, lighting): the random arm with its demonstrations, DAgger rollouts and test
-# episodes on the 12 robots in turn, 40 demonstrations, for both arms:
+# pay). The 1000-demonstration arms took 109 (fixed) and 87 minutes (random) here, beside
+# other jobs, most of it collecting the demonstrations (`bcz reproduce --stage
+# bench-learn-ablation-fixed-1000`, `...-random-1000`). Beside App. B's one robot, the
+# book's 12 variants (camera pose, colours, lighting): the random arm with its
+# demonstrations, DAgger rollouts and test episodes on the 12 robots in turn, 40
+# demonstrations, for both arms:
 
 # %%
 varied = {}
