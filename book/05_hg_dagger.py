@@ -319,7 +319,7 @@ assert oracle_run["dataset"]["hgdagger_successful"] == 116
 # through the same temporal ensemble it is evaluated with (`--ensemble 10`; the first run
 # executed step 0 alone, a worse policy than the one evaluated), and the take-overs of the
 # episodes that failed are kept (`--failed-takeovers`: the oracle's label of a state is
-# right however the episode ended; the first run dropped 46% of its episodes). The
+# right however the episode ended; the first run dropped the 45% that failed). The
 # aggregate's demonstrations are still the 40 DART episodes per task, not the 400 this
 # policy was trained on (`bcz reproduce --stage dagger-21-onehot-x400-1`, 24 minutes).
 
@@ -335,13 +335,16 @@ print("before vs after: p =", round(two_proportion_p_value(86, 210, 88, 210), 2)
 assert [round(210 * d["mean_success"]) for d in (x400_before, x400_after)] == [86, 88]
 assert round(x400_run["intervention_rate"], 2) == 0.92 and round(100 * x400_run["autonomous_success"]) == 33
 assert round(100 * x400_run["success"]) == 76 and x400_run["interventions"] == 193
+reasons = x400_run["takeover_reasons"]
+assert (reasons["off-course"], reasons["no-progress"] + reasons["stalled"]) == (71, 113)
+assert round(100 * (1 - oracle_run["dataset"]["hgdagger_successful"] / oracle_run["episodes"])) == 45
 assert moved["drag the ceramic bowl in a circle"] == (0, 9) and moved["place the pepper in the ceramic cup"] == (8, 3)
 
 # %% [markdown]
 # **Reading the second run.** A better policy asks for half the help: 0.92 take-overs per
 # episode, a third of the episodes done with none, three in four done with the oracle's.
-# Its take-overs are no longer mostly "off-course": as many are "no-progress" and
-# "stalled", a policy that is on the way but does not get there. Evaluated alone, the
+# Its take-overs are no longer mostly "off-course" (71 of 193): more are "no-progress" or
+# "stalled" (113), a policy that is on the way but does not get there. Evaluated alone, the
 # fine-tuned policy does 88 of 210 episodes against attempt 8's 86 (p = 0.84): no change
 # overall, but not for want of change per task. Dragging the bowl in a circle went from 0
 # to 9 of 10, and other tasks lost: placing the pepper in the cup from 8 to 3, in the bowl
