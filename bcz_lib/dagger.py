@@ -71,10 +71,10 @@ import numpy as np
 from bcz_lib.aggregate import DATASET_DIR, DaggerError, dataset_counts, prepare_dataset, resolve_tasks
 from bcz_lib.conditioning import embedding_table, infer_conditioning
 from bcz_lib.gate import DEFAULT_RULE, GatingRule
+from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.live_metric import iteration_points
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import now, run_commit, stamp, write_json
-from bcz_lib.labels import TRAJECTORY_LENGTH
 from bcz_lib.shared_autonomy import ORACLE_SUPERVISORS, collect_iteration, iteration_seed, iteration_summary
 
 MANIFEST = "dagger.json"

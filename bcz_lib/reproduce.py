@@ -31,8 +31,8 @@ from collections.abc import Callable
 from bcz_lib import reproduce_dagger, reproduce_video
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.pipeline import Stage, done  # noqa: F401  (re-exported: the command line reads them here)
-from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_21_MOST, DEMOS_100, DEMOS_PER_TASK_21, ONE_TASK, RUNS,
-                             TRAIN_STEPS_21, TRAIN_STEPS_100, attempt8_checkpoint, catalog_file, dart_run,
+from bcz_lib.recipes import (DART_PER_TASK_21, DEMOS_21, DEMOS_21_DART, DEMOS_21_MOST, DEMOS_100, DEMOS_PER_TASK_21,
+                             ONE_TASK, RUNS, TRAIN_STEPS_21, TRAIN_STEPS_100, attempt8_checkpoint, catalog_file, dart_run,
                              label_flags, ship, shipped_checkpoint, train_argv)
 
 DEMOS_21_MORE = f"{RUNS}/demos21x200"  # chapter 4's attempt 7: the data lever, with the steps to match

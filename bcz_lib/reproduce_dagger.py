@@ -168,25 +168,24 @@ def _oracle21_argv(conditioning: str, k: int, start: str) -> tuple[str, ...]:
             "--seed", "0", "--workers", "1", "--out", _oracle21_run(conditioning, start), "--no-progress")
 
 
-def _ship_iteration(conditioning: str, k: int, start: str) -> None:
-    """Copy iteration ``k``'s row of the oracle-supervised run into ``data/results``, paths repo-relative."""
-    doc = json.loads((repo_root() / _oracle21_run(conditioning, start) / "iterations.json").read_text())
-    row = next(r for r in doc["iterations"] if int(r["iteration"]) == k)
-    argv = _oracle21_argv(conditioning, k, start)
-    out = repo_relative({"config": doc["config"], **row, "command": "bcz " + shlex.join(argv)})
-    dest = data_dir() / Path(_oracle21_result(conditioning, k, start)).relative_to("data")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    dest.write_text(json.dumps(out, indent=1))
-
-
-def _ship_iterations(run: str, name: str, argv: tuple[str, ...]) -> None:
-    """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results``, paths repo-relative."""
-    src = repo_root() / run / "iterations.json"
-    doc = repo_relative(json.loads(src.read_text()))
-    doc["command"] = "bcz " + shlex.join(argv)
+def _ship_iterations(run: str, name: str, argv: tuple[str, ...], iteration: int | None = None) -> None:
+    """Copy a run's ``iterations.json`` (every row carries its commit) into ``data/results/<name>``, paths
+    repo-relative; with ``iteration``, only that row, beside the run's config."""
+    doc = json.loads((repo_root() / run / "iterations.json").read_text())
+    if iteration is not None:
+        row = next(r for r in doc["iterations"] if int(r["iteration"]) == iteration)
+        doc = {"config": doc["config"], **row}
+    doc = repo_relative({**doc, "command": "bcz " + shlex.join(argv)})
     dest = data_dir() / "results" / name
     dest.parent.mkdir(parents=True, exist_ok=True)
     dest.write_text(json.dumps(doc, indent=1))
+
+
+def _ship_iteration(conditioning: str, k: int, start: str) -> None:
+    """Copy iteration ``k``'s row of the oracle-supervised run into ``data/results``."""
+    _ship_iterations(_oracle21_run(conditioning, start),
+                     str(Path(_oracle21_result(conditioning, k, start)).relative_to("data/results")),
+                     _oracle21_argv(conditioning, k, start), iteration=k)
 
 
 def _expert_arm_argv() -> tuple[str, ...]:
