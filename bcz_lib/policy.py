@@ -511,6 +511,18 @@ def load_policy(path: str | Path, device: str | torch.device = "cpu") -> LoadedP
     return LoadedPolicy(model.to(device).eval(), config, extra)
 
 
+def deployed_ensemble(extra: dict[str, Any]) -> int:
+    """The temporal ensemble a checkpoint is deployed with: ``extra["deploy"]["ensemble"]``, else 1 (chapter 4).
+
+    A policy of record carries how it is run (chapter 4's temporal ensemble of 10, a deviation from the
+    paper's step-0 rule), so ``bcz eval --checkpoint FILE`` measures it as it is meant to be run.
+    """
+    k = (extra.get("deploy") or {}).get("ensemble", 1)
+    if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+        raise CheckpointError(f"deploy.ensemble must be a positive integer, got {k!r}; re-export the checkpoint")
+    return k
+
+
 # --------------------------------------------------------------------------- 6. speed
 def set_threads(n: int | None = None) -> int:
     """Set torch's intra-op threads: ``n``, else ``$BCZ_TORCH_THREADS``, else 2 (the book's machine). Returns it.

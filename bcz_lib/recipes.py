@@ -18,6 +18,7 @@ import json
 import shlex
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from bcz_lib.runs import data_dir, repo_root
 
@@ -80,15 +81,20 @@ def attempt8_checkpoint(conditioning: str) -> str:
     return f"data/checkpoints/policy_{conditioning}_400demos.safetensors"
 
 
-def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str) -> Path:
-    """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts."""
+def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str, deploy: dict[str, Any] | None = None) -> Path:
+    """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts.
+
+    ``deploy``: how the policy is run (``{"ensemble": 10}``), read back by
+    :func:`bcz_lib.policy.deployed_ensemble` so ``bcz eval`` runs it that way by default.
+    """
     from bcz_lib.policy import load_policy, save_policy
 
     run_dir = Path(run_dir)
     loaded = load_policy(run_dir / "policy.safetensors")
     run = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
     extra = {**loaded.extra, "command": command, "commit": run.get("commit", loaded.extra.get("commit")),
-             "wall_s": run.get("wall_s"), "dataset": run.get("dataset", loaded.extra.get("dataset"))}
+             "wall_s": run.get("wall_s"), "dataset": run.get("dataset", loaded.extra.get("dataset")),
+             **({"deploy": dict(deploy)} if deploy else {})}
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
     return save_policy(dest, loaded.policy, loaded.config, extra, half=True)

@@ -242,6 +242,23 @@ def test_cli_result_file_carries_the_training_config_of_a_run_folder_policy(chec
     assert json.loads(out.read_text())["config"]["train_config"] == {"steps": 7, "catalog": "runs/d"}
 
 
+@pytest.mark.parametrize("flag, expected", [((), 3), (("--ensemble", "1"), 1)])
+def test_cli_runs_a_checkpoint_as_deployed_unless_told(tiny_policy, tmp_path, capsys, flag, expected):
+    deployed = save_policy(tmp_path / "record.safetensors", tiny_policy,
+                           extra={"conditioning": "onehot", "deploy": {"ensemble": 3}})
+    out = tmp_path / "results.json"
+    assert commands.main(["eval", "--checkpoint", str(deployed), "--tasks", TASKS[0], "--episodes", "1",
+                          "--max-steps", "2", "--n-envs", "1", "--out", str(out), "--no-progress", *flag]) == 0
+    assert json.loads(out.read_text())["config"]["ensemble"] == expected
+    assert ("deployment setting" in capsys.readouterr().out) == (not flag)
+
+
+def test_cli_refuses_a_bad_deployment_setting(tiny_policy, tmp_path, capsys):
+    bad = save_policy(tmp_path / "bad.safetensors", tiny_policy, extra={"deploy": {"ensemble": 0}})
+    assert commands.main(["eval", "--checkpoint", str(bad), "--tasks", TASKS[0], "--episodes", "1"]) == 2
+    assert "deploy.ensemble must be a positive integer" in capsys.readouterr().err
+
+
 def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("BCZ_DATA", str(tmp_path))
     assert commands.main(["eval", "--tasks", TASKS[0], "--episodes", "1"]) == 2

@@ -46,9 +46,10 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
     parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
                         help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
-    parser.add_argument("--ensemble", type=int, default=1,
+    parser.add_argument("--ensemble", type=int, default=None,
                         help="temporal ensembling: execute the mean of what the last K predicted trajectories say "
-                             "about each step (default 1: step 0 alone, the paper's rule; chapter 4)")
+                             "about each step (default: the checkpoint's deployment setting, else 1: step 0 alone, "
+                             "the paper's rule; chapter 4)")
     parser.add_argument("--image-size", type=int, default=None, help="camera image side (default: the policy's)")
     parser.add_argument("--max-steps", type=int, default=None, help="override the per-skill step limit")
     parser.add_argument("--record", type=int, default=0, help="episodes per task to record (filmstrip + meshcat)")
@@ -80,14 +81,17 @@ def main(args: argparse.Namespace) -> int:
         return 2
     checkpoint = args.checkpoint if args.checkpoint is not None else default_checkpoint()
 
-    from bcz_lib.policy import CheckpointError, load_policy, set_threads
+    from bcz_lib.policy import CheckpointError, deployed_ensemble, load_policy, set_threads
 
     try:
         loaded = load_policy(checkpoint)
+        ensemble = deployed_ensemble(loaded.extra) if args.ensemble is None else int(args.ensemble)
     except CheckpointError as err:
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2
     set_threads()
+    if args.ensemble is None and ensemble > 1:
+        print(f"temporal ensemble of {ensemble}: {checkpoint}'s deployment setting (--ensemble 1 for step 0 alone)")
     conditioning = args.conditioning or infer_conditioning(loaded.config, loaded.extra)
     embeddings = None
     if args.task_vectors is not None:
@@ -112,7 +116,7 @@ def main(args: argparse.Namespace) -> int:
                                  image_size=args.image_size,
                                  n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
                                  progress=not args.no_progress, gripper=args.gripper,
-                                 scene_seed=args.scene_seed, ensemble=args.ensemble)
+                                 scene_seed=args.scene_seed, ensemble=ensemble)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2
