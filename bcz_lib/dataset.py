@@ -1,4 +1,4 @@
-"""The training dataset and its loader: catalog query -> labelled states in memory -> batches (chapter 3; paper §5.2, App. C).
+"""The training dataset: catalog query -> labelled states in memory (chapter 3; paper §5.2, App. C).
 
 BC-Z trains on every state of the selected demonstrations, each labelled with
 its adaptive state difference and the 10-step open-loop trajectory that follows
@@ -34,13 +34,7 @@ Read top to bottom:
 4. The task embeddings are a ``(K, D)`` table, one row per sentence, that
    :func:`bcz_lib.conditioning.embedding_table` builds (one-hot ids, the frozen
    sentence encoder or video task vectors).
-5. :class:`Loader` -- batches as torch tensors: indices drawn uniformly over
-   states, or **task-balanced** (a task uniformly, then one of its states);
-   uint8 images gathered by one fancy index and augmented on the whole batch
-   (:func:`bcz_lib.augment.augment_batch`); embeddings looked up in the table,
-   plus N(0, 0.1) noise during training (App. D). Batch ``k`` is a pure
-   function of ``(seed, k)``, so a resumed run sees exactly the batches an
-   uninterrupted one would, and a background thread can prefetch safely.
+5. :class:`bcz_lib.batches.Loader` turns it into torch batches.
 
 ``bcz bench loader`` (:func:`bcz_lib.commands.train.bench_loader`) measures
 the samples/s of this pipeline, and training steps/s fed by it against the same
@@ -50,17 +44,14 @@ model on in-memory synthetic tensors
 
 from __future__ import annotations
 
-import queue
-import threading
 from dataclasses import dataclass, field, replace
-from typing import Any, Iterator, Literal, Sequence
+from typing import Any, Literal, Sequence
 
 import numpy as np
-import torch
 
 from bcz_lib.augment import resize_frames
 from bcz_lib.catalog_search import episode_filter
-from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode, normalize_actions
+from bcz_lib.labels import TRAJECTORY_LENGTH, labels_for_episode
 from bcz_lib.tasks import get_task, is_heldout, task_index, train_tasks
 
 #: How to make demonstrations when a query finds none (said in every "no data" error).
@@ -220,6 +211,7 @@ class TrainingSet:
     episode_ids: np.ndarray
     episode_task_slot: np.ndarray
     info: dict[str, Any] = field(default_factory=dict)
+    episode_kind: tuple[str, ...] = ()  # the catalog kind of each episode ("expert", "hgdagger"); () unknown
 
     def __post_init__(self) -> None:
         # The zero-shot guarantee, checked on every training set however it was made.
@@ -288,7 +280,7 @@ class TrainingSet:
         capacity = sum(int(r["length"]) for r in rows)
         images_all: np.ndarray | None = None
         filled = 0
-        traj, masks, eps, steps, ep_ids, ep_slots, sides = [], [], [], [], [], [], []
+        traj, masks, eps, steps, ep_ids, ep_slots, ep_kinds, sides = [], [], [], [], [], [], [], []
         for e, row in enumerate(tqdm(rows, desc="load episodes", unit="ep", disable=not progress)):
             episode = read_episode(row["abspath"])
             targets = episode_targets(episode, labels, n, trajectory_length)
@@ -315,6 +307,7 @@ class TrainingSet:
             steps.append(kept.astype(np.int64))
             ep_ids.append(int(row["id"]))
             ep_slots.append(slot_of[row["task"]])
+            ep_kinds.append(str(row["kind"]))
         n_states = filled
         if n_states == 0 or images_all is None:
             raise DatasetError(f"the {len(rows)} selected episode(s) have no labelled state (nothing moves in "
@@ -330,7 +323,7 @@ class TrainingSet:
                    task_slot=task_slot, task_id=task_ids[task_slot], trajectory=np.concatenate(traj),
                    mask=np.concatenate(masks), episode=episode, step=np.concatenate(steps), sentences=sentences,
                    episode_ids=np.asarray(ep_ids, np.int64), episode_task_slot=np.asarray(ep_slots, np.int64),
-                   info=info)
+                   info=info, episode_kind=tuple(ep_kinds))
 
     # -- size and access
     def __len__(self) -> int:
@@ -361,6 +354,13 @@ class TrainingSet:
                 "sentence": self.sentence(i), "trajectory": self.trajectory[i], "mask": self.mask[i],
                 "action": self.trajectory[i, 0], "episode_id": int(self.episode_ids[self.episode[i]]),
                 "step": int(self.step[i])}
+
+    def takeover_rows(self) -> np.ndarray:
+        """The rows of states from HG-DAgger episodes (kind ``hgdagger``: the supervisor's take-overs, chapter 5)."""
+        if not self.episode_kind:
+            raise DatasetError("this training set does not know its episodes' kinds; build it with "
+                               "TrainingSet.from_catalog")
+        return np.flatnonzero(np.asarray(self.episode_kind)[self.episode] == "hgdagger")
 
     def states_per_task(self) -> dict[str, int]:
         counts = np.bincount(self.task_slot, minlength=len(self.sentences))
@@ -397,189 +397,5 @@ class TrainingSet:
         return self.subset(~is_val), self.subset(is_val)
 
 
-# --------------------------------------------------------------------------- 5. batches
-@dataclass
-class Batch:
-    """One training batch, all torch tensors (``B`` states).
-
-    ``images`` float ``(B, 3, S, S)`` in [0, 1], augmented; ``embedding``
-    ``(B, D)`` (noisy in training); ``targets`` ``(B, L, 7)``; ``mask``
-    ``(B, L)`` bool; ``task_id`` ``(B,)`` long (one-hot id); ``index`` ``(B,)``
-    the states' rows in the dataset; ``step`` the batch number.
-    """
-
-    images: torch.Tensor
-    embedding: torch.Tensor
-    targets: torch.Tensor
-    mask: torch.Tensor
-    task_id: torch.Tensor
-    index: torch.Tensor
-    step: int = 0
-
-
-def _batch_seed(seed: int, step: int) -> int:
-    """A 63-bit seed for batch ``step`` of a run seeded ``seed`` (independent streams per batch)."""
-    return int(np.random.SeedSequence([int(seed), int(step)]).generate_state(2, np.uint64)[0] >> np.uint64(1))
-
-
-class Loader:
-    """Batches of a :class:`TrainingSet` for training or evaluation (chapter 3/4; paper App. D).
-
-    Parameters
-    ----------
-    dataset, embeddings
-        The states and the ``(K, D)`` table of :func:`bcz_lib.conditioning.embedding_table` (row = ``task_slot``).
-    batch_size
-        States per batch.
-    augment
-        :class:`~bcz_lib.augment.AugmentConfig` (its ``out_size`` is the policy's image size).
-    seed, start
-        Batch ``k`` (``k = start, start + 1, ...``) draws every random number
-        from ``(seed, k)`` alone: indices, crop offsets, photometric jitter and
-        embedding noise. Resuming at ``start = k`` reproduces the run.
-    balanced
-        Task-balanced sampling: a task uniformly, then one of its states
-        uniformly; otherwise states uniformly (both with replacement).
-    train
-        False: no random crop/jitter (centre crop) and no embedding noise.
-    noise_std
-        Std of the Gaussian noise on the embedding in training (App. D: 0.1).
-    prefetch
-        Batches assembled ahead in a background thread (0: in the caller's thread).
-
-    Iterating yields :class:`Batch` forever (training draws with replacement);
-    :meth:`batch` makes any one batch directly; :meth:`close` stops the thread.
-    """
-
-    def __init__(self, dataset: TrainingSet, embeddings: np.ndarray, batch_size: int = 32, *,
-                 augment: Any = None, seed: int = 0, start: int = 0, balanced: bool = False, train: bool = True,
-                 noise_std: float = 0.1, prefetch: int = 2) -> None:
-        from bcz_lib.augment import AugmentConfig
-
-        if len(dataset) == 0:
-            raise DatasetError(f"cannot draw batches from an empty dataset; {COLLECT_HINT}")
-        if len(embeddings) != len(dataset.sentences):
-            raise DatasetError(f"embedding table has {len(embeddings)} rows for {len(dataset.sentences)} tasks")
-        self.dataset = dataset
-        self.images = torch.from_numpy(dataset.images)  # shared memory, uint8 (F, H, W, 3)
-        self.image_index = torch.from_numpy(dataset.image_index)
-        # targets in the policy's units (per-step limits), see labels.ACTION_SCALE
-        self.targets = torch.from_numpy(normalize_actions(dataset.trajectory))
-        self.masks = torch.from_numpy(dataset.mask)
-        self.task_slot = torch.from_numpy(dataset.task_slot)
-        self.task_id = torch.from_numpy(dataset.task_id)
-        self.table = torch.as_tensor(np.asarray(embeddings, np.float32))
-        self.batch_size = int(batch_size)
-        self.augment = augment if augment is not None else AugmentConfig(out_size=dataset.images.shape[1])
-        self.seed, self.next_step = int(seed), int(start)
-        self.balanced, self.train, self.noise_std = bool(balanced), bool(train), float(noise_std)
-        # Task-balanced sampling: states grouped by task (stable), with each task's start and count.
-        self._by_task = np.argsort(dataset.task_slot, kind="stable")
-        counts = np.bincount(dataset.task_slot, minlength=len(dataset.sentences))
-        self._present = np.flatnonzero(counts)
-        self._task_count = counts[self._present]
-        self._task_start = np.concatenate([[0], np.cumsum(counts)])[self._present]
-        self.prefetch = int(prefetch)
-        self._queue: queue.Queue | None = None
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-
-    # -- one batch
-    def indices(self, step: int) -> np.ndarray:
-        """The state rows of batch ``step`` (a pure function of the seed and ``step``)."""
-        rng = np.random.default_rng(_batch_seed(self.seed, step))
-        b = self.batch_size
-        if not self.balanced:
-            return rng.integers(0, len(self.dataset), size=b)
-        task = rng.integers(0, len(self._present), size=b)  # a task uniformly ...
-        offset = (rng.random(b) * self._task_count[task]).astype(np.int64)  # ... then one of its states
-        return self._by_task[self._task_start[task] + offset]
-
-    def make(self, rows: np.ndarray, *, step: int = 0, generator: torch.Generator | None = None) -> Batch:
-        """Assemble the batch of dataset rows ``rows`` (augmentation and noise from ``generator``)."""
-        from bcz_lib.augment import augment_batch
-        from bcz_lib.language import noisy
-
-        idx = torch.as_tensor(rows, dtype=torch.long)
-        raw = self.images.index_select(0, self.image_index.index_select(0, idx))  # (B, H, W, 3) uint8
-        images = augment_batch(raw, self.augment, train=self.train, generator=generator)
-        slot = self.task_slot.index_select(0, idx)
-        z = self.table.index_select(0, slot)
-        if self.train and self.noise_std > 0:
-            z = noisy(z, self.noise_std, generator=generator)
-        return Batch(images=images, embedding=z, targets=self.targets.index_select(0, idx),
-                     mask=self.masks.index_select(0, idx), task_id=self.task_id.index_select(0, idx), index=idx,
-                     step=int(step))
-
-    def batch(self, step: int) -> Batch:
-        """Batch number ``step`` of this loader's seed (identical whenever it is made)."""
-        generator = torch.Generator().manual_seed(_batch_seed(self.seed, step) ^ 0x5EED)
-        return self.make(self.indices(step), step=step, generator=generator)
-
-    def sequential(self, limit: int | None = None) -> Iterator[Batch]:
-        """Each state once (at most ``limit`` of them, evenly spaced), in order: validation batches.
-
-        No prefetch; random only if the loader was made with ``train=True``.
-        """
-        n = len(self.dataset)
-        rows = np.arange(n) if limit is None or limit >= n else np.unique(np.linspace(0, n - 1, int(limit)).round())
-        rows = rows.astype(np.int64)
-        for k, lo in enumerate(range(0, len(rows), self.batch_size)):
-            generator = torch.Generator().manual_seed(_batch_seed(self.seed, k))
-            yield self.make(rows[lo:lo + self.batch_size], step=k, generator=generator)
-
-    # -- the stream, optionally prefetched
-    def _work(self) -> None:
-        step = self.next_step
-        try:
-            while not self._stop.is_set():
-                item: Any = self.batch(step)
-                step += 1
-                while not self._stop.is_set():
-                    try:
-                        self._queue.put(item, timeout=0.1)  # type: ignore[union-attr]
-                        break
-                    except queue.Full:
-                        continue
-        except BaseException as e:  # noqa: BLE001 - handed to the consumer
-            self._queue.put(e)  # type: ignore[union-attr]
-
-    def __iter__(self) -> "Loader":
-        return self
-
-    def __next__(self) -> Batch:
-        if self.prefetch <= 0:
-            b = self.batch(self.next_step)
-        else:
-            if self._thread is None:
-                self._queue = queue.Queue(maxsize=self.prefetch)
-                self._thread = threading.Thread(target=self._work, name="bcz-loader", daemon=True)
-                self._thread.start()
-            b = self._queue.get()  # type: ignore[union-attr]
-            if isinstance(b, BaseException):
-                raise b
-        self.next_step += 1
-        return b
-
-    def close(self) -> None:
-        """Stop the prefetch thread (if any)."""
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=5)
-            self._thread = None
-
-    def __enter__(self) -> "Loader":
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-    def __del__(self) -> None:  # pragma: no cover - best effort
-        try:
-            self.close()
-        except Exception:  # noqa: BLE001
-            pass
-
-
-__all__ = ["Batch", "COLLECT_HINT", "DatasetError", "HeldoutTaskError", "Loader", "TrainingSet", "episode_targets",
+__all__ = ["COLLECT_HINT", "DatasetError", "HeldoutTaskError", "TrainingSet", "episode_targets",
            "first_per_task", "resolve_tasks", "select_episodes"]

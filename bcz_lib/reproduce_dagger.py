@@ -16,8 +16,9 @@ oracle), one iteration per stage, so that each fits a session and a cut one
 resumes; ``<start>`` is one of :data:`ORACLE_STARTS`: ``oracle`` from the
 policy trained on the DART demonstrations (``train-21-<conditioning>-dart``),
 ``x400`` from chapter 4's best policy (attempt 8), deployed through its
-temporal ensemble, and ``own400`` the same aggregated with attempt 8's own
-demonstrations. :data:`STAGES` is this chapter's part of
+temporal ensemble, ``own400`` the same aggregated with attempt 8's own
+demonstrations, and ``share`` own400 with a fixed share of every batch drawn
+from the take-overs. :data:`STAGES` is this chapter's part of
 :data:`bcz_lib.reproduce.STAGES`.
 """
 
@@ -59,6 +60,7 @@ class OracleStart(NamedTuple):
 
 
 DEPLOY_AS_EVALUATED = ("--failed-takeovers", "--ensemble", "10")  # the x400 runs' flags (chapter 5 says why)
+TAKEOVER_SHARE = 0.2  # the "share" run: a fifth of each batch from the take-overs
 
 #: The oracle-supervised runs, by the suffix of their stages and run folders.
 ORACLE_STARTS: dict[str, OracleStart] = {
@@ -70,6 +72,9 @@ ORACLE_STARTS: dict[str, OracleStart] = {
                         "ensemble it is evaluated with", attempt8_checkpoint, DEMOS_21_DART, DEPLOY_AS_EVALUATED, 45),
     "own400": OracleStart("attempt 8 as x400, aggregated with its own 400 scripted demos per task (demos-21x400)",
                           attempt8_checkpoint, DEMOS_21_MOST, DEPLOY_AS_EVALUATED, 50),
+    "share": OracleStart(f"own400 with a {TAKEOVER_SHARE:.0%} share of every fine-tuning batch drawn from the "
+                         "take-overs (in own400 they are under 1% of the states)", attempt8_checkpoint, DEMOS_21_MOST,
+                         (*DEPLOY_AS_EVALUATED, "--takeover-share", str(TAKEOVER_SHARE)), 50),
 }
 
 

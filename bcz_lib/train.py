@@ -25,7 +25,7 @@ Read top to bottom:
 Why a resumed run reproduces the uninterrupted one exactly: the weights,
 batch-norm statistics and Adam moments are restored bit for bit, and batch
 ``k`` (its states, crops, jitter and embedding noise) is a pure function of
-``(seed, k)`` (:class:`bcz_lib.dataset.Loader`), so there is no data-order
+``(seed, k)`` (:class:`bcz_lib.batches.Loader`), so there is no data-order
 state to lose. Validation runs in eval mode without randomness and changes
 nothing. Ctrl-C saves a checkpoint of the last finished step before stopping.
 
@@ -59,7 +59,8 @@ import numpy as np
 import torch
 
 from bcz_lib.conditioning import TaskVectors, check_conditioning, embedding_table
-from bcz_lib.dataset import COLLECT_HINT, Loader, TrainingSet
+from bcz_lib.batches import Loader
+from bcz_lib.dataset import COLLECT_HINT, TrainingSet
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, now, stamp, write_json
 
@@ -86,7 +87,8 @@ class TrainConfig:
     episodes are kept all the same: HG-DAgger's take-overs), ``split``, ``labels`` / ``n``
     (adaptive, or the fixed-N ablation), ``episodes_per_task`` (only the
     first so many episodes of each task: the demo-count ablation), ``val_fraction`` (episodes held out
-    for the validation loss, per task), ``balanced`` (task-balanced sampling).
+    for the validation loss, per task), ``balanced`` (task-balanced sampling), ``takeover_share`` (that
+    share of every batch drawn from the HG-DAgger take-over states, chapter 5; ``None``: no such quota).
 
     Model and optimisation: ``conditioning`` (``"language"``: the frozen
     sentence encoder; ``"onehot"``: task ids), ``width``, ``image_size``,
@@ -120,6 +122,7 @@ class TrainConfig:
     episodes_per_task: int | None = None
     val_fraction: float = 0.1
     balanced: bool = False
+    takeover_share: float | None = None
     conditioning: str = "language"
     width: int = 32
     image_size: int = IMAGE_SIZE
@@ -155,6 +158,8 @@ class TrainConfig:
             raise TrainError(f"lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}")
         if self.tasks is not None and self.family is not None:
             raise TrainError("give tasks or family, not both")
+        if self.takeover_share is not None and not 0.0 < float(self.takeover_share) < 1.0:
+            raise TrainError(f"takeover_share must be in (0, 1), got {self.takeover_share}")
         for name in ("batch_size", "steps"):
             if int(getattr(self, name)) < 1:
                 raise TrainError(f"{name} must be at least 1, got {getattr(self, name)}")
@@ -479,7 +484,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     write_json(run_info_path, run_info, indent=2, sort_keys=True)
 
     loader = Loader(train_set, table, config.batch_size, augment=augment, seed=config.seed, start=start,
-                    balanced=config.balanced, train=True, noise_std=config.embedding_noise, prefetch=config.prefetch)
+                    balanced=config.balanced, train=True, noise_std=config.embedding_noise,
+                    takeover_share=config.takeover_share, prefetch=config.prefetch)
     val_loader = (Loader(val_set, table, config.batch_size, augment=augment, seed=config.seed, train=False,
                          prefetch=0) if len(val_set) else None)
     extra = {"seed": config.seed, "conditioning": config.conditioning, "tasks": list(train_set.sentences),

@@ -58,7 +58,7 @@ import numpy as np
 
 import bcz_lib
 from bcz_lib import catalog as catalogs
-from bcz_lib import collect, conditioning, dataset, labels, modes, operators, tasks
+from bcz_lib import batches, collect, conditioning, dataset, labels, modes, operators, tasks
 from bcz_lib.camera_projection import project_points
 from bcz_lib.exercises import ch3 as exercises
 
@@ -504,7 +504,7 @@ assert not set(train.episode.tolist()) & set(val.episode.tolist())
 print(f"train {len(train)} states / {train.num_episodes} episodes, validation {len(val)} states / "
       f"{val.num_episodes} episodes")
 
-loader = dataset.Loader(train, conditioning.embedding_table(train.sentences, "onehot"), batch_size=16, seed=0,
+loader = batches.Loader(train, conditioning.embedding_table(train.sentences, "onehot"), batch_size=16, seed=0,
                         balanced=True, prefetch=0)
 batch = loader.batch(0)
 print({k: tuple(getattr(batch, k).shape) for k in ("images", "embedding", "targets", "mask", "task_id")})

@@ -75,7 +75,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "experts.contact_base", "experts.sliding", "experts.tipping", "experts.wiping", "experts.circling",
      "experts.contact", "teleop"),
     ("catalog", "catalog_search", "pool"),
-    ("labels", "dataset", "replay", "oracle"),
+    ("labels", "dataset", "batches", "replay", "oracle"),
     ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
     ("collect", "human_videos"),  # collection: the scripted experts, or the oracle with DART noise (corrective)
     ("rollout_recording", "evaluate", "gate", "supervisor", "gate_audit", "live_metric", "aggregate", "shared_autonomy", "dagger",

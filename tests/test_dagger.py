@@ -195,6 +195,7 @@ def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_pol
     episode = read_episode(out.path)
     data = TrainingSet.from_catalog(tmp_path / "data", success=None)
     assert len(data) > 0 and np.all(episode.interventions[data.step])
+    assert set(data.episode_kind) == {"hgdagger"} and np.array_equal(data.takeover_rows(), np.arange(len(data)))
     everything = TrainingSet.from_catalog(tmp_path / "data", success=None, hgdagger_steps="all")
     assert len(everything) > len(data)
     with Catalog(tmp_path / "data") as cat:  # a failed episode: its take-overs only with failed_kinds
@@ -445,11 +446,21 @@ def test_full_dagger_labels_every_state_and_trains_on_them_all(tmp_path):
     from bcz_lib.commands import build_parser
     from bcz_lib.commands.dagger import config_from_args
 
-    args = build_parser("dagger").parse_args(["dagger", "--catalog", str(tmp_path / "oracle"), "--tasks", task, "--policy", "p",
-                                      "--supervisor", "oracle-dagger", "--out", str(tmp_path / "run")])
+    args_list = ["dagger", "--catalog", str(tmp_path / "oracle"), "--tasks", task, "--policy", "p",
+                 "--supervisor", "oracle-dagger", "--out", str(tmp_path / "run")]
+    args = build_parser("dagger").parse_args(args_list)
     cfg = config_from_args(args)
     assert cfg.supervisor == "oracle-dagger" and cfg.rule == dataclasses.asdict(gate.ORACLE_RULE)
     assert cfg.defining()["supervisor"] == "oracle-dagger"
+    assert "takeover_share" not in cfg.train_overrides  # old runs' manifests stay as they were
+    shared = config_from_args(build_parser("dagger").parse_args([*args_list, "--takeover-share", "0.25"]))
+    assert shared.train_overrides == {"takeover_share": 0.25}
+    assert dagger.train_config("d", [task], PolicyConfig(width=4, image_size=32), "onehot", 5, 0, "t", fine_tune=True,
+                               overrides=dagger._overrides(shared)).takeover_share == 0.25
+    from bcz_lib.train import TrainConfig, TrainError
+
+    with pytest.raises(TrainError, match="takeover_share must be in"):
+        TrainConfig(takeover_share=0.0)
 
 
 def test_the_oracle_supervisor_teaches_in_one_style_and_old_runs_continue():

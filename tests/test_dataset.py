@@ -22,7 +22,8 @@ from bcz_lib.augment import AugmentConfig  # noqa: E402
 from bcz_lib.catalog import Catalog  # noqa: E402
 from bcz_lib.collect import collect  # noqa: E402
 from bcz_lib.conditioning import embedding_table  # noqa: E402
-from bcz_lib.dataset import DatasetError, HeldoutTaskError, Loader, TrainingSet, resolve_tasks  # noqa: E402
+from bcz_lib.batches import Loader  # noqa: E402
+from bcz_lib.dataset import DatasetError, HeldoutTaskError, TrainingSet, resolve_tasks  # noqa: E402
 from bcz_lib.labels import labels_for_episode  # noqa: E402
 from bcz_lib.tasks import heldout_tasks, is_heldout, task_index  # noqa: E402
 
@@ -170,6 +171,32 @@ def test_loader_batches_are_tensors_and_a_function_of_seed_and_step(data):
     assert torch.equal(ev.batch(0).embedding, torch.from_numpy(table[data.task_slot[ev.indices(0)]]))  # no noise
     seen = torch.cat([x.index for x in ev.sequential()])
     assert torch.equal(seen, torch.arange(len(data)))
+
+
+def test_takeover_share_fills_that_share_of_every_batch_from_takeover_states(data):
+    from dataclasses import replace
+
+    assert data.episode_kind == ("expert",) * data.num_episodes  # from_catalog records each episode's kind
+    table = embedding_table(data.sentences, "onehot")
+    with pytest.raises(DatasetError, match="both take-over states"):
+        Loader(data, table, 16, takeover_share=0.25, prefetch=0)  # no HG-DAgger episode at all
+    with pytest.raises(DatasetError, match="does not know its episodes' kinds"):
+        Loader(replace(data, episode_kind=()), table, 16, takeover_share=0.25, prefetch=0)
+    mixed = replace(data, episode_kind=("hgdagger",) + data.episode_kind[1:])  # episode 0 becomes a take-over
+    takeovers = np.flatnonzero(data.episode == 0)
+    np.testing.assert_array_equal(mixed.takeover_rows(), takeovers)
+    loader = Loader(mixed, table, 16, seed=2, takeover_share=0.25, balanced=True, prefetch=0)
+    for step in range(5):
+        rows = loader.indices(step)
+        assert len(rows) == 16 and np.isin(rows, takeovers).sum() == 4  # round(0.25 * 16), the rest elsewhere
+        np.testing.assert_array_equal(rows, loader.indices(step))
+    from bcz_lib.batches import _batch_seed
+
+    plain = Loader(mixed, table, 16, seed=2, prefetch=0)  # no share: the uniform draw it always was
+    np.testing.assert_array_equal(plain.indices(3),
+                                  np.random.default_rng(_batch_seed(2, 3)).integers(0, len(mixed), size=16))
+    with pytest.raises(DatasetError, match=r"takeover_share must be in \(0, 1\)"):
+        Loader(mixed, table, 16, takeover_share=1.0, prefetch=0)
 
 
 def test_task_balanced_sampling(catalog_dir):

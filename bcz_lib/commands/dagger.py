@@ -51,6 +51,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                              "oracle labelling every state the policy drives as well (full DAgger)")
     parser.add_argument("--failed-takeovers", action="store_true",
                         help="train on the take-overs of episodes that failed too (default: successful ones only)")
+    parser.add_argument("--takeover-share", type=float, default=None,
+                        help="retraining draws this share of every batch from the take-over states "
+                             "(`bcz train --takeover-share`; default: states uniformly within each task)")
     parser.add_argument("--ensemble", type=int, default=1,
                         help="the policy drives through a temporal ensemble of its last K predicted trajectories, "
                              "as `bcz eval --ensemble K` (default 1: step 0 alone)")
@@ -88,6 +91,8 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps,
                         failed_takeovers=bool(getattr(args, "failed_takeovers", False)),
                         ensemble=int(getattr(args, "ensemble", 1)),
+                        train_overrides=({} if getattr(args, "takeover_share", None) is None
+                                         else {"takeover_share": float(args.takeover_share)}),
                         **_supervision(getattr(args, "supervisor", "expert")))
 
 

@@ -22,7 +22,8 @@ from typing import Any
 import torch
 
 from bcz_lib.conditioning import CONDITIONINGS
-from bcz_lib.dataset import DatasetError, Loader, TrainingSet
+from bcz_lib.batches import Loader
+from bcz_lib.dataset import DatasetError, TrainingSet
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.train import LR_SCHEDULES, RESUMABLE_OVERRIDES, TrainConfig, TrainError, resume, train
 
@@ -50,6 +51,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                         help="train on only the first N episodes of each task (default: all)")
     parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
     parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
+    parser.add_argument("--takeover-share", type=float, default=None,
+                        help="draw this share of every batch from HG-DAgger take-over states (ch 5; default: none)")
     for name, typ, help_text in (("width", int, "policy base channels"), ("image-size", int, "policy input pixels"),
                                  ("batch-size", int, "states per batch"), ("steps", int, "training steps"),
                                  ("lr", float, "Adam (peak) learning rate"), ("seed", int, "seed of everything"),
@@ -70,7 +73,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _overrides(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "episodes_per_task", "balanced", "width",
+    names = ("catalog", "tasks", "family", "conditioning", "labels", "n", "episodes_per_task", "balanced",
+             "takeover_share", "width",
              "image_size", "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed",
              "val_every", "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
              "threads", "prefetch", "out")
