@@ -32,7 +32,7 @@ from typing import NamedTuple
 
 from bcz_lib.pipeline import Stage
 from bcz_lib.recipes import (DEMOS_21, DEMOS_21_DART, DEMOS_21_MOST, ONE_TASK, RUNS, attempt8_checkpoint,
-                             catalog_file, dart_run, shipped_checkpoint)
+                             catalog_file, dart_run, export_checkpoint, shipped_checkpoint)
 from bcz_lib.runs import data_dir, repo_relative, repo_root
 
 DAGGER_ITERATIONS = 4
@@ -193,6 +193,26 @@ def _ship_iteration(conditioning: str, k: int, start: str) -> None:
                      _oracle21_argv(conditioning, k, start), iteration=k)
 
 
+#: Issue 21's policy of record per conditioning: the oracle-supervised run and iteration it is exported
+#: from, chosen on chapter 4's evaluation (seed 0) before it is checked on a seed chosen by someone else.
+RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("share", 1), "language": ("share", 1)}
+RECORD_DEPLOY = {"ensemble": 10}  # how it is run: chapter 4's temporal ensemble (bcz eval's default for it)
+
+
+def record_checkpoint(conditioning: str) -> str:
+    """The 21-task policy of record (issue 21): ``data/checkpoints/policy21_<conditioning>.safetensors``."""
+    return f"data/checkpoints/policy21_{conditioning}.safetensors"
+
+
+def _export_record(conditioning: str) -> None:
+    """fp16 copy of :data:`RECORD_21`'s iteration policy, with the ``bcz dagger`` command that made it and
+    :data:`RECORD_DEPLOY`."""
+    start, k = RECORD_21[conditioning]
+    run = repo_root() / Path(oracle21_checkpoint(conditioning, k, start)).parent
+    export_checkpoint(run, data_dir() / Path(record_checkpoint(conditioning)).relative_to("data"),
+                      "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)), deploy=RECORD_DEPLOY)
+
+
 def _expert_arm_argv() -> tuple[str, ...]:
     return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", *_eight_tasks(), "--conditioning",
             "language", "--balanced", "--steps", str(DAGGER_FINAL_STEPS), "--lr-schedule", "cosine",
@@ -225,6 +245,12 @@ STAGES: tuple[Stage, ...] = (
                                         oracle21_checkpoint(c, k - 1, start)))),
             leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start].minutes)
       for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
+    *(Stage(f"record-21-{c}", f"issue 21: the 21-task {c} policy of record, HG-DAgger run {RECORD_21[c][0]}'s "
+                              f"iteration {RECORD_21[c][1]} in fp16, deployed through a temporal ensemble of "
+                              f"{RECORD_DEPLOY['ensemble']}", (record_checkpoint(c),), lambda: [],
+            after=lambda c=c: _export_record(c), inputs=(oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0]),),
+            minutes=1)
+      for c in ("onehot", "language")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],

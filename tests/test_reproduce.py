@@ -7,6 +7,7 @@ import json
 import subprocess
 
 import pytest
+import torch
 
 from bcz_lib import artifacts, commands, pipeline, recipes, reproduce, reproduce_video
 
@@ -135,8 +136,12 @@ def test_the_order_puts_every_stage_after_the_stages_that_make_its_inputs():
 
 def test_every_file_a_command_reads_is_a_declared_input():
     """What the flags name, plus (for a command that continues a run, ``bcz dagger --iterations k``) files inside
-    its own ``--out`` folder that an earlier stage left there."""
+    its own ``--out`` folder that an earlier stage left there. A stage with no command (an export) reads its
+    inputs in its ``after``."""
     for stage in reproduce.STAGES:
+        if not stage.commands():
+            assert stage.after is not None and stage.inputs, stage.name
+            continue
         read, outs = set(), set()
         for argv in stage.commands():
             for flag, value in zip(argv, argv[1:]):
@@ -209,3 +214,28 @@ def test_every_point_of_the_curve_is_a_stage_and_the_dagger_40_point_is_the_chec
     assert not {"--noise", "--iterations", "--beta-decay"} & set(check)  # the recipe's DART and DAgger
     with pytest.raises(ValueError, match="no curve point 'dagger' at 30 demos"):
         curve_result("random", "dagger", 30)
+
+
+def test_the_policy_of_record_is_an_fp16_export_that_bcz_eval_runs_as_deployed(tmp_path, monkeypatch):
+    from safetensors import safe_open
+
+    from bcz_lib import reproduce_dagger
+    from bcz_lib.policy import Policy, PolicyConfig, deployed_ensemble, load_policy, save_policy
+
+    start, k = reproduce_dagger.RECORD_21["onehot"]
+    run = tmp_path / "repo" / reproduce_dagger.oracle21_checkpoint("onehot", k, start)
+    save_policy(run, Policy(PolicyConfig(width=4, image_size=32, embedding_dim=100)),
+                extra={"conditioning": "onehot", "commit": "abc"})
+    (run.parent / "run.json").write_text(json.dumps({"commit": "def", "wall_s": 12.0, "dataset": {"states": 3}}))
+    monkeypatch.setattr(reproduce_dagger, "repo_root", lambda: tmp_path / "repo")
+    monkeypatch.setattr(reproduce_dagger, "data_dir", lambda: tmp_path / "data")
+    stage = next(s for s in reproduce.STAGES if s.name == "record-21-onehot")
+    assert stage.inputs == (reproduce_dagger.oracle21_checkpoint("onehot", k, start),) and stage.commands() == []
+    stage.after()
+    out = tmp_path / "data" / "checkpoints" / "policy21_onehot.safetensors"
+    loaded = load_policy(out)
+    assert deployed_ensemble(loaded.extra) == reproduce_dagger.RECORD_DEPLOY["ensemble"] == 10
+    assert loaded.extra["commit"] == "def" and loaded.extra["command"].startswith("bcz dagger ")
+    assert f"--iterations {k}" in loaded.extra["command"] and deployed_ensemble({}) == 1
+    with safe_open(str(out), framework="pt") as f:
+        assert all(f.get_tensor(name).dtype != torch.float32 for name in f.keys())
