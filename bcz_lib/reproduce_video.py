@@ -60,27 +60,61 @@ def _encoder_argv(loss: str, mode: str) -> tuple[str, ...]:
             "--no-progress")
 
 
-def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
-    """The run's ``result.json``, its loss curve (every 50th step) and accuracy, and the command, into
-    ``data/results/ch6_encoder_<name>.json``; the paper's encoder also to :data:`VIDEO_ENCODER`."""
+def _ship_video_run(name: str, argv: Callable[[], tuple[str, ...]], encoder: str | None = None) -> Callable[[], None]:
+    """The run ``argv`` writes (its ``--out``): ``result.json``, its loss curve (every 50th step), its video
+    accuracy along the way (``--eval-every``) and the command, into ``data/results/<name>.json``; with
+    ``encoder``, the encoder is copied there too."""
     def run() -> None:
         import shutil
 
-        name = _encoder_name(loss, mode)
-        src = repo_root() / RUNS / f"ch6_encoder_{name}"
+        args = argv()
+        src = repo_root() / args[args.index("--out") + 1]
         rows = [json.loads(line) for line in (src / "metrics.jsonl").read_text().splitlines() if line.strip()]
         curve = [r for r in rows if "loss" in r and (r["step"] % 50 == 0 or r["step"] == 1)]
-        doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(_encoder_argv(loss, mode)),
-               "config": json.loads((src / "config.json").read_text()), "curve": curve}
-        dest = data_dir() / "results" / f"ch6_encoder_{name}.json"
+        doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(args),
+               "config": json.loads((src / "config.json").read_text()), "curve": curve,
+               "accuracy_curve": [r for r in rows if "video_accuracy" in r]}
+        dest = data_dir() / "results" / f"{name}.json"
         dest.parent.mkdir(parents=True, exist_ok=True)
         dest.write_text(json.dumps(repo_relative(doc), indent=1))
-        if name == "bcz":
-            target = data_dir() / Path(VIDEO_ENCODER).relative_to("data")
+        if encoder is not None:
+            target = data_dir() / Path(encoder).relative_to("data")
             target.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(src / "encoder.safetensors", target)
 
     return run
+
+
+def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
+    """``data/results/ch6_encoder_<name>.json``; the paper's encoder also to :data:`VIDEO_ENCODER`."""
+    name = _encoder_name(loss, mode)
+    return _ship_video_run(f"ch6_encoder_{name}", lambda: _encoder_argv(loss, mode),
+                           VIDEO_ENCODER if name == "bcz" else None)
+
+
+#: Chapter 6's data probe: ten training tasks (numpy ``default_rng(0).choice`` of the 100, without
+#: replacement), with 100 human videos each, 20 of them held out.
+PROBE_TASKS = ("place apple in red bowl", "place apple in plastic cup", "place eraser in tray",
+               "place towel in plastic cup", "wipe red bowl with towel", "pick up the ceramic bowl",
+               "knock the bottle over", "wipe red bowl with brush", "move the arm in a circular motion",
+               "place the white sponge in the ceramic bowl")
+HUMAN_PROBE = f"{RUNS}/human_probe"
+PROBE_PER_TASK = (16, 80)  # human training videos per task: what runs/human has, and five times that
+PROBE_STEPS = 2000
+
+
+def _human_probe_argv() -> tuple[str, ...]:
+    return ("human-videos", "--tasks", *PROBE_TASKS, "--videos-per-task", "100", "--val-rollouts", "10",
+            "--workers", "1", "--seed", "1", "--out", HUMAN_PROBE, "--no-progress")
+
+
+def _probe_argv(n: int) -> tuple[str, ...]:
+    """The paper's encoder (loss bcz, task batches) on the probe's ten tasks, ``n`` human videos per task."""
+    return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
+            catalog_file(HUMAN_PROBE), "--tasks", *PROBE_TASKS, "--human-per-task", str(n), "--loss", "bcz",
+            "--batch-mode", "task", "--steps", str(PROBE_STEPS), "--batch-tasks", str(VIDEO_BATCH_TASKS),
+            "--lr", str(VIDEO_LR), "--eval-every", "250", "--seed", "0", "--threads", "1",
+            "--out", f"{RUNS}/ch6_probe_{n}", "--no-progress")
 
 
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
@@ -165,6 +199,15 @@ STAGES: tuple[Stage, ...] = (
                                    "column), conditioned on held-out videos",
           ("data/results/ch6_heldout_4-5_video.json",), lambda: [_video_eval_argv("heldout")],
           inputs=(VIDEO_POLICY, _vectors("heldout")), minutes=14),
+    Stage("human-videos-probe", f"the data probe's human videos: {len(PROBE_TASKS)} training tasks, 100 each "
+                                "(20 held out), another seed", (catalog_file(HUMAN_PROBE),),
+          lambda: [_human_probe_argv()], minutes=3),
+    *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
+                                      f"videos each, {PROBE_STEPS} steps, video accuracy every 250",
+            (f"data/results/ch6_probe_{n}.json",), lambda n=n: [_probe_argv(n)],
+            after=_ship_video_run(f"ch6_probe_{n}", lambda n=n: _probe_argv(n)),
+            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=20)
+      for n in PROBE_PER_TASK),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
           lambda: [_demos_100_val_argv()], minutes=4),

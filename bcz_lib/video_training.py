@@ -95,6 +95,7 @@ class VideoTrainConfig:
     ``"uniform"``; the last two only with ``loss="language"``).
     ``batch_tasks``: tasks per batch (two videos each; the paper: 28).
     ``policy_width`` / ``image_size``: the co-trained FiLM policy of the BC term.
+    ``human_per_task``: only the first so many human training videos of each task (``None``: all).
     """
 
     robot_catalog: str = "data/demos"
@@ -111,6 +112,7 @@ class VideoTrainConfig:
     policy_width: int = 16
     image_size: int = IMAGE_SIZE
     margin: float = 0.1
+    human_per_task: int | None = None
     seed: int = 0
     eval_every: int = 0
     checkpoint_every: int = 250
@@ -128,6 +130,8 @@ class VideoTrainConfig:
                              "(table:video-batch): use loss='language' (BC needs paired human/robot videos)")
         if self.batch_tasks < 2 or self.steps < 1:
             raise ValueError("batch_tasks must be >= 2 and steps >= 1")
+        if self.human_per_task is not None and self.human_per_task < 1:
+            raise ValueError(f"human_per_task must be >= 1 (or None: all), got {self.human_per_task}")
 
     @property
     def uses_bc(self) -> bool:
@@ -291,7 +295,8 @@ def load_training_data(config: VideoTrainConfig, *, progress: bool = True) -> tu
     enc = config.encoder_config()
     tasks = config.tasks
     human = VideoSet.from_catalog(config.human_catalog, kind="human", tasks=tasks, split="train",
-                                  frame_size=enc.resize_to, max_frames=config.max_frames, progress=progress)
+                                  frame_size=enc.resize_to, max_frames=config.max_frames,
+                                  per_task=config.human_per_task, progress=progress)
     human = human.subset([i for i, t in enumerate(human.tasks) if not is_heldout(t)])
     robot_tasks = list(tasks) if tasks is not None else list(human.sentences)
     robot = VideoSet.from_catalog(config.robot_catalog, kind=("expert", "hgdagger"), tasks=robot_tasks,

@@ -333,6 +333,16 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
                  "--out", str(tmp_path / "none.npz")]) == 2  # no held-out videos recorded: a clear error
     assert main(["train-video", "encoder", "--robot-catalog", str(tmp_path / "missing"), "--human-catalog",
                  str(tmp_path / "human"), "--out", str(tmp_path / "run"), "--no-progress"]) == 2
+    from bcz_lib.video_training import VideoTrainConfig, load_training_data
+
+    first = VideoTrainConfig(robot_catalog=str(tmp_path / "human"), human_catalog=str(tmp_path / "human"),
+                             loss="language", human_per_task=1)
+    with pytest.raises(ValueError, match="robot demos"):  # the human catalog holds no robot demos
+        load_training_data(first, progress=False)
+    one = ve.VideoSet.from_catalog(tmp_path / "human", split="train", per_task=first.human_per_task, frame_size=16)
+    assert sorted(one.tasks) == sorted(tasks)  # the first video of each task, what --human-per-task 1 trains on
+    with pytest.raises(ValueError, match="human_per_task must be >= 1"):
+        VideoTrainConfig(human_per_task=0)
 
 
 def test_subsample_grader():

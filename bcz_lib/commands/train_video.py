@@ -44,6 +44,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
                       ("max-frames", int), ("policy-width", int), ("image-size", int), ("seed", int),
                       ("eval-every", int), ("checkpoint-every", int), ("threads", int)):
         e.add_argument(f"--{flag}", type=typ, default=getattr(d, flag.replace("-", "_")))
+    e.add_argument("--human-per-task", type=int, default=None,
+                   help="train on only the first N human videos of each task (default: all; chapter 6's data probe)")
     e.add_argument("--out", default=None, help="run folder (default runs/video-<time>)")
     e.add_argument("--no-progress", action="store_true")
     v = sub.add_parser("vectors", help="task vectors: the mean embedding of N videos per task (App. D, E)")
@@ -88,7 +90,8 @@ def main(args: argparse.Namespace) -> int:
                                    frame_size=args.frame_size, max_frames=args.max_frames,
                                    policy_width=args.policy_width, image_size=args.image_size, seed=args.seed,
                                    eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
-                                   threads=args.threads, out=args.out, progress=not args.no_progress)
+                                   human_per_task=args.human_per_task, threads=args.threads, out=args.out,
+                                   progress=not args.no_progress)
             res = train_video_encoder(cfg)
             print(f"trained {res.step} steps in {res.run_dir} ({res.wall_s:.0f} s this session): last loss "
                   f"{res.losses[-1] if res.losses else float('nan'):.4f}, video accuracy {res.accuracy}")
