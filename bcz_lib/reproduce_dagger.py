@@ -195,8 +195,11 @@ def _ship_iteration(conditioning: str, k: int, start: str) -> None:
 
 #: Issue 21's policy of record per conditioning: the oracle-supervised run and iteration it is exported
 #: from, chosen on chapter 4's evaluation (seed 0) before it is checked on a seed chosen by someone else.
-RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("share", 1), "language": ("share", 1)}
+RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("own400", 1), "language": ("own400", 1)}
 RECORD_DEPLOY = {"ensemble": 10}  # how it is run: chapter 4's temporal ensemble (bcz eval's default for it)
+#: The seed the policy of record is checked on: picked by a helper from the SHA-256 of a phrase of its own
+#: ("copper lanterns drift over quiet marsh"), after the one-hot record was chosen on seed 0.
+RECORD_CHECK_SEED = 421528951
 
 
 def record_checkpoint(conditioning: str) -> str:
@@ -211,6 +214,18 @@ def _export_record(conditioning: str) -> None:
     run = repo_root() / Path(oracle21_checkpoint(conditioning, k, start)).parent
     export_checkpoint(run, data_dir() / Path(record_checkpoint(conditioning)).relative_to("data"),
                       "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)), deploy=RECORD_DEPLOY)
+
+
+def record_check_result(conditioning: str) -> str:
+    return f"data/results/ch4_21task_record_{conditioning}_check.json"
+
+
+def _record_check_argv(conditioning: str) -> tuple[str, ...]:
+    """The issue's check, as it reads: ``bcz eval --checkpoint <record> --family 21-task --seed S --json``, with
+    chapter 4's 1-5 distractors; the temporal ensemble is the checkpoint's own (``deploy``)."""
+    return ("eval", "--checkpoint", record_checkpoint(conditioning), "--family", "21-task", "--distractors", "1-5",
+            "--seed", str(RECORD_CHECK_SEED), "--json", "--n-envs", "4", "--no-progress",
+            "--out", record_check_result(conditioning))
 
 
 def _expert_arm_argv() -> tuple[str, ...]:
@@ -250,6 +265,11 @@ STAGES: tuple[Stage, ...] = (
                               f"{RECORD_DEPLOY['ensemble']}", (record_checkpoint(c),), lambda: [],
             after=lambda c=c: _export_record(c), inputs=(oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0]),),
             minutes=1)
+      for c in ("onehot", "language")),
+    *(Stage(f"check-21-{c}", f"issue 21: the {c} policy of record on the 21 tasks, 10 episodes each, 1-5 "
+                             f"distractors, on the seed a helper chose ({RECORD_CHECK_SEED})",
+            (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
+            minutes=12)
       for c in ("onehot", "language")),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",

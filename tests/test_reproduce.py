@@ -239,3 +239,7 @@ def test_the_policy_of_record_is_an_fp16_export_that_bcz_eval_runs_as_deployed(t
     assert f"--iterations {k}" in loaded.extra["command"] and deployed_ensemble({}) == 1
     with safe_open(str(out), framework="pt") as f:
         assert all(f.get_tensor(name).dtype != torch.float32 for name in f.keys())
+    check = next(s for s in reproduce.STAGES if s.name == "check-21-onehot").commands()[0]
+    assert check[:6] == ("eval", "--checkpoint", reproduce_dagger.record_checkpoint("onehot"), "--family", "21-task",
+                         "--distractors") and "--ensemble" not in check  # the checkpoint's own deployment
+    assert check[check.index("--seed") + 1] == str(reproduce_dagger.RECORD_CHECK_SEED) and "--json" in check
