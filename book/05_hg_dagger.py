@@ -356,6 +356,54 @@ assert moved["drag the ceramic bowl in a circle"] == (0, 9) and moved["place the
 # regenerates them).
 
 # %% [markdown]
+# Two more runs from attempt 8 follow, each one change from the one before. **own400**
+# aggregates the same take-overs with the policy's own 400 scripted demonstrations per
+# task (`bcz reproduce --stage dagger-21-onehot-own400-1`). With 8,400 demonstrations the
+# take-overs become a sliver of the aggregate, so **share** then draws a fifth of every
+# fine-tuning batch from them (`--takeover-share 0.2`, stage `dagger-21-onehot-share-1`).
+# Both deploy attempt 8 with the same seed, so they collect the very same 210 episodes as
+# x400; only what they train on differs.
+
+# %%
+runs_21 = {name: (artifacts.load_result(f"ch5_dagger21_onehot_{name}/iteration_01"),
+                  artifacts.load_result(f"ch5_dagger21_onehot_{name}/eval_iteration_01"))
+           for name in ("x400", "own400", "share")}
+alone_21 = {name: after["tasks"] for name, (_, after) in runs_21.items()}
+print(f"{'task':<44}{'attempt 8':>10}" + "".join(f"{name:>8}" for name in runs_21))
+for task in x400_before["tasks"]:
+    print(f"{task:<44}{x400_before['tasks'][task]['successes']:>10}"
+          + "".join(f"{alone_21[name][task]['successes']:>8}" for name in runs_21))
+totals = {name: round(210 * after["mean_success"]) for name, (_, after) in runs_21.items()}
+print(f"{'all 21 (of 210)':<44}{86:>10}" + "".join(f"{totals[name]:>8}" for name in runs_21))
+for name, (row, _) in runs_21.items():
+    print(f"{name}: {row['train_states']:,} training states, {row['interventions']} take-overs, "
+          f"fine-tuning {row['train_wall_s'] / 60:.0f} min")
+print("attempt 8 vs own400: p =", round(two_proportion_p_value(86, 210, totals["own400"], 210), 2),
+      "| own400 vs share: p =", round(two_proportion_p_value(totals["own400"], 210, totals["share"], 210), 3))
+assert totals == {"x400": 88, "own400": 91, "share": 67}
+assert {runs_21[n][0]["interventions"] for n in runs_21} == {193}  # one collection, three ways to train on it
+assert runs_21["own400"][0]["train_states"] == runs_21["share"][0]["train_states"] == 377628
+circle = "drag the ceramic bowl in a circle"
+assert [alone_21[n][circle]["successes"] for n in runs_21] == [9, 1, 1]
+assert [alone_21[n]["place the pepper in the ceramic cup"]["successes"] for n in runs_21] == [3, 7, 6]
+assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["successes"] == 3
+
+# %% [markdown]
+# **Reading own400 and share.** Aggregated with its own demonstrations, the fine-tuned
+# policy keeps what attempt 8 knew: the pepper in the cup stays at 7 of 10 instead of
+# x400's 3, and in all it does 91 of 210 episodes, 43%, the best of the four runs (against
+# attempt 8's 86, p = 0.62: one iteration buys little either way). It does not learn x400's
+# circle (1 of 10 against 9), so that gain came with the 40 DART demonstrations of x400's
+# aggregate (the DART policy itself drags the bowl in a circle 3 times in 10), not from
+# the take-overs. Giving the take-overs a fifth of every batch is worse, not better: 67 of
+# 210 (p = 0.016 against own400), down on most tasks, and still no circle. (A guess, not
+# tested: the 3,392 take-over states are each drawn about six times in 3,000 steps, a
+# demonstration state a fifth of a time; weighted some thirty times over, the states
+# where the policy was failing crowd out the ones it needs to keep.) own400's iteration 1 is the **one-hot policy of record**
+# (`data/checkpoints/policy21_onehot.safetensors`, stage `record-21-onehot`), checked
+# below on a seed it was not chosen on.
+
+# %% [markdown]
 # ## The intervention rate as a live metric
 #
 # Is the intervention rate, counted for free while collecting, an estimate of how well the
