@@ -56,7 +56,7 @@ import numpy as np
 from bcz_lib import artifacts, conditioning, gate, live_metric, modes, paper, policy, shared_autonomy, teleop
 from bcz_lib.exercises import ch5 as exercises
 from bcz_lib.sim.env import make_env
-from bcz_lib.stats import format_rate, two_proportion_p_value
+from bcz_lib.stats import format_rate, two_proportion_p_value, wilson_interval
 from bcz_lib.supervisor import Supervisor
 
 SIZES = modes.sizes()
@@ -404,6 +404,31 @@ assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["success
 # below on a seed it was not chosen on.
 
 # %% [markdown]
+# **The policy of record, checked.** The issue's check runs the exported checkpoint exactly
+# as a reader would, `bcz eval --checkpoint data/checkpoints/policy21_onehot.safetensors
+# --family 21-task --distractors 1-5 --seed S --json`, on a seed a helper chose after the
+# policy was (stage `check-21-onehot`); the checkpoint carries its temporal ensemble of 10,
+# so `bcz eval` runs it that way unless told `--ensemble 1`.
+
+# %%
+check = artifacts.load_result("ch4_21task_record_onehot_check")
+record = policy.load_policy(artifacts.data_path("checkpoints/policy21_onehot.safetensors"))
+right = sum(t["successes"] for t in check["tasks"].values())
+low, high = wilson_interval(right, 210)
+print("made by:", check["command"])
+print(f"seed {check['seed']}: {right}/210 = {right / 2.1:.1f}% [{100 * low:.0f}, {100 * high:.0f}] "
+      f"(seed 0, where it was chosen: 91/210); the paper's one-hot policy: 42%")
+assert policy.deployed_ensemble(record.extra) == 10 and check["config"]["ensemble"] == 10
+assert check["seed"] != 0 and "--ensemble" not in check["command"] and right == 77
+
+# %% [markdown]
+# On the fresh seed the policy of record does 77 of 210 episodes, 37% [30, 43]: below the
+# paper's 42%, and below the 91 it did on seed 0. Chosen as the best of four runs on seed 0,
+# its seed-0 figure was the luckiest of four draws; the check is the one to believe. (The
+# check also runs the fp16 export where seed 0 ran the run's fp32 weights; that difference
+# is not measured apart.) The issue's bar, 42% on someone else's seed, is not met.
+
+# %% [markdown]
 # ## The intervention rate as a live metric
 #
 # Is the intervention rate, counted for free while collecting, an estimate of how well the
@@ -557,8 +582,9 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 # * A gate judged against the label the policy learns, plus a no-progress rule, fires on
 #   2% of good episodes; with it the intervention rate is a live estimate of policy
 #   quality (r = −0.82).
-# * One oracle-supervised iteration over the 21 tasks did not change either policy's
-#   success alone; the paper ran 16.
+# * One oracle-supervised iteration over the 21 tasks, from four starts, moved success alone
+#   by little: the best, attempt 8 aggregated with its own demonstrations, did 43% on seed 0
+#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations).
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.
@@ -568,9 +594,10 @@ ablation = {(arm, setting): artifacts.load_result(f"ch5_ablation_{arm}_{setting}
             for arm in ("expert", "hgdagger") for setting in ("1task", "8task")}
 box = [
     ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
-    ("HG-DAgger iterations over the family", "16", "1 per run, 2 runs (21 tasks); 4 on the 8-task subset"),
+    ("HG-DAgger iterations over the family", "16", "1 per run, 4 runs (21 tasks); 4 on the 8-task subset"),
     ("intervention rate vs autonomous success", "negative (figure)", f"r = {r_oracle:.2f}, {len(xs)} cells"),
-    ("21-task one-hot after HG-DAgger", "42%", f"{x400_after['mean_success']:.0%} (attempt 8 + 1 iteration)"),
+    ("21-task one-hot after HG-DAgger", "42%", f"{right / 210:.0%} on a helper's seed (policy of record: "
+                                                f"attempt 8 + 1 iteration, own400)"),
     ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{ablation['expert', '1task']:.0%} / "
                                                             f"{ablation['hgdagger', '1task']:.0%} (first gate)"),
     ("equal data, 8-task subset: expert / 50-50", "23% / 47%", f"{ablation['expert', '8task']:.0%} / "

@@ -61,7 +61,7 @@ from bcz_lib import (artifacts, collect, conditioning, episode_pictures, evaluat
 from bcz_lib import video_embeddings, video_training
 from bcz_lib import video_encoder as ve
 from bcz_lib.exercises import ch6 as exercises
-from bcz_lib.stats import format_rate, policies_differ
+from bcz_lib.stats import format_rate, policies_differ, wilson_interval
 
 SIZES = modes.sizes()
 policy.set_threads(1)
@@ -292,6 +292,48 @@ plt.show()
 # wiping the purple bowl with the towel, the ceramic cup in the ceramic bowl) take most of the
 # right answers, and 93 of the 100 tasks get none of their training videos right; averaging
 # more videos does not fix an error that is not noise.
+
+# %% [markdown]
+# ## Would more videos per task help? A probe
+#
+# The paper had about 190 human videos per task; we have 16. A probe asks whether that is
+# what holds the encoder back, at a size that trains in minutes: ten training tasks (drawn
+# at random, among them pairs that differ only by the object, such as the apple in the red
+# bowl or in the plastic cup), recorded 100 times each in another seed's rooms, 20 of them
+# held out (`bcz reproduce --stage human-videos-probe`). The paper's encoder (language and
+# BC losses, task batches) trains 2,000 steps on the same robot demonstrations with either
+# the first 16 or all 80 human training videos of each task (stages
+# `train-video-probe-16`, `train-video-probe-80`), and names each held-out video by its
+# nearest sentence among the 100, every 250 steps. One change between the arms: how many
+# human videos each task has.
+
+# %%
+probe = {n: artifacts.load_result(f"ch6_probe_{n}") for n in (16, 80)}
+fig, ax = plt.subplots(figsize=(6, 3.2))
+for n, doc in probe.items():
+    curve = {r["step"]: r["video_accuracy"] for r in doc["accuracy_curve"]}
+    ax.plot(list(curve), [100 * a for a in curve.values()], marker="o", label=f"{n} human videos per task")
+    right = round(doc["video_accuracy"] * doc["val_videos"])
+    low, high = wilson_interval(right, doc["val_videos"])
+    print(f"{n:>3} human videos per task: {right}/{doc['val_videos']} held-out videos = {100 * right / doc['val_videos']:.0f}% "
+          f"[{100 * low:.0f}, {100 * high:.0f}] after {doc['step']} steps ({doc['wall_s'] / 60:.0f} min)")
+ax.axhline(1, ls="--", color="gray", label="chance (1 in 100)")
+ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="the probe's ten tasks")
+ax.legend(fontsize=7)
+plt.show()
+print("regenerate:", artifacts.regenerate_command("results/ch6_probe_80.json"))
+assert [round(probe[n]["video_accuracy"] * probe[n]["val_videos"]) for n in (16, 80)] == [30, 68]
+assert probe[16]["val_videos"] == probe[80]["val_videos"] == 196 and probe[80]["human_videos"] == 790
+assert probe[16]["step"] == probe[80]["step"] == 2000
+assert all(a["video_accuracy"] > b["video_accuracy"] for a, b in zip(probe[80]["accuracy_curve"], probe[16]["accuracy_curve"]))
+
+# %% [markdown]
+# Five times the human videos per task more than doubles the held-out accuracy at the same
+# number of steps: 68 of 196 held-out videos (35%) against 30 (15%), and the 80-video arm was
+# ahead at every evaluation from the first. Sixteen videos per task, each from its own room
+# and viewpoint, are too few to learn what the task is rather than where it was filmed (the
+# paper had about 190). The next step is to record that many for all 100 training tasks and
+# retrain the reference encoder; this probe is ten tasks, and not the 100-task measure.
 
 # %% [markdown]
 # ## What the embeddings group together (App. F)
