@@ -111,6 +111,10 @@ class Loader:
         if self.takeover_share is not None:
             if not 0.0 < self.takeover_share < 1.0:
                 raise DatasetError(f"takeover_share must be in (0, 1), got {takeover_share}")
+            k = int(round(self.takeover_share * self.batch_size))
+            if not 0 < k < self.batch_size:
+                raise DatasetError(f"takeover_share {takeover_share} of a batch of {self.batch_size} is {k} states; "
+                                   f"pick a share that leaves both parts of the batch non-empty")
             self._takeovers = dataset.takeover_rows()
             others = np.setdiff1d(others, self._takeovers)
             if len(self._takeovers) == 0 or len(others) == 0:

@@ -356,7 +356,8 @@ class TrainingSet:
                 "step": int(self.step[i])}
 
     def takeover_rows(self) -> np.ndarray:
-        """The rows of states from HG-DAgger episodes (kind ``hgdagger``: the supervisor's take-overs, chapter 5)."""
+        """The rows of states from HG-DAgger episodes (kind ``hgdagger``, chapter 5): the supervisor's take-overs,
+        or every state of them when the set was built with ``hgdagger_steps="all"``."""
         if not self.episode_kind:
             raise DatasetError("this training set does not know its episodes' kinds; build it with "
                                "TrainingSet.from_catalog")

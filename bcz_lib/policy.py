@@ -517,9 +517,11 @@ def deployed_ensemble(extra: dict[str, Any]) -> int:
     A policy of record carries how it is run (chapter 4's temporal ensemble of 10, a deviation from the
     paper's step-0 rule), so ``bcz eval --checkpoint FILE`` measures it as it is meant to be run.
     """
-    k = (extra.get("deploy") or {}).get("ensemble", 1)
+    deploy = extra.get("deploy") or {}
+    k = deploy.get("ensemble", 1) if isinstance(deploy, dict) else deploy
     if not isinstance(k, int) or isinstance(k, bool) or k < 1:
-        raise CheckpointError(f"deploy.ensemble must be a positive integer, got {k!r}; re-export the checkpoint")
+        raise CheckpointError(f"deploy.ensemble must be a positive integer, got {k!r}; re-export the checkpoint "
+                              f"or pass --ensemble K")
     return k
 
 

@@ -195,7 +195,8 @@ def _ship_iteration(conditioning: str, k: int, start: str) -> None:
 
 #: Issue 21's policy of record per conditioning: the oracle-supervised run and iteration it is exported
 #: from, chosen on chapter 4's evaluation (seed 0) before it is checked on a seed chosen by someone else.
-RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("own400", 1), "language": ("own400", 1)}
+#: One-hot only so far: no language run has been evaluated yet.
+RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("own400", 1)}
 RECORD_DEPLOY = {"ensemble": 10}  # how it is run: chapter 4's temporal ensemble (bcz eval's default for it)
 #: The seed the policy of record is checked on: picked by a helper from the SHA-256 of a phrase of its own
 #: ("copper lanterns drift over quiet marsh"), after the one-hot record was chosen on seed 0.
@@ -265,12 +266,12 @@ STAGES: tuple[Stage, ...] = (
                               f"{RECORD_DEPLOY['ensemble']}", (record_checkpoint(c),), lambda: [],
             after=lambda c=c: _export_record(c), inputs=(oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0]),),
             minutes=1)
-      for c in ("onehot", "language")),
+      for c in RECORD_21),
     *(Stage(f"check-21-{c}", f"issue 21: the {c} policy of record on the 21 tasks, 10 episodes each, 1-5 "
                              f"distractors, on the seed a helper chose ({RECORD_CHECK_SEED})",
             (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
-            minutes=12)
-      for c in ("onehot", "language")),
+            minutes=30)
+      for c in RECORD_21),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],

@@ -201,12 +201,12 @@ STAGES: tuple[Stage, ...] = (
           inputs=(VIDEO_POLICY, _vectors("heldout")), minutes=14),
     Stage("human-videos-probe", f"the data probe's human videos: {len(PROBE_TASKS)} training tasks, 100 each "
                                 "(20 held out), another seed", (catalog_file(HUMAN_PROBE),),
-          lambda: [_human_probe_argv()], minutes=3),
+          lambda: [_human_probe_argv()], minutes=6),
     *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
                                       f"videos each, {PROBE_STEPS} steps, video accuracy every 250",
             (f"data/results/ch6_probe_{n}.json",), lambda n=n: [_probe_argv(n)],
             after=_ship_video_run(f"ch6_probe_{n}", lambda n=n: _probe_argv(n)),
-            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=20)
+            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=27)
       for n in PROBE_PER_TASK),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),

@@ -390,16 +390,16 @@ assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["success
 
 # %% [markdown]
 # **Reading own400 and share.** Aggregated with its own demonstrations, the fine-tuned
-# policy keeps what attempt 8 knew: the pepper in the cup stays at 7 of 10 instead of
-# x400's 3, and in all it does 91 of 210 episodes, 43%, the best of the four runs (against
+# policy keeps most of what attempt 8 knew: the pepper in the cup 7 of 10 (attempt 8: 8)
+# instead of x400's 3, and in all it does 91 of 210 episodes, 43%, the best of the four runs (against
 # attempt 8's 86, p = 0.62: one iteration buys little either way). It does not learn x400's
 # circle (1 of 10 against 9), so that gain came with the 40 DART demonstrations of x400's
 # aggregate (the DART policy itself drags the bowl in a circle 3 times in 10), not from
 # the take-overs. Giving the take-overs a fifth of every batch is worse, not better: 67 of
 # 210 (p = 0.016 against own400), down on most tasks, and still no circle. (A guess, not
-# tested: the 3,392 take-over states are each drawn about six times in 3,000 steps, a
-# demonstration state a fifth of a time; weighted some thirty times over, the states
-# where the policy was failing crowd out the ones it needs to keep.) own400's iteration 1 is the **one-hot policy of record**
+# tested: a few thousand take-over states, weighted many times over the demonstration
+# states, crowd out what the policy needs to keep.) own400's iteration 1 is the **one-hot
+# policy of record**
 # (`data/checkpoints/policy21_onehot.safetensors`, stage `record-21-onehot`), checked
 # below on a seed it was not chosen on.
 
@@ -420,13 +420,16 @@ print(f"seed {check['seed']}: {right}/210 = {right / 2.1:.1f}% [{100 * low:.0f},
       f"(seed 0, where it was chosen: 91/210); the paper's one-hot policy: 42%")
 assert policy.deployed_ensemble(record.extra) == 10 and check["config"]["ensemble"] == 10
 assert check["seed"] != 0 and "--ensemble" not in check["command"] and right == 77
+assert round(two_proportion_p_value(91, 210, right, 210), 2) == 0.16 and low < 0.42 < high
 
 # %% [markdown]
-# On the fresh seed the policy of record does 77 of 210 episodes, 37% [30, 43]: below the
-# paper's 42%, and below the 91 it did on seed 0. Chosen as the best of four runs on seed 0,
-# its seed-0 figure was the luckiest of four draws; the check is the one to believe. (The
-# check also runs the fp16 export where seed 0 ran the run's fp32 weights; that difference
-# is not measured apart.) The issue's bar, 42% on someone else's seed, is not met.
+# On the fresh seed the policy of record does 77 of 210 episodes, 37% [30, 43]: the
+# paper's 42% lies inside the interval, but the measured rate is below it, and below the 91
+# the policy did on seed 0 (p = 0.16). Chosen as the best of four runs on seed 0, its seed-0
+# figure may be flattered by that choice and by seed noise; the check is the one to
+# believe. (The check also runs the fp16 export where seed 0 ran the run's fp32 weights;
+# that difference is not measured apart.) The issue's bar, 42% measured on someone else's
+# seed, is not met.
 
 # %% [markdown]
 # ## The intervention rate as a live metric
@@ -582,7 +585,7 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 # * A gate judged against the label the policy learns, plus a no-progress rule, fires on
 #   2% of good episodes; with it the intervention rate is a live estimate of policy
 #   quality (r = −0.82).
-# * One oracle-supervised iteration over the 21 tasks, from four starts, moved success alone
+# * One oracle-supervised iteration over the 21 tasks, in four one-hot runs, moved success alone
 #   by little: the best, attempt 8 aggregated with its own demonstrations, did 43% on seed 0
 #   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations).
 #

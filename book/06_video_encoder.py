@@ -302,7 +302,7 @@ plt.show()
 # bowl or in the plastic cup), recorded 100 times each in another seed's rooms, 20 of them
 # held out (`bcz reproduce --stage human-videos-probe`). The paper's encoder (language and
 # BC losses, task batches) trains 2,000 steps on the same robot demonstrations with either
-# the first 16 or all 80 human training videos of each task (stages
+# the first 16 or all (about 80) human training videos of each task (stages
 # `train-video-probe-16`, `train-video-probe-80`), and names each held-out video by its
 # nearest sentence among the 100, every 250 steps. One change between the arms: how many
 # human videos each task has.
@@ -317,7 +317,7 @@ for n, doc in probe.items():
     low, high = wilson_interval(right, doc["val_videos"])
     print(f"{n:>3} human videos per task: {right}/{doc['val_videos']} held-out videos = {100 * right / doc['val_videos']:.0f}% "
           f"[{100 * low:.0f}, {100 * high:.0f}] after {doc['step']} steps ({doc['wall_s'] / 60:.0f} min)")
-ax.axhline(1, ls="--", color="gray", label="chance (1 in 100)")
+ax.axhline(10, ls="--", color="gray", label="chance among the ten trained tasks")
 ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="the probe's ten tasks")
 ax.legend(fontsize=7)
 plt.show()
@@ -325,15 +325,20 @@ print("regenerate:", artifacts.regenerate_command("results/ch6_probe_80.json"))
 assert [round(probe[n]["video_accuracy"] * probe[n]["val_videos"]) for n in (16, 80)] == [30, 68]
 assert probe[16]["val_videos"] == probe[80]["val_videos"] == 196 and probe[80]["human_videos"] == 790
 assert probe[16]["step"] == probe[80]["step"] == 2000
-assert all(a["video_accuracy"] > b["video_accuracy"] for a, b in zip(probe[80]["accuracy_curve"], probe[16]["accuracy_curve"]))
+curves = [{r["step"]: r["video_accuracy"] for r in probe[n]["accuracy_curve"]} for n in (16, 80)]
+assert curves[0].keys() == curves[1].keys() and all(curves[1][k] > curves[0][k] for k in curves[0])
 
 # %% [markdown]
 # Five times the human videos per task more than doubles the held-out accuracy at the same
 # number of steps: 68 of 196 held-out videos (35%) against 30 (15%), and the 80-video arm was
-# ahead at every evaluation from the first. Sixteen videos per task, each from its own room
-# and viewpoint, are too few to learn what the task is rather than where it was filmed (the
-# paper had about 190). The next step is to record that many for all 100 training tasks and
-# retrain the reference encoder; this probe is ten tasks, and not the 100-task measure.
+# ahead at every evaluation from the first. The encoder is trained towards ten sentences, so
+# a guess among those ten would be right one time in ten: sixteen videos per task (eight
+# recordings, two webcams each, in some of the 16 rooms) barely beat it. This is consistent
+# with too few videos to learn what the task is rather than where it was filmed (the paper
+# had about 190 per task), though with 40 recordings per task the larger arm has also seen
+# most tasks in most rooms, which the probe does not tell apart. The next step is to record
+# about 190 for all 100 training tasks and retrain the reference encoder; this probe is ten
+# tasks, not the 100-task measure.
 
 # %% [markdown]
 # ## What the embeddings group together (App. F)

@@ -454,6 +454,8 @@ def test_full_dagger_labels_every_state_and_trains_on_them_all(tmp_path):
     assert cfg.defining()["supervisor"] == "oracle-dagger"
     assert "takeover_share" not in cfg.train_overrides  # old runs' manifests stay as they were
     shared = config_from_args(build_parser("dagger").parse_args([*args_list, "--takeover-share", "0.25"]))
+    with pytest.raises(dagger.DaggerError, match="--takeover-share must be in"):  # before any collection
+        config_from_args(build_parser("dagger").parse_args([*args_list, "--takeover-share", "1.5"]))
     assert shared.train_overrides == {"takeover_share": 0.25}
     assert dagger.train_config("d", [task], PolicyConfig(width=4, image_size=32), "onehot", 5, 0, "t", fine_tune=True,
                                overrides=dagger._overrides(shared)).takeover_share == 0.25

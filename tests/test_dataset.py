@@ -197,6 +197,8 @@ def test_takeover_share_fills_that_share_of_every_batch_from_takeover_states(dat
                                   np.random.default_rng(_batch_seed(2, 3)).integers(0, len(mixed), size=16))
     with pytest.raises(DatasetError, match=r"takeover_share must be in \(0, 1\)"):
         Loader(mixed, table, 16, takeover_share=1.0, prefetch=0)
+    with pytest.raises(DatasetError, match="is 0 states"):  # round(0.01 * 16) would leave no take-over
+        Loader(mixed, table, 16, takeover_share=0.01, prefetch=0)
 
 
 def test_task_balanced_sampling(catalog_dir):

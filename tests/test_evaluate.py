@@ -257,6 +257,11 @@ def test_cli_refuses_a_bad_deployment_setting(tiny_policy, tmp_path, capsys):
     bad = save_policy(tmp_path / "bad.safetensors", tiny_policy, extra={"deploy": {"ensemble": 0}})
     assert commands.main(["eval", "--checkpoint", str(bad), "--tasks", TASKS[0], "--episodes", "1"]) == 2
     assert "deploy.ensemble must be a positive integer" in capsys.readouterr().err
+    from bcz_lib.policy import CheckpointError, deployed_ensemble
+
+    with pytest.raises(CheckpointError, match="or pass --ensemble K"):
+        deployed_ensemble({"deploy": "ten"})
+    assert deployed_ensemble({"deploy": {"ensemble": 10}}) == 10 and deployed_ensemble({}) == 1
 
 
 def test_cli_missing_default_checkpoint_names_the_command(tmp_path, monkeypatch, capsys):

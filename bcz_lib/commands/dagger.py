@@ -83,6 +83,9 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
         lo, hi = parse_distractors(int(distractors) if str(distractors).isdigit() else distractors)
     except ValueError as e:
         raise DaggerError(str(e)) from None
+    share = getattr(args, "takeover_share", None)
+    if share is not None and not 0.0 < share < 1.0:
+        raise DaggerError(f"--takeover-share must be in (0, 1), got {share}")
     policy = str(Path(args.policy).resolve()) if args.policy else _default_policy()
     return DaggerConfig(catalog=str(Path(args.catalog).resolve()), tasks=tasks, out=str(Path(args.out).resolve()),
                         policy=policy, iterations=args.iterations, episodes=args.episodes, seed=args.seed,
