@@ -107,11 +107,12 @@ class Loader:
         self.balanced, self.train, self.noise_std = bool(balanced), bool(train), float(noise_std)
         self.takeover_share = None if takeover_share is None else float(takeover_share)
         self._takeovers = np.zeros(0, np.int64)
+        self._takeovers_per_batch = 0
         others = np.arange(len(dataset), dtype=np.int64)
         if self.takeover_share is not None:
             if not 0.0 < self.takeover_share < 1.0:
                 raise DatasetError(f"takeover_share must be in (0, 1), got {takeover_share}")
-            k = int(round(self.takeover_share * self.batch_size))
+            k = self._takeovers_per_batch = int(round(self.takeover_share * self.batch_size))
             if not 0 < k < self.batch_size:
                 raise DatasetError(f"takeover_share {takeover_share} of a batch of {self.batch_size} is {k} states; "
                                    f"pick a share that leaves both parts of the batch non-empty")
@@ -139,7 +140,7 @@ class Loader:
         b = self.batch_size
         if self.takeover_share is None:
             return self._draw(rng, b)
-        k = int(round(self.takeover_share * b))
+        k = self._takeovers_per_batch
         return np.concatenate([self._draw(rng, b - k), self._takeovers[rng.integers(0, len(self._takeovers), size=k)]])
 
     def _draw(self, rng: np.random.Generator, b: int) -> np.ndarray:

@@ -76,6 +76,11 @@ class PipelineError(ValueError):
     """The declared graph is inconsistent (a file made twice, a cycle), or a stage cannot run yet."""
 
 
+def out_folder(argv: Sequence[str]) -> str:
+    """The run folder a stage's ``bcz`` command writes: the value of its ``--out``."""
+    return argv[argv.index("--out") + 1]
+
+
 def exists(path: str) -> bool:
     """Whether the repo-relative ``path`` is there."""
     return (repo_root() / path).exists()
@@ -163,4 +168,5 @@ def graph(stages: Sequence[Stage]) -> dict[str, Any]:
     }
 
 
-__all__ = ["ARCHIVED", "NOTES", "PipelineError", "Stage", "blocked", "done", "exists", "graph", "order", "producers"]
+__all__ = ["ARCHIVED", "NOTES", "PipelineError", "Stage", "blocked", "done", "exists", "graph", "order", "out_folder",
+           "producers"]

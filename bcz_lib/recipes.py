@@ -20,6 +20,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from bcz_lib.pipeline import out_folder
 from bcz_lib.runs import data_dir, repo_root
 
 RUNS = "runs"
@@ -104,7 +105,7 @@ def ship(train_argv: Callable[[], tuple[str, ...]], dest: str) -> Callable[[], N
     """A stage's ``after``: export the run that ``train_argv()`` writes (its ``--out``) to ``dest`` in ``data/``."""
     def run() -> None:
         argv = train_argv()
-        export_checkpoint(repo_root() / argv[argv.index("--out") + 1], data_dir() / Path(dest).relative_to("data"),
+        export_checkpoint(repo_root() / out_folder(argv), data_dir() / Path(dest).relative_to("data"),
                           "bcz " + shlex.join(argv))
 
     return run

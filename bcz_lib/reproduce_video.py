@@ -20,7 +20,7 @@ import shlex
 from collections.abc import Callable
 from pathlib import Path
 
-from bcz_lib.pipeline import Stage
+from bcz_lib.pipeline import Stage, out_folder
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.recipes import DEMOS_100, DEMOS_21, RUNS, TRAIN_STEPS_21, catalog_file, ship, train_argv
 from bcz_lib.runs import data_dir, repo_relative, repo_root
@@ -68,7 +68,7 @@ def _ship_video_run(name: str, argv: Callable[[], tuple[str, ...]], encoder: str
         import shutil
 
         args = argv()
-        src = repo_root() / args[args.index("--out") + 1]
+        src = repo_root() / out_folder(args)
         rows = [json.loads(line) for line in (src / "metrics.jsonl").read_text().splitlines() if line.strip()]
         curve = [r for r in rows if "loss" in r and (r["step"] % 50 == 0 or r["step"] == 1)]
         doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(args),

@@ -94,8 +94,7 @@ def config_from_args(args: argparse.Namespace) -> DaggerConfig:
                         image_size=int(args.image_size or defaults.get("image_size", IMAGE_SIZE)), max_steps=args.max_steps,
                         failed_takeovers=bool(getattr(args, "failed_takeovers", False)),
                         ensemble=int(getattr(args, "ensemble", 1)),
-                        train_overrides=({} if getattr(args, "takeover_share", None) is None
-                                         else {"takeover_share": float(args.takeover_share)}),
+                        train_overrides={} if share is None else {"takeover_share": float(share)},
                         **_supervision(getattr(args, "supervisor", "expert")))
 
 

@@ -17,7 +17,7 @@ import json
 import shlex
 
 from bcz_lib import commands
-from bcz_lib.pipeline import blocked, graph, order
+from bcz_lib.pipeline import blocked, graph, order, out_folder
 from bcz_lib.reproduce import STAGES, Stage, done
 from bcz_lib.runs import repo_root
 
@@ -32,7 +32,7 @@ def run_stage(stage: Stage, *, force: bool = False) -> bool:
         raise SystemExit("\n".join(problems))
     for argv in stage.commands():
         if argv[0] == "train":
-            run_dir = argv[argv.index("--out") + 1]
+            run_dir = out_folder(argv)
             if (repo_root() / run_dir / "policy.safetensors").exists():
                 print(f"[{stage.name}] {run_dir} finished already")
                 continue
