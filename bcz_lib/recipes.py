@@ -82,19 +82,24 @@ def attempt8_checkpoint(conditioning: str) -> str:
     return f"data/checkpoints/policy_{conditioning}_400demos.safetensors"
 
 
-def export_checkpoint(run_dir: str | Path, dest: str | Path, command: str, deploy: dict[str, Any] | None = None) -> Path:
+def export_checkpoint(source: str | Path, dest: str | Path, command: str | None,
+                      deploy: dict[str, Any] | None = None) -> Path:
     """Copy a finished run's policy into ``data/`` as fp16, recording the command and run facts.
 
-    ``deploy``: how the policy is run (``{"ensemble": 10}``), read back by
-    :func:`bcz_lib.policy.deployed_ensemble` so ``bcz eval`` runs it that way by default.
+    ``source``: a run folder (its ``policy.safetensors`` and ``run.json``) or a policy file.
+    ``command``: what made it (``None``: keep the one the policy already records, for a
+    shipped checkpoint re-exported). ``deploy``: how the policy is run (``{"ensemble": 10}``),
+    read back by :func:`bcz_lib.policy.deployed_ensemble` so ``bcz eval`` runs it that way by default.
     """
     from bcz_lib.policy import load_policy, save_policy
 
-    run_dir = Path(run_dir)
-    loaded = load_policy(run_dir / "policy.safetensors")
+    source = Path(source)
+    run_dir = source.parent if source.suffix == ".safetensors" else source
+    loaded = load_policy(source if source.suffix == ".safetensors" else source / "policy.safetensors")
     run = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-    extra = {**loaded.extra, "command": command, "commit": run.get("commit", loaded.extra.get("commit")),
-             "wall_s": run.get("wall_s"), "dataset": run.get("dataset", loaded.extra.get("dataset")),
+    extra = {**loaded.extra, "command": loaded.extra.get("command") if command is None else command,
+             "commit": run.get("commit", loaded.extra.get("commit")), "wall_s": run.get("wall_s", loaded.extra.get("wall_s")),
+             "dataset": run.get("dataset", loaded.extra.get("dataset")),
              **({"deploy": dict(deploy)} if deploy else {})}
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)

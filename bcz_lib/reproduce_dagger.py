@@ -195,8 +195,9 @@ def _ship_iteration(conditioning: str, k: int, start: str) -> None:
 
 #: Issue 21's policy of record per conditioning: the oracle-supervised run and iteration it is exported
 #: from, chosen on chapter 4's evaluation (seed 0) before it is checked on a seed chosen by someone else.
-#: One-hot only so far: no language run has been evaluated yet.
-RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("own400", 1)}
+#: Iteration 0 is the policy the run starts from: for language, attempt 8 itself (88/210 on seed 0), since
+#: its own400 iteration 1 did no better (79/210).
+RECORD_21: dict[str, tuple[str, int]] = {"onehot": ("own400", 1), "language": ("own400", 0)}
 RECORD_DEPLOY = {"ensemble": 10}  # how it is run: chapter 4's temporal ensemble (bcz eval's default for it)
 #: The seed the policy of record is checked on: picked by a helper from the SHA-256 of a phrase of its own
 #: ("copper lanterns drift over quiet marsh"), after the one-hot record was chosen on seed 0.
@@ -208,13 +209,20 @@ def record_checkpoint(conditioning: str) -> str:
     return f"data/checkpoints/policy21_{conditioning}.safetensors"
 
 
-def _export_record(conditioning: str) -> None:
-    """fp16 copy of :data:`RECORD_21`'s iteration policy, with the ``bcz dagger`` command that made it and
-    :data:`RECORD_DEPLOY`."""
+def _record_source(conditioning: str) -> str:
+    """Which policy the record is: ``run <start>, iteration <k>`` or, at k = 0, what that run starts from."""
     start, k = RECORD_21[conditioning]
-    run = repo_root() / Path(oracle21_checkpoint(conditioning, k, start)).parent
-    export_checkpoint(run, data_dir() / Path(record_checkpoint(conditioning)).relative_to("data"),
-                      "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)), deploy=RECORD_DEPLOY)
+    return f"HG-DAgger run {start}'s iteration {k}" if k else f"{Path(oracle21_checkpoint(conditioning, 0, start)).name} (chapter 4's attempt 8)"
+
+
+def _export_record(conditioning: str) -> None:
+    """fp16 copy of :data:`RECORD_21`'s policy with :data:`RECORD_DEPLOY`, and the command that made it: the
+    ``bcz dagger`` run's, or (iteration 0) the one the starting checkpoint already records."""
+    start, k = RECORD_21[conditioning]
+    source = repo_root() / oracle21_checkpoint(conditioning, k, start)
+    export_checkpoint(source if k == 0 else source.parent,
+                      data_dir() / Path(record_checkpoint(conditioning)).relative_to("data"),
+                      "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)) if k else None, deploy=RECORD_DEPLOY)
 
 
 def record_check_result(conditioning: str) -> str:
@@ -261,8 +269,8 @@ STAGES: tuple[Stage, ...] = (
                                         oracle21_checkpoint(c, k - 1, start)))),
             leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start].minutes)
       for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
-    *(Stage(f"record-21-{c}", f"issue 21: the 21-task {c} policy of record, HG-DAgger run {RECORD_21[c][0]}'s "
-                              f"iteration {RECORD_21[c][1]} in fp16, deployed through a temporal ensemble of "
+    *(Stage(f"record-21-{c}", f"issue 21: the 21-task {c} policy of record, {_record_source(c)} in fp16, "
+                              f"deployed through a temporal ensemble of "
                               f"{RECORD_DEPLOY['ensemble']}", (record_checkpoint(c),), lambda: [],
             after=lambda c=c: _export_record(c), inputs=(oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0]),),
             minutes=1)

@@ -243,3 +243,25 @@ def test_the_policy_of_record_is_an_fp16_export_that_bcz_eval_runs_as_deployed(t
     assert check[:6] == ("eval", "--checkpoint", reproduce_dagger.record_checkpoint("onehot"), "--family", "21-task",
                          "--distractors") and "--ensemble" not in check  # the checkpoint's own deployment
     assert check[check.index("--seed") + 1] == str(reproduce_dagger.RECORD_CHECK_SEED) and "--json" in check
+
+
+def test_a_record_at_iteration_0_is_the_starting_checkpoint_re_exported_with_its_own_command(tmp_path, monkeypatch):
+    from bcz_lib import reproduce_dagger
+    from bcz_lib.policy import Policy, PolicyConfig, deployed_ensemble, load_policy, save_policy
+
+    start, k = reproduce_dagger.RECORD_21["language"]
+    assert k == 0  # attempt 8 itself: its own400 iteration did no better on seed 0
+    source = tmp_path / "repo" / reproduce_dagger.oracle21_checkpoint("language", 0, start)
+    assert source.name == "policy_language_400demos.safetensors"
+    save_policy(source, Policy(PolicyConfig(width=4, image_size=32, embedding_dim=384)),
+                extra={"conditioning": "language", "commit": "abc", "command": "bcz train --steps 12000"})
+    monkeypatch.setattr(reproduce_dagger, "repo_root", lambda: tmp_path / "repo")
+    monkeypatch.setattr(reproduce_dagger, "data_dir", lambda: tmp_path / "data")
+    stage = next(s for s in reproduce.STAGES if s.name == "record-21-language")
+    assert stage.inputs == (reproduce_dagger.oracle21_checkpoint("language", 0, start),) and "attempt 8" in stage.describe
+    stage.after()
+    loaded = load_policy(tmp_path / "data" / "checkpoints" / "policy21_language.safetensors")
+    assert loaded.extra["command"] == "bcz train --steps 12000" and loaded.extra["commit"] == "abc"
+    assert deployed_ensemble(loaded.extra) == 10
+    check = next(s for s in reproduce.STAGES if s.name == "check-21-language").commands()[0]
+    assert check[2] == "data/checkpoints/policy21_language.safetensors" and "--ensemble" not in check
