@@ -17,8 +17,12 @@ what to do. Two classic cures both need a supervisor that labels *any* state
   pick's object tipped over) are not recorded: they teach nothing about the
   task and crowd out the states that matter. This is the non-gated cousin of
   the paper's HG-DAgger (chapter 5), where a human decides when to take over.
+* **HG-DAgger** (Kelly et al. 2019; §4): the policy drives and a supervisor
+  (:class:`bcz_lib.supervisor.Supervisor` with the oracle, chapter 5's gate)
+  takes over when it is about to fail; only the states it drives are labelled
+  and learned from. Chapter 5's equal-data ablation on one task uses it.
 
-:func:`oracle_episode` runs one episode of either kind and returns what it
+:func:`oracle_episode` runs one episode of any kind and returns what it
 recorded: the policy's inputs (state features, or camera images) and the
 oracle's 10-step trajectory labels with their masks.
 """
@@ -27,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -55,6 +60,7 @@ class Recording:
     masks: list[np.ndarray] = field(default_factory=list)  # (10,) which rows are valid
     grip_positions: list[np.ndarray] = field(default_factory=list)  # (3,) the grip point there, world frame
     oracle_steps: int = 0  # steps the oracle drove (all of them in a demonstration)
+    takeovers: int = 0  # HG-DAgger: how often the supervisor took over
 
     @property
     def labels(self) -> np.ndarray:
@@ -73,7 +79,8 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                    driver: Driver | None = None, beta: float = 0.0, noise: float = 0.0,
                    rng: np.random.Generator | None = None, images: bool = False, image_size: int = IMAGE_SIZE,
                    trajectory_length: int = TRAJECTORY_LENGTH, camera=None,  # noqa: ANN001
-                   start: Callable | None = None, camera_fovy: float = CAMERA_FOVY) -> Recording:
+                   start: Callable | None = None, camera_fovy: float = CAMERA_FOVY,
+                   supervisor: Any = None) -> Recording:
     """One episode labelled by the oracle at every state (see the module docstring).
 
     ``driver=None`` is a demonstration: the oracle's own action is executed,
@@ -85,7 +92,12 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
     features. ``start(env)``, if given, moves the arm after the reset and before the first
     recorded state (the fixed arm's jittered start, :func:`bcz_lib.single_task.jitter_start`).
     ``camera_fovy``: the head camera's field of view (:func:`bcz_lib.sim.env.make_env`).
+    With a ``supervisor`` (HG-DAgger, with a ``driver``; a :class:`bcz_lib.supervisor.Supervisor`): it decides every step whether
+    the driver's action goes through or it takes over (``beta`` is unused), and only the states it
+    drives are labelled, by its own planner; the driver still sees every frame.
     """
+    if supervisor is not None and driver is None:
+        raise ValueError("an HG-DAgger episode needs a driver for the supervisor to watch")
     rng = np.random.default_rng(seed) if rng is None else rng
     env = make_env(task, distractors=distractors, robot=robot, seed=seed, render_images=images,
                    image_size=image_size, camera=camera, camera_fovy=camera_fovy)
@@ -94,14 +106,23 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
         if start is not None:
             start(env)
             obs = env._obs()
-        oracle = Oracle(env)
+        oracle = Oracle(env) if supervisor is None else None
+        if supervisor is not None:
+            supervisor.reset(env)
         start_tilt = env.world_state().objects[env.task.objects[0]].tilt if env.task.objects else 0.0
         rec = Recording(False, 0)
         recording = True
         for t in range(env.max_steps):
-            traj, mask = oracle.trajectory(env, trajectory_length)
             feats = state_features(env)
             recording = recording and not object_lost(env, start_tilt)
+            if supervisor is None:
+                traj, mask = oracle.trajectory(env, trajectory_length)
+            else:
+                action, intervening = supervisor.step(env, obs, _watched(driver, feats))
+                traj, mask = (supervisor.expert.trajectory(env, trajectory_length) if intervening
+                              else (None, np.zeros(1, bool)))  # HG-DAgger: the policy's own steps are not labelled
+                action = np.asarray(action, np.float64).copy()
+                rec.oracle_steps += int(intervening)
             if recording and mask[0]:
                 rec.features.append(feats)
                 rec.trajectories.append(traj)
@@ -109,15 +130,16 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                 rec.grip_positions.append(obs["ee_pos"].copy())
                 if images:
                     rec.images.append(obs["image"].copy())
-            expert_action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)
-            # The driver sees every frame, also those the oracle drives: an actor with a memory (a
-            # temporal ensemble) must not skip frames, or its memory would not be of consecutive steps.
-            driven = None if driver is None else np.asarray(driver(obs, feats), np.float64).copy()
-            if driven is None or rng.random() < beta:
-                action = expert_action.copy()
-                rec.oracle_steps += 1
-            else:
-                action = driven
+            if supervisor is None:
+                expert_action = traj[0].astype(np.float64) if mask[0] else np.zeros(7)
+                # The driver sees every frame, also those the oracle drives: an actor with a memory (a
+                # temporal ensemble) must not skip frames, or its memory would not be of consecutive steps.
+                driven = None if driver is None else np.asarray(driver(obs, feats), np.float64).copy()
+                if driven is None or rng.random() < beta:
+                    action = expert_action.copy()
+                    rec.oracle_steps += 1
+                else:
+                    action = driven
             if noise:
                 action[:3] += rng.normal(0.0, noise, 3)
             obs, _, term, trunc, info = env.step(action)
@@ -125,9 +147,19 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
             if term or trunc:
                 break
         rec.steps = t + 1
+        rec.takeovers = 0 if supervisor is None else len(supervisor.takeovers)
         return rec
     finally:
         env.close()
+
+
+def _watched(driver: Driver, feats: np.ndarray) -> Callable[[dict], np.ndarray]:
+    """``driver`` as the supervisor's ``policy(obs)``, shown every frame (its temporal ensemble's memory)."""
+    def policy(obs: dict) -> np.ndarray:
+        return np.asarray(driver(obs, feats), np.float32)
+
+    policy.sees_every_frame = True  # type: ignore[attr-defined]
+    return policy
 
 
 DART_NOISE = 0.01  # metres: the largest per-episode std of the executed translation noise (bench learn's recipe)

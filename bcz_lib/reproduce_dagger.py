@@ -237,6 +237,40 @@ def _record_check_argv(conditioning: str) -> tuple[str, ...]:
             "--out", record_check_result(conditioning))
 
 
+#: Chapter 5's equal-data ablation on the paper's one task (App. K; issue 21), run by ``bcz bench learn``'s
+#: pixel arm (its single-task recipe, App. B's check) on bench-learn-check's seed: the same number of episodes,
+#: 100 % expert vs 50 % expert + 50 % HG-DAgger, and full DAgger beside it. The expert demos are plain (no DART
+#: noise), as the paper's teleoperated ones are; every arm takes the same number of gradient steps.
+EQUAL_EPISODES = 40  # per arm: the paper's single-task check's 40 demos (App. B)
+EQUAL_SEED = 2094320647  # bench-learn-check's seed (bcz_lib.reproduce.CHECK_SEED): the first 20 demos are shared
+EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes each, after EQUAL_EPISODES / 2 demos
+_ROUND_STEPS = 1500  # bench learn's fine-tuning steps per round (Recipe.pixel_finetune_steps)
+_DEMO_STEPS = 4000  # ... and its steps on the demonstrations (Recipe.pixel_steps)
+EQUAL_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {  # arm: (what it is, its bench learn flags)
+    "expert": (f"{EQUAL_EPISODES} expert demos, {_DEMO_STEPS + EQUAL_ROUNDS * _ROUND_STEPS} steps",
+               ("--demos", str(EQUAL_EPISODES), "--iterations", "0",
+                "--pixel-steps", str(_DEMO_STEPS + EQUAL_ROUNDS * _ROUND_STEPS))),
+    "hgdagger": (f"{EQUAL_EPISODES // 2} expert demos + {EQUAL_EPISODES // 2} HG-DAgger episodes in {EQUAL_ROUNDS} "
+                 "rounds (the oracle's gate; only its take-overs labelled)",
+                 ("--demos", str(EQUAL_EPISODES // 2), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
+                  str(EQUAL_EPISODES // 2 // EQUAL_ROUNDS), "--supervision", "hg")),
+    "dagger": (f"{EQUAL_EPISODES // 2} expert demos + {EQUAL_EPISODES // 2} DAgger episodes in {EQUAL_ROUNDS} rounds "
+               "(every visited state labelled)",
+               ("--demos", str(EQUAL_EPISODES // 2), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
+                str(EQUAL_EPISODES // 2 // EQUAL_ROUNDS))),
+}
+
+
+def equal_data_result(arm: str) -> str:
+    """Where the one-task equal-data arm ``arm`` (:data:`EQUAL_ARMS`) writes its ``bench learn`` result."""
+    return f"data/results/ch5_equal_data_1task_{arm.replace('-', '_')}.json"
+
+
+def _equal_data_argv(arm: str) -> tuple[str, ...]:
+    return ("bench", "learn", "--seed", str(EQUAL_SEED), "--arms", "random", "--noise", "0", *EQUAL_ARMS[arm][1],
+            "--threads", "1", "--out", equal_data_result(arm))
+
+
 def _expert_arm_argv() -> tuple[str, ...]:
     return ("train", "--catalog", f"{DEMOS_21}/catalog.sqlite", "--tasks", *_eight_tasks(), "--conditioning",
             "language", "--balanced", "--steps", str(DAGGER_FINAL_STEPS), "--lr-schedule", "cosine",
@@ -280,6 +314,10 @@ STAGES: tuple[Stage, ...] = (
             (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
             minutes=30)
       for c in RECORD_21),
+    *(Stage(f"equal-data-1-{arm}", f"chapter 5's equal-data ablation on the paper's one task, bench learn's pixel "
+                                   f"arm: {EQUAL_ARMS[arm][0]}", (equal_data_result(arm),),
+            lambda arm=arm: [_equal_data_argv(arm)], minutes=15)
+      for arm in EQUAL_ARMS),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],

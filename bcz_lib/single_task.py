@@ -23,8 +23,13 @@ Each arm:
 2. **DAgger rounds**: ``iterations`` rounds of ``dagger_episodes`` episodes in
    which the latest policy drives and the oracle takes a share ``beta`` of the
    steps, shrinking by ``beta_decay`` each round; every visited state before the
-   object is lost is labelled by the oracle and aggregated, and the policy is
-   refitted. The states they add are the ``corrective_states`` of the result.
+   object is lost is labelled by the oracle and aggregated (at most
+   ``dagger_labels`` a round, drawn uniformly, when that is set), and the policy
+   is refitted. The states they add are the ``corrective_states`` of the result:
+   the labels the supervisor was asked for. With ``supervision="hg"`` the rounds
+   are HG-DAgger's instead (chapter 5): the policy drives, the oracle's gate
+   (:func:`bcz_lib.shared_autonomy.make_supervisor`, ``"oracle"``) takes over when
+   it is about to fail, and only the take-over states are labelled.
 3. **Evaluation**: ``episodes`` layouts the training never saw (random arms) or
    the fixed layout from a jittered arm start (fixed arm), the policy alone
    driving; success with its Wilson interval and how the failures failed.
@@ -53,6 +58,7 @@ from bcz_lib.state_policy import state_features, train_state_policy
 from bcz_lib.temporal_ensemble import TemporalEnsemble
 
 TASK = "place the bottle in the ceramic bowl"
+SUPERVISION = ("dagger", "hg")  # who labels what in the rounds after the demonstrations (Recipe.supervision)
 EVAL_STREAM = 99_999  # evaluation layouts come from this generator, never from a training seed's
 HELDOUT_STREAM = 77_777  # held-out demonstrations (offline error) come from this one
 
@@ -79,6 +85,15 @@ class Recipe:
     distractors: int = 1
     camera_fovy: float = CAMERA_FOVY  # the head camera's field of view, degrees (narrower: more pixels on the table)
     loss_weights: tuple[float, float, float] = (100.0, 10.0, 0.5)  # pixel policy: xyz, axis-angle, gripper (App. D)
+    supervision: str = "dagger"  # the rounds: "dagger" (beta-mixture, every state labelled) or "hg" (HG-DAgger)
+    dagger_labels: int = 0  # dagger: at most this many labelled states kept per round (0: all; equal-label arms)
+
+    def __post_init__(self) -> None:
+        if self.supervision not in SUPERVISION:
+            raise ValueError(f"unknown supervision {self.supervision!r}; the rounds are {', '.join(SUPERVISION)}")
+        if self.dagger_labels < 0 or (self.dagger_labels and self.supervision != "dagger"):
+            raise ValueError(f"dagger_labels caps a DAgger round's labels (>= 0, 0: all), got {self.dagger_labels} "
+                             f"with supervision {self.supervision!r}")
 
 
 def layout_seeds(seed: int, n: int) -> list[int]:
@@ -169,6 +184,30 @@ def evaluate_arm(actor, seeds: list[int], recipe: Recipe, task: str = TASK, *, i
 
 ARMS = ("fixed", "random", "state")
 ALL_ROBOTS = "-all-robots"  # an arm's suffix: its episodes' robots taken in turn from all 12 variants
+
+
+def _hg_supervisor(task: str, seed: int):  # noqa: ANN202
+    """Chapter 5's oracle at the clutch for one HG-DAgger episode (its gate, its labels)."""
+    from bcz_lib.oracle import SUPERVISOR
+    from bcz_lib.shared_autonomy import make_supervisor
+
+    return make_supervisor("oracle", task, SUPERVISOR, seed)
+
+
+def keep_labels(recs: list[Recording], n: int, rng: np.random.Generator) -> list[Recording]:
+    """The round's recordings with at most ``n`` of their labelled states, drawn uniformly without
+    replacement over the whole round (a DAgger arm held to another arm's label budget)."""
+    sizes = [len(r.trajectories) for r in recs]
+    if sum(sizes) <= n:
+        return recs
+    kept = set(rng.choice(sum(sizes), n, replace=False).tolist())
+    out, offset = [], 0
+    for r, size in zip(recs, sizes):
+        rows = [j for j in range(size) if offset + j in kept]
+        offset += size
+        out.append(replace(r, **{f: [getattr(r, f)[j] for j in rows] if getattr(r, f) else []
+                                 for f in ("features", "images", "trajectories", "masks", "grip_positions")}))
+    return out
 
 
 def split_arm(arm: str) -> tuple[str, bool]:
@@ -289,13 +328,18 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
             actor = actor_for(arm, fit.policy, recipe.ensemble)
             first = it * recipe.dagger_episodes
             batch = dagger_seeds[first:first + recipe.dagger_episodes]
-            beta = recipe.beta * recipe.beta_decay ** it
-            recs = [oracle_episode(task, s, robot=robot(first + i), driver=actor(), beta=beta, **kw)
-                    for i, s in enumerate(tqdm(batch, desc=f"{arm}: DAgger {it + 1}/{recipe.iterations}",
+            beta = recipe.beta * recipe.beta_decay ** it if recipe.supervision == "dagger" else 0.0
+            recs = [oracle_episode(task, s, robot=robot(first + i), driver=actor(), beta=beta,
+                                   supervisor=_hg_supervisor(task, s) if recipe.supervision == "hg" else None, **kw)
+                    for i, s in enumerate(tqdm(batch, desc=f"{arm}: {recipe.supervision} {it + 1}/{recipe.iterations}",
                                                disable=not progress, leave=False))]
+            if recipe.dagger_labels:
+                recs = keep_labels(recs, recipe.dagger_labels, rng)
             aggregated += recs
             history.append({"iteration": it + 1, "beta": beta, "states": sum(len(r.trajectories) for r in recs),
                             "rollout_success": sum(r.success for r in recs), "rollouts": len(recs),
+                            "takeovers": sum(r.takeovers for r in recs),
+                            "autonomous_success": sum(r.success and not r.oracle_steps for r in recs),
                             "train_loss_before": fit.final_loss})
             fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)

@@ -466,3 +466,59 @@ def test_the_oracle_opens_a_hand_closed_on_nothing_at_the_grasp_point() -> None:
         assert done and "descend" in phases and "close" in phases
     finally:
         env.close()
+
+
+def test_an_hg_dagger_episode_labels_only_the_take_overs_and_the_driver_sees_every_frame() -> None:
+    from bcz_lib.corrective import oracle_episode
+    from bcz_lib.single_task import _hg_supervisor
+
+    calls = []
+
+    def still(obs, feats):  # noqa: ANN001, ANN202 - a driver that never moves: the gate must take over
+        calls.append(feats)
+        return np.zeros(7)
+
+    task = "place the bottle in the ceramic bowl"
+    rec = oracle_episode(task, 4, driver=still, supervisor=_hg_supervisor(task, 4))
+    assert rec.takeovers >= 1 and 0 < rec.oracle_steps < rec.steps  # it took over and handed back
+    assert len(rec.trajectories) <= rec.oracle_steps and len(rec.trajectories) > 0  # only the take-over states
+    assert len(calls) == rec.steps  # the driver's memory sees consecutive frames
+    with pytest.raises(ValueError, match="needs a driver"):
+        oracle_episode(task, 4, supervisor=_hg_supervisor(task, 4))
+
+
+def test_keep_labels_draws_a_round_budget_without_replacement_and_keeps_rows_aligned() -> None:
+    from bcz_lib.corrective import Recording
+    from bcz_lib.single_task import keep_labels
+
+    def rec(n: int, start: int) -> Recording:
+        return Recording(True, n, features=[np.full(3, start + i, np.float32) for i in range(n)],
+                         trajectories=[np.full((10, 7), start + i, np.float32) for i in range(n)],
+                         masks=[np.ones(10, bool)] * n, grip_positions=[np.full(3, start + i, float) for i in range(n)])
+
+    recs = [rec(5, 0), rec(7, 100)]
+    assert keep_labels(recs, 20, np.random.default_rng(0)) is recs  # under budget: untouched
+    kept = keep_labels(recs, 4, np.random.default_rng(0))
+    assert sum(len(r.trajectories) for r in kept) == 4 and [r.steps for r in kept] == [5, 7]
+    for r in kept:
+        assert [f[0] for f in r.features] == [t[0, 0] for t in r.trajectories] == [g[0] for g in r.grip_positions]
+        assert len(set(f[0] for f in r.features)) == len(r.features)
+
+
+def test_bench_learn_hg_supervision_counts_take_overs_and_rejects_a_label_cap(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+    from bcz_lib.single_task import Recipe
+
+    tiny = ["bench", "learn", "--json", "--arms", "state", "--seed", "3", "--demos", "1", "--iterations", "1",
+            "--dagger-episodes", "1", "--steps", "30", "--episodes", "1", "--heldout", "1", "--threads", "1"]
+    assert main(tiny + ["--supervision", "hg"]) == 0
+    r = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["state"]
+    (round1,) = r["dagger"]
+    assert r["recipe"]["supervision"] == "hg" and round1["beta"] == 0.0
+    assert round1["takeovers"] >= 1 and round1["states"] == r["corrective_states"] > 0  # a 30-step policy fails
+    with pytest.raises(SystemExit, match="dagger_labels caps a DAgger round's labels"):
+        main(tiny + ["--supervision", "hg", "--dagger-labels", "10"])
+    with pytest.raises(ValueError, match="unknown supervision 'human'"):
+        Recipe(supervision="human")

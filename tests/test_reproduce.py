@@ -265,3 +265,25 @@ def test_a_record_at_iteration_0_is_the_starting_checkpoint_re_exported_with_its
     assert deployed_ensemble(loaded.extra) == 10
     check = next(s for s in reproduce.STAGES if s.name == "check-21-language").commands()[0]
     assert check[2] == "data/checkpoints/policy21_language.safetensors" and "--ensemble" not in check
+
+
+def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_demos():
+    from bcz_lib import reproduce_dagger as rd
+    from bcz_lib.single_task import Recipe
+
+    assert rd.EQUAL_SEED == reproduce.CHECK_SEED
+    r = Recipe()
+    assert (rd._ROUND_STEPS, rd._DEMO_STEPS) == (r.pixel_finetune_steps, r.pixel_steps)
+    stages = {s.name: s for s in reproduce.STAGES}
+    for arm in rd.EQUAL_ARMS:
+        (argv,) = stages[f"equal-data-1-{arm}"].commands()
+
+        def flag(name: str, default: int, argv=argv) -> int:
+            return int(argv[argv.index(name) + 1]) if name in argv else default
+
+        demos, rounds = flag("--demos", r.demos), flag("--iterations", r.iterations)
+        assert demos + rounds * flag("--dagger-episodes", r.dagger_episodes) == rd.EQUAL_EPISODES
+        assert flag("--pixel-steps", r.pixel_steps) + rounds * r.pixel_finetune_steps == r.pixel_steps + 2 * 1500
+        assert argv[argv.index("--noise") + 1] == "0" and argv[argv.index("--out") + 1] == rd.equal_data_result(arm)
+    (hg,) = stages["equal-data-1-hgdagger"].commands()
+    assert hg[hg.index("--supervision") + 1] == "hg"

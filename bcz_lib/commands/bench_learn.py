@@ -17,7 +17,7 @@ from bcz_lib.info import ensure_headless_gl
 
 def learn_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``bcz bench learn``."""
-    from bcz_lib.single_task import ALL_ROBOTS, ARMS, Recipe
+    from bcz_lib.single_task import ALL_ROBOTS, ARMS, SUPERVISION, Recipe
 
     r = Recipe()
     p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
@@ -43,6 +43,13 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=r.episodes, help="evaluation episodes")
     p.add_argument("--heldout", type=int, default=r.heldout,
                    help="oracle demonstrations on unseen layouts for the held-out step-0 error")
+    p.add_argument("--supervision", choices=SUPERVISION, default=r.supervision,
+                   help="the rounds after the demonstrations: dagger (the policy drives, the oracle takes a beta share "
+                        "of the steps and labels every state) or hg (HG-DAgger: the oracle's gate takes over when the "
+                        "policy is about to fail, and only its take-overs are labelled; chapter 5)")
+    p.add_argument("--dagger-labels", type=int, default=r.dagger_labels, metavar="N",
+                   help="dagger: keep at most N labelled states per round, drawn uniformly (0: all); holds DAgger "
+                        "to another arm's label budget")
     p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
     p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
     p.add_argument("--camera-fovy", type=float, default=r.camera_fovy,
@@ -104,10 +111,14 @@ def learn_main(args: argparse.Namespace) -> dict:
                          f"100,10,0.5), got {args.loss_weights!r}")
     if not 10 <= args.camera_fovy <= 90:
         raise SystemExit(f"bcz bench learn: --camera-fovy must be in 10..90 degrees, got {args.camera_fovy:g}")
-    recipe = Recipe(demos=args.demos, noise=args.noise, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
-                    steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
-                    episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
-                    heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights)
+    try:
+        recipe = Recipe(demos=args.demos, noise=args.noise, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
+                        steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
+                        episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
+                        heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights,
+                        supervision=args.supervision, dagger_labels=args.dagger_labels)
+    except ValueError as err:
+        raise SystemExit(f"bcz bench learn: {err}") from None
     if args.evaluate:
         return _evaluate_main(args, arms, recipe)
     result = {}
