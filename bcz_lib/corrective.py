@@ -61,6 +61,7 @@ class Recording:
     grip_positions: list[np.ndarray] = field(default_factory=list)  # (3,) the grip point there, world frame
     oracle_steps: int = 0  # steps the oracle drove (all of them in a demonstration)
     takeovers: int = 0  # HG-DAgger: how often the supervisor took over
+    task: str = ""  # the episode's task sentence
 
     @property
     def labels(self) -> np.ndarray:
@@ -110,7 +111,7 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
         if supervisor is not None:
             supervisor.reset(env)
         start_tilt = env.world_state().objects[env.task.objects[0]].tilt if env.task.objects else 0.0
-        rec = Recording(False, 0)
+        rec = Recording(False, 0, task=task)
         recording = True
         for t in range(env.max_steps):
             feats = state_features(env)

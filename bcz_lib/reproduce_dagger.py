@@ -237,38 +237,62 @@ def _record_check_argv(conditioning: str) -> tuple[str, ...]:
             "--out", record_check_result(conditioning))
 
 
-#: Chapter 5's equal-data ablation on the paper's one task (App. K; issue 21), run by ``bcz bench learn``'s
-#: pixel arm (its single-task recipe, App. B's check) on bench-learn-check's seed: the same number of episodes,
-#: 100 % expert vs 50 % expert + 50 % HG-DAgger, and full DAgger beside it. The expert demos are plain (no DART
-#: noise), as the paper's teleoperated ones are; every arm takes the same number of gradient steps.
-EQUAL_EPISODES = 40  # per arm: the paper's single-task check's 40 demos (App. B)
+#: Chapter 5's equal-data ablation (App. K; issue 21), run by ``bcz bench learn``'s pixel arm (App. B's
+#: single-task recipe; on several tasks one policy conditioned on a one-hot) on bench-learn-check's seed: the
+#: same number of episodes per task, 100 % expert vs 50 % expert + 50 % HG-DAgger, and full DAgger beside it at
+#: the labels HG-DAgger asked for. The expert demos are plain (no DART noise), as the paper's teleoperated ones
+#: are; within a scope every arm takes the same number of gradient steps.
+EQUAL_EPISODES = 40  # per arm and task: the paper's single-task check's 40 demos (App. B)
 EQUAL_SEED = 2094320647  # bench-learn-check's seed (bcz_lib.reproduce.CHECK_SEED): the first 20 demos are shared
-EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes each, after EQUAL_EPISODES / 2 demos
-_ROUND_STEPS = 1500  # bench learn's fine-tuning steps per round (Recipe.pixel_finetune_steps)
-_DEMO_STEPS = 4000  # ... and its steps on the demonstrations (Recipe.pixel_steps)
-EQUAL_ARMS: dict[str, tuple[str, tuple[str, ...]]] = {  # arm: (what it is, its bench learn flags)
-    "expert": (f"{EQUAL_EPISODES} expert demos, {_DEMO_STEPS + EQUAL_ROUNDS * _ROUND_STEPS} steps",
-               ("--demos", str(EQUAL_EPISODES), "--iterations", "0",
-                "--pixel-steps", str(_DEMO_STEPS + EQUAL_ROUNDS * _ROUND_STEPS))),
-    "hgdagger": (f"{EQUAL_EPISODES // 2} expert demos + {EQUAL_EPISODES // 2} HG-DAgger episodes in {EQUAL_ROUNDS} "
-                 "rounds (the oracle's gate; only its take-overs labelled)",
-                 ("--demos", str(EQUAL_EPISODES // 2), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
-                  str(EQUAL_EPISODES // 2 // EQUAL_ROUNDS), "--supervision", "hg")),
-    "dagger": (f"{EQUAL_EPISODES // 2} expert demos + {EQUAL_EPISODES // 2} DAgger episodes in {EQUAL_ROUNDS} rounds "
-               "(every visited state labelled)",
-               ("--demos", str(EQUAL_EPISODES // 2), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
-                str(EQUAL_EPISODES // 2 // EQUAL_ROUNDS))),
+EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes per task, after EQUAL_EPISODES / 2 demos
+
+
+class EqualScope(NamedTuple):
+    """Where the ablation runs: bench learn's task flags, evaluation episodes per task, and the recipe's steps
+    (on the demonstrations, then per round; the expert arm takes them all on its demonstrations)."""
+
+    flags: tuple[str, ...]
+    episodes: int
+    demo_steps: int
+    round_steps: int
+
+
+EQUAL_SCOPES: dict[str, EqualScope] = {
+    "1task": EqualScope((), 50, 4000, 1500),  # bench learn's recipe as it stands (bench-learn-check)
+    "8task": EqualScope(("--family", "8-task"), 20, 8000, 3000),  # 8x the data: twice the steps, 20 episodes a task
 }
+_HALF = EQUAL_EPISODES // 2
+EQUAL_ARMS: dict[str, str] = {  # arm: what it is
+    "expert": f"{EQUAL_EPISODES} expert demos per task",
+    "hgdagger": f"{_HALF} expert demos + {_HALF} HG-DAgger episodes per task in {EQUAL_ROUNDS} rounds (the oracle's "
+                "gate takes over; only its take-overs labelled)",
+    "dagger": f"{_HALF} expert demos + {_HALF} DAgger episodes per task in {EQUAL_ROUNDS} rounds, each round held to "
+              "the labels HG-DAgger's got (drawn from the states DAgger labels)",
+    "dagger-all": f"{_HALF} expert demos + {_HALF} DAgger episodes per task in {EQUAL_ROUNDS} rounds, every state "
+                  "labelled (more labels than HG-DAgger's)",
+}
+EQUAL_RUNS = (*((scope, arm) for scope in EQUAL_SCOPES for arm in ("expert", "hgdagger", "dagger")),
+              ("1task", "dagger-all"))
 
 
-def equal_data_result(arm: str) -> str:
-    """Where the one-task equal-data arm ``arm`` (:data:`EQUAL_ARMS`) writes its ``bench learn`` result."""
-    return f"data/results/ch5_equal_data_1task_{arm.replace('-', '_')}.json"
+def equal_data_result(scope: str, arm: str) -> str:
+    """Where the equal-data arm ``arm`` (:data:`EQUAL_ARMS`) of ``scope`` (:data:`EQUAL_SCOPES`) writes its result."""
+    return f"data/results/ch5_equal_data_{scope}_{arm.replace('-', '_')}.json"
 
 
-def _equal_data_argv(arm: str) -> tuple[str, ...]:
-    return ("bench", "learn", "--seed", str(EQUAL_SEED), "--arms", "random", "--noise", "0", *EQUAL_ARMS[arm][1],
-            "--threads", "1", "--out", equal_data_result(arm))
+def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
+    sc = EQUAL_SCOPES[scope]
+    if arm == "expert":
+        flags = ("--demos", str(EQUAL_EPISODES), "--iterations", "0",
+                 "--pixel-steps", str(sc.demo_steps + EQUAL_ROUNDS * sc.round_steps))
+    else:
+        flags = ("--demos", str(_HALF), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
+                 str(_HALF // EQUAL_ROUNDS), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
+                 str(sc.round_steps), *{"hgdagger": ("--supervision", "hg"),
+                                        "dagger": ("--dagger-labels-like", equal_data_result(scope, "hgdagger")),
+                                        "dagger-all": ()}[arm])
+    return ("bench", "learn", "--seed", str(EQUAL_SEED), "--arms", "random", *sc.flags, "--noise", "0", *flags,
+            "--episodes", str(sc.episodes), "--threads", "1", "--out", equal_data_result(scope, arm))
 
 
 def _expert_arm_argv() -> tuple[str, ...]:
@@ -314,10 +338,13 @@ STAGES: tuple[Stage, ...] = (
             (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
             minutes=30)
       for c in RECORD_21),
-    *(Stage(f"equal-data-1-{arm}", f"chapter 5's equal-data ablation on the paper's one task, bench learn's pixel "
-                                   f"arm: {EQUAL_ARMS[arm][0]}", (equal_data_result(arm),),
-            lambda arm=arm: [_equal_data_argv(arm)], minutes=15)
-      for arm in EQUAL_ARMS),
+    *(Stage(f"equal-data-{scope}-{arm}", f"chapter 5's equal-data ablation, {scope.replace('task', ' task')}"
+                                          f"{'s' if scope != '1task' else ''}, bench learn's pixel arm: "
+                                          f"{EQUAL_ARMS[arm]}", (equal_data_result(scope, arm),),
+            lambda scope=scope, arm=arm: [_equal_data_argv(scope, arm)],
+            inputs=(equal_data_result(scope, "hgdagger"),) if arm == "dagger" else (),
+            minutes=15 if scope == "1task" else 40)
+      for scope, arm in EQUAL_RUNS),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",
           ("data/results/ch5_dagger_8task.json",), lambda: [_dagger_argv()],

@@ -24,7 +24,7 @@ Each arm:
    which the latest policy drives and the oracle takes a share ``beta`` of the
    steps, shrinking by ``beta_decay`` each round; every visited state before the
    object is lost is labelled by the oracle and aggregated (at most
-   ``dagger_labels`` a round, drawn uniformly, when that is set), and the policy
+   ``dagger_labels[k]`` in round k, drawn uniformly, when that is set), and the policy
    is refitted. The states they add are the ``corrective_states`` of the result:
    the labels the supervisor was asked for. With ``supervision="hg"`` the rounds
    are HG-DAgger's instead (chapter 5): the policy drives, the oracle's gate
@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, replace
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -86,14 +87,16 @@ class Recipe:
     camera_fovy: float = CAMERA_FOVY  # the head camera's field of view, degrees (narrower: more pixels on the table)
     loss_weights: tuple[float, float, float] = (100.0, 10.0, 0.5)  # pixel policy: xyz, axis-angle, gripper (App. D)
     supervision: str = "dagger"  # the rounds: "dagger" (beta-mixture, every state labelled) or "hg" (HG-DAgger)
-    dagger_labels: int = 0  # dagger: at most this many labelled states kept per round (0: all; equal-label arms)
+    dagger_labels: tuple[int, ...] = ()  # dagger: at most this many labelled states kept in each round (equal-label arms)
 
     def __post_init__(self) -> None:
         if self.supervision not in SUPERVISION:
             raise ValueError(f"unknown supervision {self.supervision!r}; the rounds are {', '.join(SUPERVISION)}")
-        if self.dagger_labels < 0 or (self.dagger_labels and self.supervision != "dagger"):
-            raise ValueError(f"dagger_labels caps a DAgger round's labels (>= 0, 0: all), got {self.dagger_labels} "
-                             f"with supervision {self.supervision!r}")
+        self.dagger_labels = tuple(int(n) for n in self.dagger_labels)
+        if self.dagger_labels and (self.supervision != "dagger" or len(self.dagger_labels) != self.iterations
+                                   or min(self.dagger_labels) < 0):
+            raise ValueError(f"dagger_labels caps each DAgger round's labels: {self.iterations} counts >= 0 with "
+                             f"supervision 'dagger', got {list(self.dagger_labels)} with {self.supervision!r}")
 
 
 def layout_seeds(seed: int, n: int) -> list[int]:
@@ -194,6 +197,11 @@ def _hg_supervisor(task: str, seed: int):  # noqa: ANN202
     return make_supervisor("oracle", task, SUPERVISOR, seed)
 
 
+def labels_per_round(result: dict) -> tuple[int, ...]:
+    """The states a ``bench learn`` arm's result labelled in each of its rounds (another arm's label budget)."""
+    return tuple(int(r["states"]) for r in result["dagger"])
+
+
 def keep_labels(recs: list[Recording], n: int, rng: np.random.Generator) -> list[Recording]:
     """The round's recordings with at most ``n`` of their labelled states, drawn uniformly without
     replacement over the whole round (a DAgger arm held to another arm's label budget)."""
@@ -225,34 +233,51 @@ def episode_robot(recipe: Recipe, every_robot: bool, index: int) -> int:
     return index % N_ROBOTS if every_robot else recipe.robot
 
 
-def step0_error(arm: str, policy, recs: list[Recording]) -> dict:  # noqa: ANN001
+def step0_error(arm: str, policy, recs: list[Recording], embed: dict[str, np.ndarray] | None = None) -> dict:  # noqa: ANN001
     """How far the policy's step-0 action is from the oracle's on recorded states (offline, no rollout).
 
     ``xyz_cm``: mean distance between predicted and labelled translation, centimetres;
     ``gripper``: share of states where the executed closure (open or closed) agrees.
     On the training states this is the fit; on held-out demonstrations it is how the fit
-    carries to layouts the policy never saw (chapter 4, "fit or generalisation?").
+    carries to layouts the policy never saw (chapter 4, "fit or generalisation?"). ``embed``: each
+    task's embedding (:func:`task_embeddings`; default the one task's).
     """
     if not recs:
         return {"xyz_cm": float("nan"), "gripper": float("nan"), "states": 0}
-    features, labels = _stack(recs)
+    labels = np.array([t[0] for r in recs for t in r.trajectories], np.float32)
     if split_arm(arm)[0] == "state":
-        pred = np.array([policy.act(f) for f in features], np.float32)
-    else:
-        images = _inputs(recs, pixels=True)[0]
-        pred = np.concatenate([policy.predict(batch, ONE_TASK.repeat(len(batch), 0))[:, 0]
-                               for batch in np.array_split(images, range(256, len(images), 256))])
+        pred = np.array([policy.act(f) for f in _stack(recs)[0]], np.float32)
+    else:  # the features of several tasks differ in length: a pixel arm reads only images
+        images, _, _, z = _inputs(recs, True, embed)
+        cuts = range(256, len(images), 256)
+        pred = np.concatenate([policy.predict(batch, zb)[:, 0]
+                               for batch, zb in zip(np.array_split(images, cuts), np.array_split(z, cuts))])
     err = np.linalg.norm(pred[:, :3] - labels[:, :3], axis=1) * 100
     grip = (pred[:, 6] > 0.5) == (labels[:, 6] > 0.5)
     return {"xyz_cm": round(float(err.mean()), 3), "gripper": round(float(grip.mean()), 4), "states": len(labels)}
 
 
-def _inputs(recs: list[Recording], pixels: bool) -> tuple:
+def _inputs(recs: list[Recording], pixels: bool, embed: dict[str, np.ndarray] | None = None) -> tuple:
+    """The training arrays of ``recs``: (features, labels) for the state policy; for the pixel policy
+    (images, trajectories, masks, task embeddings), one row per labelled state."""
     if pixels:
+        embed = embed or {r.task: ONE_TASK[0] for r in recs}
         return (np.array([im for r in recs for im in r.images], np.uint8),
                 np.array([t for r in recs for t in r.trajectories], np.float32),
-                np.array([m for r in recs for m in r.masks], bool))
+                np.array([m for r in recs for m in r.masks], bool),
+                np.array([embed[r.task] for r in recs for _ in r.trajectories], np.float32).reshape(
+                    -1, len(next(iter(embed.values()), ONE_TASK[0]))))
     return _stack(recs)
+
+
+def task_embeddings(tasks: Sequence[str]) -> dict[str, np.ndarray]:
+    """Each task's embedding in a pixel arm: one-hot over ``tasks`` (a single task's is :data:`ONE_TASK`)."""
+    return {t: np.eye(len(tasks), dtype=np.float32)[j] for j, t in enumerate(tasks)}
+
+
+def task_seed(seed: int, index: int) -> int:
+    """The seed of a multi-task arm's ``index``-th task (the first keeps ``seed``: one task is the old arm)."""
+    return seed if index == 0 else int(np.random.SeedSequence([seed, index]).generate_state(1)[0] >> 1)
 
 
 def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: ANN001, ANN202
@@ -260,28 +285,31 @@ def _fit(arm: str, data: tuple, recipe: Recipe, seed: int, init=None):  # noqa: 
         return train_state_policy(*data, steps=recipe.steps, seed=seed)
     steps = recipe.pixel_steps if init is None else recipe.pixel_finetune_steps
     weights = dict(zip(("xyz", "axis_angle", "gripper"), recipe.loss_weights))
-    return train_pixel_policy(*data, steps=steps, width=recipe.width, seed=seed, init=init, loss_weights=weights)
+    images, trajectories, masks, z = data
+    return train_pixel_policy(images, trajectories, masks, embeddings=z, steps=steps, width=recipe.width, seed=seed,
+                              init=init, loss_weights=weights)
 
 
-def actor_for(arm: str, policy, ensemble: int = 1):  # noqa: ANN001, ANN201
+def actor_for(arm: str, policy, ensemble: int = 1, embedding: np.ndarray | None = None):  # noqa: ANN001, ANN201
     """A maker of fresh per-episode ``act(observation, features)`` for ``arm``'s trained ``policy``.
 
     The state policy reads the features; the pixel policy the camera image, through a
     :class:`~bcz_lib.temporal_ensemble.TemporalEnsemble` of ``ensemble`` trajectories
     (1: its step 0 alone, the paper's rule), its gripper closed or open
-    (:func:`bcz_lib.evaluate.executed_action`).
+    (:func:`bcz_lib.evaluate.executed_action`), conditioned on ``embedding`` (default the one task's).
     """
+    z = ONE_TASK if embedding is None else np.asarray(embedding, np.float32).reshape(1, -1)
     if split_arm(arm)[0] == "state":
         return lambda: (lambda obs, feats: policy.act(feats))
 
     def make():  # noqa: ANN202
         memory = TemporalEnsemble(ensemble)
-        return lambda obs, feats: executed_action(memory, policy.predict(obs["image"][None], ONE_TASK)[0],
+        return lambda obs, feats: executed_action(memory, policy.predict(obs["image"][None], z)[0],
                                                   binary_gripper=True)
     return make
 
 
-def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, progress: bool = True,
+def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence[str] = TASK, progress: bool = True,
             save: str | None = None) -> dict:
     """One arm of ``bcz bench learn`` (see the module docstring); a JSON-able result.
 
@@ -293,11 +321,19 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
     policy from scratch (a minute) and fine-tunes the pixel policy on the aggregate. Any arm with
     the suffix ``-all-robots`` takes its episodes' robots in turn from all 12 variants (:func:`episode_robot`).
     ``save``: a folder; a pixel arm's final policy is written there as ``<arm>.safetensors``.
+    ``task``: one sentence, or several (a pixel arm only): then one policy conditioned on a one-hot of
+    the task (:func:`task_embeddings`) learns them all, every count of the recipe (demos, DAgger
+    episodes, evaluation episodes) is per task, and the result adds each task's outcome under ``tasks``
+    (chapter 5's equal-data ablation on the 8-task subset).
     """
     from bcz_lib.sim.render import Camera
 
+    tasks = (task,) if isinstance(task, str) else tuple(task)
     base, every_robot = split_arm(arm)
     pixels, fixed = base != "state", base == "fixed"
+    if len(tasks) > 1 and not pixels:
+        raise ValueError(f"the state arm learns one task (its features do not say which); got {len(tasks)} tasks")
+    embed = task_embeddings(tasks)
     length = 10 if pixels else 1
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
@@ -312,36 +348,41 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
         def robot(i: int) -> int:
             return episode_robot(recipe, every_robot, i)
 
-        train_seeds = layout_seeds(seed, 1) * recipe.demos if fixed else layout_seeds(seed, recipe.demos)
-        demos = [r for r in (oracle_episode(task, s, robot=robot(i), noise=recipe.noise * float(rng.random()), **kw)
-                             for i, s in enumerate(tqdm(train_seeds, desc=f"{arm}: demonstrations",
-                                                        disable=not progress, leave=False))) if r.success]
-        if not demos:
-            raise RuntimeError(f"no demonstration of {task!r} succeeded; the oracle cannot solve these layouts")
+        seeds = [task_seed(seed, j) for j in range(len(tasks))]
+        demos = []
+        for t, ts in zip(tasks, seeds):
+            train_seeds = layout_seeds(ts, 1) * recipe.demos if fixed else layout_seeds(ts, recipe.demos)
+            demos += [r for r in (oracle_episode(t, s, robot=robot(i), noise=recipe.noise * float(rng.random()), **kw)
+                                  for i, s in enumerate(tqdm(train_seeds, desc=f"{arm}: demonstrations",
+                                                             disable=not progress, leave=False))) if r.success]
+            if not any(r.task == t for r in demos):
+                raise RuntimeError(f"no demonstration of {t!r} succeeded; the oracle cannot solve these layouts")
         demo_states = sum(len(r.trajectories) for r in demos)
-        fit = _fit(arm, _inputs(demos, pixels), recipe, seed)
+        fit = _fit(arm, _inputs(demos, pixels, embed), recipe, seed)
         history = []
         n = recipe.iterations * recipe.dagger_episodes
-        dagger_seeds = layout_seeds(seed, 1) * n if fixed else layout_seeds(seed + 1, n)
+        dagger_seeds = {t: layout_seeds(ts, 1) * n if fixed else layout_seeds(ts + 1, n) for t, ts in zip(tasks, seeds)}
         aggregated: list[Recording] = list(demos)
         for it in range(recipe.iterations):
-            actor = actor_for(arm, fit.policy, recipe.ensemble)
             first = it * recipe.dagger_episodes
-            batch = dagger_seeds[first:first + recipe.dagger_episodes]
             beta = recipe.beta * recipe.beta_decay ** it if recipe.supervision == "dagger" else 0.0
-            recs = [oracle_episode(task, s, robot=robot(first + i), driver=actor(), beta=beta,
-                                   supervisor=_hg_supervisor(task, s) if recipe.supervision == "hg" else None, **kw)
-                    for i, s in enumerate(tqdm(batch, desc=f"{arm}: {recipe.supervision} {it + 1}/{recipe.iterations}",
-                                               disable=not progress, leave=False))]
+            recs = []
+            for t in tasks:
+                actor = actor_for(arm, fit.policy, recipe.ensemble, embed[t])
+                batch = dagger_seeds[t][first:first + recipe.dagger_episodes]
+                recs += [oracle_episode(t, s, robot=robot(first + i), driver=actor(), beta=beta,
+                                        supervisor=_hg_supervisor(t, s) if recipe.supervision == "hg" else None, **kw)
+                         for i, s in enumerate(tqdm(batch, desc=f"{arm}: {recipe.supervision} {it + 1}/"
+                                                                f"{recipe.iterations}", disable=not progress, leave=False))]
             if recipe.dagger_labels:
-                recs = keep_labels(recs, recipe.dagger_labels, rng)
+                recs = keep_labels(recs, recipe.dagger_labels[it], rng)
             aggregated += recs
             history.append({"iteration": it + 1, "beta": beta, "states": sum(len(r.trajectories) for r in recs),
                             "rollout_success": sum(r.success for r in recs), "rollouts": len(recs),
                             "takeovers": sum(r.takeovers for r in recs),
                             "autonomous_success": sum(r.success and not r.oracle_steps for r in recs),
                             "train_loss_before": fit.final_loss})
-            fit = _fit(arm, _inputs(aggregated, pixels), recipe, seed + it + 1,
+            fit = _fit(arm, _inputs(aggregated, pixels, embed), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
         train_s = time.perf_counter() - t0
         if save and pixels:
@@ -349,37 +390,56 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK, pr
 
             save_policy(Path(save) / f"{arm}.safetensors", fit.policy,
                         extra={"arm": arm, "seed": seed, "task": task, "recipe": asdict(recipe)})
-        heldout_seeds = (layout_seeds(seed, 1) * recipe.heldout if fixed
-                         else layout_seeds(HELDOUT_STREAM + seed, recipe.heldout))
-        heldout = [r for r in (oracle_episode(task, s, robot=robot(i), **kw) for i, s in enumerate(heldout_seeds))
-                   if r.success]
-        offline = {"train": step0_error(arm, fit.policy, aggregated), "heldout": step0_error(arm, fit.policy, heldout)}
+        heldout = []
+        for t, ts in zip(tasks, seeds):
+            heldout_seeds = (layout_seeds(ts, 1) * recipe.heldout if fixed
+                             else layout_seeds(HELDOUT_STREAM + ts, recipe.heldout))
+            heldout += [r for r in (oracle_episode(t, s, robot=robot(i), **kw) for i, s in enumerate(heldout_seeds))
+                        if r.success]
+        offline = {"train": step0_error(arm, fit.policy, aggregated, embed),
+                   "heldout": step0_error(arm, fit.policy, heldout, embed)}
         t1 = time.perf_counter()
-        outcome = evaluate_trained(arm, fit.policy, seed, recipe, task, camera=camera, progress=progress)
+        per_task = {t: evaluate_trained(arm, fit.policy, ts, recipe, t, camera=camera, progress=progress,
+                                        embedding=embed[t]) for t, ts in zip(tasks, seeds)}
     finally:
         if camera is not None:
             camera.close()
+    outcome = per_task[tasks[0]] if len(tasks) == 1 else pooled_outcome(per_task)
     states = sum(len(r.trajectories) for r in aggregated)
-    return {**outcome, "demos": len(demos), "demos_attempted": recipe.demos, "demo_states": demo_states,
+    return {**outcome, "demos": len(demos), "demos_attempted": recipe.demos * len(tasks), "demo_states": demo_states,
             "corrective_states": states - demo_states, "final_loss": fit.final_loss,
             "loss_shares": fit.loss_shares if pixels else None, "dagger": history,
             "step0_error": offline, "train_s": round(train_s, 1), "eval_s": round(time.perf_counter() - t1, 1),
-            "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task}
+            "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task if isinstance(task, str) else list(tasks)}
+
+
+def pooled_outcome(per_task: dict[str, dict]) -> dict:
+    """A multi-task arm's outcome: the episodes of every task pooled (success, Wilson interval, failure
+    kinds), each task's own outcome under ``tasks`` (without its per-episode records, kept pooled)."""
+    episodes = [dict(e, task=t) for t, o in per_task.items() for e in o["per_episode"]]
+    k = sum(e["success"] for e in episodes)
+    lo, hi = wilson_interval(k, len(episodes))
+    return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
+            "wilson_high": hi, "failures": {kind: sum(o["failures"][kind] for o in per_task.values())
+                                             for kind in ("tipped", "dropped", "missed")},
+            "per_episode": episodes, "tasks": {t: {k2: v for k2, v in o.items() if k2 != "per_episode"}
+                                               for t, o in per_task.items()}}
 
 
 def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), task: str = TASK, *,  # noqa: ANN001
-                    camera=None, progress: bool = True) -> dict:  # noqa: ANN001
+                    camera=None, progress: bool = True, embedding: np.ndarray | None = None) -> dict:  # noqa: ANN001
     """``recipe.episodes`` closed-loop episodes of ``arm``'s trained ``policy`` on the arm's evaluation layouts.
 
     ``success``, ``successes``, ``episodes``, the Wilson interval, the failure kinds and each
     episode's record (``per_episode``, :func:`evaluate_arm`). The fixed
     arm's layout is the one ``seed`` trained on; the other arms' layouts come from a stream no
-    training seed is drawn from, so every checkpoint meets the same 50 layouts.
+    training seed is drawn from, so every checkpoint meets the same 50 layouts. ``embedding``: the
+    task's, for a multi-task policy (:func:`task_embeddings`).
     """
     base, every_robot = split_arm(arm)
     fixed = base == "fixed"
     seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
-    episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble), seeds, recipe, task, images=base != "state",
+    episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble, embedding), seeds, recipe, task, images=base != "state",
                             jitter=fixed, every_robot=every_robot, camera=camera, progress=progress)
     k = sum(e["success"] for e in episodes)
     lo, hi = wilson_interval(k, len(episodes))
@@ -435,12 +495,14 @@ class PixelFit:
 
 
 def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.ndarray, *, steps: int,
+                       embeddings: np.ndarray | None = None,
                        width: int = 16, image_size: int = IMAGE_SIZE, batch: int = 32, lr: float = 1e-3, seed: int = 0,
                        init: object | None = None, loss_weights: dict[str, float] | None = None) -> PixelFit:
     """Fit the book's FiLM ResNet-18 (chapter 4) to one task's images and 10-step oracle labels.
 
     The recipe of chapter 4 (App. D's loss :func:`bcz_lib.policy.bc_loss`, crop and photometric
-    augmentation, Adam with a cosine schedule) with a constant task embedding (one task).
+    augmentation, Adam with a cosine schedule) with a constant task embedding (one task), or
+    ``embeddings``, one row per state (a multi-task arm's one-hot, :func:`task_embeddings`).
     ``init``: a policy to continue from (DAgger fine-tunes rather than retraining). The fit's
     ``loss_shares`` say how much of the weighted loss xyz, rotation and gripper each carried
     over the last tenth of the steps (App. D meant its weights to keep the parts comparable);
@@ -455,7 +517,8 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
 
     torch.manual_seed(seed)
     model = copy.deepcopy(init) if init is not None else Policy(PolicyConfig(
-        width=width, image_size=image_size, embedding_dim=1, render_size=int(images.shape[1])))
+        width=width, image_size=image_size, embedding_dim=1 if embeddings is None else int(embeddings.shape[1]),
+        render_size=int(images.shape[1])))
     model.train()
     aug = model.config.augment_config()
     imgs = torch.from_numpy(np.ascontiguousarray(images))
@@ -464,6 +527,7 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     opt = torch.optim.Adam(model.parameters(), lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, steps)
     gen = torch.Generator().manual_seed(seed)
+    z_all = None if embeddings is None else torch.from_numpy(np.ascontiguousarray(embeddings, np.float32))
     z = torch.ones(batch, 1)
     loss = torch.zeros(())
     weights = LOSS_WEIGHTS if loss_weights is None else loss_weights
@@ -471,7 +535,7 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
     for step in tqdm(range(steps), desc="train", leave=False, mininterval=5):
         idx = torch.randint(0, len(imgs), (batch,), generator=gen)
         x = augment_batch(imgs[idx], aug, train=True, generator=gen)
-        parts = bc_loss(model(x, z), targets[idx], valid[idx], weights)
+        parts = bc_loss(model(x, z if z_all is None else z_all[idx]), targets[idx], valid[idx], weights)
         loss = parts["loss"]
         if step >= steps - max(1, steps // 10):
             for k, w in weights.items():
@@ -491,4 +555,5 @@ ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task
 
 __all__ = ["ALL_ROBOTS", "ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
            "episode_robot", "evaluate_saved", "evaluate_trained", "evaluation_seeds", "failure_kind",
-           "jitter_start", "layout_seeds", "run_arm", "split_arm", "step0_error", "train_pixel_policy"]
+           "jitter_start", "keep_labels", "labels_per_round", "layout_seeds", "pooled_outcome", "run_arm", "split_arm", "step0_error",
+           "task_embeddings", "task_seed", "train_pixel_policy"]

@@ -505,7 +505,7 @@ def test_keep_labels_draws_a_round_budget_without_replacement_and_keeps_rows_ali
         assert len(set(f[0] for f in r.features)) == len(r.features)
 
 
-def test_bench_learn_hg_supervision_counts_take_overs_and_rejects_a_label_cap(capsys) -> None:
+def test_bench_learn_hg_supervision_counts_take_overs_and_dagger_can_be_held_to_its_labels(capsys, tmp_path) -> None:
     import json
 
     from bcz_lib.commands import main
@@ -518,7 +518,39 @@ def test_bench_learn_hg_supervision_counts_take_overs_and_rejects_a_label_cap(ca
     (round1,) = r["dagger"]
     assert r["recipe"]["supervision"] == "hg" and round1["beta"] == 0.0
     assert round1["takeovers"] >= 1 and round1["states"] == r["corrective_states"] > 0  # a 30-step policy fails
-    with pytest.raises(SystemExit, match="dagger_labels caps a DAgger round's labels"):
-        main(tiny + ["--supervision", "hg", "--dagger-labels", "10"])
+    hg = tmp_path / "hg.json"
+    hg.write_text(json.dumps({"state": r, "command": "bcz bench learn ..."}))
+    with pytest.raises(SystemExit, match="dagger_labels caps each DAgger round's labels"):
+        main(tiny + ["--supervision", "hg", "--dagger-labels-like", str(hg)])
+    assert main(tiny + ["--dagger-labels-like", str(hg)]) == 0  # DAgger held to the HG arm's labels
+    d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["state"]
+    assert d["recipe"]["dagger_labels"] == [round1["states"]] and d["corrective_states"] <= round1["states"]
+    with pytest.raises(SystemExit, match="no result .*missing.json"):
+        main(tiny + ["--dagger-labels-like", str(tmp_path / "missing.json")])
     with pytest.raises(ValueError, match="unknown supervision 'human'"):
         Recipe(supervision="human")
+
+
+def test_a_multi_task_pixel_arm_conditions_one_policy_on_a_one_hot_and_reports_each_task(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+    from bcz_lib.single_task import task_embeddings, task_seed
+
+    tasks = ["knock the bottle over", "push the eraser across the table"]
+    emb = task_embeddings(tasks)
+    assert emb[tasks[1]].tolist() == [0.0, 1.0] and task_embeddings(tasks[:1])[tasks[0]].tolist() == [1.0]
+    assert task_seed(7, 0) == 7 and task_seed(7, 1) != task_seed(7, 2)  # the first task keeps the arm's seed
+    tiny = ["bench", "learn", "--json", "--arms", "random", "--seed", "3", "--demos", "1", "--iterations", "1",
+            "--dagger-episodes", "1", "--pixel-steps", "2", "--pixel-finetune-steps", "2", "--episodes", "1",
+            "--heldout", "0", "--threads", "1", "--supervision", "hg", "--tasks", *tasks]
+    assert main(tiny) == 0
+    r = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["random"]
+    assert r["task"] == tasks and list(r["tasks"]) == tasks and r["episodes"] == 2
+    assert r["demos_attempted"] == 2 and r["dagger"][0]["rollouts"] == 2
+    assert sorted(e["task"] for e in r["per_episode"]) == sorted(tasks)
+    assert r["successes"] == sum(o["successes"] for o in r["tasks"].values())
+    with pytest.raises(SystemExit, match="the state arm learns one task"):
+        main([*tiny[:4], "state", *tiny[5:]])
+    with pytest.raises(SystemExit, match="bcz bench learn: .*pick up the ceramic kettle"):
+        main([*tiny[:-2], "pick up the ceramic kettle"])

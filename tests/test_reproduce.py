@@ -109,7 +109,7 @@ def test_attempt_8_continues_attempt_7_on_twice_its_demos():
 
 # --------------------------------------------------------------------------- the pipeline as data (issue 22, item 6)
 READS = ("--catalog", "--checkpoint", "--policy", "--init-from", "--task-vectors", "--encoder", "--robot-catalog",
-         "--robot-val-catalog", "--human-catalog")  # the flags of `bcz` commands that name a file another stage makes
+         "--robot-val-catalog", "--human-catalog", "--dagger-labels-like")  # the flags of `bcz` commands that name a file another stage makes
 
 
 def _stage(name, inputs=(), outputs=(), leaves=()):
@@ -146,7 +146,7 @@ def test_every_file_a_command_reads_is_a_declared_input():
         for argv in stage.commands():
             for flag, value in zip(argv, argv[1:]):
                 if flag in READS:
-                    read.add(value if value.endswith((".sqlite", ".safetensors", ".npz")) else f"{value}/catalog.sqlite")
+                    read.add(value if value.endswith((".sqlite", ".safetensors", ".npz", ".json")) else f"{value}/catalog.sqlite")
                 if flag == "--out":
                     outs.add(value.rstrip("/") + "/")
         assert read <= set(stage.inputs), stage.name
@@ -273,17 +273,25 @@ def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_de
 
     assert rd.EQUAL_SEED == reproduce.CHECK_SEED
     r = Recipe()
-    assert (rd._ROUND_STEPS, rd._DEMO_STEPS) == (r.pixel_finetune_steps, r.pixel_steps)
+    assert rd.EQUAL_SCOPES["1task"][2:] == (r.pixel_steps, r.pixel_finetune_steps)  # bench learn's recipe
     stages = {s.name: s for s in reproduce.STAGES}
-    for arm in rd.EQUAL_ARMS:
-        (argv,) = stages[f"equal-data-1-{arm}"].commands()
+    for scope, arm in rd.EQUAL_RUNS:
+        (argv,) = stages[f"equal-data-{scope}-{arm}"].commands()
 
         def flag(name: str, default: int, argv=argv) -> int:
             return int(argv[argv.index(name) + 1]) if name in argv else default
 
         demos, rounds = flag("--demos", r.demos), flag("--iterations", r.iterations)
         assert demos + rounds * flag("--dagger-episodes", r.dagger_episodes) == rd.EQUAL_EPISODES
-        assert flag("--pixel-steps", r.pixel_steps) + rounds * r.pixel_finetune_steps == r.pixel_steps + 2 * 1500
-        assert argv[argv.index("--noise") + 1] == "0" and argv[argv.index("--out") + 1] == rd.equal_data_result(arm)
-    (hg,) = stages["equal-data-1-hgdagger"].commands()
-    assert hg[hg.index("--supervision") + 1] == "hg"
+        steps = flag("--pixel-steps", r.pixel_steps) + rounds * flag("--pixel-finetune-steps", r.pixel_finetune_steps)
+        sc = rd.EQUAL_SCOPES[scope]
+        assert steps == sc.demo_steps + rd.EQUAL_ROUNDS * sc.round_steps  # equal compute within a scope
+        assert argv[argv.index("--noise") + 1] == "0" and argv[argv.index("--out") + 1] == rd.equal_data_result(scope, arm)
+        assert ("--family" in argv) == (scope == "8task") and flag("--episodes", 0) == sc.episodes
+    for scope in rd.EQUAL_SCOPES:
+        (hg,) = stages[f"equal-data-{scope}-hgdagger"].commands()
+        assert hg[hg.index("--supervision") + 1] == "hg"
+        dagger = stages[f"equal-data-{scope}-dagger"]
+        (argv,) = dagger.commands()
+        assert argv[argv.index("--dagger-labels-like") + 1] == rd.equal_data_result(scope, "hgdagger")
+        assert dagger.inputs == (rd.equal_data_result(scope, "hgdagger"),)

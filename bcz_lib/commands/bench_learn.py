@@ -17,7 +17,7 @@ from bcz_lib.info import ensure_headless_gl
 
 def learn_arguments(p: argparse.ArgumentParser) -> None:
     """Flags of ``bcz bench learn``."""
-    from bcz_lib.single_task import ALL_ROBOTS, ARMS, SUPERVISION, Recipe
+    from bcz_lib.single_task import ALL_ROBOTS, ARMS, SUPERVISION, TASK, Recipe
 
     r = Recipe()
     p.add_argument("--seed", type=int, default=0, help="seeds the training layouts, noise and networks")
@@ -27,7 +27,13 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--robots", choices=("0", "all"), default="0",
                    help="0: every episode on robot variant 0, as App. B's one simulated robot (default); all: also "
                         f"run each arm's 12-variant version beside it (<arm>{ALL_ROBOTS})")
-    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None,
+                       help=f"the task(s) (default App. B's {TASK!r}); several train one pixel policy conditioned on "
+                            "a one-hot of the task, every count below per task")
+    which.add_argument("--family", choices=("8-task",), default=None,
+                       help="8-task: the starred subset of App. K (chapter 5's equal-data ablation)")
+    p.add_argument("--demos", type=int, default=r.demos, help="demonstrations to collect (per task)")
     p.add_argument("--noise", type=float, default=r.noise,
                    help="DART: the largest per-episode std of the demonstrations' executed translation noise, metres "
                         "(0: plain demonstrations, behaviour cloning)")
@@ -47,9 +53,9 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
                    help="the rounds after the demonstrations: dagger (the policy drives, the oracle takes a beta share "
                         "of the steps and labels every state) or hg (HG-DAgger: the oracle's gate takes over when the "
                         "policy is about to fail, and only its take-overs are labelled; chapter 5)")
-    p.add_argument("--dagger-labels", type=int, default=r.dagger_labels, metavar="N",
-                   help="dagger: keep at most N labelled states per round, drawn uniformly (0: all); holds DAgger "
-                        "to another arm's label budget")
+    p.add_argument("--dagger-labels-like", default=None, metavar="RESULT",
+                   help="dagger: hold each round to the labels another bench learn result's arm got in that round "
+                        "(an HG-DAgger arm's take-over states), drawn uniformly from the states DAgger labels")
     p.add_argument("--beta", type=float, default=r.beta, help="share of the first DAgger round's steps the oracle drives")
     p.add_argument("--beta-decay", type=float, default=r.beta_decay, help="beta's factor per DAgger round")
     p.add_argument("--camera-fovy", type=float, default=r.camera_fovy,
@@ -78,17 +84,59 @@ def _set_up_process(threads: int | None) -> None:
 
 
 def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,  # noqa: ANN001
-               save: str | None) -> dict:
+               save: str | None, tasks: list[str]) -> dict:
     """One arm of ``bench learn`` in this process (a worker of ``--workers``, or the caller itself)."""
     from bcz_lib.single_task import run_arm
 
     _set_up_process(threads)
-    return run_arm(arm, seed, recipe, progress=progress, save=save)
+    return run_arm(arm, seed, recipe, tasks[0] if len(tasks) == 1 else tasks, progress=progress, save=save)
+
+
+def _label_budget(path: str | None) -> tuple[int, ...]:
+    """``--dagger-labels-like RESULT``: the labels per round of the one arm in that result file."""
+    import json
+
+    from bcz_lib.single_task import labels_per_round
+
+    if path is None:
+        return ()
+    try:
+        doc = json.loads(open(path).read())
+        (arm,) = [v for v in doc.values() if isinstance(v, dict) and "dagger" in v]
+        return labels_per_round(arm)
+    except FileNotFoundError:
+        raise SystemExit(f"bcz bench learn: no result {path}; run the arm it names first (--out {path})") from None
+    except (ValueError, KeyError, TypeError) as err:
+        raise SystemExit(f"bcz bench learn: {path} is not a one-arm bench learn result with DAgger rounds "
+                         f"({err!r}); --dagger-labels-like reads the rounds' labelled states") from None
+
+
+def _bench_tasks(args: argparse.Namespace) -> list[str]:
+    """``--tasks`` / ``--family`` as sentences the oracle can demonstrate (default App. B's one task)."""
+    from bcz_lib.aggregate import DaggerError, resolve_tasks
+    from bcz_lib.oracle import RESUMABLE_SKILLS, resumable
+    from bcz_lib.single_task import TASK
+    from bcz_lib.tasks import UnknownTaskError, get_task
+
+    if not (args.tasks or args.family):
+        return [TASK]
+    try:
+        tasks = resolve_tasks(args.tasks, args.family)
+    except (DaggerError, UnknownTaskError, ValueError) as err:
+        raise SystemExit(f"bcz bench learn: {err}") from None
+    for t in tasks:
+        if not resumable(get_task(t)):
+            raise SystemExit(f"bcz bench learn: the oracle cannot demonstrate {t!r} (it plans "
+                             f"{', '.join(RESUMABLE_SKILLS)})")
+    if len(tasks) > 1 and any(a.startswith("state") for a in args.arms.split(",")):
+        raise SystemExit("bcz bench learn: the state arm learns one task; use the pixel arms (random, fixed) "
+                         "for several")
+    return tasks
 
 
 def learn_main(args: argparse.Namespace) -> dict:
     """Run the chosen arms (in turn, or side by side with ``--workers``); print each; return ``{arm: result}``."""
-    from bcz_lib.single_task import ALL_ROBOTS, Recipe, split_arm
+    from bcz_lib.single_task import ALL_ROBOTS, TASK, Recipe, split_arm
 
     arms = [a.strip() for a in args.arms.split(",") if a.strip()]
     if args.robots == "all":
@@ -116,10 +164,13 @@ def learn_main(args: argparse.Namespace) -> dict:
                         steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                         episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
                         heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights,
-                        supervision=args.supervision, dagger_labels=args.dagger_labels)
+                        supervision=args.supervision, dagger_labels=_label_budget(args.dagger_labels_like))
     except ValueError as err:
         raise SystemExit(f"bcz bench learn: {err}") from None
+    tasks = _bench_tasks(args)
     if args.evaluate:
+        if tasks != [TASK]:
+            raise SystemExit("bcz bench learn: --evaluate re-evaluates one-task policies only")
         return _evaluate_main(args, arms, recipe)
     result = {}
 
@@ -131,10 +182,12 @@ def learn_main(args: argparse.Namespace) -> dict:
               f"step-0 error {r['step0_error']['train']['xyz_cm']:.2f} cm on its training states, "
               f"{r['step0_error']['heldout']['xyz_cm']:.2f} cm held out, "
               f"train {r['train_s']:.0f} s, eval {r['eval_s']:.0f} s", flush=True)
+        for sentence, o in r.get("tasks", {}).items():
+            print(f"    {sentence}: {o['successes']}/{o['episodes']}", flush=True)
 
     if args.workers == 1:
         for arm in arms:
-            report(arm, _learn_arm(arm, args.seed, recipe, args.threads, True, args.save))
+            report(arm, _learn_arm(arm, args.seed, recipe, args.threads, True, args.save, tasks))
     else:  # one process per arm, one thread each (two threads per process would oversubscribe the cores)
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -142,7 +195,7 @@ def learn_main(args: argparse.Namespace) -> dict:
         from tqdm.auto import tqdm
 
         with ProcessPoolExecutor(min(args.workers, len(arms)), mp_context=mp.get_context("spawn")) as pool:
-            jobs = {pool.submit(_learn_arm, arm, args.seed, recipe, 1, False, args.save): arm for arm in arms}
+            jobs = {pool.submit(_learn_arm, arm, args.seed, recipe, 1, False, args.save, tasks): arm for arm in arms}
             for job in tqdm(as_completed(jobs), total=len(jobs), desc="arms"):
                 report(jobs[job], job.result())
         result = {arm: result[arm] for arm in arms}
