@@ -58,8 +58,9 @@ HEADLINES: tuple[Headline, ...] = (
     Headline("21-task family, one-hot", paper.TRAIN_21_OVERALL["onehot"], "ch4_21task_record_onehot_check",
              _episodes, 5, "the policy of record (attempt 8 + 1 HG-DAgger iteration), temporal ensemble, a seed "
              "a helper chose; the paper's real robots"),
-    Headline("21-task family, language", paper.TRAIN_21_OVERALL["language"], "ch4_21task_400demos_language_ensemble",
-             _episodes, 4, "scripted demos alone (attempt 8), temporal ensemble, seed 0"),
+    Headline("21-task family, language", paper.TRAIN_21_OVERALL["language"], "ch4_21task_record_language_check",
+             _episodes, 5, "the policy of record (attempt 8: scripted demos alone; its HG-DAgger iteration did no "
+             "better), temporal ensemble, a seed a helper chose; the paper's real robots"),
     Headline("21-task family, video-conditioned", paper.TRAIN_21_OVERALL["video"], "ch6_21task_video", _episodes, 6),
     Headline("HG-DAgger, equal data, bottle task", paper.ABLATION_HGDAGGER["1task", "hgdagger"][0],
              "ch5_ablation_hgdagger_1task", _episodes, 5, "the paper's expert-only arm: 27 %"),

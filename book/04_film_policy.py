@@ -16,6 +16,15 @@
 # *Paper: §5.2 (policy), §5.3 (network architecture), Appendix D (training details),
 # Table `traintasks` (one-hot vs language on the 21-task family).*
 #
+# **The policies of record.** The 21-task results this chapter stands on are those of the
+# book's policies of record, `data/checkpoints/policy21_onehot.safetensors` and
+# `policy21_language.safetensors`, measured as a reader would measure them (`bcz eval
+# --checkpoint ... --family 21-task --seed S`) on a seed someone else chose: 37% one-hot
+# and 37% language, against the paper's 42% and 40% (the table "One-hot vs language"
+# below). The language record is this chapter's attempt 8; the one-hot record is attempt 8
+# after one HG-DAgger iteration (chapter 5). The attempts before them, and why each fell
+# short, are in "What we tried".
+#
 # **After this chapter you can**
 #
 # 1. explain how BC-Z tells one network *which* task to do: FiLM in every residual block;
@@ -233,14 +242,17 @@ recording.meshcat_iframe()
 #
 # The shipped result table: each training task evaluated in closed loop with the shipped
 # checkpoints (`bcz eval --family 21-task`), next to the paper's Table `traintasks`. Every
-# cell is a success rate with one standard deviation of the mean in parentheses. Each
-# policy is executed two ways on the same episodes: step 0 of each predicted trajectory, the
-# paper's rule, and the mean of what the last ten predicted trajectories say about the
-# current step (`bcz eval --ensemble 10`, temporal ensembling; the section "Ten opinions
-# about one step" below tells why it helps).
+# cell is a success rate with one standard deviation of the mean in parentheses. Attempt
+# 8's policies are executed two ways on the same episodes (seed 0): step 0 of each
+# predicted trajectory, the paper's rule, and the mean of what the last ten predicted
+# trajectories say about the current step (`bcz eval --ensemble 10`, temporal ensembling;
+# the section "Ten opinions about one step" below tells why it helps). The column
+# "record" is the policies of record, through their temporal ensemble, on the seed a
+# helper chose (stages `check-21-onehot`, `check-21-language`): the figures to quote.
 
 # %%
-RULES = {"step 0": "ch4_21task_400demos_{}", "ensemble": "ch4_21task_400demos_{}_ensemble"}
+RULES = {"step 0": "ch4_21task_400demos_{}", "ensemble": "ch4_21task_400demos_{}_ensemble",
+         "record": "ch4_21task_record_{}_check"}  # the policies of record, on the helper's seed
 results = {(rule, c): artifacts.load_result(stem.format(c)) for rule, stem in RULES.items()
            for c in ("language", "onehot")}
 n_episodes = results["step 0", "language"]["tasks"][live_tasks[0]]["episodes"]
@@ -255,14 +267,19 @@ means = {key: np.mean([r["success"] for r in results[key]["tasks"].values()]) fo
 print(f"{'overall':<44}" + "".join(f"{100 * means[key]:>18.0f}%" for key in columns)
       + f"{100 * paper.TRAIN_21_OVERALL['onehot']:>13.0f}% {100 * paper.TRAIN_21_OVERALL['language']:>14.0f}%")
 print(f"\n{n_episodes} episodes per task, conditioning and rule; config, seed and commit in "
-      "data/results/ch4_21task_400demos_*.json")
+      "data/results/ch4_21task_400demos_*.json and ch4_21task_record_*_check.json")
+record_right = {c: sum(t["successes"] for t in results["record", c]["tasks"].values()) for c in ("onehot", "language")}
+assert record_right == {"onehot": 77, "language": 78} and results["record", "onehot"]["seed"] != 0
+assert [round(100 * means["record", c]) for c in ("onehot", "language")] == [37, 37]  # the first paragraph's figures
 
 # %% [markdown]
 # ## What we tried
 #
 # The paper reports one recipe; on two CPU cores the book had to find its own, and the
 # first ones fell short. Like the paper's negative-results appendix, here is every attempt,
-# each evaluated with the same protocol (10 episodes per task, 1–5 distractors, seed 0):
+# each evaluated with the same protocol (10 episodes per task, 1–5 distractors, seed 0;
+# the last row, the policies of record, on the helper's seed; the validation loss is the
+# language policy's):
 # every file unchanged since its attempt was measured, in `data/results/ch4_attempts/`
 # except the chapter's first shipped policy (attempt 3, `ch4_21task_*`) and its best, which
 # is shipped now (attempt 8, `ch4_21task_400demos_*`). Each file names the training command
@@ -281,6 +298,7 @@ attempts = {
     "7: as 5, 200 demos/task, 32k steps": "ch4_attempts/7_200demos_32k",
     "8: 7 trained on, 400 demos/task, 24k steps (shipped)": "ch4_21task_400demos",
     "9: policies of 8, temporal ensemble of 10 (--ensemble 10)": "ch4_21task_400demos_{}_ensemble",
+    "record: 9 (one-hot: + 1 HG-DAgger iteration), helper's seed": "ch4_21task_record_{}_check",
 }
 
 

@@ -404,32 +404,42 @@ assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["success
 # below on a seed it was not chosen on.
 
 # %% [markdown]
-# **The policy of record, checked.** The issue's check runs the exported checkpoint exactly
+# **The policies of record, checked.** The issue's check runs the exported checkpoint exactly
 # as a reader would, `bcz eval --checkpoint data/checkpoints/policy21_onehot.safetensors
 # --family 21-task --distractors 1-5 --seed S --json`, on a seed a helper chose after the
-# policy was (stage `check-21-onehot`); the checkpoint carries its temporal ensemble of 10,
-# so `bcz eval` runs it that way unless told `--ensemble 1`.
+# policy was (stages `check-21-onehot`, `check-21-language`); the checkpoint carries its
+# temporal ensemble of 10, so `bcz eval` runs it that way unless told `--ensemble 1`. The
+# language record is attempt 8 itself (`record-21-language` re-exports it with that
+# setting): its own400 iteration did 79 of 210 on seed 0 against attempt 8's 88, so no
+# HG-DAgger iteration has yet earned the place.
 
 # %%
-check = artifacts.load_result("ch4_21task_record_onehot_check")
-record = policy.load_policy(artifacts.data_path("checkpoints/policy21_onehot.safetensors"))
-right = sum(t["successes"] for t in check["tasks"].values())
-low, high = wilson_interval(right, 210)
-print("made by:", check["command"])
-print(f"seed {check['seed']}: {right}/210 = {right / 2.1:.1f}% [{100 * low:.0f}, {100 * high:.0f}] "
-      f"(seed 0, where it was chosen: 91/210); the paper's one-hot policy: 42%")
-assert policy.deployed_ensemble(record.extra) == 10 and check["config"]["ensemble"] == 10
-assert check["seed"] != 0 and "--ensemble" not in check["command"] and right == 77
-assert round(two_proportion_p_value(91, 210, right, 210), 2) == 0.16 and low < 0.42 < high
+RECORDS = {"onehot": (91, 0.42), "language": (88, 0.40)}  # seed-0 successes where each was chosen; the paper's rate
+checked = {}
+for c, (seed0, paper_rate) in RECORDS.items():
+    check = artifacts.load_result(f"ch4_21task_record_{c}_check")
+    record = policy.load_policy(artifacts.data_path(f"checkpoints/policy21_{c}.safetensors"))
+    right = sum(t["successes"] for t in check["tasks"].values())
+    low, high = wilson_interval(right, 210)
+    checked[c] = right, low, high, two_proportion_p_value(seed0, 210, right, 210)
+    print(f"{c}: made by {record.extra['command'][:60]}...")
+    print(f"    seed {check['seed']}: {right}/210 = {right / 2.1:.1f}% [{100 * low:.0f}, {100 * high:.0f}] "
+          f"(seed 0, where it was chosen: {seed0}/210, p = {checked[c][3]:.2f}); the paper: {paper_rate:.0%}")
+    assert policy.deployed_ensemble(record.extra) == 10 and check["config"]["ensemble"] == 10
+    assert check["seed"] != 0 and "--ensemble" not in check["command"]
+assert [checked[c][0] for c in RECORDS] == [77, 78]
+assert all(checked[c][1] < RECORDS[c][1] < checked[c][2] for c in RECORDS)  # inside each interval, below each rate
+assert [round(checked[c][3], 2) for c in RECORDS] == [0.16, 0.32]
 
 # %% [markdown]
-# On the fresh seed the policy of record does 77 of 210 episodes, 37% [30, 43]: the
-# paper's 42% lies inside the interval, but the measured rate is below it, and below the 91
-# the policy did on seed 0 (p = 0.16). Chosen as the best of four runs on seed 0, its seed-0
-# figure may be flattered by that choice and by seed noise; the check is the one to
-# believe. (The check also runs the fp16 export where seed 0 ran the run's fp32 weights;
-# that difference is not measured apart.) The issue's bar, 42% measured on someone else's
-# seed, is not met.
+# On the fresh seed the one-hot record does 77 of 210 episodes, 37% [30, 43], and the
+# language record 78, 37% [31, 44]: each interval holds the paper's 42% and 40%, but each
+# measured rate is below it, and below what the same policy did on seed 0 (91 and 88; p =
+# 0.16 and 0.32). Both were picked as the best of several runs on seed 0, so their seed-0
+# figures are flattered by the choice as well as by seed noise; the checks are the ones to
+# believe. (The one-hot check also runs the fp16 export where seed 0 ran the run's fp32
+# weights; that difference is not measured apart.) The issue's bars, 42% and 40% measured
+# on someone else's seed, are not met.
 
 # %% [markdown]
 # ## The intervention rate as a live metric
@@ -587,7 +597,8 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 #   quality (r = −0.82).
 # * One oracle-supervised iteration over the 21 tasks, in four one-hot runs, moved success alone
 #   by little: the best, attempt 8 aggregated with its own demonstrations, did 43% on seed 0
-#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations).
+#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations). The
+#   language record, attempt 8 itself, did 37% there too (the paper: 40%).
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.
@@ -599,8 +610,10 @@ box = [
     ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
     ("HG-DAgger iterations over the family", "16", "1 per run, 4 runs (21 tasks); 4 on the 8-task subset"),
     ("intervention rate vs autonomous success", "negative (figure)", f"r = {r_oracle:.2f}, {len(xs)} cells"),
-    ("21-task one-hot after HG-DAgger", "42%", f"{right / 210:.0%} on a helper's seed (policy of record: "
-                                                f"attempt 8 + 1 iteration, own400)"),
+    ("21-task one-hot after HG-DAgger", "42%", f"{checked['onehot'][0] / 210:.0%} on a helper's seed (policy of "
+                                                f"record: attempt 8 + 1 iteration, own400)"),
+    ("21-task language after HG-DAgger", "40%", f"{checked['language'][0] / 210:.0%} on a helper's seed (policy of "
+                                                 f"record: attempt 8; its iteration did no better)"),
     ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{ablation['expert', '1task']:.0%} / "
                                                             f"{ablation['hgdagger', '1task']:.0%} (first gate)"),
     ("equal data, 8-task subset: expert / 50-50", "23% / 47%", f"{ablation['expert', '8task']:.0%} / "
