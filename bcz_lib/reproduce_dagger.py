@@ -249,17 +249,20 @@ EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes 
 
 class EqualScope(NamedTuple):
     """Where the ablation runs: bench learn's task flags, evaluation episodes per task, and the recipe's steps
-    (on the demonstrations, then per round; the expert arm takes them all on its demonstrations)."""
+    (on the demonstrations, then per round; the expert arm takes them all on its demonstrations); ``heldout``:
+    held-out demos per task for the offline step-0 error (a diagnostic)."""
 
     flags: tuple[str, ...]
     episodes: int
     demo_steps: int
     round_steps: int
+    heldout: int
 
 
 EQUAL_SCOPES: dict[str, EqualScope] = {
-    "1task": EqualScope((), 50, 4000, 1500),  # bench learn's recipe as it stands (bench-learn-check)
-    "8task": EqualScope(("--family", "8-task"), 20, 8000, 3000),  # 8x the data: twice the steps, 20 episodes a task
+    "1task": EqualScope((), 50, 4000, 1500, 20),  # bench learn's recipe as it stands (bench-learn-check)
+    # 8x the data: twice the steps; 20 evaluation episodes and 5 held-out demos a task (the session's budget)
+    "8task": EqualScope(("--family", "8-task"), 20, 8000, 3000, 5),
 }
 _HALF = EQUAL_EPISODES // 2
 EQUAL_ARMS: dict[str, str] = {  # arm: what it is
@@ -292,7 +295,8 @@ def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
                                         "dagger": ("--dagger-labels-like", equal_data_result(scope, "hgdagger")),
                                         "dagger-all": ()}[arm])
     return ("bench", "learn", "--seed", str(EQUAL_SEED), "--arms", "random", *sc.flags, "--noise", "0", *flags,
-            "--episodes", str(sc.episodes), "--threads", "1", "--out", equal_data_result(scope, arm))
+            "--episodes", str(sc.episodes), "--heldout", str(sc.heldout), "--threads", "1",
+            "--out", equal_data_result(scope, arm))
 
 
 def _expert_arm_argv() -> tuple[str, ...]:

@@ -273,7 +273,7 @@ def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_de
 
     assert rd.EQUAL_SEED == reproduce.CHECK_SEED
     r = Recipe()
-    assert rd.EQUAL_SCOPES["1task"][2:] == (r.pixel_steps, r.pixel_finetune_steps)  # bench learn's recipe
+    assert rd.EQUAL_SCOPES["1task"][2:] == (r.pixel_steps, r.pixel_finetune_steps, r.heldout)  # bench learn recipe
     stages = {s.name: s for s in reproduce.STAGES}
     for scope, arm in rd.EQUAL_RUNS:
         (argv,) = stages[f"equal-data-{scope}-{arm}"].commands()
