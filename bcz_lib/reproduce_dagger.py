@@ -241,7 +241,9 @@ def _record_check_argv(conditioning: str) -> tuple[str, ...]:
 #: single-task recipe; on several tasks one policy conditioned on a one-hot) on bench-learn-check's seed: the
 #: same number of episodes per task, 100 % expert vs 50 % expert + 50 % HG-DAgger, and full DAgger beside it at
 #: the labels HG-DAgger asked for. The expert demos are plain (no DART noise), as the paper's teleoperated ones
-#: are; within a scope every arm takes the same number of gradient steps.
+#: are. As in the paper, each arm's evaluated policy is trained from scratch on its final dataset with the same
+#: steps (the rounds' policies, which only collect, cost extra); "hgdagger-finetuned" evaluates HG-DAgger's last
+#: deployed policy (fine-tuned round by round, the same total steps as the expert's) instead.
 EQUAL_EPISODES = 40  # per arm and task: the paper's single-task check's 40 demos (App. B)
 EQUAL_SEED = 2094320647  # bench-learn-check's seed (bcz_lib.reproduce.CHECK_SEED): the first 20 demos are shared
 EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes per task, after EQUAL_EPISODES / 2 demos
@@ -273,9 +275,10 @@ EQUAL_ARMS: dict[str, str] = {  # arm: what it is
               "the labels HG-DAgger's got (drawn from the states DAgger labels)",
     "dagger-all": f"{_HALF} expert demos + {_HALF} DAgger episodes per task in {EQUAL_ROUNDS} rounds, every state "
                   "labelled (more labels than HG-DAgger's)",
+    "hgdagger-finetuned": "as hgdagger, the last round's fine-tuned policy evaluated (not retrained on the aggregate)",
 }
 EQUAL_RUNS = (*((scope, arm) for scope in EQUAL_SCOPES for arm in ("expert", "hgdagger", "dagger")),
-              ("1task", "dagger-all"))
+              ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"))
 
 
 def equal_data_result(scope: str, arm: str) -> str:
@@ -285,15 +288,17 @@ def equal_data_result(scope: str, arm: str) -> str:
 
 def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
     sc = EQUAL_SCOPES[scope]
+    steps = sc.demo_steps + EQUAL_ROUNDS * sc.round_steps  # what the evaluated policy of every arm trains
     if arm == "expert":
-        flags = ("--demos", str(EQUAL_EPISODES), "--iterations", "0",
-                 "--pixel-steps", str(sc.demo_steps + EQUAL_ROUNDS * sc.round_steps))
+        flags = ("--demos", str(EQUAL_EPISODES), "--iterations", "0", "--pixel-steps", str(steps))
     else:
         flags = ("--demos", str(_HALF), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
                  str(_HALF // EQUAL_ROUNDS), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
                  str(sc.round_steps), *{"hgdagger": ("--supervision", "hg"),
+                                        "hgdagger-finetuned": ("--supervision", "hg"),
                                         "dagger": ("--dagger-labels-like", equal_data_result(scope, "hgdagger")),
-                                        "dagger-all": ()}[arm])
+                                        "dagger-all": ()}[arm],
+                 *(("--final-steps", str(steps)) if arm != "hgdagger-finetuned" else ()))
     return ("bench", "learn", "--seed", str(EQUAL_SEED), "--arms", "random", *sc.flags, "--noise", "0", *flags,
             "--episodes", str(sc.episodes), "--heldout", str(sc.heldout), "--threads", "1",
             "--out", equal_data_result(scope, arm))
@@ -347,7 +352,7 @@ STAGES: tuple[Stage, ...] = (
                                           f"{EQUAL_ARMS[arm]}", (equal_data_result(scope, arm),),
             lambda scope=scope, arm=arm: [_equal_data_argv(scope, arm)],
             inputs=(equal_data_result(scope, "hgdagger"),) if arm == "dagger" else (),
-            minutes=15 if scope == "1task" else 40)
+            minutes=(15 if arm in ("expert", "hgdagger-finetuned") else 25) if scope == "1task" else 60)
       for scope, arm in EQUAL_RUNS),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",

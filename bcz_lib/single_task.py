@@ -30,6 +30,9 @@ Each arm:
    are HG-DAgger's instead (chapter 5): the policy drives, the oracle's gate
    (:func:`bcz_lib.shared_autonomy.make_supervisor`, ``"oracle"``) takes over when
    it is about to fail, and only the take-over states are labelled.
+   With ``final_steps`` the evaluated pixel policy is then trained from scratch on
+   the whole aggregate (the paper's ablation trains each dataset's model afresh, App. K)
+   rather than being the last round's fine-tune.
 3. **Evaluation**: ``episodes`` layouts the training never saw (random arms) or
    the fixed layout from a jittered arm start (fixed arm), the policy alone
    driving; success with its Wilson interval and how the failures failed.
@@ -88,10 +91,13 @@ class Recipe:
     loss_weights: tuple[float, float, float] = (100.0, 10.0, 0.5)  # pixel policy: xyz, axis-angle, gripper (App. D)
     supervision: str = "dagger"  # the rounds: "dagger" (beta-mixture, every state labelled) or "hg" (HG-DAgger)
     dagger_labels: tuple[int, ...] = ()  # dagger: at most this many labelled states kept in each round (equal-label arms)
+    final_steps: int = 0  # pixel policy: after the rounds, train afresh on the aggregate this long (0: keep the last)
 
     def __post_init__(self) -> None:
         if self.supervision not in SUPERVISION:
             raise ValueError(f"unknown supervision {self.supervision!r}; the rounds are {', '.join(SUPERVISION)}")
+        if self.final_steps < 0:
+            raise ValueError(f"final_steps is a number of training steps >= 0 (0: none), got {self.final_steps}")
         self.dagger_labels = tuple(int(n) for n in self.dagger_labels)
         if self.dagger_labels and (self.supervision != "dagger" or len(self.dagger_labels) != self.iterations
                                    or min(self.dagger_labels) < 0):
@@ -384,6 +390,12 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
                             "train_loss_before": fit.final_loss})
             fit = _fit(arm, _inputs(aggregated, pixels, embed), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
+        if recipe.final_steps:
+            if not pixels:
+                raise ValueError("final_steps retrains a pixel policy; the state arm is refitted from scratch "
+                                 "every round already")
+            fit = _fit(arm, _inputs(aggregated, pixels, embed), replace(recipe, pixel_steps=recipe.final_steps),
+                       seed + recipe.iterations + 1)
         train_s = time.perf_counter() - t0
         if save and pixels:
             from bcz_lib.policy import save_policy

@@ -554,3 +554,24 @@ def test_a_multi_task_pixel_arm_conditions_one_policy_on_a_one_hot_and_reports_e
         main([*tiny[:4], "state", *tiny[5:]])
     with pytest.raises(SystemExit, match="bcz bench learn: .*pick up the ceramic kettle"):
         main([*tiny[:-2], "pick up the ceramic kettle"])
+
+
+def test_final_steps_trains_the_evaluated_pixel_policy_afresh_on_the_aggregate(capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+    from bcz_lib.single_task import Recipe
+
+    tiny = ["bench", "learn", "--json", "--arms", "random", "--seed", "3", "--demos", "1", "--iterations", "1",
+            "--dagger-episodes", "1", "--pixel-steps", "2", "--pixel-finetune-steps", "2", "--episodes", "1",
+            "--heldout", "0", "--threads", "1", "--supervision", "hg"]
+    out = {}
+    for final in ("0", "3"):
+        assert main(tiny + ["--final-steps", final]) == 0
+        out[final] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["random"]
+    assert out["3"]["recipe"]["final_steps"] == 3 and out["0"]["dagger"] == out["3"]["dagger"]  # the same rounds
+    assert out["0"]["final_loss"] != out["3"]["final_loss"]  # ... and another evaluated policy
+    with pytest.raises(SystemExit, match="--final-steps retrains a pixel policy"):
+        main([*tiny[:4], "state", *tiny[5:], "--final-steps", "3"])
+    with pytest.raises(ValueError, match="final_steps is a number of training steps"):
+        Recipe(final_steps=-1)

@@ -43,6 +43,9 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--pixel-steps", type=int, default=r.pixel_steps, help="pixel policy: steps on the demos")
     p.add_argument("--pixel-finetune-steps", type=int, default=r.pixel_finetune_steps,
                    help="pixel policy: fine-tuning steps per DAgger round")
+    p.add_argument("--final-steps", type=int, default=r.final_steps, metavar="N",
+                   help="pixel policy: after the DAgger rounds, train a fresh policy on the whole aggregate for N steps "
+                        "and evaluate that one (0: the last round's fine-tuned policy)")
     p.add_argument("--ensemble", type=int, default=r.ensemble,
                    help=f"pixel policy: predicted trajectories averaged per executed step (default {r.ensemble}; "
                         "1 = step 0 alone, the paper's rule)")
@@ -164,10 +167,14 @@ def learn_main(args: argparse.Namespace) -> dict:
                         steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                         episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
                         heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights,
-                        supervision=args.supervision, dagger_labels=_label_budget(args.dagger_labels_like))
+                        supervision=args.supervision, final_steps=args.final_steps,
+                        dagger_labels=_label_budget(args.dagger_labels_like))
     except ValueError as err:
         raise SystemExit(f"bcz bench learn: {err}") from None
     tasks = _bench_tasks(args)
+    if recipe.final_steps and any(split_arm(a)[0] == "state" for a in arms):
+        raise SystemExit("bcz bench learn: --final-steps retrains a pixel policy; the state arm is refitted from "
+                         "scratch every round already (drop it from --arms)")
     if args.evaluate:
         if tasks != [TASK]:
             raise SystemExit("bcz bench learn: --evaluate re-evaluates one-task policies only")
