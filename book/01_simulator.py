@@ -83,6 +83,22 @@ for ax in axes:
 plt.show()
 
 # %% [markdown]
+# The environment is a Gymnasium one, registered as `bcz/Tabletop-v0` when `bcz_lib` is
+# imported, so any Gymnasium tool can make it by name (the keyword arguments are
+# `make_env`'s):
+
+# %%
+import gymnasium
+
+gym_env = gymnasium.make(bcz_lib.ENV_ID, task="place the bottle in the ceramic bowl", distractors="4-5", seed=0,
+                         image_size=128)
+gym_obs, _ = gym_env.reset(seed=0)
+print(gym_env.spec.id, "->", type(gym_env.unwrapped).__name__, "| the same first image as above:",
+      bool((gym_obs["image"] == obs["image"]).all()))
+assert (gym_obs["image"] == obs["image"]).all()
+gym_env.close()
+
+# %% [markdown]
 # ## Two object sets
 #
 # The paper used two sets of household objects (App. B). Set 1 — eraser, bottle,

@@ -23,10 +23,17 @@ def env():
     e.close()
 
 
-def test_check_env(env):
+def test_check_env():
+    import gymnasium
     from gymnasium.utils.env_checker import check_env
 
-    check_env(env, skip_render_check=False)
+    import bcz_lib
+
+    made = gymnasium.make(bcz_lib.ENV_ID, task=TASK, seed=0, image_size=64)  # with its spec: every check runs
+    try:
+        check_env(made.unwrapped, skip_render_check=False)
+    finally:
+        made.close()
 
 
 def test_observation_contents(env):
@@ -152,3 +159,32 @@ def test_a_narrower_head_camera_puts_more_pixels_on_the_table() -> None:
     assert not np.array_equal(images[40.0], images[50.0])
     with pytest.raises(ValueError, match="camera_fovy must be in 10..90 degrees"):
         make_env("place the bottle in the ceramic bowl", camera_fovy=120)
+
+
+def test_gymnasium_make_builds_every_task_sentence_with_a_spec_and_check_env_is_silent():
+    import warnings
+
+    import gymnasium
+    from gymnasium.utils.env_checker import check_env
+
+    import bcz_lib
+    from bcz_lib.tasks import all_tasks
+
+    sentences = [t.sentence for t in all_tasks()]
+    assert len(sentences) == 128 and bcz_lib.ENV_ID in gymnasium.registry
+    for i, sentence in enumerate(sentences):  # no rendering: no GL context is made
+        env = gymnasium.make(bcz_lib.ENV_ID, task=sentence, distractors=i % 6, robot=i % 12, seed=i,
+                             render_images=False)
+        obs, info = env.reset(seed=i)
+        assert env.spec.id == bcz_lib.ENV_ID and env.unwrapped.task.sentence == sentence
+        assert obs in env.observation_space and len(info["objects"]) >= len(env.unwrapped.task_objects)
+        assert env.unwrapped._camera is None
+        env.close()
+    env = gymnasium.make("bcz_lib:bcz/Tabletop-v0", task=sentences[0], seed=0, image_size=64)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    env.close()
+    assert not [str(w.message) for w in caught]  # no missing spec, nothing else
+    with pytest.raises(KeyError, match="pick up the ceramic kettle"):
+        gymnasium.make(bcz_lib.ENV_ID, task="pick up the ceramic kettle")

@@ -112,7 +112,7 @@ class BCZEnv(gym.Env):
         self.pool = tuple(n for n in distractor_pool(self.task) if n not in self.task_objects)
         self._seed = seed
         self._owns_camera = camera is None  # a camera passed in is shared and outlives the env
-        self._camera = Camera() if camera is None else camera
+        self._camera = camera  # made at the first frame when not given: its GL context costs ~0.2 s
         self._detector = detector_for(self.task)
         self.scene: Scene | None = None
         self.model: mujoco.MjModel | None = None
@@ -229,6 +229,8 @@ class BCZEnv(gym.Env):
     def render_frame(self, width: int, height: int | None = None,
                      camera: int | str | mujoco.MjvCamera = _scene.CAMERA) -> np.ndarray:
         """An RGB frame of any size (up to 640x480) from the head camera or any ``MjvCamera``."""
+        if self._camera is None:
+            self._camera, self._owns_camera = Camera(), True
         return self._camera.render(self.model, self.data, int(width), int(height or width), camera)
 
     def render(self) -> np.ndarray | None:
