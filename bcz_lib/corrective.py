@@ -20,7 +20,7 @@ what to do. Two classic cures both need a supervisor that labels *any* state
 * **HG-DAgger** (Kelly et al. 2019; §4): the policy drives and a supervisor
   (:class:`bcz_lib.supervisor.Supervisor` with the oracle, chapter 5's gate)
   takes over when it is about to fail; only the states it drives are labelled
-  and learned from. Chapter 5's equal-data ablation on one task uses it.
+  and learned from. Chapter 5's equal-data ablation uses it.
 
 :func:`oracle_episode` runs one episode of any kind and returns what it
 recorded: the policy's inputs (state features, or camera images) and the
@@ -82,7 +82,8 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
                    trajectory_length: int = TRAJECTORY_LENGTH, camera=None,  # noqa: ANN001
                    start: Callable | None = None, camera_fovy: float = CAMERA_FOVY,
                    supervisor: Any = None) -> Recording:
-    """One episode labelled by the oracle at every state (see the module docstring).
+    """One episode labelled by the oracle (at every state, or with a ``supervisor`` at its take-overs; see the
+    module docstring).
 
     ``driver=None`` is a demonstration: the oracle's own action is executed,
     plus N(0, ``noise``) metres on each translation axis (DART). With a
@@ -110,6 +111,9 @@ def oracle_episode(task: str, seed: int, *, robot: int = 0, distractors: int | s
         oracle = Oracle(env) if supervisor is None else None
         if supervisor is not None:
             supervisor.reset(env)
+            if not getattr(supervisor.expert, "labels_any_state", False) or supervisor.labels_policy_steps:
+                raise ValueError("an HG-DAgger episode needs the oracle at the clutch, labelling only its take-overs: "
+                                 "make_supervisor('oracle', ...), not 'expert' (it cannot label) or 'oracle-dagger'")
         start_tilt = env.world_state().objects[env.task.objects[0]].tilt if env.task.objects else 0.0
         rec = Recording(False, 0, task=task)
         recording = True

@@ -243,7 +243,8 @@ def _record_check_argv(conditioning: str) -> tuple[str, ...]:
 #: the labels HG-DAgger asked for. The expert demos are plain (no DART noise), as the paper's teleoperated ones
 #: are. As in the paper, each arm's evaluated policy is trained from scratch on its final dataset with the same
 #: steps (the rounds' policies, which only collect, cost extra); "hgdagger-finetuned" evaluates HG-DAgger's last
-#: deployed policy (fine-tuned round by round, the same total steps as the expert's) instead.
+#: round's fine-tune (fine-tuned round by round, the same total steps as the expert's) instead. DAgger's label
+#: cap is HG-DAgger's per round over all tasks together: the same supervisor effort, spread as DAgger spreads it.
 EQUAL_EPISODES = 40  # per arm and task: the paper's single-task check's 40 demos (App. B)
 EQUAL_SEED = 2094320647  # bench-learn-check's seed (bcz_lib.reproduce.CHECK_SEED): the first 20 demos are shared
 EQUAL_ROUNDS = 2  # HG-DAgger (or DAgger) rounds of EQUAL_EPISODES / 4 episodes per task, after EQUAL_EPISODES / 2 demos

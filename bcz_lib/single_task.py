@@ -330,7 +330,8 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
     ``task``: one sentence, or several (a pixel arm only): then one policy conditioned on a one-hot of
     the task (:func:`task_embeddings`) learns them all, every count of the recipe (demos, DAgger
     episodes, evaluation episodes) is per task, and the result adds each task's outcome under ``tasks``
-    (chapter 5's equal-data ablation on the 8-task subset).
+    (chapter 5's equal-data ablation on the 8-task subset); a ``dagger_labels`` cap is on the round's labels
+    over all tasks together (the supervisor's effort), drawn uniformly, not per task.
     """
     from bcz_lib.sim.render import Camera
 
@@ -339,6 +340,9 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
     pixels, fixed = base != "state", base == "fixed"
     if len(tasks) > 1 and not pixels:
         raise ValueError(f"the state arm learns one task (its features do not say which); got {len(tasks)} tasks")
+    if recipe.final_steps and not pixels:
+        raise ValueError("final_steps retrains a pixel policy; the state arm is refitted from scratch every round "
+                         "already")
     embed = task_embeddings(tasks)
     length = 10 if pixels else 1
     t0 = time.perf_counter()
@@ -391,9 +395,6 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
             fit = _fit(arm, _inputs(aggregated, pixels, embed), recipe, seed + it + 1,
                        init=fit.policy if pixels else None)
         if recipe.final_steps:
-            if not pixels:
-                raise ValueError("final_steps retrains a pixel policy; the state arm is refitted from scratch "
-                                 "every round already")
             fit = _fit(arm, _inputs(aggregated, pixels, embed), replace(recipe, pixel_steps=recipe.final_steps),
                        seed + recipe.iterations + 1)
         train_s = time.perf_counter() - t0
@@ -510,7 +511,7 @@ def train_pixel_policy(images: np.ndarray, trajectories: np.ndarray, masks: np.n
                        embeddings: np.ndarray | None = None,
                        width: int = 16, image_size: int = IMAGE_SIZE, batch: int = 32, lr: float = 1e-3, seed: int = 0,
                        init: object | None = None, loss_weights: dict[str, float] | None = None) -> PixelFit:
-    """Fit the book's FiLM ResNet-18 (chapter 4) to one task's images and 10-step oracle labels.
+    """Fit the book's FiLM ResNet-18 (chapter 4) to images and their 10-step oracle labels (one task, or several).
 
     The recipe of chapter 4 (App. D's loss :func:`bcz_lib.policy.bc_loss`, crop and photometric
     augmentation, Adam with a cosine schedule) with a constant task embedding (one task), or

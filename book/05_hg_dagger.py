@@ -428,7 +428,8 @@ for c, (seed0, paper_rate) in RECORDS.items():
     assert policy.deployed_ensemble(record.extra) == 10 and check["config"]["ensemble"] == 10
     assert check["seed"] != 0 and "--ensemble" not in check["command"]
 assert [checked[c][0] for c in RECORDS] == [77, 78]
-assert all(checked[c][1] < RECORDS[c][1] < checked[c][2] for c in RECORDS)  # inside each interval, below each rate
+assert all(checked[c][1] < RECORDS[c][1] < checked[c][2] for c in RECORDS)  # inside each interval ...
+assert all(checked[c][0] / 210 < RECORDS[c][1] for c in RECORDS)  # ... and below each rate
 assert [round(checked[c][3], 2) for c in RECORDS] == [0.16, 0.32]
 
 # %% [markdown]

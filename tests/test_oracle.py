@@ -485,6 +485,11 @@ def test_an_hg_dagger_episode_labels_only_the_take_overs_and_the_driver_sees_eve
     assert len(calls) == rec.steps  # the driver's memory sees consecutive frames
     with pytest.raises(ValueError, match="needs a driver"):
         oracle_episode(task, 4, supervisor=_hg_supervisor(task, 4))
+    from bcz_lib.shared_autonomy import make_supervisor
+
+    for kind in ("expert", "oracle-dagger"):  # one cannot label any state; the other labels the policy's too
+        with pytest.raises(ValueError, match="needs the oracle at the clutch"):
+            oracle_episode(task, 4, driver=still, supervisor=make_supervisor(kind, task, "ada", 4))
 
 
 def test_keep_labels_draws_a_round_budget_without_replacement_and_keeps_rows_aligned() -> None:
@@ -520,8 +525,14 @@ def test_bench_learn_hg_supervision_counts_take_overs_and_dagger_can_be_held_to_
     assert round1["takeovers"] >= 1 and round1["states"] == r["corrective_states"] > 0  # a 30-step policy fails
     hg = tmp_path / "hg.json"
     hg.write_text(json.dumps({"state": r, "command": "bcz bench learn ..."}))
-    with pytest.raises(SystemExit, match="dagger_labels caps each DAgger round's labels"):
+    with pytest.raises(SystemExit, match="applies to --supervision dagger, not hg"):
         main(tiny + ["--supervision", "hg", "--dagger-labels-like", str(hg)])
+    with pytest.raises(SystemExit, match=r"differs from this run in its rounds \(1 there, 2 here\)"):
+        main([*tiny, "--dagger-labels-like", str(hg), "--iterations", "2"])
+    two = tmp_path / "two.json"
+    two.write_text(json.dumps({"state": r, "random": r}))
+    with pytest.raises(SystemExit, match="holds 2 bench learn arms"):
+        main(tiny + ["--dagger-labels-like", str(two)])
     assert main(tiny + ["--dagger-labels-like", str(hg)]) == 0  # DAgger held to the HG arm's labels
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["state"]
     assert d["recipe"]["dagger_labels"] == [round1["states"]] and d["corrective_states"] <= round1["states"]
@@ -571,7 +582,59 @@ def test_final_steps_trains_the_evaluated_pixel_policy_afresh_on_the_aggregate(c
         out[final] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["random"]
     assert out["3"]["recipe"]["final_steps"] == 3 and out["0"]["dagger"] == out["3"]["dagger"]  # the same rounds
     assert out["0"]["final_loss"] != out["3"]["final_loss"]  # ... and another evaluated policy
+    from bcz_lib import single_task
+
+    fits = []
+    real = single_task._fit
+
+    def spy(arm, data, recipe, seed, init=None):  # noqa: ANN001, ANN202
+        fits.append((init is None, recipe.pixel_steps if init is None else recipe.pixel_finetune_steps, len(data[0])))
+        return real(arm, data, recipe, seed, init)
+
+    single_task._fit = spy
+    try:
+        assert main(tiny + ["--final-steps", "3"]) == 0
+    finally:
+        single_task._fit = real
+    capsys.readouterr()
+    assert [f[:2] for f in fits] == [(True, 2), (False, 2), (True, 3)]  # demos, the round's fine-tune, afresh
+    assert fits[2][2] == fits[1][2] > fits[0][2]  # the fresh fit reads the whole aggregate
     with pytest.raises(SystemExit, match="--final-steps retrains a pixel policy"):
         main([*tiny[:4], "state", *tiny[5:], "--final-steps", "3"])
     with pytest.raises(ValueError, match="final_steps is a number of training steps"):
         Recipe(final_steps=-1)
+
+
+def test_pixel_inputs_carry_each_states_own_task_one_hot_and_ones_train_as_no_embedding() -> None:
+    import torch
+
+    from bcz_lib.corrective import Recording
+    from bcz_lib.single_task import _inputs, actor_for, task_embeddings, train_pixel_policy
+
+    def rec(task: str, n: int, value: int) -> Recording:
+        return Recording(True, n, task=task, images=[np.full((72, 72, 3), value + i, np.uint8) for i in range(n)],
+                         trajectories=[np.full((10, 7), value + i, np.float32) for i in range(n)],
+                         masks=[np.arange(10) < value % 10 + i for i in range(n)])
+
+    tasks = ["knock the bottle over", "push the eraser across the table"]
+    recs = [rec(tasks[1], 2, 50), rec(tasks[0], 3, 10)]
+    images, trajs, masks, z = _inputs(recs, True, task_embeddings(tasks))
+    assert z.tolist() == [[0, 1]] * 2 + [[1, 0]] * 3
+    assert [int(im[0, 0, 0]) for im in images] == [int(t[0, 0]) for t in trajs] == [50, 51, 10, 11, 12]
+    assert [int(m.sum()) for m in masks] == [0, 1, 0, 1, 2]
+    fits = [train_pixel_policy(images, trajs, masks, embeddings=e, steps=3, width=4, seed=0)
+            for e in (None, np.ones((5, 1), np.float32))]
+    for a, b in zip(fits[0].policy.state_dict().values(), fits[1].policy.state_dict().values()):
+        assert torch.equal(a, b)  # a column of ones is the single-task policy exactly: old results reproduce
+
+    class Fake:
+        def __init__(self) -> None:
+            self.seen = []
+
+        def predict(self, images, z):  # noqa: ANN001, ANN202
+            self.seen.append(np.asarray(z).tolist())
+            return np.zeros((1, 10, 7), np.float32)
+
+    fake = Fake()
+    actor_for("random", fake, 1, task_embeddings(tasks)[tasks[1]])()({"image": images[0]}, None)
+    assert fake.seen == [[[0.0, 1.0]]]

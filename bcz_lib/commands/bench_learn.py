@@ -95,23 +95,40 @@ def _learn_arm(arm: str, seed: int, recipe, threads: int | None, progress: bool,
     return run_arm(arm, seed, recipe, tasks[0] if len(tasks) == 1 else tasks, progress=progress, save=save)
 
 
-def _label_budget(path: str | None) -> tuple[int, ...]:
-    """``--dagger-labels-like RESULT``: the labels per round of the one arm in that result file."""
+def _label_budget(args: argparse.Namespace, tasks: list[str]) -> tuple[int, ...]:
+    """``--dagger-labels-like RESULT``: the labels per round of the one arm in that result file, checked to be a
+    run of the same tasks, seed and rounds as this one."""
     import json
 
     from bcz_lib.single_task import labels_per_round
 
+    path = args.dagger_labels_like
     if path is None:
         return ()
+    if args.supervision != "dagger":
+        raise SystemExit("bcz bench learn: --dagger-labels-like caps DAgger's rounds; it applies to --supervision "
+                         f"dagger, not {args.supervision}")
     try:
         doc = json.loads(open(path).read())
-        (arm,) = [v for v in doc.values() if isinstance(v, dict) and "dagger" in v]
-        return labels_per_round(arm)
     except FileNotFoundError:
         raise SystemExit(f"bcz bench learn: no result {path}; run the arm it names first (--out {path})") from None
-    except (ValueError, KeyError, TypeError) as err:
-        raise SystemExit(f"bcz bench learn: {path} is not a one-arm bench learn result with DAgger rounds "
-                         f"({err!r}); --dagger-labels-like reads the rounds' labelled states") from None
+    except ValueError as err:
+        raise SystemExit(f"bcz bench learn: {path} is not JSON ({err}); pass a bench learn --out file") from None
+    arms = {k: v for k, v in doc.items() if isinstance(v, dict) and "dagger" in v} if isinstance(doc, dict) else {}
+    if len(arms) != 1:
+        raise SystemExit(f"bcz bench learn: {path} holds {len(arms)} bench learn arms ({', '.join(arms) or 'none'}); "
+                         "--dagger-labels-like reads a one-arm result")
+    (name, arm), = arms.items()
+    rounds = labels_per_round(arm)
+    theirs = {"tasks": arm["task"] if isinstance(arm["task"], list) else [arm["task"]], "seed": arm["seed"],
+              "rounds": len(rounds), "episodes per round": arm["recipe"]["dagger_episodes"]}
+    ours = {"tasks": tasks, "seed": args.seed, "rounds": args.iterations, "episodes per round": args.dagger_episodes}
+    differ = [k for k in ours if ours[k] != theirs[k]]
+    if differ:
+        raise SystemExit(f"bcz bench learn: {path} ({name}) differs from this run in its "
+                         + ", ".join(f"{k} ({theirs[k]} there, {ours[k]} here)" for k in differ)
+                         + "; hold DAgger to a run of the same tasks, seed and rounds")
+    return rounds
 
 
 def _bench_tasks(args: argparse.Namespace) -> list[str]:
@@ -162,22 +179,23 @@ def learn_main(args: argparse.Namespace) -> dict:
                          f"100,10,0.5), got {args.loss_weights!r}")
     if not 10 <= args.camera_fovy <= 90:
         raise SystemExit(f"bcz bench learn: --camera-fovy must be in 10..90 degrees, got {args.camera_fovy:g}")
+    tasks = _bench_tasks(args)
     try:
         recipe = Recipe(demos=args.demos, noise=args.noise, iterations=args.iterations, dagger_episodes=args.dagger_episodes,
                         steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                         episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
                         heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights,
                         supervision=args.supervision, final_steps=args.final_steps,
-                        dagger_labels=_label_budget(args.dagger_labels_like))
+                        dagger_labels=_label_budget(args, tasks))
     except ValueError as err:
         raise SystemExit(f"bcz bench learn: {err}") from None
-    tasks = _bench_tasks(args)
     if recipe.final_steps and any(split_arm(a)[0] == "state" for a in arms):
         raise SystemExit("bcz bench learn: --final-steps retrains a pixel policy; the state arm is refitted from "
                          "scratch every round already (drop it from --arms)")
     if args.evaluate:
         if tasks != [TASK]:
-            raise SystemExit("bcz bench learn: --evaluate re-evaluates one-task policies only")
+            raise SystemExit("bcz bench learn: --evaluate re-evaluates App. B's one-task policies only (a saved "
+                             "policy's task is not read back)")
         return _evaluate_main(args, arms, recipe)
     result = {}
 
