@@ -552,38 +552,95 @@ assert len(xs) == 42 and round(r_oracle, 2) == -0.82 and round(r_alone, 2) == -0
 # %% [markdown]
 # ## The equal-data ablation (§6.3, App. K)
 #
-# Same number of episodes per task, two ways to spend them: 80 expert demonstrations, or 40
-# expert demonstrations plus 40 HG-DAgger episodes, each policy trained from scratch with
-# the same recipe and evaluated in closed loop. Two settings, as in the paper: its 8-task
-# subset (the run above; 6,000 steps per arm, 10 episodes per task) and its one task,
-# "place the bottle in the ceramic bowl" (`bcz reproduce --stage dagger-1`: four short
-# iterations of 500 fine-tuning steps, then 3,000 steps from scratch per arm, 20 episodes).
+# Same number of episodes per task, spent two ways: 40 expert demonstrations, or 20 expert
+# demonstrations plus 20 HG-DAgger episodes. The paper ran it on its one task, "place the
+# bottle in the ceramic bowl", and on its 8-task subset. Here both run on `bcz bench
+# learn`'s pixel arm, the single-task recipe that meets App. B's simulated check (chapter
+# 4), with one policy conditioned on a one-hot of the task for the eight. The expert
+# demonstrations are plain, as the paper's teleoperated ones are (no DART noise). The
+# HG-DAgger episodes come in two rounds of 10 per task: the latest policy drives, the
+# oracle's gate (above) takes over when it is about to fail, and only the states it drives
+# are labelled and learned from; after each round the policy is fine-tuned on the
+# aggregate. As in the paper, each arm's evaluated policy is then trained from scratch on
+# its final dataset, with the same number of steps in every arm (7,000 on one task, 14,000
+# on eight), and meets the same evaluation layouts (50 episodes on one task, 20 per task on
+# eight), on bench-learn-check's seed. Beside them, the comparison the paper did not run:
+# full DAgger (Ross et al.), the same 20 + 20 episodes with the policy driving (the oracle
+# takes a shrinking share of the steps) and the oracle labelling the states it visits, held
+# to the labels HG-DAgger asked for: each round keeps a uniform draw of as many states as
+# HG-DAgger's round labelled, the same supervisor effort. On one task also DAgger with every
+# visited state labelled, and HG-DAgger's last fine-tuned policy evaluated as it was
+# deployed. `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
 
 # %%
+from pathlib import Path
+
+from bcz_lib.reproduce_dagger import EQUAL_RUNS, equal_data_result
+
 PAPER = paper.ABLATION_HGDAGGER  # table:ablation-results, right
-print(f"{'dataset':<30}{'ours 1-task':>14}{'paper':>12}{'ours 8-task':>14}{'paper':>12}")
-for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-DAgger")):
-    row = []
-    for setting in ("1task", "8task"):
-        ev = artifacts.load_result(f"ch5_ablation_{arm}_{setting}")
-        outcomes = [e["success"] for e in ev["episodes"]]
-        mean = float(np.mean(outcomes))
-        row.append(f"{format_rate(mean, np.sqrt(mean * (1 - mean) / len(outcomes))):>14}"
-                     f"{format_rate(*PAPER[(setting, arm)]):>12}")
-    print(f"{label:<30}" + "".join(row))
+ARM_NAMES = {"expert": "100% expert", "hgdagger": "50% expert + 50% HG-DAgger",
+             "hgdagger-finetuned": "... its last fine-tune, not retrained", "dagger": "50% + 50% DAgger, HG's labels",
+             "dagger-all": "50% + 50% DAgger, every state labelled"}
+SHOWN = [("1task", "expert"), ("1task", "hgdagger"), ("1task", "hgdagger-finetuned"), ("1task", "dagger"),
+         ("1task", "dagger-all"), ("8task", "expert"), ("8task", "hgdagger")]
+assert set(EQUAL_RUNS) - set(SHOWN) == {("8task", "dagger")}  # measured: all but the 8-task DAgger arm
+equal = {run: artifacts.load_result(Path(equal_data_result(*run)).stem)["random"] for run in SHOWN}
+print(f"{'arm':<40}{'setting':>7}{'success':>24}{'labels':>8}{'take-overs':>11}{'paper':>7}")
+for (scope, arm), r in equal.items():
+    labels = r["demo_states"] + r["corrective_states"]
+    takeovers = sum(d["takeovers"] for d in r["dagger"]) if arm.startswith("hgdagger") else "-"
+    theirs = f"{PAPER[scope, arm][0]:.0%}" if (scope, arm) in PAPER else "-"
+    print(f"{ARM_NAMES[arm]:<40}{scope:>7}{r['successes']:>6}/{r['episodes']:<4}{r['success']:>5.0%} "
+          f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]{labels:>8}{takeovers!s:>11}{theirs:>7}")
+one = {arm: equal["1task", arm] for scope, arm in equal if scope == "1task"}
+assert [one[a]["successes"] for a in ("expert", "hgdagger", "hgdagger-finetuned", "dagger", "dagger-all")] == [
+    30, 13, 17, 16, 19]
+assert one["dagger-all"]["corrective_states"] == 948
+assert one["hgdagger"]["corrective_states"] == one["dagger"]["corrective_states"] == 177
+assert one["expert"]["demo_states"] == 1490 and one["hgdagger"]["demo_states"] == 732
+p_one = two_proportion_p_value(30, 50, 13, 50)
+print(f"\none task, expert vs HG-DAgger: p = {p_one:.4f}")
+assert p_one < 0.001
 
 # %% [markdown]
-# **Reading the ablation.** On the 8-task subset both arms fail every episode: 0 of 80
-# with 80 expert demos per task (28,131 training states), 0 of 80 with 40 expert demos and
-# 40 HG-DAgger episodes per task (23,932 states: the supervisor's steps only), the same
-# recipe and 6,000 steps from scratch each. On the one task the expert arm placed the
-# bottle once in 20 episodes and the HG-DAgger arm never (3,000 steps each). The
-# paper's 27% vs 53% and 23% vs 47% could not be reproduced here, because the control layer underneath
-# cannot grasp yet (chapter 4); with nothing to improve on, the comparison has no
-# resolution: at 0 of 80 the Wilson 95% interval already reaches 4.6%. The machinery — gating,
-# take-overs, intervention-only training data, iterations, the from-scratch final policy —
-# is what this chapter delivers, measured; the result is waiting for a policy that
-# nearly works.
+# **Reading the ablation, one task.** The paper's order is reversed: 40 expert
+# demonstrations place the bottle in 30 of 50 episodes (60% [46, 72]), 20 demonstrations
+# and 20 HG-DAgger episodes in 13 (26% [16, 40]; p < 0.001), where the paper measured 27%
+# against 53%. Evaluating HG-DAgger's last fine-tune instead of retraining (17 of 50) does
+# not change the reading. What the 20 HG-DAgger episodes gave is the measurement that
+# explains it: 18 take-overs and 177 labelled states, about 9 per episode, where one
+# demonstration gives 37 (1,490 states in 40). The oracle's gate takes over only when the
+# policy is about to fail and hands back once it is on track again, so at equal
+# *episodes* the mixed arm learned from 909 states against the expert arm's 1,490. Held to
+# those same 177 labels, full DAgger does no better (16 of 50, 32% [21, 46]): at this
+# budget, where the labels come from matters less than how many there are. But the count
+# is not all of it either: DAgger with every visited state labelled, 948 states from its
+# 20 episodes and 1,680 in all (more than the expert arm's), reaches 19 of 50 (38% [26, 52]).
+# Labels on the policy's own, mostly failing, states do not buy what 20 more clean
+# demonstrations buy. The paper's claim is about episodes of a human's time; in this
+# simulator a demonstration costs the supervisor no more than a watched episode.
+
+# %%
+eight = {arm: equal["8task", arm] for scope, arm in equal if scope == "8task"}
+assert [eight[a]["successes"] for a in ("expert", "hgdagger")] == [17, 14] and eight["expert"]["episodes"] == 160
+assert round(two_proportion_p_value(17, 160, 14, 160), 2) == 0.57
+for arm, r in eight.items():
+    print(f"{ARM_NAMES[arm]}: " + ", ".join(f"{t.split(' the ')[-1]} {o['successes']}/{o['episodes']}"
+                                             for t, o in r["tasks"].items()))
+EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
+                  f"{eight['expert']['success']:.0%} / {eight['hgdagger']['success']:.0%} (160 episodes each)")
+
+# %% [markdown]
+# **Reading the ablation, eight tasks.** Here the recipe itself falls short: one policy for
+# the eight tasks, with 40 episodes a task and 14,000 steps, succeeds in 17 of 160 episodes
+# on expert demonstrations alone (11% [7, 16]) and 14 of 160 with half of them HG-DAgger's
+# (9% [5, 14]; p = 0.57), against the paper's 23% and 47%. The two arms cannot be told
+# apart, and neither reaches the 20% the issue asks of HG-DAgger. The HG-DAgger rounds took
+# over 255 times in 160 episodes and labelled 3,669 states, 23 an episode (the policy fails
+# more often on eight tasks), against the expert arm's 40 demonstrations a task.
+# Full DAgger on the eight tasks (`equal-data-8task-dagger`) is a stage not yet run. An
+# earlier edition ran both settings with chapter 5's first gate and chapter 4's first
+# policies, and every arm was at 0–5% (`data/results/ch5_ablation_*.json`).
 
 # %% [markdown]
 # ## Summary
@@ -605,8 +662,6 @@ for arm, label in (("expert", "100% expert"), ("hgdagger", "50% expert + 50% HG-
 # `data/results/`.
 
 # %%
-ablation = {(arm, setting): artifacts.load_result(f"ch5_ablation_{arm}_{setting}")["mean_success"]
-            for arm in ("expert", "hgdagger") for setting in ("1task", "8task")}
 box = [
     ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
     ("HG-DAgger iterations over the family", "16", "1 per run, 4 runs (21 tasks); 4 on the 8-task subset"),
@@ -615,21 +670,21 @@ box = [
                                                 f"record: attempt 8 + 1 iteration, own400)"),
     ("21-task language after HG-DAgger", "40%", f"{checked['language'][0] / 210:.0%} on a helper's seed (policy of "
                                                  f"record: attempt 8; its iteration did no better)"),
-    ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{ablation['expert', '1task']:.0%} / "
-                                                            f"{ablation['hgdagger', '1task']:.0%} (first gate)"),
-    ("equal data, 8-task subset: expert / 50-50", "23% / 47%", f"{ablation['expert', '8task']:.0%} / "
-                                                               f"{ablation['hgdagger', '8task']:.0%} (first gate)"),
+    ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{one['expert']['success']:.0%} / "
+                                                            f"{one['hgdagger']['success']:.0%} (50 episodes each)"),
+    ("the same, full DAgger at HG-DAgger's labels", "(not run)", f"{one['dagger']['success']:.0%}"),
+    EIGHT_TASK_ROW,
 ]
 for what, theirs, ours in box:
     print(f"{what:<44}{theirs:>20}   {ours}")
-assert [round(v, 2) for v in ablation.values()] == [0.05, 0.0, 0.0, 0.0]
 
 # %% [markdown]
-# What reproduces: the live metric, once the gate fires on failure. What does not yet:
-# HG-DAgger's gain. The equal-data ablation was measured with the first gate on policies
-# that could not grasp, and is not re-measured here; a single iteration of either oracle run
-# left success alone where it was; and neither the 16 iterations nor full DAgger at equal
-# labelling effort has been run.
+# What reproduces: the live metric, once the gate fires on failure. What does not: HG-DAgger's
+# gain. At equal episodes on the bottle task the expert demonstrations win (60% against
+# 26%), because an HG-DAgger episode here labels a quarter of the states a demonstration
+# does; full DAgger at HG-DAgger's labels does no better than it. A single iteration of
+# either oracle run over the 21 tasks left success alone where it was, and the paper's 16
+# iterations have not been run.
 
 # %% [markdown]
 # ## Exercises

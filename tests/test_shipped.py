@@ -14,7 +14,9 @@ from bcz_lib.tasks import is_heldout, train_tasks
 
 def test_data_stays_small():
     total = sum(p.stat().st_size for p in artifacts.data_dir().rglob("*") if p.is_file())
-    assert total < 80 * 2**20, f"data/ holds {total / 2**20:.1f} MB; keep it to tens of MB"
+    # 90 MB: the two policies of record (issue 21) joined the checkpoints; the language one repeats attempt 8's
+    # weights with its deployment setting (7.6 MB), the first file to drop when a record is an alias
+    assert total < 90 * 2**20, f"data/ holds {total / 2**20:.1f} MB; keep it to tens of MB"
 
 
 @pytest.mark.parametrize("conditioning", ["language", "onehot"])
