@@ -426,17 +426,22 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
             "recipe": asdict(recipe), "arm": arm, "seed": seed, "task": task if isinstance(task, str) else list(tasks)}
 
 
-def pooled_outcome(per_task: dict[str, dict]) -> dict:
-    """A multi-task arm's outcome: the episodes of every task pooled (success, Wilson interval, failure
-    kinds), each task's own outcome under ``tasks`` (without its per-episode records, kept pooled)."""
-    episodes = [dict(e, task=t) for t, o in per_task.items() for e in o["per_episode"]]
+def summarise_episodes(episodes: list[dict]) -> dict:
+    """Success over ``episodes`` (records of :func:`evaluate_arm`), its Wilson interval, the failure kinds,
+    and the records themselves (``per_episode``)."""
     k = sum(e["success"] for e in episodes)
     lo, hi = wilson_interval(k, len(episodes))
     return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
-            "wilson_high": hi, "failures": {kind: sum(o["failures"][kind] for o in per_task.values())
+            "wilson_high": hi, "failures": {kind: sum(e["failure"] == kind for e in episodes)
                                              for kind in ("tipped", "dropped", "missed")},
-            "per_episode": episodes, "tasks": {t: {k2: v for k2, v in o.items() if k2 != "per_episode"}
-                                               for t, o in per_task.items()}}
+            "per_episode": episodes}
+
+
+def pooled_outcome(per_task: dict[str, dict]) -> dict:
+    """A multi-task arm's outcome: the episodes of every task pooled (:func:`summarise_episodes`), each
+    task's own outcome under ``tasks`` (without its per-episode records, kept pooled)."""
+    pooled = summarise_episodes([dict(e, task=t) for t, o in per_task.items() for e in o["per_episode"]])
+    return {**pooled, "tasks": {t: {k: v for k, v in o.items() if k != "per_episode"} for t, o in per_task.items()}}
 
 
 def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), task: str = TASK, *,  # noqa: ANN001
@@ -454,12 +459,7 @@ def evaluate_trained(arm: str, policy, seed: int, recipe: Recipe = Recipe(), tas
     seeds = layout_seeds(seed, 1) * recipe.episodes if fixed else evaluation_seeds(recipe.episodes)
     episodes = evaluate_arm(actor_for(arm, policy, recipe.ensemble, embedding), seeds, recipe, task, images=base != "state",
                             jitter=fixed, every_robot=every_robot, camera=camera, progress=progress)
-    k = sum(e["success"] for e in episodes)
-    lo, hi = wilson_interval(k, len(episodes))
-    return {"success": k / len(episodes), "successes": k, "episodes": len(episodes), "wilson_low": lo,
-            "wilson_high": hi, "failures": {kind: sum(e["failure"] == kind for e in episodes)
-                                             for kind in ("tipped", "dropped", "missed")},
-            "per_episode": episodes}
+    return summarise_episodes(episodes)
 
 
 def evaluate_saved(arm: str, folder: str, seed: int, recipe: Recipe = Recipe(), task: str = TASK,
@@ -568,5 +568,5 @@ ONE_TASK = np.ones((1, 1), np.float32)  # the single-task policy's constant task
 
 __all__ = ["ALL_ROBOTS", "ARMS", "EVAL_STREAM", "PixelFit", "RENDER_SIZE", "Recipe", "TASK", "actor_for", "evaluate_arm",
            "episode_robot", "evaluate_saved", "evaluate_trained", "evaluation_seeds", "failure_kind",
-           "jitter_start", "keep_labels", "labels_per_round", "layout_seeds", "pooled_outcome", "run_arm", "split_arm", "step0_error",
-           "task_embeddings", "task_seed", "train_pixel_policy"]
+           "jitter_start", "keep_labels", "labels_per_round", "layout_seeds", "pooled_outcome", "run_arm", "split_arm",
+           "step0_error", "summarise_episodes", "task_embeddings", "task_seed", "train_pixel_policy"]

@@ -230,7 +230,7 @@ class BCZEnv(gym.Env):
                      camera: int | str | mujoco.MjvCamera = _scene.CAMERA) -> np.ndarray:
         """An RGB frame of any size (up to 640x480) from the head camera or any ``MjvCamera``."""
         if self._camera is None:
-            self._camera, self._owns_camera = Camera(), True
+            self._camera = Camera()  # ours (_owns_camera): none was passed in
         return self._camera.render(self.model, self.data, int(width), int(height or width), camera)
 
     def render(self) -> np.ndarray | None:
