@@ -103,6 +103,18 @@ PROBE_PER_TASK = (16, 80)  # human training videos per task: what runs/human has
 PROBE_STEPS = 2000
 
 
+#: Chapter 6's full human-video set: the paper's volume (18,726 videos of 100 tasks, about 190 each), 95
+#: recordings x 2 webcams of every training task, the last 5 recordings (10 videos) held out; another seed.
+HUMAN_FULL = f"{RUNS}/human190"
+HUMAN_FULL_PER_TASK = 190
+HUMAN_FULL_VAL_ROLLOUTS = 5
+
+
+def _human_full_argv() -> tuple[str, ...]:
+    return ("human-videos", "--all-train", "--videos-per-task", str(HUMAN_FULL_PER_TASK), "--val-rollouts",
+            str(HUMAN_FULL_VAL_ROLLOUTS), "--workers", "1", "--seed", "2", "--out", HUMAN_FULL, "--no-progress")
+
+
 def _human_probe_argv() -> tuple[str, ...]:
     return ("human-videos", "--tasks", *PROBE_TASKS, "--videos-per-task", "100", "--val-rollouts", "10",
             "--workers", "1", "--seed", "1", "--out", HUMAN_PROBE, "--no-progress")
@@ -202,6 +214,10 @@ STAGES: tuple[Stage, ...] = (
     Stage("human-videos-probe", f"the data probe's human videos: {len(PROBE_TASKS)} training tasks, 100 each "
                                 "(20 held out), another seed", (catalog_file(HUMAN_PROBE),),
           lambda: [_human_probe_argv()], minutes=6),
+    Stage("human-videos-190", f"the paper's volume of human videos: {HUMAN_FULL_PER_TASK} of each training task "
+                              f"({HUMAN_FULL_PER_TASK // 2 - HUMAN_FULL_VAL_ROLLOUTS} recordings x 2 webcams for "
+                              f"training, {2 * HUMAN_FULL_VAL_ROLLOUTS} held out), another seed",
+          (catalog_file(HUMAN_FULL),), lambda: [_human_full_argv()], minutes=70),
     *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
                                       f"videos each, {PROBE_STEPS} steps, video accuracy every 250",
             (f"data/results/ch6_probe_{n}.json",), lambda n=n: [_probe_argv(n)],
