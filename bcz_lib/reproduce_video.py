@@ -120,13 +120,27 @@ def _human_probe_argv() -> tuple[str, ...]:
             "--workers", "1", "--seed", "1", "--out", HUMAN_PROBE, "--no-progress")
 
 
-def _probe_argv(n: int) -> tuple[str, ...]:
-    """The paper's encoder (loss bcz, task batches) on the probe's ten tasks, ``n`` human videos per task."""
+def _probe_argv(n: int, loss: str = "bcz", frame_size: int | None = None, steps: int = PROBE_STEPS,
+                out: str | None = None) -> tuple[str, ...]:
+    """The paper's encoder (``loss`` bcz, task batches) on the probe's ten tasks, ``n`` human videos per task;
+    ``frame_size``: the side of each tiled frame (default: the encoder's 32 px)."""
+    size = () if frame_size is None else ("--frame-size", str(frame_size))
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
-            catalog_file(HUMAN_PROBE), "--tasks", *PROBE_TASKS, "--human-per-task", str(n), "--loss", "bcz",
-            "--batch-mode", "task", "--steps", str(PROBE_STEPS), "--batch-tasks", str(VIDEO_BATCH_TASKS),
+            catalog_file(HUMAN_PROBE), "--tasks", *PROBE_TASKS, "--human-per-task", str(n), "--loss", loss,
+            "--batch-mode", "task", "--steps", str(steps), "--batch-tasks", str(VIDEO_BATCH_TASKS), *size,
             "--lr", str(VIDEO_LR), "--eval-every", "250", "--seed", "0", "--threads", "1",
-            "--out", f"{RUNS}/ch6_probe_{n}", "--no-progress")
+            "--out", out or f"{RUNS}/ch6_probe_{n}", "--no-progress")
+
+
+#: The resolution probe: the probe's ten tasks and all their human videos, language loss only (the
+#: encoder alone, three times faster a step than with the BC term), tiled frames of 32 or 64 px.
+PROBE_FRAME_SIZES = (32, 64)
+PROBE_RES_STEPS = 1500
+
+
+def _probe_res_argv(frame_size: int) -> tuple[str, ...]:
+    return _probe_argv(max(PROBE_PER_TASK), "language", frame_size, PROBE_RES_STEPS,
+                       f"{RUNS}/ch6_probe_res_{frame_size}")
 
 
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
@@ -224,6 +238,13 @@ STAGES: tuple[Stage, ...] = (
             after=_ship_video_run(f"ch6_probe_{n}", lambda n=n: _probe_argv(n)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=27)
       for n in PROBE_PER_TASK),
+    *(Stage(f"train-video-probe-res-{f}", f"the resolution probe: language loss, {len(PROBE_TASKS)} tasks, "
+                                          f"{max(PROBE_PER_TASK)} human videos each, {f} px frames, "
+                                          f"{PROBE_RES_STEPS} steps, video accuracy every 250",
+            (f"data/results/ch6_probe_res_{f}.json",), lambda f=f: [_probe_res_argv(f)],
+            after=_ship_video_run(f"ch6_probe_res_{f}", lambda f=f: _probe_res_argv(f)),
+            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=10 if f == 32 else 40)
+      for f in PROBE_FRAME_SIZES),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
           lambda: [_demos_100_val_argv()], minutes=4),
