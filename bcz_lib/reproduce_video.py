@@ -92,6 +92,40 @@ def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
                            VIDEO_ENCODER if name == "bcz" else None)
 
 
+#: The reference encoder on the paper's volume of human videos (:data:`HUMAN_FULL`): the paper's design
+#: and the shipped stage's settings, trained longer, in parts of at most 90 minutes (``--until-step``).
+FULL_STEPS = 15000
+FULL_PART_STEPS = 5000
+FULL_RUN = f"{RUNS}/ch6_encoder_bcz190"
+
+
+def _full_argv(until: int | None = None) -> tuple[str, ...]:
+    """The paper's encoder (BC + language, task batches) on all 100 tasks' 180 human training videos each."""
+    return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
+            catalog_file(HUMAN_FULL), "--loss", "bcz", "--batch-mode", "task", "--steps", str(FULL_STEPS),
+            "--batch-tasks", str(VIDEO_BATCH_TASKS), "--lr", str(VIDEO_LR), "--eval-every", "1000", "--seed", "0",
+            "--threads", "1", "--out", FULL_RUN, "--no-progress", *(() if until is None else ("--until-step", str(until))))
+
+
+def _full_stages() -> tuple[Stage, ...]:
+    """``train-video-bcz190-<k>`` for each part but the last, then ``train-video-bcz190``, which ships."""
+    inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL))
+    parts, prev = [], ()
+    for until in range(FULL_PART_STEPS, FULL_STEPS, FULL_PART_STEPS):
+        snapshot = f"{FULL_RUN}/encoder_step{until}.safetensors"
+        parts.append(Stage(f"train-video-bcz190-{until // FULL_PART_STEPS}",
+                           f"the reference encoder on {HUMAN_FULL_PER_TASK} human videos per task: steps "
+                           f"{until - FULL_PART_STEPS + 1}-{until} of {FULL_STEPS}", (snapshot,),
+                           lambda until=until: [_full_argv(until)], inputs=inputs + prev, minutes=50))
+        prev = (snapshot,)
+    parts.append(Stage("train-video-bcz190", f"the reference encoder on {HUMAN_FULL_PER_TASK} human videos per "
+                                             f"task: its last {FULL_PART_STEPS} steps, video accuracy every 1,000",
+                       ("data/results/ch6_encoder_bcz190.json",), lambda: [_full_argv()],
+                       after=_ship_video_run("ch6_encoder_bcz190", _full_argv), inputs=inputs + prev,
+                       leaves=(f"{FULL_RUN}/encoder.safetensors",), minutes=50))
+    return tuple(parts)
+
+
 #: Chapter 6's data probe: ten training tasks (numpy ``default_rng(0).choice`` of the 100, without
 #: replacement), with 100 human videos each, 20 of them held out.
 PROBE_TASKS = ("place apple in red bowl", "place apple in plastic cup", "place eraser in tray",
@@ -232,6 +266,7 @@ STAGES: tuple[Stage, ...] = (
                               f"({HUMAN_FULL_PER_TASK // 2 - HUMAN_FULL_VAL_ROLLOUTS} recordings x 2 webcams for "
                               f"training, {2 * HUMAN_FULL_VAL_ROLLOUTS} held out), another seed",
           (catalog_file(HUMAN_FULL),), lambda: [_human_full_argv()], minutes=70),
+    *_full_stages(),
     *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
                                       f"videos each, {PROBE_STEPS} steps, video accuracy every 250",
             (f"data/results/ch6_probe_{n}.json",), lambda n=n: [_probe_argv(n)],

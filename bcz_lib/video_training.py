@@ -96,6 +96,9 @@ class VideoTrainConfig:
     ``batch_tasks``: tasks per batch (two videos each; the paper: 28).
     ``policy_width`` / ``image_size``: the co-trained FiLM policy of the BC term.
     ``human_per_task``: only the first so many human training videos of each task (``None``: all).
+    ``until_step``: stop at that step (a checkpoint and ``encoder_step<N>.safetensors``) and leave the
+    rest of ``steps`` to a rerun, which resumes; so one long run spans several stages of at most 90
+    minutes. Like ``threads`` and ``out``, it is not part of the stored config.
     """
 
     robot_catalog: str = "data/demos"
@@ -119,6 +122,7 @@ class VideoTrainConfig:
     threads: int | None = None
     out: str | None = None
     progress: bool = True
+    until_step: int | None = None
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -132,6 +136,9 @@ class VideoTrainConfig:
             raise ValueError("batch_tasks must be >= 2 and steps >= 1")
         if self.human_per_task is not None and self.human_per_task < 1:
             raise ValueError(f"human_per_task must be >= 1 (or None: all), got {self.human_per_task}")
+        if self.until_step is not None and not 1 <= self.until_step < self.steps:
+            raise ValueError(f"until_step must be between 1 and steps - 1 ({self.steps - 1}), got {self.until_step} "
+                             f"(leave it out to train all {self.steps} steps)")
 
     @property
     def uses_bc(self) -> bool:
@@ -323,10 +330,11 @@ class VideoRunResult:
     losses: list[float]
     accuracy: float | None
     wall_s: float
+    snapshot: Path | None = None  # a run stopped at ``until_step``: its encoder so far
 
     @property
     def encoder_path(self) -> Path:
-        return self.run_dir / "encoder.safetensors"
+        return self.snapshot or self.run_dir / "encoder.safetensors"
 
 
 def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: Any = None,
@@ -338,7 +346,9 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     ``{"step", "video_accuracy"}`` rows), ``checkpoint.pt`` (every
     ``checkpoint_every`` steps; a rerun resumes from it: batch ``k`` is a pure
     function of ``(seed, k)``), and at the end ``encoder.safetensors``, the
-    co-trained ``policy.safetensors`` (BC losses) and ``result.json``. ``val``:
+    co-trained ``policy.safetensors`` (BC losses) and ``result.json``. With
+    ``config.until_step``, it stops there instead: a checkpoint and
+    ``encoder_step<N>.safetensors``, no result. ``val``:
     held-out videos of training tasks for :func:`video_accuracy` (default: the
     human catalog's split ``val``).
     """
@@ -350,7 +360,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     set_threads(config.threads)
     run_dir = Path(config.out or f"runs/video-{time.strftime('%Y%m%d-%H%M%S')}")
     cfg_path = run_dir / "config.json"
-    stored = {k: v for k, v in config.__dict__.items() if k not in ("progress", "threads", "out")}
+    stored = {k: v for k, v in config.__dict__.items() if k not in ("progress", "threads", "out", "until_step")}
     if cfg_path.exists():
         old = json.loads(cfg_path.read_text())
         if {k: old.get(k) for k in stored} != stored:
@@ -389,10 +399,11 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     losses: list[float] = []
     t0 = time.perf_counter()
     acc = None
+    stop = config.until_step or config.steps
     with open(run_dir / "metrics.jsonl", "a") as metrics:
-        bar = tqdm(total=config.steps, initial=trainer.step, desc="train video encoder", unit="step",
+        bar = tqdm(total=stop, initial=min(trainer.step, stop), desc="train video encoder", unit="step",
                    disable=not config.progress, dynamic_ncols=True)
-        while trainer.step < config.steps:
+        while trainer.step < stop:
             row = trainer.train_step()
             losses.append(row["loss"])
             metrics.write(json.dumps({"step": trainer.step, **row}) + "\n")
@@ -401,12 +412,17 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
             if config.eval_every and trainer.step % config.eval_every == 0:
                 acc = accuracy()
                 metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
-            if config.checkpoint_every and trainer.step % config.checkpoint_every == 0:
+            if (config.checkpoint_every and trainer.step % config.checkpoint_every == 0) or trainer.step == stop:
                 tmp = ckpt.with_name(f"checkpoint.pt.tmp{os.getpid()}")
                 torch.save(trainer.state_dict(), tmp)
                 os.replace(tmp, ckpt)
             metrics.flush()
         bar.close()
+        if stop < config.steps:  # a part of a longer run: its snapshot, and the rest to a rerun
+            snapshot = run_dir / f"encoder_step{trainer.step}.safetensors"
+            save_video_encoder(snapshot, trainer.encoder, {"step": trainer.step, "of_steps": config.steps,
+                                                           "commit": run_commit()[0]})
+            return VideoRunResult(run_dir, trainer.step, losses, None, time.perf_counter() - t0, snapshot)
         acc = accuracy()
         metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
     commit, dirty = run_commit()

@@ -244,6 +244,25 @@ def test_train_run_writes_encoder_and_accuracy(tmp_path):
     assert set(PROVENANCE) <= set(json.loads((tmp_path / "run" / "result.json").read_text()))
 
 
+def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
+    human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
+    data = (human, robot, None)
+    whole = video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "whole")),
+                                               language=_language(), data=data, val=human)
+    part = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")),
+                                              language=_language(), data=data, val=human)
+    assert part.step == 2 and part.accuracy is None and part.encoder_path.name == "encoder_step2.safetensors"
+    assert not (tmp_path / "p" / "result.json").exists() and (tmp_path / "p" / "checkpoint.pt").is_file()
+    assert ve.load_video_encoder(part.encoder_path)[1]["of_steps"] == 3
+    rest = video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")),
+                                              language=_language(), data=data, val=human)
+    assert rest.step == 3 and len(rest.losses) == 1 and rest.losses[0] == pytest.approx(whole.losses[-1], rel=1e-5)
+    a, b = (ve.load_video_encoder(r.encoder_path)[0].state_dict() for r in (whole, rest))
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-6) for k in a)
+    with pytest.raises(ValueError, match="until_step"):
+        _config(steps=3, until_step=3)
+
+
 # --------------------------------------------------------------------------- task vectors and metrics
 def test_task_vectors(tmp_path):
     torch.manual_seed(0)

@@ -46,6 +46,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
         e.add_argument(f"--{flag}", type=typ, default=getattr(d, flag.replace("-", "_")))
     e.add_argument("--human-per-task", type=int, default=None,
                    help="train on only the first N human videos of each task (default: all; chapter 6's data probe)")
+    e.add_argument("--until-step", type=int, default=None,
+                   help="stop at this step (checkpoint + encoder_step<N>.safetensors); rerun without it to finish")
     e.add_argument("--out", default=None, help="run folder (default runs/video-<time>)")
     e.add_argument("--no-progress", action="store_true")
     v = sub.add_parser("vectors", help="task vectors: the mean embedding of N videos per task (App. D, E)")
@@ -91,8 +93,12 @@ def main(args: argparse.Namespace) -> int:
                                    policy_width=args.policy_width, image_size=args.image_size, seed=args.seed,
                                    eval_every=args.eval_every, checkpoint_every=args.checkpoint_every,
                                    human_per_task=args.human_per_task, threads=args.threads, out=args.out,
-                                   progress=not args.no_progress)
+                                   progress=not args.no_progress, until_step=args.until_step)
             res = train_video_encoder(cfg)
+            if res.snapshot is not None:
+                print(f"stopped at step {res.step} of {cfg.steps} in {res.run_dir}: the same command without "
+                      f"--until-step resumes there\nencoder so far: {res.snapshot}")
+                return 0
             print(f"trained {res.step} steps in {res.run_dir} ({res.wall_s:.0f} s this session): last loss "
                   f"{res.losses[-1] if res.losses else float('nan'):.4f}, video accuracy {res.accuracy}")
             print(f"encoder: {res.encoder_path}")
