@@ -26,6 +26,9 @@ from an encoder and videos that already exist (no training):
    embeddings beside that of the video embeddings.
 4. **Averaging several videos** (App. E averages 10 for a task vector):
    :func:`averaged_accuracy`, accuracy of the mean of ``k`` videos.
+5. **How much of the 32-unit bottleneck is in use?** :func:`bottleneck_activity`
+   counts the units of the encoder's FC 32 + ReLU layer that are never
+   positive on a set of videos: a dead unit passes nothing to the embedding.
 
 Every accuracy is a :func:`accuracy_cell`: the rate, its count and its 95%
 Wilson interval (:func:`bcz_lib.stats.wilson_interval`). :func:`diagnose`
@@ -253,6 +256,29 @@ def diagnose_embeddings(embeddings: Mapping[str, tuple[np.ndarray, np.ndarray]],
             "per_task": rows, "correlation": corr, "by_closeness": _closeness(rows), "spread": spread}
 
 
+def bottleneck_activity(encoder: VideoEncoder, videos: VideoSet, batch_size: int = 64) -> dict[str, Any]:
+    """The encoder's bottleneck units on ``videos`` (test-time embedding): ``units``, ``dead`` (never positive),
+    and each unit's share of videos on which it is positive (``active_share``)."""
+    import torch
+    import torch.nn.functional as F
+
+    from bcz_lib.video_encoder import clips_of
+
+    seen: list[np.ndarray] = []
+    hook = encoder.bottleneck.register_forward_hook(lambda m, i, o: seen.append(F.relu(o).detach().numpy()))
+    was = encoder.training
+    encoder.eval()
+    try:
+        with torch.no_grad():
+            for i in range(0, len(videos), batch_size):
+                encoder.encode(clips_of(videos.videos[i:i + batch_size], encoder.config.frames))
+    finally:
+        hook.remove()
+        encoder.train(was)
+    share = (np.concatenate(seen) > 0).mean(axis=0) if seen else np.zeros(encoder.config.hidden)
+    return {"units": int(share.size), "dead": int((share == 0).sum()), "active_share": [round(float(a), 4) for a in share]}
+
+
 def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any = None,
              candidates: Sequence[str] | None = None, *, seed: int = 0) -> dict[str, Any]:
     """Embed each :class:`VideoSet` of ``sets`` (keys :data:`SETS`) with ``encoder`` and diagnose (:func:`diagnose_embeddings`).
@@ -272,8 +298,10 @@ def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any 
             raise ValueError(f"{name}: videos of tasks outside the candidates, e.g. {outside[0]!r}")
         embeddings[name] = (embed_videos(encoder, videos.videos), np.array([slot[t] for t in videos.tasks], np.int64))
     doc = diagnose_embeddings(embeddings, embedding_table(cands, "language", language), cands, seed=seed)
+    first = next(iter(sets), None)
     return {**doc, "videos": {name: len(v) for name, v in sets.items()},
-            "tasks": {name: len(set(v.tasks)) for name, v in sets.items()}}
+            "tasks": {name: len(set(v.tasks)) for name, v in sets.items()},
+            "bottleneck": None if first is None else {"set": first, **bottleneck_activity(encoder, sets[first])}}
 
 
 def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog: str | None = None,
@@ -301,6 +329,6 @@ def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog
     return {name: v.subset([i for i, t in enumerate(v.tasks) if not is_heldout(t)]) for name, v in sets.items()}
 
 
-__all__ = ["AVERAGED", "SETS", "accuracy_cell", "averaged_accuracy", "centroid_accuracy", "correlation", "diagnose",
+__all__ = ["AVERAGED", "SETS", "accuracy_cell", "averaged_accuracy", "bottleneck_activity", "centroid_accuracy", "correlation", "diagnose",
            "diagnose_embeddings", "load_diagnosis_sets", "nearest_other_sentence", "pairwise_spread", "set_summary",
            "within_between"]

@@ -134,5 +134,11 @@ def test_diagnose_runs_a_tiny_encoder_on_video_sets():
     assert doc["videos"] == {"human_train": 12, "human_val": 8} and doc["candidates"] == 4
     for name in ("human_train", "human_val"):
         assert 0 <= doc["sets"][name]["accuracy"]["accuracy"] <= 1
+    b = doc["bottleneck"]
+    assert b["set"] == "human_train" and b["units"] == 32 and len(b["active_share"]) == 32
+    assert b["dead"] == sum(a == 0 for a in b["active_share"]) and all(0 <= a <= 1 for a in b["active_share"])
+    with torch.no_grad():  # a bias that holds every unit below zero kills them all
+        encoder.bottleneck.bias.fill_(-1e6)
+    assert vd.bottleneck_activity(encoder, videos("train", 1))["dead"] == 32
     with pytest.raises(ValueError, match="outside the candidates"):
         vd.diagnose(encoder, {"human_val": videos("val", 1)}, language, list(SENTENCES[:2]))
