@@ -277,9 +277,12 @@ EQUAL_ARMS: dict[str, str] = {  # arm: what it is
     "dagger-all": f"{_HALF} expert demos + {_HALF} DAgger episodes per task in {EQUAL_ROUNDS} rounds, every state "
                   "labelled (more labels than HG-DAgger's)",
     "hgdagger-finetuned": "as hgdagger, the last round's fine-tuned policy evaluated (not retrained on the aggregate)",
+    "hgdagger-hold40": "as hgdagger, each take-over held at least 40 steps before the gate hands back (the rule: 10), "
+                       "so that one labels about as many states as a demonstration does",
 }
+EQUAL_HOLD = 40  # hgdagger-hold40's least take-over, steps: a 1-task demonstration labels about 37 states
 EQUAL_RUNS = (*((scope, arm) for scope in EQUAL_SCOPES for arm in ("expert", "hgdagger", "dagger")),
-              ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"))
+              ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"), ("1task", "hgdagger-hold40"))
 
 
 def equal_data_result(scope: str, arm: str) -> str:
@@ -297,6 +300,7 @@ def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
                  str(_HALF // EQUAL_ROUNDS), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
                  str(sc.round_steps), *{"hgdagger": ("--supervision", "hg"),
                                         "hgdagger-finetuned": ("--supervision", "hg"),
+                                        "hgdagger-hold40": ("--supervision", "hg", "--hg-hold", str(EQUAL_HOLD)),
                                         "dagger": ("--dagger-labels-like", equal_data_result(scope, "hgdagger")),
                                         "dagger-all": ()}[arm],
                  *(("--final-steps", str(steps)) if arm != "hgdagger-finetuned" else ()))

@@ -92,12 +92,16 @@ class Recipe:
     supervision: str = "dagger"  # the rounds: "dagger" (beta-mixture, every state labelled) or "hg" (HG-DAgger)
     dagger_labels: tuple[int, ...] = ()  # dagger: at most this many labelled states kept in each round (equal-label arms)
     final_steps: int = 0  # pixel policy: after the rounds, train afresh on the aggregate this long (0: keep the last)
+    hg_hold: int = 0  # hg: a take-over lasts at least this many steps before the gate hands back (0: the rule's 10)
 
     def __post_init__(self) -> None:
         if self.supervision not in SUPERVISION:
             raise ValueError(f"unknown supervision {self.supervision!r}; the rounds are {', '.join(SUPERVISION)}")
         if self.final_steps < 0:
             raise ValueError(f"final_steps is a number of training steps >= 0 (0: none), got {self.final_steps}")
+        if self.hg_hold < 0 or (self.hg_hold and self.supervision != "hg"):
+            raise ValueError(f"hg_hold is the least number of steps an HG-DAgger take-over lasts (>= 1, with "
+                             f"supervision 'hg'; 0: the gate's rule), got {self.hg_hold} with {self.supervision!r}")
         self.dagger_labels = tuple(int(n) for n in self.dagger_labels)
         if self.dagger_labels and (self.supervision != "dagger" or len(self.dagger_labels) != self.iterations
                                    or min(self.dagger_labels) < 0):
@@ -195,12 +199,24 @@ ARMS = ("fixed", "random", "state")
 ALL_ROBOTS = "-all-robots"  # an arm's suffix: its episodes' robots taken in turn from all 12 variants
 
 
-def _hg_supervisor(task: str, seed: int):  # noqa: ANN202
-    """Chapter 5's oracle at the clutch for one HG-DAgger episode (its gate, its labels)."""
+def hg_rule(hold: int = 0):  # noqa: ANN201
+    """The oracle's gate (:data:`bcz_lib.gate.ORACLE_RULE`); ``hold`` > 0: a take-over lasts at least ``hold``
+    steps before it hands back on a sub-goal (and at most ``max(hold, the rule's max_control)``)."""
+    from dataclasses import replace
+
+    from bcz_lib.gate import ORACLE_RULE
+
+    if not hold:
+        return ORACLE_RULE
+    return replace(ORACLE_RULE, hand_back_after=int(hold), max_control=max(int(hold), ORACLE_RULE.max_control))
+
+
+def _hg_supervisor(task: str, seed: int, hold: int = 0):  # noqa: ANN202
+    """Chapter 5's oracle at the clutch for one HG-DAgger episode (its gate, its labels; ``hold``: :func:`hg_rule`)."""
     from bcz_lib.oracle import SUPERVISOR
     from bcz_lib.shared_autonomy import make_supervisor
 
-    return make_supervisor("oracle", task, SUPERVISOR, seed)
+    return make_supervisor("oracle", task, SUPERVISOR, seed, hg_rule(hold))
 
 
 def labels_per_round(result: dict) -> tuple[int, ...]:
@@ -381,7 +397,7 @@ def run_arm(arm: str, seed: int, recipe: Recipe = Recipe(), task: str | Sequence
                 actor = actor_for(arm, fit.policy, recipe.ensemble, embed[t])
                 batch = dagger_seeds[t][first:first + recipe.dagger_episodes]
                 recs += [oracle_episode(t, s, robot=robot(first + i), driver=actor(), beta=beta,
-                                        supervisor=_hg_supervisor(t, s) if recipe.supervision == "hg" else None, **kw)
+                                        supervisor=_hg_supervisor(t, s, recipe.hg_hold) if recipe.supervision == "hg" else None, **kw)
                          for i, s in enumerate(tqdm(batch, desc=f"{arm}: {recipe.supervision} {it + 1}/"
                                                                 f"{recipe.iterations}", disable=not progress, leave=False))]
             if recipe.dagger_labels:

@@ -638,3 +638,22 @@ def test_pixel_inputs_carry_each_states_own_task_one_hot_and_ones_train_as_no_em
     fake = Fake()
     actor_for("random", fake, 1, task_embeddings(tasks)[tasks[1]])()({"image": images[0]}, None)
     assert fake.seen == [[[0.0, 1.0]]]
+
+
+def test_hg_hold_keeps_the_oracle_at_the_clutch_longer_and_only_for_hg() -> None:
+    from bcz_lib.gate import ORACLE_RULE, should_hand_back
+    from bcz_lib.reproduce_dagger import EQUAL_HOLD, _equal_data_argv
+    from bcz_lib.single_task import Recipe, hg_rule
+
+    assert hg_rule() is ORACLE_RULE and hg_rule(40).hand_back_after == 40 and hg_rule(40).max_control == 60
+    assert hg_rule(90).max_control == 90 and hg_rule(40).max_angle_deg == ORACLE_RULE.max_angle_deg
+    # 20 steps in, a sub-goal reached: the oracle's rule hands back, a 40-step hold does not (until 40)
+    assert should_hand_back(20, "approach", "descend", ORACLE_RULE)
+    assert not should_hand_back(20, "approach", "descend", hg_rule(40))
+    assert should_hand_back(40, "approach", "descend", hg_rule(40))
+    assert Recipe(supervision="hg", hg_hold=40).hg_hold == 40
+    for bad in ({"hg_hold": 40}, {"supervision": "hg", "hg_hold": -1}):
+        with pytest.raises(ValueError, match="hg_hold"):
+            Recipe(**bad)
+    argv = _equal_data_argv("1task", "hgdagger-hold40")
+    assert argv[argv.index("--hg-hold") + 1] == str(EQUAL_HOLD) and "hg" in argv

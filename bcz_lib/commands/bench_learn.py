@@ -56,6 +56,9 @@ def learn_arguments(p: argparse.ArgumentParser) -> None:
                    help="the rounds after the demonstrations: dagger (the policy drives, the oracle takes a beta share "
                         "of the steps and labels every state) or hg (HG-DAgger: the oracle's gate takes over when the "
                         "policy is about to fail, and only its take-overs are labelled; chapter 5)")
+    p.add_argument("--hg-hold", type=int, default=r.hg_hold, metavar="STEPS",
+                   help="hg: a take-over lasts at least this many steps before the gate hands back on a sub-goal "
+                        "(default 0: the oracle's rule, 10 steps)")
     p.add_argument("--dagger-labels-like", default=None, metavar="RESULT",
                    help="dagger: hold each round to the labels another bench learn result's arm got in that round "
                         "(an HG-DAgger arm's take-over states), drawn uniformly from the states DAgger labels")
@@ -185,7 +188,7 @@ def learn_main(args: argparse.Namespace) -> dict:
                         steps=args.steps, pixel_steps=args.pixel_steps, pixel_finetune_steps=args.pixel_finetune_steps,
                         episodes=args.episodes, ensemble=args.ensemble, beta=args.beta, beta_decay=args.beta_decay,
                         heldout=args.heldout, camera_fovy=args.camera_fovy, loss_weights=weights,
-                        supervision=args.supervision, final_steps=args.final_steps,
+                        supervision=args.supervision, final_steps=args.final_steps, hg_hold=args.hg_hold,
                         dagger_labels=_label_budget(args, tasks))
     except ValueError as err:
         raise SystemExit(f"bcz bench learn: {err}") from None
