@@ -293,6 +293,29 @@ class VideoTrainer:
         self.step = int(state["step"])
 
 
+def term_gradients(trainer: VideoTrainer, batches: int = 4, first: int = 1_000_000) -> dict[str, float]:
+    """The size of each loss term's pull on the encoder: the L2 norm of its gradient on the encoder's
+    weights, averaged over ``batches`` batches (numbered from ``first``, so unseen in training). Which term
+    moves the encoder most (chapter 6): the BC term's, back through the policy, or the language terms'."""
+    params = [p for p in trainer.encoder.parameters() if p.requires_grad]
+    buffers = {name: {k: b.clone() for k, b in m.named_buffers()} for name, m in trainer.modules().items()}
+    sums: dict[str, float] = {}
+    try:
+        for k in range(batches):
+            parts = trainer.losses(first + k)
+            for name, value in parts.items():
+                if name == "loss":
+                    continue
+                grads = torch.autograd.grad(value, params, retain_graph=True, allow_unused=True)
+                norm = torch.sqrt(sum((g ** 2).sum() for g in grads if g is not None))
+                sums[name] = sums.get(name, 0.0) + float(norm) / batches
+    finally:  # the batch-norm statistics these forward passes moved go back: nothing is trained
+        for name, m in trainer.modules().items():
+            for k, b in m.named_buffers():
+                b.copy_(buffers[name][k])
+    return {name: round(v, 5) for name, v in sums.items()}
+
+
 def load_training_data(config: VideoTrainConfig, *, progress: bool = True) -> tuple[VideoSet, VideoSet, Any]:
     """The training videos (human: split train; robot: successful expert / HG-DAgger demos, split train) and,
     for the BC term, the robot demos' labelled states."""
@@ -427,7 +450,8 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
     commit, dirty = run_commit()
     extra = {"step": trainer.step, "loss": config.loss, "batch_mode": config.batch_mode, "seed": config.seed,
-             "tasks": trainer.sentences, "commit": commit, "dirty": dirty, "video_accuracy": acc}
+             "tasks": trainer.sentences, "commit": commit, "dirty": dirty, "video_accuracy": acc,
+             "encoder_gradients": term_gradients(trainer)}
     save_video_encoder(run_dir / "encoder.safetensors", trainer.encoder, extra)
     if trainer.policy is not None:
         save_policy(run_dir / "policy.safetensors", trainer.policy, extra={**extra, "conditioning": "video"})
@@ -438,4 +462,4 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
 
 
 __all__ = ["BATCH_MODES", "LOSSES", "VideoRunResult", "VideoTrainConfig", "VideoTrainer", "contrastive_loss",
-           "cosine_language_loss", "load_training_data", "sample_batch", "train_video_encoder"]
+           "cosine_language_loss", "load_training_data", "sample_batch", "term_gradients", "train_video_encoder"]

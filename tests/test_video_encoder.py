@@ -226,6 +226,21 @@ def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
     assert float(after["loss"]) < float(before["loss"].detach())
 
 
+def test_term_gradients_measure_each_loss_terms_pull_on_the_encoder():
+    human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
+    trainer = video_training.VideoTrainer(_config(loss="bcz"), human, robot, _language(), _states(robot))
+    before = {name: {k: v.clone() for k, v in m.state_dict().items()} for name, m in trainer.modules().items()}
+    g = video_training.term_gradients(trainer, batches=2)
+    assert set(g) == {"bc", "lang_human", "lang_robot"} and all(v > 0 for v in g.values())
+    for name, m in trainer.modules().items():  # measured, not trained: weights and batch-norm statistics unchanged
+        assert all(torch.equal(before[name][k], v) for k, v in m.state_dict().items())
+    assert all(p.grad is None for p in trainer.encoder.parameters())
+    with torch.no_grad():  # an embedding layer scaled by 0 cuts the language terms' gradient everywhere above it
+        trainer.encoder.out.weight.zero_()
+        trainer.encoder.out.bias.fill_(1.0)
+    assert video_training.term_gradients(trainer, batches=1)["lang_human"] < g["lang_human"] / 10
+
+
 def test_heldout_videos_are_refused_for_training():
     human = _videos("human", 1, 0)
     human.tasks[0] = "pick up apple"  # a held-out task
