@@ -107,7 +107,9 @@ class TrainConfig:
     Bookkeeping: ``val_every`` / ``val_samples`` (validation loss every so many
     steps, on at most so many states; 0 = never), ``checkpoint_every`` (0 =
     only at the end), ``keep_checkpoints``, ``out`` (the run folder; default
-    ``runs/train-<time>``), ``threads``, ``prefetch``, ``progress``.
+    ``runs/train-<time>``), ``threads``, ``prefetch``, ``progress``, ``device`` (``"cpu"`` or
+    ``"cuda"``; under ``torchrun``, each process trains on its share of every batch:
+    :mod:`bcz_lib.distributed`).
     """
 
     catalog: str = "data/demos"
@@ -144,6 +146,7 @@ class TrainConfig:
     threads: int | None = None
     prefetch: int = 2
     progress: bool = True
+    device: str = "cpu"
 
     def __post_init__(self) -> None:
         try:
@@ -397,9 +400,10 @@ def validation_loss(model: Any, loader: Loader, limit: int | None = None) -> dic
     model.eval()
     sums: dict[str, float] = {}
     total = 0.0
+    dev = next(model.parameters()).device
     for b in loader.sequential(limit):
         count = float(b.mask.sum())
-        for k, v in bc_loss(model(b.images, b.embedding), b.targets, b.mask).items():
+        for k, v in bc_loss(model(b.images.to(dev), b.embedding.to(dev)), b.targets.to(dev), b.mask.to(dev)).items():
             sums[k] = sums.get(k, 0.0) + float(v) * count
         total += count
     model.train(was_training)
@@ -448,9 +452,12 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
          resuming: bool) -> RunResult:
     from tqdm import tqdm
 
+    from bcz_lib import distributed
     from bcz_lib.policy import Policy, bc_loss, set_threads
 
     set_threads(config.threads)
+    ctx = distributed.context(config.device)  # one process, or one of torchrun's (bcz_lib.distributed)
+    distributed.check_batch(config.batch_size, ctx)
     torch.manual_seed(config.seed)
     augment_size = config.policy_config(1).augment_config().resize_to
     train_set, val_set = _dataset(config, augment_size)
@@ -462,9 +469,11 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     model = Policy(policy_config).train()
     if config.init_from is not None and not resuming:
         initialise_from(model, config.init_from)
+    net = distributed.wrap(model, ctx)  # what trains; checkpoints and validation read ``model``
     optimizer = torch.optim.Adam(model.parameters(), lr=config.lr)
 
-    run_dir.mkdir(parents=True, exist_ok=True)
+    if ctx.lead:
+        run_dir.mkdir(parents=True, exist_ok=True)
     start = load_checkpoint(run_dir, model, optimizer) if resuming else 0
     commit, _ = git_commit()
     run_info_path = run_dir / "run.json"
@@ -473,15 +482,16 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
                     "val_states": len(val_set), "val_episodes": val_set.num_episodes,
                     "tasks": list(train_set.sentences), "stored_image_size": augment_size,
                     "episode_ids_val": sorted(int(train_set.episode_ids[e]) for e in np.unique(val_set.episode))}
-    if resuming:
+    if ctx.lead and resuming:
         _truncate_metrics(run_dir, start)
-    else:
+    elif ctx.lead:
         write_json(run_dir / "config.json", {"train": config.to_dict(), "policy": policy_config.to_dict()},
                    indent=2, sort_keys=True)
     run_info = stamp({"started_at": previous.get("started_at", now()), "sessions": previous.get("sessions", 0) + 1,
                       "dataset": dataset_info, "status": "running", "step": start,
-                      "wall_s": previous.get("wall_s", 0.0)})
-    write_json(run_info_path, run_info, indent=2, sort_keys=True)
+                      "wall_s": previous.get("wall_s", 0.0), "processes": ctx.world, "device": str(ctx.device)})
+    if ctx.lead:
+        write_json(run_info_path, run_info, indent=2, sort_keys=True)
 
     loader = Loader(train_set, table, config.batch_size, augment=augment, seed=config.seed, start=start,
                     balanced=config.balanced, train=True, noise_std=config.embedding_noise,
@@ -496,36 +506,38 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
     checkpoint: Path | None = None
     step, interrupted = start, False
     t0 = time.perf_counter()
-    bar = tqdm(total=config.steps, initial=start, desc="train", unit="step", disable=not config.progress,
-               dynamic_ncols=True)
-    metrics = open(run_dir / "metrics.jsonl", "a")
+    bar = tqdm(total=config.steps, initial=start, desc="train", unit="step",
+               disable=not config.progress or not ctx.lead, dynamic_ncols=True)
+    metrics = open(run_dir / "metrics.jsonl" if ctx.lead else os.devnull, "a")
     guard = _DeferredInterrupt()
     try:
         with guard:
             while step < config.steps and not guard.requested:
                 try:
-                    batch = next(loader)
+                    batch = distributed.shard_batch(next(loader), ctx)
                     for group in optimizer.param_groups:
                         group["lr"] = learning_rate(config, step)
                     optimizer.zero_grad(set_to_none=True)
-                    parts = bc_loss(model(batch.images, batch.embedding), batch.targets, batch.mask)
+                    parts = bc_loss(net(batch.images, batch.embedding), batch.targets, batch.mask)
                     parts["loss"].backward()
                     optimizer.step()
                     step += 1
-                    row = {"step": step, **{k: float(v.detach()) for k, v in parts.items()},
+                    row = {"step": step, **distributed.mean_over_processes({k: float(v.detach())
+                                                                             for k, v in parts.items()}, ctx),
                            "time_s": round(run_info["wall_s"] + time.perf_counter() - t0, 3)}
                     losses.append(row["loss"])
                     metrics.write(json.dumps(row) + "\n")
                     bar.update(1)
                     bar.set_postfix(loss=f"{row['loss']:.4f}",
                                     **({} if val_loss is None else {"val": f"{val_loss:.4f}"}))
-                    if val_loader is not None and config.val_every and (step % config.val_every == 0
-                                                                        or step == config.steps):
+                    if ctx.lead and val_loader is not None and config.val_every and (
+                            step % config.val_every == 0 or step == config.steps):
                         v = validation_loss(model, val_loader, config.val_samples)
                         val_loss = v["val_loss"]
                         metrics.write(json.dumps({"step": step, **v}) + "\n")
                     metrics.flush()
-                    if config.checkpoint_every and step % config.checkpoint_every == 0 and step < config.steps:
+                    if ctx.lead and config.checkpoint_every and step % config.checkpoint_every == 0 \
+                            and step < config.steps:
                         checkpoint = save_checkpoint(run_dir, step, model, optimizer, extra, config.keep_checkpoints)
                     if on_step is not None:
                         on_step(step, row)
@@ -535,9 +547,9 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
                     guard.requested = True
         interrupted = guard.requested and step < config.steps
         metrics.flush()
-        if step > start or not (run_dir / "checkpoint.json").exists() or interrupted:
+        if ctx.lead and (step > start or not (run_dir / "checkpoint.json").exists() or interrupted):
             checkpoint = save_checkpoint(run_dir, step, model, optimizer, extra, config.keep_checkpoints)
-        if not interrupted:
+        if ctx.lead and not interrupted:
             from bcz_lib.policy import save_policy
 
             save_policy(run_dir / "policy.safetensors", model, extra={**extra, "step": step,
@@ -549,7 +561,9 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
         elapsed = time.perf_counter() - t0
         run_info.update(status="interrupted" if interrupted else ("finished" if step >= config.steps else "failed"),
                         step=step, wall_s=round(run_info["wall_s"] + elapsed, 3), updated_at=now())
-        write_json(run_info_path, stamp(run_info), indent=2, sort_keys=True)
+        if ctx.lead:
+            write_json(run_info_path, stamp(run_info), indent=2, sort_keys=True)
+        distributed.close(ctx)
     if interrupted:
         print(f"interrupted at step {step}; checkpoint saved. Continue with: bcz train --resume {run_dir}",
               file=sys.stderr)

@@ -76,7 +76,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "experts.contact", "teleop"),
     ("catalog", "catalog_search", "pool"),
     ("labels", "dataset", "batches", "replay", "oracle"),
-    ("conditioning", "policy", "throughput", "train", "state_policy", "corrective", "zeroshot"),
+    ("conditioning", "policy", "throughput", "distributed", "train", "state_policy", "corrective", "zeroshot"),
     ("collect", "human_videos"),  # collection: the scripted experts, or the oracle with DART noise (corrective)
     ("rollout_recording", "evaluate", "gate", "supervisor", "gate_audit", "live_metric", "aggregate", "shared_autonomy", "dagger",
      "video_encoder", "video_training", "video_embeddings", "video_diagnosis", "view", "single_task", "recipes", "reproduce_dagger",

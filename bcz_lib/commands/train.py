@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from typing import Any
@@ -24,6 +25,7 @@ import torch
 from bcz_lib.conditioning import CONDITIONINGS
 from bcz_lib.batches import Loader
 from bcz_lib.dataset import DatasetError, TrainingSet
+from bcz_lib.distributed import DEVICES
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.train import LR_SCHEDULES, RESUMABLE_OVERRIDES, TrainConfig, TrainError, resume, train
 
@@ -67,6 +69,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(f"--{name}", type=typ, default=None, help=f"{help_text} (default {default})")
     parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=None,
                         help=f"learning-rate schedule (default {d.lr_schedule})")
+    parser.add_argument("--device", choices=DEVICES, default=None,
+                        help="cpu (default) or cuda; under torchrun --nproc_per_node N each process trains on "
+                             "1/N of every batch (bcz_lib.distributed)")
     parser.add_argument("--out", default=None, help="run folder (default runs/train-<time>)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as one JSON object (last line)")
@@ -77,7 +82,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
              "takeover_share", "width",
              "image_size", "batch_size", "steps", "lr", "lr_schedule", "warmup_steps", "min_lr_fraction", "seed",
              "val_every", "val_fraction", "checkpoint_every", "embedding_noise", "task_vectors", "init_from",
-             "threads", "prefetch", "out")
+             "threads", "prefetch", "out", "device")
     out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if args.include_failures:
         out["success"] = None
@@ -103,6 +108,8 @@ def main(args: argparse.Namespace) -> int:
         return 2
     if res.interrupted:
         return 130
+    if int(os.environ.get("RANK", "0")) != 0:  # torchrun: process 0 reports for all
+        return 0
     val = "n/a" if res.val_loss is None else f"{res.val_loss:.4f}"
     print(f"trained {res.step}/{res.steps} steps in {res.run_dir} ({res.samples_per_s:.1f} samples/s this "
           f"session): last loss {res.losses[-1] if res.losses else float('nan'):.4f}, validation loss {val}")
