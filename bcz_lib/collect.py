@@ -278,10 +278,12 @@ def resume_status(cat: Any, catalogued: Mapping[str, int], out: Path, relpath: s
 def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.PathLike, *, workers: int = 1,
             distractors: int | str = "4-5", image_size: int = IMAGE_SIZE, seed: int = 0, expert: str = "scripted",
             max_steps: int | None = None, split: str = "train", mislabel_rate: float = 0.0,
-            scene_seed: int | None = None, dart_noise: float | None = None, progress: bool = True) -> CollectResult:
+            scene_seed: int | None = None, dart_noise: float | None = None, progress: bool = True,
+            backend: str = "local", address: str | None = None) -> CollectResult:
     """Collect (or resume collecting) ``episodes_per_task`` demonstrations of each task into ``out``.
 
-    See the module docstring. Raises :class:`~bcz_lib.tasks.UnknownTaskError`
+    ``backend="ray"``: the episodes run as Ray tasks (:func:`bcz_lib.pool.run_ray_jobs`; ``address``: a
+    cluster, whose nodes all mount ``out``), the same episodes as the local pool. See the module docstring. Raises :class:`~bcz_lib.tasks.UnknownTaskError`
     or :class:`CollectArgumentsError` before any episode is run.
     """
     from tqdm import tqdm
@@ -360,8 +362,8 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
             steps += int(read_metadata(out / rel)["length"])
             bar.update(1)
 
-        n_workers, startup, elapsed, parent_cpu = run_jobs(jobs, _collect_one, record, workers)
-        parent_cpu -= worker_cpu if n_workers == 1 else 0.0
+        n_workers, startup, elapsed, parent_cpu = run_jobs(jobs, _collect_one, record, workers, backend, address)
+        parent_cpu -= worker_cpu if n_workers == 1 and backend == "local" else 0.0
         bar.close()
         return CollectResult(str(out), str(cat.path), len(specs), already, recovered, repaired, len(jobs), steps,
                              n_workers, round(startup, 3), round(elapsed, 3), round(worker_cpu, 3),

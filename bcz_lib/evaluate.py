@@ -39,6 +39,7 @@ stays fast.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -470,6 +471,44 @@ def evaluate_policy(policy: Any, tasks: Sequence[str | Task], *, episodes: int =
            "max_steps": dict(max_steps) if isinstance(max_steps, Mapping) else max_steps,
            "policy": config.to_dict() if hasattr(config, "to_dict") else None}
     return EvalResult(results, records, recordings, cfg, wall, env_steps)
+
+
+def _evaluate_task(checkpoint: str, task: str, kwargs: dict[str, Any]) -> EvalResult:
+    """One task's evaluation in a Ray worker: the checkpoint loaded there, one torch thread."""
+    from bcz_lib.policy import load_policy, set_threads
+
+    set_threads(1)
+    return evaluate_policy(load_policy(checkpoint).policy, [task], **kwargs)
+
+
+def evaluate_on_ray(checkpoint: str | os.PathLike, tasks: Sequence[str | Task], *, address: str | None = None,
+                    workers: int | None = None, **kwargs: Any) -> EvalResult:
+    """:func:`evaluate_policy` of a checkpoint file with each task a Ray task (``bcz eval --backend ray``).
+
+    The same episodes as one process: a task's episodes do not depend on the
+    other tasks evaluated (:func:`episode_schedule`), and the merged result
+    numbers them as one run would. ``address``: a Ray cluster, whose nodes all
+    read ``checkpoint`` at the same path; else a local instance with
+    ``workers`` CPUs. ``kwargs``: :func:`evaluate_policy`'s (``progress`` is off).
+    """
+    from dataclasses import replace
+
+    from bcz_lib.pool import ray_session
+
+    sentences = list(dict.fromkeys(get_task(t).sentence for t in tasks))
+    if not sentences:
+        raise ValueError("evaluate_on_ray needs at least one task")
+    kwargs = {**kwargs, "progress": False}
+    ray = ray_session(address, workers)
+    remote = ray.remote(num_cpus=1)(_evaluate_task)
+    t0 = time.perf_counter()
+    parts = ray.get([remote.remote(str(Path(checkpoint).resolve()), s, kwargs) for s in sentences])
+    wall = time.perf_counter() - t0
+    per_task = int(kwargs.get("episodes", 10))
+    episodes = [replace(e, index=i * per_task + e.episode) for i, p in enumerate(parts) for e in p.episodes]
+    config = {**parts[0].config, "tasks": sentences, "backend": "ray"}
+    return EvalResult({s: p.tasks[s] for s, p in zip(sentences, parts)}, episodes,
+                      [r for p in parts for r in p.recordings], config, wall, sum(p.env_steps for p in parts))
 
 
 # --------------------------------------------------------------------------- 5. checkpoints

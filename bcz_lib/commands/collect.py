@@ -19,6 +19,7 @@ from typing import Sequence
 
 from bcz_lib.collect import EXPERTS, CollectArgumentsError, collect, make_expert
 from bcz_lib.modes import IMAGE_SIZE
+from bcz_lib.pool import add_backend_arguments
 from bcz_lib.operators import OPERATORS
 from bcz_lib.tasks import train_tasks
 
@@ -49,6 +50,7 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode (default: per skill)")
     parser.add_argument("--mislabel-rate", type=float, default=0.0,
                         help="probability that the operator presses the wrong label button (App. G exercise)")
+    add_backend_arguments(parser)
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the summary as one JSON object (last line)")
 
@@ -62,7 +64,8 @@ def main(args: argparse.Namespace) -> int:
         res = collect(tasks, args.episodes_per_task, args.out, workers=args.workers, distractors=args.distractors,
                       image_size=args.image_size, seed=args.seed, expert=args.expert, max_steps=args.max_steps,
                       split=args.split, mislabel_rate=args.mislabel_rate, scene_seed=args.scene_seed,
-                      dart_noise=args.dart_noise, progress=not args.no_progress)
+                      dart_noise=args.dart_noise, progress=not args.no_progress, backend=args.backend,
+                      address=args.address)
     except (UnknownTaskError, CollectArgumentsError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -18,8 +18,9 @@ from pathlib import Path
 
 from bcz_lib import runs
 from bcz_lib.conditioning import CONDITIONINGS, TaskVectors, infer_conditioning
-from bcz_lib.evaluate import (DEFAULT_CHECKPOINT, GRIPPER_MODES, default_checkpoint, evaluate_policy,
+from bcz_lib.evaluate import (DEFAULT_CHECKPOINT, GRIPPER_MODES, default_checkpoint, evaluate_on_ray, evaluate_policy,
                               run_train_config)
+from bcz_lib.pool import add_backend_arguments
 from bcz_lib.tasks import Task, get_task, heldout_tasks, train_tasks
 
 
@@ -44,6 +45,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene-seed", type=int, default=None,
                         help="every episode in this env seed's object layout (App. B's fixed-scene check)")
     parser.add_argument("--n-envs", type=int, default=4, help="environments batched into one forward pass")
+    add_backend_arguments(parser)
+    parser.add_argument("--workers", type=int, default=None,
+                        help="--backend ray without --address: the local Ray instance's CPUs (default: all)")
     parser.add_argument("--gripper", choices=GRIPPER_MODES, default="probability",
                         help="execute the predicted closure as is (probability) or thresholded at 0.5 (binary)")
     parser.add_argument("--ensemble", type=int, default=None,
@@ -111,12 +115,14 @@ def main(args: argparse.Namespace) -> int:
             return 2
         embeddings = paraphrase_embeddings(SentenceEncoder(), ("close", "far").index(args.paraphrase), tasks)
     try:
-        result = evaluate_policy(loaded.policy, tasks, episodes=args.episodes, distractors=distractors,
-                                 seed=args.seed, conditioning=conditioning, embeddings=embeddings,
-                                 image_size=args.image_size,
-                                 n_envs=args.n_envs, record=args.record, max_steps=args.max_steps,
-                                 progress=not args.no_progress, gripper=args.gripper,
-                                 scene_seed=args.scene_seed, ensemble=ensemble)
+        kw = dict(episodes=args.episodes, distractors=distractors, seed=args.seed, conditioning=conditioning,
+                  embeddings=embeddings, image_size=args.image_size, n_envs=args.n_envs, record=args.record,
+                  max_steps=args.max_steps, progress=not args.no_progress, gripper=args.gripper,
+                  scene_seed=args.scene_seed, ensemble=ensemble)
+        if args.backend == "ray":  # one Ray task per task sentence, the same episodes
+            result = evaluate_on_ray(checkpoint, tasks, address=args.address, workers=args.workers, **kw)
+        else:
+            result = evaluate_policy(loaded.policy, tasks, **kw)
     except ValueError as err:  # e.g. one-hot conditioning on held-out tasks, wrong embedding size
         print(f"bcz eval: error: {err}", file=sys.stderr)
         return 2
