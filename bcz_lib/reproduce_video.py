@@ -92,37 +92,45 @@ def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
                            VIDEO_ENCODER if name == "bcz" else None)
 
 
-#: The reference encoder on the paper's volume of human videos (:data:`HUMAN_FULL`): the paper's design
-#: and the shipped stage's settings, trained longer, in parts of at most 90 minutes (``--until-step``).
+#: The encoders on the paper's volume of human videos (:data:`HUMAN_FULL`): the paper's design (loss
+#: ``bcz``, the reference) and its language-only arm (``table:video-batch``'s task batches), with the
+#: shipped stages' settings, trained longer, in parts of at most 90 minutes (``--until-step``).
+FULL_LOSSES = ("bcz", "language")
 FULL_STEPS = 15000
 FULL_PART_STEPS = 5000
-FULL_RUN = f"{RUNS}/ch6_encoder_bcz190"
 
 
-def _full_argv(until: int | None = None) -> tuple[str, ...]:
-    """The paper's encoder (BC + language, task batches) on all 100 tasks' 180 human training videos each."""
+def _full_run(loss: str) -> str:
+    return f"{RUNS}/ch6_encoder_{loss}190"
+
+
+def _full_argv(loss: str, until: int | None = None) -> tuple[str, ...]:
+    """An encoder (``loss``, task batches) on all 100 tasks' 180 human training videos each."""
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
-            catalog_file(HUMAN_FULL), "--loss", "bcz", "--batch-mode", "task", "--steps", str(FULL_STEPS),
+            catalog_file(HUMAN_FULL), "--loss", loss, "--batch-mode", "task", "--steps", str(FULL_STEPS),
             "--batch-tasks", str(VIDEO_BATCH_TASKS), "--lr", str(VIDEO_LR), "--eval-every", "1000", "--seed", "0",
-            "--threads", "1", "--out", FULL_RUN, "--no-progress", *(() if until is None else ("--until-step", str(until))))
+            "--threads", "1", "--out", _full_run(loss), "--no-progress",
+            *(() if until is None else ("--until-step", str(until))))
 
 
-def _full_stages() -> tuple[Stage, ...]:
-    """``train-video-bcz190-<k>`` for each part but the last, then ``train-video-bcz190``, which ships."""
+def _full_stages(loss: str) -> tuple[Stage, ...]:
+    """``train-video-<loss>190-<k>`` for each part but the last, then ``train-video-<loss>190``, which ships."""
     inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL))
+    what = "the reference encoder" if loss == "bcz" else "the language-only encoder"
+    minutes = 50 if loss == "bcz" else 30
     parts, prev = [], ()
     for until in range(FULL_PART_STEPS, FULL_STEPS, FULL_PART_STEPS):
-        snapshot = f"{FULL_RUN}/encoder_step{until}.safetensors"
-        parts.append(Stage(f"train-video-bcz190-{until // FULL_PART_STEPS}",
-                           f"the reference encoder on {HUMAN_FULL_PER_TASK} human videos per task: steps "
+        snapshot = f"{_full_run(loss)}/encoder_step{until}.safetensors"
+        parts.append(Stage(f"train-video-{loss}190-{until // FULL_PART_STEPS}",
+                           f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: steps "
                            f"{until - FULL_PART_STEPS + 1}-{until} of {FULL_STEPS}", (snapshot,),
-                           lambda until=until: [_full_argv(until)], inputs=inputs + prev, minutes=50))
+                           lambda until=until: [_full_argv(loss, until)], inputs=inputs + prev, minutes=minutes))
         prev = (snapshot,)
-    parts.append(Stage("train-video-bcz190", f"the reference encoder on {HUMAN_FULL_PER_TASK} human videos per "
-                                             f"task: its last {FULL_PART_STEPS} steps, video accuracy every 1,000",
-                       ("data/results/ch6_encoder_bcz190.json",), lambda: [_full_argv()],
-                       after=_ship_video_run("ch6_encoder_bcz190", _full_argv), inputs=inputs + prev,
-                       leaves=(f"{FULL_RUN}/encoder.safetensors",), minutes=50))
+    parts.append(Stage(f"train-video-{loss}190", f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: its last "
+                                                 f"{FULL_PART_STEPS} steps, video accuracy every 1,000",
+                       (f"data/results/ch6_encoder_{loss}190.json",), lambda: [_full_argv(loss)],
+                       after=_ship_video_run(f"ch6_encoder_{loss}190", lambda: _full_argv(loss)),
+                       inputs=inputs + prev, leaves=(f"{_full_run(loss)}/encoder.safetensors",), minutes=minutes))
     return tuple(parts)
 
 
@@ -266,7 +274,7 @@ STAGES: tuple[Stage, ...] = (
                               f"({HUMAN_FULL_PER_TASK // 2 - HUMAN_FULL_VAL_ROLLOUTS} recordings x 2 webcams for "
                               f"training, {2 * HUMAN_FULL_VAL_ROLLOUTS} held out), another seed",
           (catalog_file(HUMAN_FULL),), lambda: [_human_full_argv()], minutes=70),
-    *_full_stages(),
+    *(stage for loss in FULL_LOSSES for stage in _full_stages(loss)),
     *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
                                       f"videos each, {PROBE_STEPS} steps, video accuracy every 250",
             (f"data/results/ch6_probe_{n}.json",), lambda n=n: [_probe_argv(n)],
