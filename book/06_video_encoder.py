@@ -61,7 +61,7 @@ from bcz_lib import (artifacts, collect, conditioning, episode_pictures, evaluat
 from bcz_lib import video_embeddings, video_training
 from bcz_lib import video_encoder as ve
 from bcz_lib.exercises import ch6 as exercises
-from bcz_lib.stats import format_rate, policies_differ, wilson_interval
+from bcz_lib.stats import format_rate, policies_differ, two_proportion_p_value, wilson_interval
 
 SIZES = modes.sizes()
 policy.set_threads(1)
@@ -341,6 +341,71 @@ assert curves[0].keys() == curves[1].keys() and all(curves[1][k] > curves[0][k] 
 # tasks, not the 100-task measure.
 
 # %% [markdown]
+# ## Is it the tile, or the BC term? Two more probes
+#
+# Two other suspects. The tile gives each frame 32 px, and the network's first layers halve
+# it twice before the first residual block, so a small object is a pixel or two there. And
+# the BC term pulls on the encoder too, back through the co-trained policy. Two runs on the
+# probe's ten tasks and all its 80 human videos per task take the BC term away (the language
+# loss alone, three times faster a step) and differ from each other in one thing only: the
+# side of each tiled frame, 32 or 64 px (stages `train-video-probe-res-32` and `-64`; the same
+# seed, batches, learning rate and 1,500 steps). The 80-video arm above, with both losses, is
+# the third curve: the same data and settings with the BC term, so at step 1,500 it differs
+# from the 32 px run by that term alone.
+
+# %%
+res = {f: artifacts.load_result(f"ch6_probe_res_{f}") for f in (32, 64)}
+arms = {"language loss, 32 px frames": res[32], "language loss, 64 px frames": res[64],
+        "language + BC loss, 32 px (the 80-video arm above)": probe[80]}
+fig, ax = plt.subplots(figsize=(6, 3.2))
+at_1500 = {}
+for label, doc in arms.items():
+    curve = {r["step"]: r["video_accuracy"] for r in doc["accuracy_curve"]}
+    ax.plot(list(curve), [100 * a for a in curve.values()], marker="o", label=label)
+    at_1500[label] = right = round(curve[1500] * doc["val_videos"])
+    low, high = wilson_interval(right, doc["val_videos"])
+    print(f"{label:<52} step 1,500: {right}/{doc['val_videos']} = {100 * right / doc['val_videos']:.0f}% "
+          f"[{100 * low:.0f}, {100 * high:.0f}]  ({doc['wall_s'] / 60:.0f} min for {doc['step']} steps)")
+ax.axhline(10, ls="--", color="gray", label="chance among the ten trained tasks")
+ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="the probe's ten tasks, 80 videos each")
+ax.legend(fontsize=7)
+plt.show()
+k32, k64, kbc = at_1500.values()
+p_size, p_bc = two_proportion_p_value(k32, 196, k64, 196), two_proportion_p_value(k32, 196, kbc, 196)
+print(f"32 vs 64 px: p = {p_size:.2f}; language alone vs language + BC: p = {p_bc:.1e}")
+dead = diag["bottleneck"]
+print(f"the shipped encoder's bottleneck: {dead['dead']} of its {dead['units']} units never active on its "
+      f"{diag['videos'][dead['set']]} human training videos")
+assert (k32, k64, kbc) == (97, 85, 58) and res[32]["val_videos"] == res[64]["val_videos"] == 196
+assert round(p_size, 2) == 0.22 and p_bc < 1e-4 and res[64]["wall_s"] > 4 * res[32]["wall_s"]
+assert (dead["dead"], dead["units"]) == (14, 32)
+
+# %% [markdown]
+# Neither the tile nor its size is what holds the encoder back. With frames twice as large,
+# four times the pixels, the language loss names 85 of the 196 held-out videos after 1,500
+# steps (43%), against 97 (49%) at 32 px (p = 0.22), in four times the wall time: at 32 px a
+# person's hand and the objects it moves are visible enough. The BC term is another matter.
+# The same data, seed and settings with the paper's two losses name 58 (30%) at that step,
+# against 97 with the language loss alone (p < 0.001). The paper found that the end-to-end
+# term alone learns poor embeddings (§5.1); here, beside the language term, it also slows
+# the encoder's learning of *which* task it sees. Each encoder run now records how hard each
+# loss term pulls on the encoder (`encoder_gradients` in its result: the norm of the term's
+# gradient on the encoder's weights). One more observation from the shipped encoder: 14 of
+# its 32 bottleneck units never fire on any of its training videos, so its embedding lives
+# in 18 dimensions. The paper's 32-unit layer "restricts the expressivity" on purpose; whether
+# the learning rate of 1e-3 is what killed the other units is not measured here.
+#
+# So the 100-task encoder is held back by too few videos per task (16), a number of steps
+# that shows each task to it only about 800 times (5,000 steps of 16 tasks), and, for the
+# paper's encoder, the BC term beside the language term. The probe reached 49% with 80 videos
+# per task and each task seen about 2,400 times. The next runs change the first two: the
+# paper's volume of human videos for all 100 training tasks (stage `human-videos-190`: 180 for
+# training and 10 held out per task), and 15,000 steps, both for the paper's encoder (stages
+# `train-video-bcz190-1`, `-2`, `train-video-bcz190`, 5,000 steps each) and for the
+# language-only arm of the batch ablation (`train-video-language190-*`). They have not
+# finished yet; until they have, the numbers below are those of the 16-video encoders.
+
+# %% [markdown]
 # ## What the embeddings group together (App. F)
 #
 # For each training task, the mean embedding of its held-out videos; entry $(i, j)$ is the
@@ -538,9 +603,8 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # that differ (sentences, one-hot ids). The encoder does learn, slowly: from attempt 1 to
 # attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
-# What the next attempt would change: many more steps (hours, not minutes), larger frames so
-# that objects are more than a few pixels, and more human videos per task (16 here, about
-# 190 in the paper; each costs about 0.2 s to record in this simulator).
+# What the next attempt changes, from the probes above: more human videos per task (16 here,
+# about 190 in the paper) and many more steps; larger frames did not help on the probe.
 
 # %% [markdown]
 # ## Summary
