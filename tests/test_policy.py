@@ -352,3 +352,19 @@ def test_channels_last_is_the_layout_and_changes_no_number(tmp_path) -> None:
     loaded = load_policy(save_policy(tmp_path / "p.safetensors", nchw.eval())).policy  # loads channels-last
     assert loaded.stem.weight.is_contiguous(memory_format=torch.channels_last)
     assert torch.allclose(loaded(images, z)["xyz"], nchw(images, z)["xyz"], atol=1e-4)
+
+
+def test_bench_scale_projects_the_papers_scale_from_the_costs_it_measured(tmp_path, capsys) -> None:
+    import json
+
+    from bcz_lib.commands import main
+
+    out_file = tmp_path / "scale.json"
+    assert main(["bench", "scale", "--json", "--episodes", "1", "--width", "8", "--steps", "1",
+                 "--out", str(out_file)]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    per_episode, rate = out["episode_s_one_core"], out["train_samples_per_s"]
+    assert per_episode > 0 and rate > 0 and out["paper_episodes"] == 25_877 and out["paper_batch"] == 4096
+    assert out["paper_episodes_core_hours"] == pytest.approx(25_877 * per_episode / 3600, rel=0.01)
+    assert out["hours_per_1000_steps_of_paper_batch"] == pytest.approx(1000 * 4096 / rate / 3600, rel=0.01)
+    assert json.loads(out_file.read_text())["command"].startswith("bcz bench scale")

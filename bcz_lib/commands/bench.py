@@ -495,6 +495,42 @@ def _oracle_main(args: argparse.Namespace) -> dict:
     return result
 
 
+#: The paper's scale (§4, App. D): its robot episodes, and the multi-task policy's batch.
+PAPER_EPISODES, PAPER_BATCH = 25_877, 4096
+
+
+def _scale_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--episodes", type=int, default=9, help="episodes collected to time one (default 9)")
+    p.add_argument("--width", type=int, default=32, help="policy base channels (default 32; 64 = the paper's)")
+    p.add_argument("--steps", type=int, default=10, help="timed train steps of batch 32 (default 10)")
+    p.add_argument("--out", default=None, help="write the result JSON here (stamped with its command and commit)")
+
+
+def _scale_main(args: argparse.Namespace) -> dict:
+    """What the paper's scale would cost, from one episode's and one training sample's cost measured here."""
+    from bcz_lib.commands.collect import bench_collect
+    from bcz_lib.policy import PolicyConfig, set_threads
+    from bcz_lib.throughput import synthetic_train_throughput
+
+    collected = bench_collect(args.episodes, (1,))
+    per_episode = 1.0 / collected["episodes_per_s"]["1"]  # wall s of one episode on one core
+    threads = set_threads(None)
+    rate = synthetic_train_throughput(PolicyConfig(width=args.width), 32, args.steps)  # samples/s, `threads` cores
+    res = {"episode_s_one_core": round(per_episode, 3), "collect": collected, "width": args.width,
+           "train_samples_per_s": round(rate, 1), "train_threads": threads,
+           "paper_episodes": PAPER_EPISODES, "paper_batch": PAPER_BATCH,
+           "paper_episodes_core_hours": round(PAPER_EPISODES * per_episode / 3600, 2),
+           "hours_per_1000_steps_of_paper_batch": round(1000 * PAPER_BATCH / rate / 3600, 2)}
+    print(f"one episode: {per_episode:.2f} s on one core ({collected['expert']} experts, "
+          f"{collected['episodes']} timed); the paper's {PAPER_EPISODES:,} episodes: "
+          f"{res['paper_episodes_core_hours']:.1f} core-hours (divide by the cores: `--backend ray`)")
+    print(f"training (width {args.width}, 64 px): {rate:.0f} samples/s on {threads} threads; 1,000 steps of the "
+          f"paper's batch of {PAPER_BATCH:,}: {res['hours_per_1000_steps_of_paper_batch']:.1f} h here (divide by the "
+          f"processes: torchrun)")
+    runs.write_result(args, res)
+    return res
+
+
 #: name -> (add arguments, run and return a JSON-able dict, help)
 BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "env": (_env_args, _env_main, "env control steps/s with rendering vs the physics+render ceiling"),
@@ -508,6 +544,8 @@ BENCHES: dict[str, tuple[Callable, Callable, str]] = {
     "oracle": (_oracle_args, _oracle_main, "the oracle executed one App. C label at a time: success per task (ch 3)"),
     "learn": (learn_arguments, learn_main, "App. B's single-task check from nothing: demos, DAgger, training, 50 episodes"),
     "gate": (gate_arguments, gate_main, "a gating rule's false alarms on good drivers and misses on a policy (ch 5)"),
+    "scale": (_scale_args, _scale_main, "one episode's and one training sample's cost here, and the paper's scale "
+                                        "(25,877 episodes, batch 4,096) at those costs"),
 }
 
 
