@@ -156,6 +156,17 @@ def write_result(args: argparse.Namespace, result: Mapping[str, Any]) -> Path | 
     return write_json(args.out, stamp({**result, "command": command_line(args)}))
 
 
+def truncate_metrics(run_dir: str | os.PathLike, step: int) -> None:
+    """Drop the rows of a run's ``metrics.jsonl`` after ``step``: those written after the checkpoint a resumed run
+    starts from (``bcz train``, ``bcz train-video encoder``), which it will write again."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if path.exists():
+        keep = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+        tmp = path.with_name("metrics.jsonl.tmp")
+        tmp.write_text("".join(line + "\n" for line in keep))
+        os.replace(tmp, path)
+
+
 def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
     """The dataclass ``cls`` built from ``d`` as a file recorded it (a checkpoint's config); an unknown field is an error."""
     unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
@@ -165,4 +176,4 @@ def config_from_dict(cls: type, d: Mapping[str, Any]) -> Any:
 
 
 __all__ = ["PROVENANCE", "command_line", "config_from_dict", "git_commit", "invocation", "now", "repo_relative",
-           "repo_root", "run_commit", "stamp", "write_json"]
+           "repo_root", "run_commit", "stamp", "truncate_metrics", "write_json"]

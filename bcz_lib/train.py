@@ -62,7 +62,7 @@ from bcz_lib.conditioning import TaskVectors, check_conditioning, embedding_tabl
 from bcz_lib.batches import Loader
 from bcz_lib.dataset import COLLECT_HINT, TrainingSet
 from bcz_lib.modes import IMAGE_SIZE
-from bcz_lib.runs import git_commit, now, stamp, write_json
+from bcz_lib.runs import git_commit, now, stamp, truncate_metrics, write_json
 
 TRAINER_FORMAT = "bcz-trainer/1"
 #: Fields that may change when a run is resumed (they do not change the numbers it computes).
@@ -239,16 +239,6 @@ def read_metrics(run_dir: str | os.PathLike, kind: str | None = None) -> list[di
 
 
 # --------------------------------------------------------------------------- helpers: the run folder
-def _truncate_metrics(run_dir: Path, step: int) -> None:
-    """Drop metric rows after ``step`` (written after the checkpoint a resumed run starts from)."""
-    path = run_dir / "metrics.jsonl"
-    if path.exists():
-        keep = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
-        tmp = path.with_name("metrics.jsonl.tmp")
-        tmp.write_text("".join(line + "\n" for line in keep))
-        os.replace(tmp, path)
-
-
 # --------------------------------------------------------------------------- 3. checkpoints
 def save_checkpoint(run_dir: Path, step: int, model: Any, optimizer: torch.optim.Optimizer,
                     extra: dict[str, Any], keep: int = 2) -> Path:
@@ -483,7 +473,7 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
                     "tasks": list(train_set.sentences), "stored_image_size": augment_size,
                     "episode_ids_val": sorted(int(train_set.episode_ids[e]) for e in np.unique(val_set.episode))}
     if ctx.lead and resuming:
-        _truncate_metrics(run_dir, start)
+        truncate_metrics(run_dir, start)
     elif ctx.lead:
         write_json(run_dir / "config.json", {"train": config.to_dict(), "policy": policy_config.to_dict()},
                    indent=2, sort_keys=True)

@@ -39,7 +39,7 @@ import torch.nn.functional as F
 
 from bcz_lib.conditioning import embedding_table
 from bcz_lib.modes import IMAGE_SIZE
-from bcz_lib.runs import run_commit, stamp, write_json
+from bcz_lib.runs import run_commit, stamp, truncate_metrics, write_json
 from bcz_lib.video_embeddings import video_accuracy
 from bcz_lib.video_encoder import (VideoEncoder, VideoEncoderConfig, VideoSet, augment_videos, clips_of,
                                    save_video_encoder)
@@ -399,8 +399,22 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         language = SentenceEncoder()
     trainer = VideoTrainer(config, human, robot, language, states)
     ckpt = run_dir / "checkpoint.pt"
+    wall_before = 0.0  # the run's wall time in earlier sessions (parts)
     if ckpt.exists():
-        trainer.load_state_dict(torch.load(ckpt, weights_only=True))
+        state = torch.load(ckpt, weights_only=True)
+        trainer.load_state_dict(state)
+        wall_before = float(state.get("wall_s", 0.0))
+        truncate_metrics(run_dir, trainer.step)  # rows after the checkpoint are written again
+    stop = config.until_step or config.steps
+    if trainer.step > stop:  # a part of a run that is already past it
+        snapshot = run_dir / f"encoder_step{stop}.safetensors"
+        if not snapshot.exists():
+            raise ValueError(f"{run_dir} is at step {trainer.step}, past --until-step {stop}, and has no "
+                             f"{snapshot.name}: rerun without --until-step to finish the run")
+        return VideoRunResult(run_dir, trainer.step, [], None, 0.0, snapshot)
+    if trainer.step >= config.steps and (run_dir / "result.json").exists():  # finished: nothing to redo
+        done = json.loads((run_dir / "result.json").read_text())
+        return VideoRunResult(run_dir, trainer.step, [], done.get("video_accuracy"), float(done.get("wall_s", 0.0)))
     if val is None:
         try:
             val = VideoSet.from_catalog(config.human_catalog, kind="human", split="val",
@@ -422,7 +436,6 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     losses: list[float] = []
     t0 = time.perf_counter()
     acc = None
-    stop = config.until_step or config.steps
     with open(run_dir / "metrics.jsonl", "a") as metrics:
         bar = tqdm(total=stop, initial=min(trainer.step, stop), desc="train video encoder", unit="step",
                    disable=not config.progress, dynamic_ncols=True)
@@ -437,7 +450,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
                 metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
             if (config.checkpoint_every and trainer.step % config.checkpoint_every == 0) or trainer.step == stop:
                 tmp = ckpt.with_name(f"checkpoint.pt.tmp{os.getpid()}")
-                torch.save(trainer.state_dict(), tmp)
+                torch.save({**trainer.state_dict(), "wall_s": wall_before + time.perf_counter() - t0}, tmp)
                 os.replace(tmp, ckpt)
             metrics.flush()
         bar.close()
@@ -445,7 +458,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
             snapshot = run_dir / f"encoder_step{trainer.step}.safetensors"
             save_video_encoder(snapshot, trainer.encoder, {"step": trainer.step, "of_steps": config.steps,
                                                            "commit": run_commit()[0]})
-            return VideoRunResult(run_dir, trainer.step, losses, None, time.perf_counter() - t0, snapshot)
+            return VideoRunResult(run_dir, trainer.step, losses, None, wall_before + time.perf_counter() - t0, snapshot)
         acc = accuracy()
         metrics.write(json.dumps({"step": trainer.step, "video_accuracy": acc}) + "\n")
     commit, dirty = run_commit()
@@ -455,7 +468,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     save_video_encoder(run_dir / "encoder.safetensors", trainer.encoder, extra)
     if trainer.policy is not None:
         save_policy(run_dir / "policy.safetensors", trainer.policy, extra={**extra, "conditioning": "video"})
-    wall = time.perf_counter() - t0
+    wall = wall_before + time.perf_counter() - t0  # every session (part) of the run
     write_json(run_dir / "result.json", stamp({**extra, "wall_s": round(wall, 2), "human_videos": len(human),
                                                "robot_videos": len(robot), "val_videos": 0 if val is None else len(val)}))
     return VideoRunResult(run_dir, trainer.step, losses, acc, wall)

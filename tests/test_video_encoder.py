@@ -276,6 +276,21 @@ def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
     assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-6) for k in a)
     with pytest.raises(ValueError, match="until_step"):
         _config(steps=3, until_step=3)
+    steps = [json.loads(line)["step"] for line in (tmp_path / "p" / "metrics.jsonl").read_text().splitlines()
+             if "loss" in json.loads(line)]
+    assert steps == [1, 2, 3]  # each step's row once, across the two parts
+    result = json.loads((tmp_path / "p" / "result.json").read_text())
+    assert result["wall_s"] >= round(part.wall_s, 2)  # the parts' wall time, summed
+    again = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")),
+                                               language=_language(), data=data, val=human)
+    assert again.encoder_path == part.encoder_path and again.step == 3  # part 1 rerun after the end: a no-op
+    video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")),
+                                       language=_language(), data=data, val=human)
+    assert json.loads((tmp_path / "p" / "result.json").read_text()) == result  # a finished run is left as it is
+    (tmp_path / "p" / "encoder_step2.safetensors").unlink()
+    with pytest.raises(ValueError, match="past --until-step 2"):
+        video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")),
+                                           language=_language(), data=data, val=human)
 
 
 # --------------------------------------------------------------------------- task vectors and metrics
