@@ -62,7 +62,7 @@ import numpy as np
 from bcz_lib.episodes import CorruptEpisodeError, read_metadata
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.operators import OPERATORS
-from bcz_lib.pool import remove_debris, run_jobs, shared_camera
+from bcz_lib.pool import BACKENDS, remove_debris, run_jobs, shared_camera
 from bcz_lib.sim.variation import N_ROBOTS
 from bcz_lib.tasks import Task, get_task
 
@@ -300,6 +300,9 @@ def collect(tasks: Sequence[str | Task], episodes_per_task: int, out: str | os.P
                                     f"to 'heldout-eval'), got {split!r}")
     if expert not in EXPERTS:
         raise CollectArgumentsError(f"--expert must be one of {EXPERTS}, got {expert!r}")
+    if backend not in BACKENDS or (address is not None and backend != "ray"):
+        raise CollectArgumentsError(f"--backend must be one of {BACKENDS} (--address goes with --backend ray), got "
+                                    f"{backend!r}{'' if address is None else f' with --address {address}'}")
     if dart_noise is not None and (expert != "oracle" or dart_noise < 0):
         raise CollectArgumentsError(f"--dart-noise (a std in metres, >= 0) goes with --expert oracle only; got "
                                     f"{dart_noise} with --expert {expert}")

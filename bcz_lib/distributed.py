@@ -8,8 +8,9 @@ which read ``torchrun``'s environment (:func:`context`) and then:
 1. **Draw the same global batch.** Every process runs the same
    :class:`~bcz_lib.batches.Loader` (batch ``k`` is a pure function of the seed
    and ``k``), so the global batch is exactly the single-process one, and
-   each process keeps its own contiguous ``batch_size / N`` rows
-   (:func:`shard_batch`).
+   process ``i`` keeps its rows ``i, i + N, i + 2N, ...`` (:func:`shard_batch`:
+   every process gets its share of rows drawn by any quota, such as the
+   HG-DAgger take-over states that come last in a batch).
 2. **Average the gradients.** The policy is wrapped in
    :class:`~torch.nn.parallel.DistributedDataParallel` (:func:`wrap`): after
    ``backward`` every process holds the mean of the processes' gradients, and
@@ -19,7 +20,9 @@ which read ``torchrun``'s environment (:func:`context`) and then:
 3. **One writer.** Only process 0 (:attr:`Context.lead`) writes the run
    folder: the config, the metrics (each step's loss averaged over the
    processes, :func:`mean_over_processes`), checkpoints and the policy. A
-   resumed run is read by every process from the same checkpoint.
+   resumed run is read by every process from the same checkpoint. A Ctrl-C
+   stops every process after the same step (:func:`any_process`), so the
+   checkpoint of that step is whole.
 
 What differs from one process with the same global batch: on the CPU,
 batch norm normalises each process's rows by their own statistics (on GPUs
@@ -113,9 +116,8 @@ def wrap(model: torch.nn.Module, ctx: Context) -> torch.nn.Module:
 
 
 def shard_batch(batch: Any, ctx: Context) -> Any:
-    """This process's contiguous rows of a global :class:`~bcz_lib.batches.Batch`, on ``ctx.device``."""
-    n = batch.images.shape[0] // ctx.world
-    rows = slice(ctx.rank * n, (ctx.rank + 1) * n)
+    """This process's rows ``rank, rank + world, ...`` of a global :class:`~bcz_lib.batches.Batch`, on ``ctx.device``."""
+    rows = slice(ctx.rank, None, ctx.world)
     move = lambda t: t[rows].to(ctx.device, non_blocking=True)  # noqa: E731
     return replace(batch, images=move(batch.images), embedding=move(batch.embedding), targets=move(batch.targets),
                    mask=move(batch.mask), task_id=move(batch.task_id), index=move(batch.index))
@@ -132,10 +134,19 @@ def mean_over_processes(values: dict[str, float], ctx: Context) -> dict[str, flo
     return {k: float(v) / ctx.world for k, v in zip(keys, t.tolist())}
 
 
+def any_process(flag: bool, ctx: Context) -> bool:
+    """True when ``flag`` is true in any process (all of them call this at the same point of a step)."""
+    if not ctx.distributed:
+        return bool(flag)
+    t = torch.tensor([1.0 if flag else 0.0], device=ctx.device if ctx.device.type == "cuda" else "cpu")
+    torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
+    return bool(t.item() > 0)
+
+
 def close(ctx: Context) -> None:
     """Leave the process group this process started (a no-op otherwise)."""
     if ctx.started_group and torch.distributed.is_initialized():
         torch.distributed.destroy_process_group()
 
 
-__all__ = ["Context", "DEVICES", "check_batch", "close", "context", "mean_over_processes", "shard_batch", "wrap"]
+__all__ = ["Context", "DEVICES", "any_process", "check_batch", "close", "context", "mean_over_processes", "shard_batch", "wrap"]

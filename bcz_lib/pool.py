@@ -101,7 +101,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Any:
     except ImportError:
         raise RuntimeError("--backend ray needs Ray: pip install -e '.[ray]'") from None
     if not ray.is_initialized():
-        kw: dict[str, Any] = {"runtime_env": {"env_vars": dict(RAY_ENV)}, "log_to_driver": False}
+        env = {k: os.environ.get(k, v) for k, v in RAY_ENV.items()}  # defaults, as init_worker sets them
+        kw: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": False}
         if address is not None:
             ray.init(address=address, **kw)
         else:

@@ -208,7 +208,8 @@ def hg_rule(hold: int = 0):  # noqa: ANN201
 
     if not hold:
         return ORACLE_RULE
-    return replace(ORACLE_RULE, hand_back_after=int(hold), max_control=max(int(hold), ORACLE_RULE.max_control))
+    hold = max(int(hold), ORACLE_RULE.hand_back_after)  # "at least": never shorter than the rule's own
+    return replace(ORACLE_RULE, hand_back_after=hold, max_control=max(hold, ORACLE_RULE.max_control))
 
 
 def _hg_supervisor(task: str, seed: int, hold: int = 0):  # noqa: ANN202

@@ -65,10 +65,11 @@ from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import git_commit, now, stamp, truncate_metrics, write_json
 
 TRAINER_FORMAT = "bcz-trainer/1"
-#: Fields that may change when a run is resumed (they do not change the numbers it computes).
+#: Fields that may change when a run is resumed (they do not change the numbers it computes, beyond the float
+#: rounding of another device).
 LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 RESUMABLE_OVERRIDES: tuple[str, ...] = ("steps", "val_every", "checkpoint_every", "keep_checkpoints", "progress",
-                                        "threads", "prefetch")
+                                        "threads", "prefetch", "device")
 
 
 class TrainError(RuntimeError):
@@ -535,6 +536,8 @@ def _run(config: TrainConfig, run_dir: Path, *, encoder: Any, on_step: Callable 
                     if guard.forced:
                         raise
                     guard.requested = True
+                if ctx.distributed:  # every process stops after the same step
+                    guard.requested = distributed.any_process(guard.requested, ctx)
         interrupted = guard.requested and step < config.steps
         metrics.flush()
         if ctx.lead and (step > start or not (run_dir / "checkpoint.json").exists() or interrupted):

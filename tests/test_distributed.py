@@ -48,12 +48,12 @@ def _losses(run_dir) -> np.ndarray:
 def test_two_processes_follow_one_process_with_the_same_global_batch(catalog, tmp_path):
     for name, batch in (("one", "8"), ("half", "4")):
         assert main(["train", "--catalog", catalog, *FLAGS, "--batch-size", batch, "--out", str(tmp_path / name)]) == 0
-    env = {**os.environ, "BCZ_TORCH_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-                           "-m", "bcz_lib.commands", "train", "--catalog", catalog, *FLAGS, "--batch-size", "8",
-                           "--out", str(tmp_path / "two")], env=env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    proc = _torchrun("train", "--catalog", catalog, *FLAGS, "--batch-size", "8", "--val-every", "5",
+                     "--checkpoint-every", "5", "--out", str(tmp_path / "two"))
     assert proc.stdout.count("trained 10/10 steps") == 1  # process 0 reports; the other is quiet
+    assert sorted(p.name for p in (tmp_path / "two").iterdir()) == ["checkpoint.json", "checkpoints", "config.json",
+                                                                     "metrics.jsonl", "policy.safetensors", "run.json"]
+    assert [r["step"] for r in read_metrics(tmp_path / "two", "val")] == [5, 10]  # validated by process 0
     run = json.loads((tmp_path / "two" / "run.json").read_text())
     assert run["processes"] == 2 and run["status"] == "finished" and (tmp_path / "two" / "policy.safetensors").is_file()
     one, two, half = (_losses(tmp_path / n) for n in ("one", "two", "half"))
@@ -61,6 +61,19 @@ def test_two_processes_follow_one_process_with_the_same_global_batch(catalog, tm
     off_two, off_half = np.abs(two - one) / one, np.abs(half - one) / one
     assert off_two.max() < 0.05 and off_two.mean() < 0.02, off_two
     assert off_half.mean() > 2 * off_two.mean(), (off_half, off_two)
+    # resumed on two processes, it continues exactly as two processes straight through
+    _torchrun("train", "--resume", str(tmp_path / "two"), "--steps", "13")
+    _torchrun("train", "--catalog", catalog, *FLAGS, "--batch-size", "8", "--steps", "13",
+              "--out", str(tmp_path / "straight"))
+    assert np.array_equal(_losses(tmp_path / "two"), _losses(tmp_path / "straight"))
+
+
+def _torchrun(*argv: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "BCZ_TORCH_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+                           "-m", "bcz_lib.commands", *argv], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
 
 
 def test_one_process_context_shards_and_checks():
@@ -72,7 +85,7 @@ def test_one_process_context_shards_and_checks():
     b = Batch(images=torch.arange(8.0).reshape(8, 1), embedding=torch.zeros(8, 3), targets=torch.zeros(8, 2, 7),
               mask=torch.ones(8, 2, dtype=torch.bool), task_id=torch.arange(8), index=torch.arange(8))
     second = distributed.shard_batch(b, distributed.Context(rank=1, world=2))
-    assert second.task_id.tolist() == [4, 5, 6, 7] and second.images.shape == (4, 1)
+    assert second.task_id.tolist() == [1, 3, 5, 7] and second.images.shape == (4, 1)  # every other row
     assert distributed.shard_batch(b, ctx).task_id.tolist() == list(range(8))
     distributed.check_batch(8, distributed.Context(world=2))
     with pytest.raises(ValueError, match="does not split over 3 processes"):

@@ -647,6 +647,7 @@ def test_hg_hold_keeps_the_oracle_at_the_clutch_longer_and_only_for_hg() -> None
 
     assert hg_rule() is ORACLE_RULE and hg_rule(40).hand_back_after == 40 and hg_rule(40).max_control == 60
     assert hg_rule(90).max_control == 90 and hg_rule(40).max_angle_deg == ORACLE_RULE.max_angle_deg
+    assert hg_rule(5).hand_back_after == ORACLE_RULE.hand_back_after  # at least: never below the rule's own
     # 20 steps in, a sub-goal reached: the oracle's rule hands back, a 40-step hold does not (until 40)
     assert should_hand_back(20, "approach", "descend", ORACLE_RULE)
     assert not should_hand_back(20, "approach", "descend", hg_rule(40))

@@ -51,8 +51,11 @@ def test_ray_collects_the_same_episodes_as_the_local_pool(local_ray, tmp_path):
     for path, *_ in _rows(tmp_path / "local"):
         a, b = read_episode(tmp_path / "local" / path), read_episode(tmp_path / "ray" / path)
         assert np.array_equal(a.images, b.images) and np.array_equal(a.actions, b.actions)
-    with pytest.raises(ValueError, match="backend must be one of"):
+    from bcz_lib.collect import CollectArgumentsError
+
+    with pytest.raises(CollectArgumentsError, match="--backend must be one of"):
         collect(TASKS, 1, tmp_path / "bad", backend="slurm", **kw)
+    assert not (tmp_path / "bad").exists()  # refused before any folder or catalog is made
 
 
 def test_ray_evaluates_each_task_as_one_process_would(local_ray, tmp_path):
