@@ -265,7 +265,7 @@ def bottleneck_activity(encoder: VideoEncoder, videos: VideoSet, batch_size: int
     from bcz_lib.video_encoder import clips_of
 
     seen: list[np.ndarray] = []
-    hook = encoder.bottleneck.register_forward_hook(lambda m, i, o: seen.append(F.relu(o).detach().numpy()))
+    hook = encoder.bottleneck.register_forward_hook(lambda m, i, o: seen.append(F.relu(o).detach().cpu().numpy()))
     was = encoder.training
     encoder.eval()
     try:
@@ -275,7 +275,9 @@ def bottleneck_activity(encoder: VideoEncoder, videos: VideoSet, batch_size: int
     finally:
         hook.remove()
         encoder.train(was)
-    share = (np.concatenate(seen) > 0).mean(axis=0) if seen else np.zeros(encoder.config.hidden)
+    if not seen:
+        raise ValueError("bottleneck_activity needs at least one video")
+    share = (np.concatenate(seen) > 0).mean(axis=0)
     return {"units": int(share.size), "dead": int((share == 0).sum()), "active_share": [round(float(a), 4) for a in share]}
 
 
@@ -301,7 +303,8 @@ def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any 
     first = next(iter(sets), None)
     return {**doc, "videos": {name: len(v) for name, v in sets.items()},
             "tasks": {name: len(set(v.tasks)) for name, v in sets.items()},
-            "bottleneck": None if first is None else {"set": first, **bottleneck_activity(encoder, sets[first])}}
+            "bottleneck": None if first is None or not len(sets[first]) else
+            {"set": first, **bottleneck_activity(encoder, sets[first])}}
 
 
 def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog: str | None = None,

@@ -507,7 +507,9 @@ def _scale_args(p: argparse.ArgumentParser) -> None:
 
 
 def _scale_main(args: argparse.Namespace) -> dict:
-    """What the paper's scale would cost, from one episode's and one training sample's cost measured here."""
+    """What the paper's scale would cost, from one episode's and one training sample's cost measured here (the
+    training rate is :func:`~bcz_lib.throughput.synthetic_train_throughput`'s, without the input pipeline: a
+    lower bound on the time)."""
     from bcz_lib.commands.collect import bench_collect
     from bcz_lib.policy import PolicyConfig, set_threads
     from bcz_lib.throughput import synthetic_train_throughput
@@ -524,7 +526,8 @@ def _scale_main(args: argparse.Namespace) -> dict:
     print(f"one episode: {per_episode:.2f} s on one core ({collected['expert']} experts, "
           f"{collected['episodes']} timed); the paper's {PAPER_EPISODES:,} episodes: "
           f"{res['paper_episodes_core_hours']:.1f} core-hours (divide by the cores: `--backend ray`)")
-    print(f"training (width {args.width}, 64 px): {rate:.0f} samples/s on {threads} threads; 1,000 steps of the "
+    print(f"training (width {args.width}, 64 px, train steps on in-memory tensors: no loading or augmentation, a "
+          f"ceiling): {rate:.0f} samples/s on {threads} threads; 1,000 steps of the "
           f"paper's batch of {PAPER_BATCH:,}: {res['hours_per_1000_steps_of_paper_batch']:.1f} h here (divide by the "
           f"processes: torchrun)")
     runs.write_result(args, res)
