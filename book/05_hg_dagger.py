@@ -569,8 +569,8 @@ assert len(xs) == 42 and round(r_oracle, 2) == -0.82 and round(r_alone, 2) == -0
 # takes a shrinking share of the steps) and the oracle labelling the states it visits, held
 # to the labels HG-DAgger asked for: each round keeps a uniform draw of as many states as
 # HG-DAgger's round labelled, the same supervisor effort. On one task also DAgger with every
-# visited state labelled, and HG-DAgger's last fine-tuned policy evaluated as it was
-# deployed. `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
+# visited state labelled, HG-DAgger's last fine-tuned policy evaluated as it was
+# deployed, and HG-DAgger whose take-overs last at least 40 steps. `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
 
 # %%
 from pathlib import Path
@@ -580,9 +580,10 @@ from bcz_lib.reproduce_dagger import EQUAL_RUNS, equal_data_result
 PAPER = paper.ABLATION_HGDAGGER  # table:ablation-results, right
 ARM_NAMES = {"expert": "100% expert", "hgdagger": "50% expert + 50% HG-DAgger",
              "hgdagger-finetuned": "... its last fine-tune, not retrained", "dagger": "50% + 50% DAgger, HG's labels",
-             "dagger-all": "50% + 50% DAgger, every state labelled"}
+             "dagger-all": "50% + 50% DAgger, every state labelled",
+             "hgdagger-hold40": "50% + 50% HG-DAgger, take-overs held 40 steps"}
 SHOWN = [("1task", "expert"), ("1task", "hgdagger"), ("1task", "hgdagger-finetuned"), ("1task", "dagger"),
-         ("1task", "dagger-all"), ("8task", "expert"), ("8task", "hgdagger")]
+         ("1task", "dagger-all"), ("1task", "hgdagger-hold40"), ("8task", "expert"), ("8task", "hgdagger")]
 assert set(EQUAL_RUNS) - set(SHOWN) == {("8task", "dagger")}  # measured: all but the 8-task DAgger arm
 equal = {run: artifacts.load_result(Path(equal_data_result(*run)).stem)["random"] for run in SHOWN}
 print(f"{'arm':<40}{'setting':>7}{'success':>24}{'labels':>8}{'take-overs':>11}{'paper':>7}")
@@ -593,8 +594,10 @@ for (scope, arm), r in equal.items():
     print(f"{ARM_NAMES[arm]:<40}{scope:>7}{r['successes']:>6}/{r['episodes']:<4}{r['success']:>5.0%} "
           f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]{labels:>8}{takeovers!s:>11}{theirs:>7}")
 one = {arm: equal["1task", arm] for scope, arm in equal if scope == "1task"}
-assert [one[a]["successes"] for a in ("expert", "hgdagger", "hgdagger-finetuned", "dagger", "dagger-all")] == [
-    30, 13, 17, 16, 19]
+assert [one[a]["successes"] for a in ("expert", "hgdagger", "hgdagger-finetuned", "dagger", "dagger-all",
+                                      "hgdagger-hold40")] == [30, 13, 17, 16, 19, 16]
+assert one["hgdagger-hold40"]["corrective_states"] == 276
+assert [d["takeovers"] for d in one["hgdagger-hold40"]["dagger"]] == [10, 5]
 assert one["dagger-all"]["corrective_states"] == 948
 assert one["hgdagger"]["corrective_states"] == one["dagger"]["corrective_states"] == 177
 assert one["expert"]["demo_states"] == 1490 and one["hgdagger"]["demo_states"] == 732
@@ -617,8 +620,12 @@ assert p_one < 0.001
 # is not all of it either: DAgger with every visited state labelled, 948 states from its
 # 20 episodes and 1,680 in all (more than the expert arm's), reaches 19 of 50 (38% [26, 52]).
 # Labels on the policy's own, mostly failing, states do not buy what 20 more clean
-# demonstrations buy. The paper's claim is about episodes of a human's time; in this
-# simulator a demonstration costs the supervisor no more than a watched episode.
+# demonstrations buy. Nor does a longer take-over: holding each one at least 40 steps (4 s)
+# before the gate may hand back, one change to HG-DAgger's rule (`--hg-hold 40`), took over
+# 15 times and labelled 276 states, 18 per take-over against 10, and reached 16 of 50 (32%
+# [21, 46]; p = 0.51 against the 10-step rule, p = 0.005 against the expert arm). The
+# paper's claim is about episodes of a human's time; in this simulator a demonstration
+# costs the supervisor no more than a watched episode.
 
 # %%
 eight = {arm: equal["8task", arm] for scope, arm in equal if scope == "8task"}
