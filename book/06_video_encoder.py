@@ -309,18 +309,29 @@ plt.show()
 
 # %%
 probe = {n: artifacts.load_result(f"ch6_probe_{n}") for n in (16, 80)}
-fig, ax = plt.subplots(figsize=(6, 3.2))
-for n, doc in probe.items():
-    curve = {r["step"]: r["video_accuracy"] for r in doc["accuracy_curve"]}
-    ax.plot(list(curve), [100 * a for a in curve.values()], marker="o", label=f"{n} human videos per task")
-    right = round(doc["video_accuracy"] * doc["val_videos"])
-    low, high = wilson_interval(right, doc["val_videos"])
-    print(f"{n:>3} human videos per task: {right}/{doc['val_videos']} held-out videos = {100 * right / doc['val_videos']:.0f}% "
-          f"[{100 * low:.0f}, {100 * high:.0f}] after {doc['step']} steps ({doc['wall_s'] / 60:.0f} min)")
-ax.axhline(10, ls="--", color="gray", label="chance among the ten trained tasks")
-ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="the probe's ten tasks")
-ax.legend(fontsize=7)
-plt.show()
+
+
+def plot_probe_curves(arms: dict, title: str, step: int | None = None) -> dict:
+    """Each probe run's held-out video accuracy against its steps; prints (and returns) the videos it names
+    right at ``step`` (default: its last), with the Wilson interval."""
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    right_at = {}
+    for label, doc in arms.items():
+        curve = {r["step"]: r["video_accuracy"] for r in doc["accuracy_curve"]}
+        ax.plot(list(curve), [100 * a for a in curve.values()], marker="o", label=label)
+        at = doc["step"] if step is None else step
+        right_at[label] = right = round(curve[at] * doc["val_videos"])
+        low, high = wilson_interval(right, doc["val_videos"])
+        print(f"{label:<52} step {at:,}: {right}/{doc['val_videos']} = {100 * right / doc['val_videos']:.0f}% "
+              f"[{100 * low:.0f}, {100 * high:.0f}]  ({doc['wall_s'] / 60:.0f} min for {doc['step']:,} steps)")
+    ax.axhline(10, ls="--", color="gray", label="chance among the ten trained tasks")
+    ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title=title)
+    ax.legend(fontsize=7)
+    plt.show()
+    return right_at
+
+
+plot_probe_curves({f"{n} human videos per task": probe[n] for n in (16, 80)}, "the probe's ten tasks")
 print("regenerate:", artifacts.regenerate_command("results/ch6_probe_80.json"))
 assert [round(probe[n]["video_accuracy"] * probe[n]["val_videos"]) for n in (16, 80)] == [30, 68]
 assert probe[16]["val_videos"] == probe[80]["val_videos"] == 196 and probe[80]["human_videos"] == 790
@@ -357,20 +368,7 @@ assert curves[0].keys() == curves[1].keys() and all(curves[1][k] > curves[0][k] 
 res = {f: artifacts.load_result(f"ch6_probe_res_{f}") for f in (32, 64)}
 arms = {"language loss, 32 px frames": res[32], "language loss, 64 px frames": res[64],
         "language + BC loss, 32 px (the 80-video arm above)": probe[80]}
-fig, ax = plt.subplots(figsize=(6, 3.2))
-at_1500 = {}
-for label, doc in arms.items():
-    curve = {r["step"]: r["video_accuracy"] for r in doc["accuracy_curve"]}
-    ax.plot(list(curve), [100 * a for a in curve.values()], marker="o", label=label)
-    at_1500[label] = right = round(curve[1500] * doc["val_videos"])
-    low, high = wilson_interval(right, doc["val_videos"])
-    print(f"{label:<52} step 1,500: {right}/{doc['val_videos']} = {100 * right / doc['val_videos']:.0f}% "
-          f"[{100 * low:.0f}, {100 * high:.0f}]  ({doc['wall_s'] / 60:.0f} min for {doc['step']} steps)")
-ax.axhline(10, ls="--", color="gray", label="chance among the ten trained tasks")
-ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="the probe's ten tasks, 80 videos each")
-ax.legend(fontsize=7)
-plt.show()
-k32, k64, kbc = at_1500.values()
+k32, k64, kbc = plot_probe_curves(arms, "the probe's ten tasks, 80 videos each", step=1500).values()
 p_size, p_bc = two_proportion_p_value(k32, 196, k64, 196), two_proportion_p_value(k32, 196, kbc, 196)
 print(f"32 vs 64 px: p = {p_size:.2f}; language alone vs language + BC: p = {p_bc:.1e}")
 dead = diag["bottleneck"]
