@@ -259,6 +259,22 @@ def test_train_run_writes_encoder_and_accuracy(tmp_path):
     assert set(PROVENANCE) <= set(json.loads((tmp_path / "run" / "result.json").read_text()))
 
 
+def test_a_run_with_the_bc_term_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
+    human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
+    data = (human, robot, _states(robot))
+    whole = video_training.train_video_encoder(_config(loss="bcz", steps=3, out=str(tmp_path / "whole")),
+                                               language=_language(), data=data, val=human)
+    video_training.train_video_encoder(_config(loss="bcz", steps=3, until_step=1, out=str(tmp_path / "p")),
+                                       language=_language(), data=data, val=human)
+    rest = video_training.train_video_encoder(_config(loss="bcz", steps=3, out=str(tmp_path / "p")),
+                                              language=_language(), data=data, val=human)
+    assert rest.losses == pytest.approx(whole.losses[1:], rel=1e-5)  # the policy and its Adam state resumed too
+    from bcz_lib.policy import load_policy
+
+    a, b = (load_policy(tmp_path / d / "policy.safetensors").policy.state_dict() for d in ("whole", "p"))
+    assert all(torch.allclose(a[k].float(), b[k].float(), atol=1e-6) for k in a)  # the co-trained policy too
+
+
 def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
     data = (human, robot, None)
