@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, replace
+from datetime import timedelta
 from typing import Any
 
 import torch
@@ -86,7 +87,11 @@ def context(device: str = "cpu") -> Context:
         dev = torch.device("cpu")
     started = False
     if world > 1 and not torch.distributed.is_initialized():
-        torch.distributed.init_process_group("nccl" if device == "cuda" else "gloo")
+        if "MASTER_ADDR" not in os.environ:
+            raise ValueError(f"WORLD_SIZE={world} is set but MASTER_ADDR is not: start several processes with "
+                             f"`torchrun --nproc_per_node N -m bcz_lib.commands train ...`, or unset WORLD_SIZE")
+        # a process that fails (in rank 0's checkpoint, say) frees the others in minutes, not gloo's half hour
+        torch.distributed.init_process_group("nccl" if device == "cuda" else "gloo", timeout=timedelta(minutes=10))
         started = True
     return Context(rank, world, dev, started)
 

@@ -92,6 +92,11 @@ def test_one_process_context_shards_and_checks():
         distributed.check_batch(8, distributed.Context(world=3))
     with pytest.raises(ValueError, match="device must be one of"):
         distributed.context("tpu")
+    with pytest.MonkeyPatch.context() as mp:  # WORLD_SIZE left over in a shell, without torchrun
+        mp.setenv("WORLD_SIZE", "2")
+        mp.delenv("MASTER_ADDR", raising=False)
+        with pytest.raises(ValueError, match="start several processes with `torchrun"):
+            distributed.context()
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="no CUDA GPU"):
             distributed.context("cuda")
