@@ -23,7 +23,7 @@ from pathlib import Path
 from bcz_lib.pipeline import Stage, out_folder
 from bcz_lib.modes import RENDER_SIZE
 from bcz_lib.recipes import DEMOS_100, DEMOS_21, RUNS, TRAIN_STEPS_21, catalog_file, ship, train_argv
-from bcz_lib.runs import data_dir, repo_relative, repo_root
+from bcz_lib.runs import data_dir, repo_relative, repo_root, write_json
 
 HUMAN = f"{RUNS}/human"
 HUMAN_VIDEOS_PER_TASK = 20  # 10 recordings x 2 webcams; the last 2 recordings of a training task are split val
@@ -115,7 +115,7 @@ def _full_argv(loss: str, until: int | None = None) -> tuple[str, ...]:
 
 def _full_stages(loss: str) -> tuple[Stage, ...]:
     """``train-video-<loss>190-<k>`` for each part but the last, then ``train-video-<loss>190``, which ships."""
-    inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL))
+    inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)  # the marker: a whole collection
     what = "the reference encoder" if loss == "bcz" else "the language-only encoder"
     minutes = 50 if loss == "bcz" else 30
     parts, prev = [], ()
@@ -150,6 +150,24 @@ PROBE_STEPS = 2000
 HUMAN_FULL = f"{RUNS}/human190"
 HUMAN_FULL_PER_TASK = 190
 HUMAN_FULL_VAL_ROLLOUTS = 5
+
+
+#: Written once ``human-videos-190`` has finished: its catalog exists from the first video on, so the catalog
+#: alone would let a cut collection pass for a whole one (and feed a partial set to the 15,000-step runs).
+HUMAN_FULL_DONE = f"{HUMAN_FULL}/complete.json"
+
+
+def _mark_human_full_done() -> None:
+    from bcz_lib.catalog import Catalog
+
+    cat = Catalog(repo_root() / catalog_file(HUMAN_FULL), create=False)
+    try:
+        rows = cat.query("SELECT split, COUNT(*) AS n, SUM(success) AS ok FROM episodes GROUP BY split").dicts()
+    finally:
+        cat.close()
+    write_json(repo_root() / HUMAN_FULL_DONE, {"command": "bcz " + shlex.join(_human_full_argv()),
+                                               "splits": {r["split"]: {"videos": r["n"], "succeeded": r["ok"]}
+                                                          for r in rows}})
 
 
 def _human_full_argv() -> tuple[str, ...]:
@@ -273,7 +291,8 @@ STAGES: tuple[Stage, ...] = (
     Stage("human-videos-190", f"the paper's volume of human videos: {HUMAN_FULL_PER_TASK} of each training task "
                               f"({HUMAN_FULL_PER_TASK // 2 - HUMAN_FULL_VAL_ROLLOUTS} recordings x 2 webcams for "
                               f"training, {2 * HUMAN_FULL_VAL_ROLLOUTS} held out), another seed",
-          (catalog_file(HUMAN_FULL),), lambda: [_human_full_argv()], minutes=70),
+          (catalog_file(HUMAN_FULL), HUMAN_FULL_DONE), lambda: [_human_full_argv()], after=_mark_human_full_done,
+          minutes=70),
     *(stage for loss in FULL_LOSSES for stage in _full_stages(loss)),
     *(Stage(f"train-video-probe-{n}", f"the data probe: the paper's encoder on {len(PROBE_TASKS)} tasks, {n} human "
                                       f"videos each, {PROBE_STEPS} steps, video accuracy every 250",

@@ -6,6 +6,8 @@ import argparse
 import json
 import subprocess
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -136,8 +138,9 @@ def test_the_order_puts_every_stage_after_the_stages_that_make_its_inputs():
 
 def test_every_file_a_command_reads_is_a_declared_input():
     """What the flags name, plus (for a command that continues a run, ``bcz dagger --iterations k``) files inside
-    its own ``--out`` folder that an earlier stage left there. A stage with no command (an export) reads its
-    inputs in its ``after``."""
+    its own ``--out`` folder that an earlier stage left there, or a marker beside a catalog it reads (that the
+    collection finished, ``human-videos-190``). A stage with no command (an export) reads its inputs in its
+    ``after``."""
     for stage in reproduce.STAGES:
         if not stage.commands():
             assert stage.after is not None and stage.inputs, stage.name
@@ -150,7 +153,8 @@ def test_every_file_a_command_reads_is_a_declared_input():
                 if flag == "--out":
                     outs.add(value.rstrip("/") + "/")
         assert read <= set(stage.inputs), stage.name
-        assert all(path.startswith(tuple(outs)) for path in set(stage.inputs) - read), stage.name
+        beside = {str(Path(r).parent) + "/" for r in read if r.endswith("catalog.sqlite")}
+        assert all(path.startswith(tuple(outs | beside)) for path in set(stage.inputs) - read), stage.name
 
 
 def test_every_data_file_has_a_stage_or_an_archive_entry():
