@@ -133,8 +133,7 @@ def mean_over_processes(values: dict[str, float], ctx: Context) -> dict[str, flo
     if not ctx.distributed:
         return values
     keys = sorted(values)
-    t = torch.tensor([float(values[k]) for k in keys], dtype=torch.float64,
-                     device=ctx.device if ctx.device.type == "cuda" else "cpu")
+    t = torch.tensor([float(values[k]) for k in keys], dtype=torch.float64, device=ctx.device)
     torch.distributed.all_reduce(t)
     return {k: float(v) / ctx.world for k, v in zip(keys, t.tolist())}
 
@@ -143,7 +142,7 @@ def any_process(flag: bool, ctx: Context) -> bool:
     """True when ``flag`` is true in any process (all of them call this at the same point of a step)."""
     if not ctx.distributed:
         return bool(flag)
-    t = torch.tensor([1.0 if flag else 0.0], device=ctx.device if ctx.device.type == "cuda" else "cpu")
+    t = torch.tensor([1.0 if flag else 0.0], device=ctx.device)
     torch.distributed.all_reduce(t, op=torch.distributed.ReduceOp.MAX)
     return bool(t.item() > 0)
 

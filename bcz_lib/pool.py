@@ -38,11 +38,14 @@ from typing import Any, Callable, Sequence
 from bcz_lib.episodes import is_temp_file
 
 
+#: What a worker process sets (unless the caller has) before it imports the simulator: headless GL, one thread.
+WORKER_ENV = {"MUJOCO_GL": "egl", "LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+
+
 def init_worker() -> None:
     """A spawned worker's set-up: headless GL, one thread, and exit when the parent dies (even by ``SIGKILL``)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    os.environ.setdefault("LP_NUM_THREADS", "1")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    for key, value in WORKER_ENV.items():
+        os.environ.setdefault(key, value)
     if sys.platform.startswith("linux"):  # die with the parent, even when it is SIGKILLed
         try:
             import ctypes
@@ -89,8 +92,8 @@ def remove_debris(folder: str | os.PathLike) -> None:
 
 
 BACKENDS: tuple[str, ...] = ("local", "ray")
-#: What every Ray worker process sets before it imports the simulator (as :func:`init_worker` does).
-RAY_ENV = {"MUJOCO_GL": "egl", "LP_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "BCZ_TORCH_THREADS": "1"}
+#: A Ray worker's environment: a local worker's (:data:`WORKER_ENV`), and one torch thread (it may load a policy).
+RAY_ENV = {**WORKER_ENV, "BCZ_TORCH_THREADS": "1"}
 
 
 def ray_session(address: str | None = None, num_cpus: int | None = None) -> Any:
@@ -176,5 +179,5 @@ def run_jobs(jobs: Sequence[Any], worker: Callable[[Any], tuple], record: Callab
     return n_workers, startup, time.perf_counter() - t0, time.process_time() - parent_cpu0
 
 
-__all__ = ["BACKENDS", "RAY_ENV", "add_backend_arguments", "init_worker", "ray_session", "remove_debris", "run_jobs", "run_ray_jobs",
+__all__ = ["BACKENDS", "RAY_ENV", "WORKER_ENV", "add_backend_arguments", "init_worker", "ray_session", "remove_debris", "run_jobs", "run_ray_jobs",
            "shared_camera", "warm"]
