@@ -203,6 +203,25 @@ def _probe_res_argv(frame_size: int) -> tuple[str, ...]:
                        f"{RUNS}/ch6_probe_res_{frame_size}")
 
 
+#: The object probe: where the 100 tasks differ, they mostly differ by object (70 are pick-and-place), and
+#: the shipped encoder names the skill of 76 % of its training videos but the task of 3 %. Ten pick-and-place
+#: tasks (numpy ``default_rng(0).choice`` of the 70, without replacement, in task order), 80 of
+#: :data:`HUMAN_FULL`'s human videos each, the resolution probe's language loss and steps, at each frame size:
+#: does seeing the objects at twice the pixels tell the tasks apart?
+OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the white sponge in the ceramic bowl",
+                      "place the pepper on the white sponge", "place sponge in table surface",
+                      "place towel in red bowl", "place towel in metal cup", "place eraser in tray",
+                      "place grapes in table surface", "place apple in red bowl", "place pepper in purple bowl")
+
+
+def _object_probe_argv(frame_size: int) -> tuple[str, ...]:
+    return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
+            catalog_file(HUMAN_FULL), "--tasks", *OBJECT_PROBE_TASKS, "--human-per-task", str(max(PROBE_PER_TASK)),
+            "--loss", "language", "--batch-mode", "task", "--steps", str(PROBE_RES_STEPS), "--batch-tasks",
+            str(VIDEO_BATCH_TASKS), "--frame-size", str(frame_size), "--lr", str(VIDEO_LR), "--eval-every", "250",
+            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{frame_size}", "--no-progress")
+
+
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
     """``which``: ``train`` (split train), ``heldout`` (the 28 tasks' videos), ``val`` / ``tecnet_val`` (split val)."""
     split = ("--heldout",) if which == "heldout" else ("--split", "val") if which.endswith("val") else ()
@@ -306,6 +325,14 @@ STAGES: tuple[Stage, ...] = (
             (f"data/results/ch6_probe_res_{f}.json",), lambda f=f: [_probe_res_argv(f)],
             after=_ship_video_run(f"ch6_probe_res_{f}", lambda f=f: _probe_res_argv(f)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=10 if f == 32 else 40)
+      for f in PROBE_FRAME_SIZES),
+    *(Stage(f"train-video-probe-object-{f}", f"the object probe: language loss, {len(OBJECT_PROBE_TASKS)} "
+                                             f"pick-and-place tasks, {max(PROBE_PER_TASK)} human videos each, {f} px "
+                                             f"frames, {PROBE_RES_STEPS} steps, video accuracy every 250",
+            (f"data/results/ch6_probe_object_{f}.json",), lambda f=f: [_object_probe_argv(f)],
+            after=_ship_video_run(f"ch6_probe_object_{f}", lambda f=f: _object_probe_argv(f)),
+            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE),
+            minutes=10 if f == 32 else 40)
       for f in PROBE_FRAME_SIZES),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),

@@ -301,3 +301,16 @@ def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_de
         (argv,) = dagger.commands()
         assert argv[argv.index("--dagger-labels-like") + 1] == rd.equal_data_result(scope, "hgdagger")
         assert dagger.inputs == (rd.equal_data_result(scope, "hgdagger"),)
+
+
+def test_object_probe_draws_ten_pick_and_place_tasks_by_its_stated_rule():
+    """Chapter 6's object probe: numpy ``default_rng(0).choice`` of the 70 pick-and-place training tasks."""
+    import numpy as np
+
+    from bcz_lib.reproduce_video import OBJECT_PROBE_TASKS
+    from bcz_lib.tasks import get_task, train_tasks
+
+    pick_place = [t.sentence for t in train_tasks() if t.skill == "pick-place"]
+    drawn = np.random.default_rng(0).choice(len(pick_place), 10, replace=False)
+    assert OBJECT_PROBE_TASKS == tuple(pick_place[i] for i in sorted(drawn))
+    assert {get_task(s).skill for s in OBJECT_PROBE_TASKS} == {"pick-place"}
