@@ -346,6 +346,16 @@ def load_training_data(config: VideoTrainConfig, *, progress: bool = True) -> tu
     return human, robot, states
 
 
+def held_out_videos(config: VideoTrainConfig) -> VideoSet | None:
+    """What a run measures its video accuracy on: the human catalog's split ``val``, of ``config.tasks`` where it
+    names them (a probe on ten tasks is measured on those ten), or ``None`` with no catalog there."""
+    try:
+        return VideoSet.from_catalog(config.human_catalog, kind="human", split="val", tasks=config.tasks,
+                                     frame_size=config.encoder_config().resize_to, max_frames=config.max_frames)
+    except FileNotFoundError:
+        return None
+
+
 @dataclass
 class VideoRunResult:
     run_dir: Path
@@ -373,7 +383,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     ``config.until_step``, it stops there instead: a checkpoint and
     ``encoder_step<N>.safetensors``, no result. ``val``:
     held-out videos of training tasks for :func:`video_accuracy` (default: the
-    human catalog's split ``val``).
+    human catalog's split ``val``, of ``config.tasks`` where it names them).
     """
     from tqdm import tqdm
 
@@ -416,11 +426,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         done = json.loads((run_dir / "result.json").read_text())
         return VideoRunResult(run_dir, trainer.step, [], done.get("video_accuracy"), float(done.get("wall_s", 0.0)))
     if val is None:
-        try:
-            val = VideoSet.from_catalog(config.human_catalog, kind="human", split="val",
-                                        frame_size=trainer.encoder.config.resize_to, max_frames=config.max_frames)
-        except FileNotFoundError:
-            val = None
+        val = held_out_videos(config)
     from bcz_lib.tasks import train_tasks
 
     # candidates: the 100 training tasks (those with a vector, when ``language`` is a mapping)

@@ -383,7 +383,7 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
     from bcz_lib.human_videos import collect_human_videos
 
     tasks = ["knock the eraser over", "knock the bottle over"]
-    collect_human_videos(tasks, 2, tmp_path / "human", views=2, image_size=32, distractors=1, seed=0, progress=False)
+    collect_human_videos(tasks, 4, tmp_path / "human", views=2, image_size=32, distractors=1, seed=0, progress=False)
     torch.manual_seed(0)
     enc = ve.save_video_encoder(tmp_path / "enc.safetensors", ve.VideoEncoder(TINY))
     out = tmp_path / "vectors.npz"
@@ -408,6 +408,13 @@ def test_cli_vectors_from_recorded_human_videos(tmp_path, capsys):
     assert sorted(one.tasks) == sorted(tasks)  # the first video of each task, what --human-per-task 1 trains on
     with pytest.raises(ValueError, match="human_per_task must be >= 1"):
         VideoTrainConfig(human_per_task=0)
+    from bcz_lib.video_training import held_out_videos
+
+    every = held_out_videos(first)
+    assert len(every) and set(every.splits) == {"val"} and sorted(every.sentences) == sorted(tasks)
+    probe = held_out_videos(VideoTrainConfig(human_catalog=str(tmp_path / "human"), tasks=tasks[:1]))
+    assert set(probe.tasks) == {tasks[0]} and len(probe) == every.tasks.count(tasks[0])  # a probe's own tasks only
+    assert held_out_videos(VideoTrainConfig(human_catalog=str(tmp_path / "missing"))) is None
 
 
 def test_subsample_grader():
