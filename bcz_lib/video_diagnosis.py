@@ -11,7 +11,9 @@ from an encoder and videos that already exist (no training):
    (:func:`set_summary`, one per set of :data:`SETS`), human and robot
    videos apart. Beside the exact task: the right sentence among the top 5,
    a sentence of the right skill, of the right family, the cosine to the own
-   sentence and the margin to the best other one.
+   sentence and the margin to the best other one; and for pick-and-place
+   videos (70 of the 100 tasks), the right object and the right target
+   (:func:`pick_place_parts`), each beside its chance.
 2. **Do the embeddings separate the tasks at all?** :func:`centroid_accuracy`
    names a held-out video by the nearest *mean training-video embedding* of
    a task instead of the nearest sentence: if that is much better than the
@@ -148,8 +150,31 @@ def set_summary(z: np.ndarray, truth: np.ndarray, table: np.ndarray, sentences: 
     same = lambda attr: [getattr(tasks[p], attr) == getattr(tasks[t], attr) for p, t in zip(predicted, truth)]  # noqa: E731
     return {"accuracy": accuracy_cell(predicted == truth), f"top{TOP_K}": accuracy_cell(rank < TOP_K),
             "skill": accuracy_cell(same("skill")), "family": accuracy_cell(same("family")),
+            "pick_place": pick_place_parts(predicted, truth, sentences),
             "cos_own": float(own.mean()), "cos_best_other": float(best_other.mean()),
             "margin": float((own - best_other).mean()), "median_rank": float(np.median(rank))}
+
+
+def pick_place_parts(predicted: np.ndarray, truth: np.ndarray, sentences: Sequence[str]) -> dict[str, Any]:
+    """Of the videos of pick-and-place tasks, the share whose predicted sentence names the right ``object`` (the
+    one picked) and the right ``target`` (where it goes), each beside its ``*_chance``: the same share for a
+    pick-and-place sentence of the candidates drawn at random (``sum_k p_k**2`` over objects / targets).
+
+    Most of the 100 tasks (70) are pick-and-place, and they differ only by these two names.
+    """
+    from collections import Counter
+
+    from bcz_lib.tasks import get_task
+
+    tasks = [get_task(s) for s in sentences]
+    rows = [i for i, t in enumerate(truth) if tasks[t].skill == "pick-place"]
+    out: dict[str, Any] = {"videos": len(rows)}
+    pool = [t for t in tasks if t.skill == "pick-place"]
+    for part, attr in (("object", "objects"), ("target", "target")):
+        out[part] = accuracy_cell([getattr(tasks[predicted[i]], attr) == getattr(tasks[truth[i]], attr) for i in rows])
+        counts = Counter(getattr(t, attr) for t in pool)
+        out[f"{part}_chance"] = float(sum((c / len(pool)) ** 2 for c in counts.values())) if pool else None
+    return out
 
 
 def centroid_accuracy(z_ref: np.ndarray, truth_ref: np.ndarray, z: np.ndarray, truth: np.ndarray) -> dict[str, Any]:

@@ -142,3 +142,18 @@ def test_diagnose_runs_a_tiny_encoder_on_video_sets():
     assert vd.bottleneck_activity(encoder, videos("train", 1))["dead"] == 32
     with pytest.raises(ValueError, match="outside the candidates"):
         vd.diagnose(encoder, {"human_val": videos("val", 1)}, language, list(SENTENCES[:2]))
+
+
+def test_pick_place_parts_counts_object_and_target_apart():
+    sentences = ["place apple in red bowl", "place apple in tray", "place pepper in red bowl",
+                 "place pepper in purple bowl", "knock the bottle over"]
+    truth = np.array([0, 0, 1, 2, 4])
+    predicted = np.array([0, 2, 0, 3, 0])  # right; target only; object only; object only; not pick-and-place
+    parts = vd.pick_place_parts(predicted, truth, sentences)
+    assert parts["videos"] == 4  # the knock-over video does not count
+    assert (parts["object"]["correct"], parts["object"]["n"]) == (3, 4)
+    assert (parts["target"]["correct"], parts["target"]["n"]) == (2, 4)
+    assert parts["object_chance"] == pytest.approx(0.5)  # apple 2/4, pepper 2/4
+    assert parts["target_chance"] == pytest.approx((2 / 4) ** 2 + 2 * (1 / 4) ** 2)
+    none = vd.pick_place_parts(np.array([4]), np.array([4]), sentences)
+    assert none["videos"] == 0 and none["object"]["accuracy"] is None
