@@ -60,18 +60,25 @@ def _encoder_argv(loss: str, mode: str) -> tuple[str, ...]:
             "--no-progress")
 
 
-def _ship_video_run(name: str, argv: Callable[[], tuple[str, ...]], encoder: str | None = None) -> Callable[[], None]:
+def _ship_video_run(name: str, argv: Callable[[], tuple[str, ...]], encoder: str | None = None,
+                    until: int | None = None) -> Callable[[], None]:
     """The run ``argv`` writes (its ``--out``): ``result.json``, its loss curve (every 50th step), its video
     accuracy along the way (``--eval-every``) and the command, into ``data/results/<name>.json``; with
-    ``encoder``, the encoder is copied there too."""
+    ``encoder``, the encoder is copied there too. With ``until``, a part of a longer run: its first ``until``
+    steps, and in place of the result what its snapshot ``encoder_step<until>.safetensors`` records."""
     def run() -> None:
         import shutil
+
+        from bcz_lib.video_encoder import load_video_encoder
 
         args = argv()
         src = repo_root() / out_folder(args)
         rows = [json.loads(line) for line in (src / "metrics.jsonl").read_text().splitlines() if line.strip()]
+        rows = [r for r in rows if until is None or r["step"] <= until]
         curve = [r for r in rows if "loss" in r and (r["step"] % 50 == 0 or r["step"] == 1)]
-        doc = {**json.loads((src / "result.json").read_text()), "command": "bcz " + shlex.join(args),
+        result = (json.loads((src / "result.json").read_text()) if until is None
+                  else load_video_encoder(src / f"encoder_step{until}.safetensors")[1])
+        doc = {**result, "command": "bcz " + shlex.join(args),
                "config": json.loads((src / "config.json").read_text()), "curve": curve,
                "accuracy_curve": [r for r in rows if "video_accuracy" in r]}
         dest = data_dir() / "results" / f"{name}.json"
@@ -114,17 +121,22 @@ def _full_argv(loss: str, until: int | None = None) -> tuple[str, ...]:
 
 
 def _full_stages(loss: str) -> tuple[Stage, ...]:
-    """``train-video-<loss>190-<k>`` for each part but the last, then ``train-video-<loss>190``, which ships."""
+    """``train-video-<loss>190-<k>`` for each part but the last (each ships its curve so far as
+    ``data/results/ch6_encoder_<loss>190_part<k>.json``), then ``train-video-<loss>190``, which ships the run."""
     inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)  # the marker: a whole collection
     what = "the reference encoder" if loss == "bcz" else "the language-only encoder"
     minutes = 50 if loss == "bcz" else 30
     parts, prev = [], ()
     for until in range(FULL_PART_STEPS, FULL_STEPS, FULL_PART_STEPS):
-        snapshot = f"{_full_run(loss)}/encoder_step{until}.safetensors"
-        parts.append(Stage(f"train-video-{loss}190-{until // FULL_PART_STEPS}",
+        snapshot, k = f"{_full_run(loss)}/encoder_step{until}.safetensors", until // FULL_PART_STEPS
+        parts.append(Stage(f"train-video-{loss}190-{k}",
                            f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: steps "
-                           f"{until - FULL_PART_STEPS + 1}-{until} of {FULL_STEPS}", (snapshot,),
-                           lambda until=until: [_full_argv(loss, until)], inputs=inputs + prev, minutes=minutes))
+                           f"{until - FULL_PART_STEPS + 1}-{until} of {FULL_STEPS}, and the curve so far",
+                           (f"data/results/ch6_encoder_{loss}190_part{k}.json",),
+                           lambda until=until: [_full_argv(loss, until)],
+                           after=_ship_video_run(f"ch6_encoder_{loss}190_part{k}",
+                                                 lambda until=until: _full_argv(loss, until), until=until),
+                           inputs=inputs + prev, leaves=(snapshot,), minutes=minutes))
         prev = (snapshot,)
     parts.append(Stage(f"train-video-{loss}190", f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: its last "
                                                  f"{FULL_PART_STEPS} steps, video accuracy every 1,000",

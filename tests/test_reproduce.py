@@ -314,3 +314,28 @@ def test_object_probe_draws_ten_pick_and_place_tasks_by_its_stated_rule():
     drawn = np.random.default_rng(0).choice(len(pick_place), 10, replace=False)
     assert OBJECT_PROBE_TASKS == tuple(pick_place[i] for i in sorted(drawn))
     assert {get_task(s).skill for s in OBJECT_PROBE_TASKS} == {"pick-place"}
+
+
+def test_a_part_of_a_long_video_run_ships_its_curve_so_far(tmp_path, monkeypatch):
+    """``train-video-<loss>190-<k>``: the steps up to its snapshot, and what the snapshot records."""
+    import json
+
+    from bcz_lib import reproduce_video
+    from bcz_lib.video_encoder import VideoEncoder, VideoEncoderConfig, save_video_encoder
+
+    monkeypatch.setenv("BCZ_DATA", str(tmp_path / "data"))
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = [{"step": s, "loss": 1.0 / s} for s in range(1, 301)]
+    rows += [{"step": s, "video_accuracy": s / 1000} for s in (100, 200, 300)]
+    (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in sorted(rows, key=lambda r: r["step"])))
+    (run / "config.json").write_text(json.dumps({"steps": 600, "seed": 0}))
+    save_video_encoder(run / "encoder_step200.safetensors", VideoEncoder(VideoEncoderConfig(width=2, frame_size=8)),
+                       {"step": 200, "of_steps": 600, "commit": "abc123"})
+    argv = ("train-video", "encoder", "--out", str(run), "--until-step", "200")
+    reproduce_video._ship_video_run("part", lambda: argv, until=200)()
+    doc = json.loads((tmp_path / "data" / "results" / "part.json").read_text())
+    assert (doc["step"], doc["of_steps"], doc["commit"]) == (200, 600, "abc123")
+    assert [r["step"] for r in doc["accuracy_curve"]] == [100, 200]  # not the steps after the snapshot
+    assert max(r["step"] for r in doc["curve"]) == 200 and doc["config"]["steps"] == 600
+    assert doc["command"].startswith("bcz train-video encoder --out ") and "--until-step 200" in doc["command"]
