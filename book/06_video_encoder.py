@@ -259,6 +259,14 @@ for name, s in diag["sets"].items():
     print(f"{name:<13}{100 * c['accuracy']:>6.1f}% [{100 * c['low']:4.1f}, {100 * c['high']:4.1f}] {c['n']:>4}"
           f"{100 * s['skill']['accuracy']:>7.0f}%{100 * s['family']['accuracy']:>7.0f}%{100 * s['top5']['accuracy']:>7.0f}%"
           f"{centroid:>10}")
+for name in ("human_train", "human_val"):
+    pp = diag["sets"][name]["pick_place"]
+    print(f"{name}, its {pp['videos']} pick-and-place videos: the right object {100 * pp['object']['accuracy']:.0f}% "
+          f"(chance {100 * pp['object_chance']:.0f}%), the right target {100 * pp['target']['accuracy']:.0f}% "
+          f"(chance {100 * pp['target_chance']:.0f}%)")
+pp = diag["sets"]["human_train"]["pick_place"]
+assert (pp["object"]["correct"], pp["object"]["n"], pp["target"]["correct"]) == (113, 1110, 311)
+assert pp["object"]["low"] < pp["object_chance"] < pp["object"]["high"] and pp["target"]["low"] > 2 * pp["target_chance"]
 sp = diag["spread"]
 print(f"cosine distance between two of the 100 sentences: mean {sp['sentences']['mean_distance']:.2f}, "
       f"min {sp['sentences']['min_distance']:.3f}; between two tasks' mean training-video embeddings (human): mean "
@@ -288,7 +296,11 @@ plt.show()
 # by the nearest sentence. The features themselves do not separate the tasks: a task's mean
 # embedding is about a tenth as far from the others as the sentences are from each other, and
 # the nearest sentence has the right skill three times in four and the right family nine in
-# ten, but rarely the right object. Four tasks (the towel in the purple bowl or the plastic cup,
+# ten, but rarely the right object. Most of the 100 tasks (70) are pick-and-place, which differ
+# only by the object picked and where it goes: of those training videos the nearest sentence
+# names the right target 28% of the time (chance 11%), and the right object 10%, which is
+# chance (a pick-and-place sentence drawn at random names it 10% of the time). The encoder
+# sees where things go, and not at all which thing is moved. Four tasks (the towel in the purple bowl or the plastic cup,
 # wiping the purple bowl with the towel, the ceramic cup in the ceramic bowl) take most of the
 # right answers, and 93 of the 100 tasks get none of their training videos right; averaging
 # more videos does not fix an error that is not noise.
