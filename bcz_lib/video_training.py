@@ -399,6 +399,15 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         if {k: old.get(k) for k in stored} != stored:
             raise ValueError(f"{run_dir} holds a run with another config; resume with the same one or choose "
                              f"another --out")
+    ckpt = run_dir / "checkpoint.pt"
+    state = torch.load(ckpt, weights_only=True) if ckpt.exists() else None
+    stop = config.until_step or config.steps
+    if state is not None and int(state["step"]) > stop:  # a part of a run that is already past it: no data to load
+        snapshot = run_dir / f"encoder_step{stop}.safetensors"
+        if not snapshot.exists():
+            raise ValueError(f"{run_dir} is at step {int(state['step'])}, past --until-step {stop}, and has no "
+                             f"{snapshot.name}: rerun without --until-step to finish the run")
+        return VideoRunResult(run_dir, int(state["step"]), [], None, 0.0, snapshot)
     human, robot, states = data if data is not None else load_training_data(config, progress=config.progress)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not cfg_path.exists():
@@ -408,20 +417,11 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
 
         language = SentenceEncoder()
     trainer = VideoTrainer(config, human, robot, language, states)
-    ckpt = run_dir / "checkpoint.pt"
     wall_before = 0.0  # the run's wall time in earlier sessions (parts)
-    if ckpt.exists():
-        state = torch.load(ckpt, weights_only=True)
+    if state is not None:
         trainer.load_state_dict(state)
         wall_before = float(state.get("wall_s", 0.0))
         truncate_metrics(run_dir, trainer.step)  # rows after the checkpoint are written again
-    stop = config.until_step or config.steps
-    if trainer.step > stop:  # a part of a run that is already past it
-        snapshot = run_dir / f"encoder_step{stop}.safetensors"
-        if not snapshot.exists():
-            raise ValueError(f"{run_dir} is at step {trainer.step}, past --until-step {stop}, and has no "
-                             f"{snapshot.name}: rerun without --until-step to finish the run")
-        return VideoRunResult(run_dir, trainer.step, [], None, 0.0, snapshot)
     if trainer.step >= config.steps and (run_dir / "result.json").exists():  # finished: nothing to redo
         done = json.loads((run_dir / "result.json").read_text())
         return VideoRunResult(run_dir, trainer.step, [], done.get("video_accuracy"), float(done.get("wall_s", 0.0)))

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Mapping
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -297,9 +298,10 @@ def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
     assert steps == [1, 2, 3]  # each step's row once, across the two parts
     result = json.loads((tmp_path / "p" / "result.json").read_text())
     assert result["wall_s"] >= round(part.wall_s, 2)  # the parts' wall time, summed
-    again = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")),
-                                               language=_language(), data=data, val=human)
+    assert not Path(_config().human_catalog).exists()
+    again = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")))
     assert again.encoder_path == part.encoder_path and again.step == 3  # part 1 rerun after the end: a no-op
+    # that loads no videos (the config's catalogs do not even exist)
     video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")),
                                        language=_language(), data=data, val=human)
     assert json.loads((tmp_path / "p" / "result.json").read_text()) == result  # a finished run is left as it is
