@@ -74,7 +74,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("experts", "experts.base", "experts.grasping", "experts.pick_place", "experts.stack", "experts.pick",
      "experts.contact_base", "experts.sliding", "experts.tipping", "experts.wiping", "experts.circling",
      "experts.contact", "teleop"),
-    ("catalog", "catalog_search", "pool"),
+    ("catalog", "catalog_search", "pool", "lerobot_export"),
     ("labels", "dataset", "batches", "replay", "oracle"),
     ("conditioning", "policy", "throughput", "distributed", "train", "state_policy", "corrective", "zeroshot"),
     ("collect", "human_videos"),  # collection: the scripted experts, or the oracle with DART noise (corrective)

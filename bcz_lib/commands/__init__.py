@@ -30,6 +30,8 @@ COMMANDS: list[tuple[str, str, str]] = [
     ("db", "bcz_lib.commands.db", "query, relabel, undo and check the episode catalog (ch 2)"),
     ("browse", "bcz_lib.commands.browse",
      "the episode browser: SQL search, watch and re-annotate episodes in a web page (ch 2)"),
+    ("export", "bcz_lib.commands.export",
+     "write a collection as a LeRobot dataset: `bcz export lerobot` (needs the lerobot extra) (ch 2)"),
     ("human-videos", "bcz_lib.commands.human_videos",
      "record human videos: a floating hand, 5x faster, many viewpoints (ch 6)"),
     ("train-video", "bcz_lib.commands.train_video",
