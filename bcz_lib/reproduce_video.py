@@ -226,12 +226,18 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
                       "place grapes in table surface", "place apple in red bowl", "place pepper in purple bowl")
 
 
-def _object_probe_argv(frame_size: int) -> tuple[str, ...]:
+#: The object probe's extra arm (beyond the paper): at 32 px, the cross-entropy of the own sentence among the
+#: ten (``sentence-softmax``) in place of the cosine regression; the one change.
+OBJECT_PROBE_ARMS = (*(str(f) for f in PROBE_FRAME_SIZES), "softmax")
+
+
+def _object_probe_argv(arm: str) -> tuple[str, ...]:
+    frame_size, loss = ("32", "sentence-softmax") if arm == "softmax" else (arm, "language")
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
             catalog_file(HUMAN_FULL), "--tasks", *OBJECT_PROBE_TASKS, "--human-per-task", str(max(PROBE_PER_TASK)),
-            "--loss", "language", "--batch-mode", "task", "--steps", str(PROBE_RES_STEPS), "--batch-tasks",
-            str(VIDEO_BATCH_TASKS), "--frame-size", str(frame_size), "--lr", str(VIDEO_LR), "--eval-every", "250",
-            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{frame_size}", "--no-progress")
+            "--loss", loss, "--batch-mode", "task", "--steps", str(PROBE_RES_STEPS), "--batch-tasks",
+            str(VIDEO_BATCH_TASKS), "--frame-size", frame_size, "--lr", str(VIDEO_LR), "--eval-every", "250",
+            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{arm}", "--no-progress")
 
 
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
@@ -338,14 +344,16 @@ STAGES: tuple[Stage, ...] = (
             after=_ship_video_run(f"ch6_probe_res_{f}", lambda f=f: _probe_res_argv(f)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=10 if f == 32 else 40)
       for f in PROBE_FRAME_SIZES),
-    *(Stage(f"train-video-probe-object-{f}", f"the object probe: language loss, {len(OBJECT_PROBE_TASKS)} "
-                                             f"pick-and-place tasks, {max(PROBE_PER_TASK)} human videos each, {f} px "
-                                             f"frames, {PROBE_RES_STEPS} steps, video accuracy every 250",
-            (f"data/results/ch6_probe_object_{f}.json",), lambda f=f: [_object_probe_argv(f)],
-            after=_ship_video_run(f"ch6_probe_object_{f}", lambda f=f: _object_probe_argv(f)),
+    *(Stage(f"train-video-probe-object-{a}", f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, "
+                                             f"{max(PROBE_PER_TASK)} human videos each, "
+                                             + ("the sentence-softmax loss (beyond the paper), 32 px frames"
+                                                if a == "softmax" else f"language loss, {a} px frames")
+                                             + f", {PROBE_RES_STEPS} steps, video accuracy every 250",
+            (f"data/results/ch6_probe_object_{a}.json",), lambda a=a: [_object_probe_argv(a)],
+            after=_ship_video_run(f"ch6_probe_object_{a}", lambda a=a: _object_probe_argv(a)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE),
-            minutes=10 if f == 32 else 40)
-      for f in PROBE_FRAME_SIZES),
+            minutes=40 if a == "64" else 10)
+      for a in OBJECT_PROBE_ARMS),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
           lambda: [_demos_100_val_argv()], minutes=4),

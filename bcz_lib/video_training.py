@@ -44,7 +44,9 @@ from bcz_lib.video_embeddings import video_accuracy
 from bcz_lib.video_encoder import (VideoEncoder, VideoEncoderConfig, VideoSet, augment_videos, clips_of,
                                    save_video_encoder)
 
-LOSSES: tuple[str, ...] = ("bcz", "language", "tecnet", "bc")
+LOSSES: tuple[str, ...] = ("bcz", "language", "tecnet", "bc", "sentence-softmax")
+#: ``sentence-softmax`` (beyond the paper): the temperature of its logits, cosine / temperature.
+SOFTMAX_TEMPERATURE = 0.05
 BATCH_MODES: tuple[str, ...] = ("task", "50-50", "uniform")
 
 
@@ -60,6 +62,19 @@ def cosine_language_loss(video_emb: torch.Tensor | np.ndarray, lang_emb: torch.T
         raise ValueError(f"video and language embeddings must have the same shape, got {tuple(v.shape)} and "
                          f"{tuple(lang.shape)}")
     return (1.0 - F.cosine_similarity(v.reshape(-1, v.shape[-1]), lang.reshape(-1, lang.shape[-1]), dim=-1)).mean()
+
+
+def sentence_softmax_loss(video_emb: torch.Tensor, sentences: torch.Tensor, task: torch.Tensor | np.ndarray,
+                          temperature: float = SOFTMAX_TEMPERATURE) -> torch.Tensor:
+    """Cross-entropy of each video's own sentence among ``sentences`` ``(K, D)``, logits ``cos / temperature``.
+
+    Not the paper's loss: an extra arm of chapter 6's probes. The cosine regression of App. E asks each video
+    to land *on* its sentence, and an encoder unsure which of several close sentences it sees is best off
+    between them; this asks instead that the own sentence be the *nearest*, which is what video accuracy counts.
+    """
+    task = torch.as_tensor(np.asarray(task), dtype=torch.long).to(video_emb.device)
+    logits = F.normalize(video_emb, dim=-1) @ F.normalize(sentences.to(video_emb), dim=-1).T / temperature
+    return F.cross_entropy(logits, task)
 
 
 def contrastive_loss(query: torch.Tensor, support: torch.Tensor, task: torch.Tensor | np.ndarray,
@@ -91,7 +106,8 @@ class VideoTrainConfig:
 
     ``loss``: ``"bcz"`` (BC + language, the paper's), ``"language"`` (no BC:
     the batch ablation), ``"tecnet"`` (BC + contrastive, no language) or
-    ``"bc"`` (end-to-end only). ``batch_mode`` (``"task"``, ``"50-50"``,
+    ``"bc"`` (end-to-end only); beyond the paper, ``"sentence-softmax"`` (:func:`sentence_softmax_loss`, no BC).
+    ``batch_mode`` (``"task"``, ``"50-50"``,
     ``"uniform"``; the last two only with ``loss="language"``).
     ``batch_tasks``: tasks per batch (two videos each; the paper: 28).
     ``policy_width`` / ``image_size``: the co-trained FiLM policy of the BC term.
@@ -259,6 +275,9 @@ class VideoTrainer:
                 parts["lang_robot"] = cosine_language_loss(z_e, self.language[task_r])
             else:  # every video of the (unpaired) batch, averaged over the batch
                 parts["lang"] = cosine_language_loss(z, self.language[torch.cat([task_h, task_r])])
+        if cfg.loss == "sentence-softmax":  # among the run's own sentences
+            parts["softmax_human"] = sentence_softmax_loss(z_h, self.language, task_h)
+            parts["softmax_robot"] = sentence_softmax_loss(z_e, self.language, task_r)
         if cfg.loss == "tecnet":
             parts["contrastive"] = contrastive_loss(z_e, z_h, task_h, cfg.margin)
         if cfg.uses_bc:
@@ -481,4 +500,5 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
 
 
 __all__ = ["BATCH_MODES", "LOSSES", "VideoRunResult", "VideoTrainConfig", "VideoTrainer", "contrastive_loss",
-           "cosine_language_loss", "load_training_data", "sample_batch", "term_gradients", "train_video_encoder"]
+           "cosine_language_loss", "load_training_data", "sample_batch", "sentence_softmax_loss", "term_gradients",
+           "train_video_encoder"]

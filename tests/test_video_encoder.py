@@ -213,13 +213,23 @@ def _config(**kw) -> video_training.VideoTrainConfig:
                                               "threads": 1, **kw})
 
 
-@pytest.mark.parametrize("loss", ["bcz", "tecnet", "language"])
+def test_sentence_softmax_loss_is_low_when_the_own_sentence_is_nearest():
+    sentences = torch.eye(4)[:, :3].contiguous()  # three unit sentences (and one zero row never used)
+    own = torch.tensor([0, 1, 2])
+    right = video_training.sentence_softmax_loss(sentences[:3] * 5, sentences[:3], own)  # scale does not matter
+    between = video_training.sentence_softmax_loss(torch.ones(3, 3), sentences[:3], own)  # equidistant: log 3
+    wrong = video_training.sentence_softmax_loss(sentences[[1, 2, 0]], sentences[:3], own)
+    assert right < 1e-6 and between.item() == pytest.approx(np.log(3), rel=1e-5) and wrong > 19
+
+
+@pytest.mark.parametrize("loss", ["bcz", "tecnet", "language", "sentence-softmax"])
 def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
     trainer = video_training.VideoTrainer(_config(loss=loss), human, robot, _language(), _states(robot))
     before = trainer.losses(0)
     assert {"bcz": {"bc", "lang_human", "lang_robot"}, "tecnet": {"bc", "contrastive"},
-            "language": {"lang_human", "lang_robot"}}[loss] <= set(before)
+            "language": {"lang_human", "lang_robot"},
+            "sentence-softmax": {"softmax_human", "softmax_robot"}}[loss] <= set(before)
     assert float(before["loss"].detach()) == pytest.approx(sum(float(v.detach()) for k, v in before.items() if k != "loss"), rel=1e-5)
     trainer.train_step()  # batch 0 again
     with torch.no_grad():

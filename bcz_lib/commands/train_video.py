@@ -37,7 +37,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     e.add_argument("--human-catalog", default=d.human_catalog, help=f"human videos (default {d.human_catalog})")
     e.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None, help="default: every task with videos")
     e.add_argument("--loss", choices=LOSSES, default=d.loss, help="bcz (BC + language), language (no BC), "
-                                                                 "tecnet (BC + contrastive), bc")
+                                                                 "tecnet (BC + contrastive), bc; beyond the paper, "
+                                                                 "sentence-softmax (the own sentence the nearest)")
     e.add_argument("--batch-mode", choices=BATCH_MODES, default=d.batch_mode,
                    help="task (pairs per task), 50-50, uniform (the last two with --loss language)")
     for flag, typ in (("batch-tasks", int), ("steps", int), ("lr", float), ("width", int), ("frame-size", int),
