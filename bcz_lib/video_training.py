@@ -66,7 +66,8 @@ def cosine_language_loss(video_emb: torch.Tensor | np.ndarray, lang_emb: torch.T
 
 def sentence_softmax_loss(video_emb: torch.Tensor, sentences: torch.Tensor, task: torch.Tensor | np.ndarray,
                           temperature: float = SOFTMAX_TEMPERATURE) -> torch.Tensor:
-    """Cross-entropy of each video's own sentence among ``sentences`` ``(K, D)``, logits ``cos / temperature``.
+    """Cross-entropy of each video's own sentence (``task``, an index into ``sentences`` ``(K, D)``) among them,
+    logits ``cos / temperature``; the trainer passes all 100 training sentences, video accuracy's candidates.
 
     Not the paper's loss: an extra arm of chapter 6's probes. The cosine regression of App. E asks each video
     to land *on* its sentence, and an encoder unsure which of several close sentences it sees is best off
@@ -106,7 +107,8 @@ class VideoTrainConfig:
 
     ``loss``: ``"bcz"`` (BC + language, the paper's), ``"language"`` (no BC:
     the batch ablation), ``"tecnet"`` (BC + contrastive, no language) or
-    ``"bc"`` (end-to-end only); beyond the paper, ``"sentence-softmax"`` (:func:`sentence_softmax_loss`, no BC).
+    ``"bc"`` (end-to-end only); beyond the paper, ``"sentence-softmax"`` (:func:`sentence_softmax_loss` among
+    the 100 training sentences, no BC).
     ``batch_mode`` (``"task"``, ``"50-50"``,
     ``"uniform"``; the last two only with ``loss="language"``).
     ``batch_tasks``: tasks per batch (two videos each; the paper: 28).
@@ -226,6 +228,12 @@ class VideoTrainer:
         self.human_task = np.array([slot[t] for t in human.tasks], np.int64)
         self.robot_task = np.array([slot[t] for t in robot.tasks], np.int64)
         self.language = torch.as_tensor(embedding_table(sentences, "language", language))
+        if config.loss == "sentence-softmax":
+            from bcz_lib.tasks import train_tasks
+
+            every = [t.sentence for t in train_tasks()]
+            self.candidates = torch.as_tensor(embedding_table(every, "language", language))
+            self.candidate_of = torch.as_tensor([every.index(s) for s in sentences])
         torch.manual_seed(config.seed)
         self.encoder = VideoEncoder(config.encoder_config()).train()
         params = list(self.encoder.parameters())
@@ -275,9 +283,9 @@ class VideoTrainer:
                 parts["lang_robot"] = cosine_language_loss(z_e, self.language[task_r])
             else:  # every video of the (unpaired) batch, averaged over the batch
                 parts["lang"] = cosine_language_loss(z, self.language[torch.cat([task_h, task_r])])
-        if cfg.loss == "sentence-softmax":  # among the run's own sentences
-            parts["softmax_human"] = sentence_softmax_loss(z_h, self.language, task_h)
-            parts["softmax_robot"] = sentence_softmax_loss(z_e, self.language, task_r)
+        if cfg.loss == "sentence-softmax":  # among all 100 training sentences, the candidates of video accuracy
+            parts["softmax_human"] = sentence_softmax_loss(z_h, self.candidates, self.candidate_of[task_h])
+            parts["softmax_robot"] = sentence_softmax_loss(z_e, self.candidates, self.candidate_of[task_r])
         if cfg.loss == "tecnet":
             parts["contrastive"] = contrastive_loss(z_e, z_h, task_h, cfg.margin)
         if cfg.uses_bc:

@@ -226,6 +226,9 @@ def test_sentence_softmax_loss_is_low_when_the_own_sentence_is_nearest():
 def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
     trainer = video_training.VideoTrainer(_config(loss=loss), human, robot, _language(), _states(robot))
+    if loss == "sentence-softmax":  # among the 100 training sentences, video accuracy's candidates
+        assert trainer.candidates.shape == (100, 384) and len(trainer.candidate_of) == len(trainer.sentences)
+        assert all(train_tasks()[int(i)].sentence == s for i, s in zip(trainer.candidate_of, trainer.sentences))
     before = trainer.losses(0)
     assert {"bcz": {"bc", "lang_human", "lang_robot"}, "tecnet": {"bc", "contrastive"},
             "language": {"lang_human", "lang_robot"},
