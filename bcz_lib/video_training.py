@@ -429,8 +429,9 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
     ckpt = run_dir / "checkpoint.pt"
     state = torch.load(ckpt, weights_only=True) if ckpt.exists() else None
     stop = config.until_step or config.steps
-    if state is not None and int(state["step"]) > stop:  # a part of a run that is already past it: no data to load
-        snapshot = run_dir / f"encoder_step{stop}.safetensors"
+    snapshot = run_dir / f"encoder_step{stop}.safetensors"
+    at = -1 if state is None else int(state["step"])
+    if at > stop or (at == stop < config.steps and snapshot.exists()):  # a part already done: no data to load
         if not snapshot.exists():
             raise ValueError(f"{run_dir} is at step {int(state['step'])}, past --until-step {stop}, and has no "
                              f"{snapshot.name}: rerun without --until-step to finish the run")

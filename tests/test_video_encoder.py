@@ -299,6 +299,10 @@ def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
     assert part.step == 2 and part.accuracy is None and part.encoder_path.name == "encoder_step2.safetensors"
     assert not (tmp_path / "p" / "result.json").exists() and (tmp_path / "p" / "checkpoint.pt").is_file()
     assert ve.load_video_encoder(part.encoder_path)[1]["of_steps"] == 3
+    written = part.encoder_path.stat().st_mtime_ns
+    same = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")))
+    assert same.step == 2 and same.encoder_path == part.encoder_path  # the part rerun: no data, nothing rewritten
+    assert part.encoder_path.stat().st_mtime_ns == written
     rest = video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")),
                                               language=_language(), data=data, val=human)
     assert rest.step == 3 and len(rest.losses) == 1 and rest.losses[0] == pytest.approx(whole.losses[-1], rel=1e-5)
