@@ -102,7 +102,7 @@ def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
 #: The encoders on the paper's volume of human videos (:data:`HUMAN_FULL`): the paper's design (loss
 #: ``bcz``, the reference) and its language-only arm (``table:video-batch``'s task batches), with the
 #: shipped stages' settings, trained longer, in parts of at most 90 minutes (``--until-step``).
-FULL_LOSSES = ("bcz", "language")
+FULL_LOSSES = ("bcz", "language", "sentence-softmax")  # the last beyond the paper: the object probe's extra arm
 FULL_STEPS = 15000
 FULL_PART_STEPS = 5000
 
@@ -124,7 +124,8 @@ def _full_stages(loss: str) -> tuple[Stage, ...]:
     """``train-video-<loss>190-<k>`` for each part but the last (each ships its curve so far as
     ``data/results/ch6_encoder_<loss>190_part<k>.json``), then ``train-video-<loss>190``, which ships the run."""
     inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)  # the marker: a whole collection
-    what = "the reference encoder" if loss == "bcz" else "the language-only encoder"
+    what = {"bcz": "the reference encoder", "language": "the language-only encoder",
+            "sentence-softmax": "the sentence-softmax encoder (beyond the paper)"}[loss]
     minutes = 50 if loss == "bcz" else 30
     parts, prev = [], ()
     for until in range(FULL_PART_STEPS, FULL_STEPS, FULL_PART_STEPS):
