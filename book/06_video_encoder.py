@@ -405,15 +405,96 @@ assert (dead["dead"], dead["units"]) == (14, 32)
 # in 18 dimensions. The paper's 32-unit layer "restricts the expressivity" on purpose; whether
 # the learning rate of 1e-3 is what killed the other units is not measured here.
 #
-# So the 100-task encoder is held back by too few videos per task (16), a number of steps
-# that shows each task to it only about 800 times (5,000 steps of 16 tasks), and, for the
+# So the 100-task encoder was held back by too few videos per task (16), a number of steps
+# that showed each task to it only about 800 times (5,000 steps of 16 tasks), and, for the
 # paper's encoder, the BC term beside the language term. The probe reached 49% with 80 videos
-# per task and each task seen about 2,400 times. The next runs change the first two: the
-# paper's volume of human videos for all 100 training tasks (stage `human-videos-190`: 180 for
-# training and 10 held out per task), and 15,000 steps, both for the paper's encoder (stages
-# `train-video-bcz190-1`, `-2`, `train-video-bcz190`, 5,000 steps each) and for the
-# language-only arm of the batch ablation (`train-video-language190-*`). They have not
-# finished yet; until they have, the numbers below are those of the 16-video encoders.
+# per task and each task seen about 2,400 times. The next two sections follow what the
+# diagnosis points at: which object the hand moves, and the paper's volume of videos on all
+# 100 tasks.
+
+# %% [markdown]
+# ## Which object? A probe where only the objects differ
+#
+# The diagnosis above found the shipped encoder at chance on the object of a pick-and-place
+# video. The first probe's ten tasks differ mostly by skill, so it could not show that. A
+# second probe takes ten pick-and-place tasks (drawn at random among the 70; stages
+# `train-video-probe-object-*`), where only the object picked and the place it goes tell the
+# tasks apart, with 80 of the new human videos per task (next section), the language loss
+# alone and 1,500 steps, and changes one thing per arm. One arm doubles the side of each tiled
+# frame, from 32 to 64 px, the size the videos were recorded at. The other, beyond the paper,
+# changes the loss. The cosine regression of App. E asks each video to land *on* its sentence,
+# so an encoder unsure which of several close sentences it sees is best off landing between
+# them, where the nearest sentence can be any of them. The extra arm (`--loss
+# sentence-softmax`) asks instead that the own sentence be the *nearest* of the 100 training
+# sentences: a cross-entropy over their cosines divided by 0.05. Each arm names the 100
+# held-out videos of its ten tasks by the nearest of the 100 sentences.
+
+# %%
+obj = {a: artifacts.load_result(f"ch6_probe_object_{a}") for a in ("32", "64", "softmax")}
+k_obj = plot_probe_curves({"language loss, 32 px frames": obj["32"], "language loss, 64 px frames": obj["64"],
+                           "sentence softmax (beyond the paper), 32 px": obj["softmax"]},
+                          "ten pick-and-place tasks, 80 videos each")
+k32o, k64o, kso = k_obj.values()
+n_obj = obj["32"]["val_videos"]
+p_obj_size, p_obj_loss = (two_proportion_p_value(k32o, n_obj, k, n_obj) for k in (k64o, kso))
+print(f"32 vs 64 px: p = {p_obj_size:.2f}; cosine regression vs sentence softmax: p = {p_obj_loss:.3f}")
+print("regenerate:", artifacts.regenerate_command("results/ch6_probe_object_softmax.json"))
+assert (k32o, k64o, kso) == (28, 25, 46) and n_obj == obj["64"]["val_videos"] == obj["softmax"]["val_videos"] == 100
+assert p_obj_size > 0.5 and p_obj_loss < 0.01 and obj["64"]["wall_s"] > 3 * obj["32"]["wall_s"]
+assert set(obj["32"]["tasks"]) == set(obj["softmax"]["tasks"]) == set(obj["64"]["tasks"])
+
+# %% [markdown]
+# On tasks that differ by object, the regression names 28 of the 100 held-out videos after
+# 1,500 steps, well above a guess among the ten (10%) but far below the first probe's 49%.
+# Four times the pixels do not help: 25 of 100, in almost four times the wall time (the
+# 64 px run shared the cores with other runs). The loss does: with the same network, data,
+# batches and steps, the sentence softmax names 46 (p < 0.01), and it was still rising at
+# the last evaluation. So the regression target is part of what holds the encoder back
+# where tasks differ by one word. These are ten tasks and one seed each; the softmax is our
+# change, not the paper's, and the next section's 100-task run of it is the test that counts.
+
+# %% [markdown]
+# ## The paper's volume of videos, on all 100 tasks
+#
+# The first probe said more videos per task help. Stage `human-videos-190` recorded the
+# paper's volume: 190 videos of each of the 100 training tasks (95 recordings, two webcams
+# each), 180 to train on and the last 10 held out. Two encoders train on them with the
+# shipped settings for three times the shipped steps, in parts of 5,000 steps (each part a
+# stage of at most 90 minutes that ships its curve so far): the paper's encoder (language and
+# BC losses) and the language loss alone. Each names the 992 held-out videos (of 1,000
+# recorded, the ones whose recording succeeded) by the nearest of the 100 sentences every
+# 1,000 steps. What the book ships so far:
+
+# %%
+full = {"language loss only": artifacts.load_result("ch6_encoder_language190_part2"),
+        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part1")}
+n_full = 992  # the human190 catalog's held-out videos of the 100 training tasks
+fig, ax = plt.subplots(figsize=(6, 3.2))
+right_full = {}
+for label, doc in full.items():
+    curve = [(r["step"], 100 * r["video_accuracy"]) for r in doc["accuracy_curve"]]
+    ax.plot(*zip(*curve), marker="o", label=label)
+    right_full[label] = right = round(curve[-1][1] / 100 * n_full)
+    low, high = wilson_interval(right, n_full)
+    print(f"{label:<38} step {curve[-1][0]:>6,} of {doc['of_steps']:,}: {right}/{n_full} = "
+          f"{100 * right / n_full:.1f}% [{100 * low:.1f}, {100 * high:.1f}]")
+ax.axhline(1, ls="--", color="gray", label="chance (1 in 100)")
+ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="100 tasks, 180 human videos each")
+ax.legend(fontsize=7)
+plt.show()
+lang_curve = {r["step"]: r["video_accuracy"] for r in full["language loss only"]["accuracy_curve"]}
+assert list(right_full.values()) == [101, 19] and round(lang_curve[5000] * n_full) == 63
+assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d in full.values())
+
+# %% [markdown]
+# With the paper's volume of videos the language-only encoder climbs, slowly: 63 of the 992
+# held-out videos (6.4%) at 5,000 steps, 101 (10.2%) at 10,000, two and a half times the
+# shipped 16-video encoder at twice its steps, still far from the probe's ten tasks and
+# from the paper's 84%. The paper's encoder, with the BC term, names 19 (1.9%) after its first
+# 5,000 steps (50 minutes), a third of the language-only arm at that step: the BC term slows
+# it here as on the probe. The rest of both runs, and the sentence softmax on all 100 tasks
+# (stages `train-video-sentence-softmax190-*`), are running; until they finish, the shipped
+# encoder, and every number below, is the 16-video one.
 
 # %% [markdown]
 # ## What the embeddings group together (App. F)
@@ -613,8 +694,12 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # that differ (sentences, one-hot ids). The encoder does learn, slowly: from attempt 1 to
 # attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
-# What the next attempt changes, from the probes above: more human videos per task (16 here,
-# about 190 in the paper) and many more steps; larger frames did not help on the probe.
+# With the paper's volume of videos and twice the steps, the language-only encoder reaches
+# 10.2% (above); the paper's encoder is at 1.9% after its first part. What limits them, from
+# the probes: the object a pick-and-place video shows is not recognised (chance), larger
+# frames do not change that on either probe, and on ten tasks that differ by object a loss
+# that asks for the nearest sentence (beyond the paper) names 46% where the regression names
+# 28%. The next runs finish the two 100-task encoders and train that softmax on all 100 tasks.
 
 # %% [markdown]
 # ## Summary
