@@ -2,7 +2,8 @@
 #   make book   set up .venv, execute every chapter (default mode) into build/
 #   make test   set up .venv, run the library tests and every chapter (quick mode)
 #               (and the LeRobot round trip in .venv-lerobot, Python 3.12)
-# and `make lab` opens JupyterLab on book/ for reading.
+# and `make lab` opens JupyterLab on book/ for reading; `make site` executes every chapter
+# (default mode; BCZ_QUICK=1 for quick) into a static website, build/site/_build/html/.
 
 PYTHON ?= python3
 VENV   := .venv
@@ -11,7 +12,7 @@ STAMP  := $(VENV)/.bcz-installed
 CHAPTERS := $(sort $(wildcard book/[0-9][0-9]_*.py))
 export MUJOCO_GL ?= egl
 
-.PHONY: setup book test lab clean system-deps test-lerobot lerobot-setup
+.PHONY: setup book site test lab clean system-deps test-lerobot lerobot-setup
 
 setup: $(STAMP)
 
@@ -38,6 +39,10 @@ book: setup
 	  $(BIN)/jupyter nbconvert --to html --log-level WARN build/$$name.ipynb || exit 1; \
 	done
 	@echo "Executed chapters are in build/ (.ipynb and .html)."
+
+# The chapters executed once each, then rendered by Jupyter Book 1 (bcz_lib/site.py).
+site: setup
+	$(BIN)/python -m bcz_lib.site build/site
 
 test: setup system-deps lerobot-setup
 	$(BIN)/python -m pytest -q --durations=10

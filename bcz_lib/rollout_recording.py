@@ -57,13 +57,10 @@ class Recording:
         return ax
 
     def meshcat_iframe(self, height: int = 400) -> Any:
-        """:meth:`meshcat_html` embedded in a notebook cell (an ``IPython.display.HTML``; no server needed)."""
-        import html
+        """:meth:`meshcat_html` embedded in a notebook cell (:func:`bcz_lib.viewer.inline_html`; no server needed)."""
+        from bcz_lib.viewer import inline_html
 
-        from IPython.display import HTML
-
-        return HTML(f'<div style="height: {height}px"><iframe srcdoc="{html.escape(self.meshcat_html())}" '
-                    'style="width: 100%; height: 100%; border: none"></iframe></div>')
+        return inline_html(self.meshcat_html(), height)
 
     def write_filmstrip(self, path: str | Path, frames: int = 8, scale: int = 2) -> Path:
         """Write :meth:`filmstrip` as a PNG (``scale``-times enlarged, nearest neighbour)."""

@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 from IPython.display import HTML
 
-__all__ = ["MeshcatScene", "geom_rgba"]
+__all__ = ["MeshcatScene", "geom_rgba", "inline_html"]
 
 _G = mujoco.mjtGeom
 _ROT_Y_TO_Z = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], float)
@@ -120,6 +120,17 @@ def _stop_server(proc: subprocess.Popen | None) -> None:
     for pipe in (proc.stdout, proc.stderr):
         if pipe is not None:
             pipe.close()
+
+
+def inline_html(page: str, height: int = 400) -> HTML:
+    """``page``, a self-contained HTML page such as :meth:`MeshcatScene.static_html`, for a notebook cell or a
+    web page: an iframe with ``srcdoc``, sandboxed to run scripts alone. Its own origin keeps it apart
+    from the notebook or page around it and lets the browser throttle its drawing while it is scrolled
+    out of view (Chromium does: a page with scenes drawn by software WebGL stays responsive)."""
+    doc = page.replace("&", "&amp;").replace('"', "&quot;")
+    return HTML(f'<div style="height: {int(height)}px; width: 100%; resize: both; overflow: hidden">'
+                f'<iframe sandbox="allow-scripts" srcdoc="{doc}" style="width: 100%; height: 100%; border: none">'
+                '</iframe></div>')
 
 
 class MeshcatScene:
@@ -233,11 +244,8 @@ class MeshcatScene:
         return self.vis.static_html()
 
     def display_inline(self, height: int = 400) -> HTML:
-        """An IPython HTML object showing the static scene in an iframe (``srcdoc``)."""
-        doc = self.static_html().replace("&", "&amp;").replace('"', "&quot;")
-        return HTML(f'<div style="height: {int(height)}px; width: 100%; resize: both; '
-                    f'overflow: hidden"><iframe srcdoc="{doc}" style="width: 100%; '
-                    f'height: 100%; border: none"></iframe></div>')
+        """An IPython HTML object showing the static scene in an iframe (:func:`inline_html`)."""
+        return inline_html(self.static_html(), height)
 
     def live_url(self) -> str:
         """URL of the live viewer (served by the subprocess until ``close()``)."""

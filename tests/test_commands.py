@@ -83,7 +83,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "glance",
      "reproduce_video", "reproduce", "artifacts",
      "episode_pictures", "browse"),
-    ("commands", "exercises"),  # and the book on top
+    ("commands", "exercises", "site"),  # and the book on top (site: the executed book as a website)
 )
 
 

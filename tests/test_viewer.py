@@ -184,6 +184,7 @@ def test_static_html_is_self_contained(world) -> None:
     assert len(cmds["set_object"]) == 9
     assert "/meshcat/mujoco/body1_red_box" in cmds["set_transform"]
     assert "srcdoc=" in inline.data and "300px" in inline.data and "&quot;" in inline.data
+    assert '<iframe sandbox="allow-scripts" ' in inline.data  # its own origin: scripts alone
 
 
 def _franka() -> mujoco.MjModel:
