@@ -136,7 +136,8 @@ def test_every_local_link_and_asset_resolves(html):
     def ids_of(page: Path) -> set[str]:
         if page not in ids:
             soup = BeautifulSoup(page.read_text(), "html.parser")
-            ids[page] = {e["id"] for e in soup.find_all(id=True)} | {e["name"] for e in soup.find_all("a", attrs={"name": True})}
+            ids[page] = ({e["id"] for e in soup.find_all(id=True)}
+                         | {e["name"] for e in soup.find_all("a", attrs={"name": True})})
         return ids[page]
 
     pages = sorted(p for p in html.rglob("*.html") if "_static" not in p.parts)
