@@ -10,17 +10,6 @@ set -euo pipefail
 if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; then
     exit 0
 fi
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then
-    if ! command -v sudo >/dev/null 2>&1; then
-        echo "chromium or chromedriver is missing and this is not root: install Debian's chromium and chromium-driver (apt-get install -y chromium chromium-driver) for the browser tests." >&2
-        exit 0
-    fi
-    SUDO="sudo"
-fi
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends \
-    chromium chromium-driver fonts-liberation libgl1-mesa-dri >/dev/null
+bash "$(dirname "$0")/apt_install.sh" "the browser tests" chromium chromium-driver fonts-liberation libgl1-mesa-dri
 chromium --version
 chromedriver --version

@@ -8,15 +8,5 @@ set -euo pipefail
 if ldconfig -p 2>/dev/null | grep -q 'libavdevice\.so\.'; then
     exit 0
 fi
-SUDO=""
-if [ "$(id -u)" -ne 0 ]; then
-    if ! command -v sudo >/dev/null 2>&1; then
-        echo "FFmpeg's shared libraries are missing and this is not root: install Debian's ffmpeg (apt-get install -y ffmpeg) for torchcodec; PyAV decodes meanwhile." >&2
-        exit 0
-    fi
-    SUDO="sudo"
-fi
-export DEBIAN_FRONTEND=noninteractive
-$SUDO apt-get update -qq
-$SUDO apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null
+bash "$(dirname "$0")/apt_install.sh" "FFmpeg's libraries for torchcodec; PyAV decodes meanwhile" ffmpeg
 ldconfig -p | grep -o 'libavcodec\.so\.[0-9]*' | head -1

@@ -30,6 +30,18 @@ CHROMIUM_ARGS: tuple[str, ...] = (
     "--hide-scrollbars")
 
 
+def ensure_chromium() -> str | None:
+    """For the browser tests: install Debian's chromium and chromedriver when missing and this is root with
+    apt (``.ci/install_chromium.sh``); ``None`` when both are there, else the message naming the fix."""
+    import subprocess
+
+    have = lambda: bool(shutil.which("chromium") and shutil.which("chromedriver"))  # noqa: E731
+    if not have() and os.geteuid() == 0 and shutil.which("apt-get"):
+        subprocess.run(["bash", str(Path(__file__).resolve().parent.parent / ".ci/install_chromium.sh")], check=False)
+    return None if have() else ("chromium / chromedriver are not installed: run `bash .ci/install_chromium.sh` "
+                                "(or `apt-get install -y chromium chromium-driver`) and re-run the tests")
+
+
 def chromium_driver(width: int = 1280, height: int = 900) -> "WebDriver":
     """Headless Debian ``chromium`` under ``chromedriver`` through selenium (never downloads a driver).
 

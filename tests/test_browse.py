@@ -13,7 +13,6 @@ import hashlib
 import http.client
 import io
 import os
-import shutil
 import signal
 import sqlite3
 import subprocess
@@ -59,11 +58,9 @@ def server(dataset: Path):
 @pytest.fixture(scope="module")
 def driver():
     """Headless Debian chromium under chromedriver; installed when missing and this is root with apt."""
-    if not (shutil.which("chromium") and shutil.which("chromedriver")) and os.geteuid() == 0 and shutil.which("apt-get"):
-        subprocess.run(["bash", str(REPO / ".ci/install_chromium.sh")], check=False)
-    if not (shutil.which("chromium") and shutil.which("chromedriver")):
-        pytest.fail("chromium / chromedriver are not installed: run `bash .ci/install_chromium.sh` "
-                    "(or `apt-get install -y chromium chromium-driver`) and re-run the tests")
+    missing = browser_driver.ensure_chromium()
+    if missing:
+        pytest.fail(missing)
     d = browser_driver.chromium_driver()
     process = d.service.process
     yield d

@@ -17,8 +17,6 @@ import http.server
 import io
 import json
 import os
-import shutil
-import subprocess
 import threading
 import urllib.parse
 from collections.abc import Iterator
@@ -72,11 +70,9 @@ class _QuietHandler(http.server.SimpleHTTPRequestHandler):
 @pytest.fixture(scope="module")
 def driver():
     """Headless Debian chromium under chromedriver; installed when missing and this is root with apt."""
-    if not (shutil.which("chromium") and shutil.which("chromedriver")) and os.geteuid() == 0 and shutil.which("apt-get"):
-        subprocess.run(["bash", str(REPO / ".ci/install_chromium.sh")], check=False)
-    if not (shutil.which("chromium") and shutil.which("chromedriver")):
-        pytest.fail("chromium / chromedriver are not installed: run `bash .ci/install_chromium.sh` "
-                    "(or `apt-get install -y chromium chromium-driver`) and re-run the tests")
+    missing = browser_driver.ensure_chromium()
+    if missing:
+        pytest.fail(missing)
     d = browser_driver.chromium_driver(1280, 900)
     yield d
     d.quit()
