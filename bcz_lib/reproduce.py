@@ -187,6 +187,7 @@ def curve_result(arm: str, method: str, demos: int) -> str:
 CURVE_MINUTES = {("state", "bc"): 4, ("state", "dart"): 4, ("state", "dagger"): 16,
                  ("random", "bc"): 12, ("random", "dart"): 12, ("random", "dagger"): 35}
 GATE_AUDIT = "data/results/ch5_gate_audit.json"
+BENCH_SCALE = "data/results/bench_scale.json"  # README, "Scaling up"
 GATE_EPISODES = f"{RUNS}/gate_audit/episodes.npz"  # its shadow episodes: `bcz bench gate --replay` scores a new rule
 GATE_AUDIT_CHECK = "data/results/ch5_gate_audit_check.json"  # the same audit on fresh episodes (seed 1)
 GATE_EPISODES_CHECK = f"{RUNS}/gate_audit/episodes_check.npz"
@@ -300,6 +301,10 @@ STAGES: tuple[Stage, ...] = (
     *(_bench_learn(f"bench-learn-ab-random-{change}", f"issue 20's learner A/B: bench-learn-all-random-beta-decay "
                    f"with {what}", 271828, "random", *flags, minutes=RECIPE_AB_MINUTES[change])
       for change, (what, flags) in RECIPE_AB.items()),
+    Stage("bench-scale", "the README's scaling-up figures: one scripted episode's cost on one core and the paper's "
+                         "policy's (width 64) training samples/s here, with the paper's 25,877 episodes and 1,000 "
+                         "steps of its batch of 4,096 at those costs (run it on otherwise idle cores)", (BENCH_SCALE,),
+          lambda: [("bench", "scale", "--width", "64", "--out", BENCH_SCALE)], minutes=3),
     Stage("bench-gate", "issue 21's gate audit: every gating rule replayed over the same shadow episodes (the noisy "
           "oracle, the operators, and chapter 4's best one-hot policy driving) on the 8-task subset's tasks the oracle "
           "labels: "
