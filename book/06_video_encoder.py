@@ -466,9 +466,9 @@ assert set(obj["32"]["tasks"]) == set(obj["softmax"]["tasks"]) == set(obj["64"][
 # 1,000 steps. What the book ships so far:
 
 # %%
-full = {"language loss only": artifacts.load_result("ch6_encoder_language190_part2"),
+full = {"language loss only": artifacts.load_result("ch6_encoder_language190"),
         "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part1")}
-n_full = 992  # the human190 catalog's held-out videos of the 100 training tasks
+n_full = full["language loss only"]["val_videos"]  # the held-out videos of the 100 training tasks
 fig, ax = plt.subplots(figsize=(6, 3.2))
 right_full = {}
 for label, doc in full.items():
@@ -476,25 +476,29 @@ for label, doc in full.items():
     ax.plot(*zip(*curve), marker="o", label=label)
     right_full[label] = right = round(curve[-1][1] / 100 * n_full)
     low, high = wilson_interval(right, n_full)
-    print(f"{label:<38} step {curve[-1][0]:>6,} of {doc['of_steps']:,}: {right}/{n_full} = "
+    print(f"{label:<38} step {curve[-1][0]:>6,} of {doc['config']['steps']:,}: {right}/{n_full} = "
           f"{100 * right / n_full:.1f}% [{100 * low:.1f}, {100 * high:.1f}]")
 ax.axhline(1, ls="--", color="gray", label="chance (1 in 100)")
 ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="100 tasks, 180 human videos each")
 ax.legend(fontsize=7)
 plt.show()
 lang_curve = {r["step"]: r["video_accuracy"] for r in full["language loss only"]["accuracy_curve"]}
-assert list(right_full.values()) == [101, 19] and round(lang_curve[5000] * n_full) == 63
+assert list(right_full.values()) == [141, 19] and n_full == 992
+assert [round(lang_curve[k] * n_full) for k in (5000, 10000)] == [63, 101]
+print(f"the language-only run: {full['language loss only']['wall_s'] / 3600:.1f} h over its three parts, "
+      f"{full['language loss only']['human_videos']:,} human and {full['language loss only']['robot_videos']:,} "
+      f"robot training videos")
 assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d in full.values())
 
 # %% [markdown]
-# With the paper's volume of videos the language-only encoder climbs, slowly: 63 of the 992
-# held-out videos (6.4%) at 5,000 steps, 101 (10.2%) at 10,000, two and a half times the
-# shipped 16-video encoder at twice its steps, still far from the probe's ten tasks and
-# from the paper's 84%. The paper's encoder, with the BC term, names 19 (1.9%) after its first
-# 5,000 steps (50 minutes), a third of the language-only arm at that step: the BC term slows
-# it here as on the probe. The rest of both runs, and the sentence softmax on all 100 tasks
-# (stages `train-video-sentence-softmax190-*`), are running; until they finish, the shipped
-# encoder, and every number below, is the 16-video one.
+# With the paper's volume of videos the language-only encoder climbs, slowly and steadily:
+# 63 of the 992 held-out videos (6.4%) at 5,000 steps, 101 (10.2%) at 10,000 and 141 (14.2%)
+# at 15,000, more than three times the shipped 16-video encoder, and still far from the
+# paper's 84%. The paper's encoder, with the BC term, names 19 (1.9%) after its first 5,000
+# steps (50 minutes), a third of the language-only arm at that step: the BC term slows it
+# here as on the first probe. The rest of its run, and the sentence softmax on all 100 tasks
+# (stages `train-video-sentence-softmax190-*`), are the next runs; until they finish, the
+# shipped encoder, and every number below, is the 16-video one.
 
 # %% [markdown]
 # ## What the embeddings group together (App. F)
@@ -694,8 +698,8 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # that differ (sentences, one-hot ids). The encoder does learn, slowly: from attempt 1 to
 # attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
-# With the paper's volume of videos and twice the steps, the language-only encoder reaches
-# 10.2% (above); the paper's encoder is at 1.9% after its first part. What limits them, from
+# With the paper's volume of videos and three times the steps, the language-only encoder
+# reaches 14.2% (above); the paper's encoder is at 1.9% after its first part. What limits them, from
 # the probes: the object a pick-and-place video shows is not recognised (chance), larger
 # frames do not change that on either probe, and on ten tasks that differ by object a loss
 # that asks for the nearest sentence (beyond the paper) names 46% where the regression names
