@@ -66,7 +66,7 @@ $(LEROBOT_VENV)/.bcz-installed: pyproject.toml
 	$(LEROBOT_VENV)/bin/python -m pip install --quiet --upgrade pip
 	$(LEROBOT_VENV)/bin/python -m pip install --quiet "torch==2.13.0"
 	$(LEROBOT_VENV)/bin/python -m pip install --quiet "torch==2.13.0" -e ".[lerobot]" "pytest>=8.0"
-	bash .ci/install_ffmpeg.sh
+	bash .ci/install_ffmpeg.sh || echo "no FFmpeg libraries for torchcodec: the round trip decodes with PyAV" >&2
 	touch $@
 
 test-lerobot: lerobot-setup

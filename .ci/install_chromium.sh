@@ -11,5 +11,6 @@ if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&
     exit 0
 fi
 bash "$(dirname "$0")/apt_install.sh" "the browser tests" chromium chromium-driver fonts-liberation libgl1-mesa-dri
+command -v chromium >/dev/null 2>&1 || exit 0  # not root: apt_install.sh said what to install
 chromium --version
 chromedriver --version

@@ -157,7 +157,7 @@ def is_lerobot_dataset(path: Path) -> bool:
 
 def check_out(out: str | os.PathLike, force: bool = False) -> Path:
     """``out`` as a path, if the export may write there: absent, empty, or (with ``force``) a LeRobot dataset."""
-    path = Path(out)
+    path = Path(out).resolve()  # `.` or `..` too: the temporary export is written beside it, never inside
     if path.exists() and not path.is_dir():
         raise ExportError(f"--out {str(path)!r} is a file: give a directory (it is created)")
     if path.is_dir() and any(path.iterdir()):
@@ -235,7 +235,11 @@ def _move_into_place(tmp: Path, out: Path, force: bool) -> None:
         return
     old = out.parent / f".{out.name}.old-{secrets.token_hex(4)}"
     os.replace(out, old)
-    os.replace(tmp, out)
+    try:
+        os.replace(tmp, out)
+    except OSError:
+        os.replace(old, out)  # the previous export back where it was
+        raise
     shutil.rmtree(old)
 
 

@@ -102,7 +102,7 @@ def _ship_encoder_run(loss: str, mode: str) -> Callable[[], None]:
 #: The encoders on the paper's volume of human videos (:data:`HUMAN_FULL`): the paper's design (loss
 #: ``bcz``, the reference) and its language-only arm (``table:video-batch``'s task batches), with the
 #: shipped stages' settings, trained longer, in parts of at most 90 minutes (``--until-step``).
-FULL_LOSSES = ("bcz", "language", "sentence-softmax")  # the last beyond the paper: the object probe's extra arm
+FULL_LOSSES = ("bcz", "language", "sentence-softmax")  # the last beyond the paper: the object probe's arm, 100 tasks
 FULL_STEPS = 15000
 FULL_PART_STEPS = 5000
 
@@ -228,7 +228,7 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
 
 
 #: The object probe's extra arm (beyond the paper): at 32 px, the cross-entropy of the own sentence among the
-#: ten (``sentence-softmax``) in place of the cosine regression; the one change.
+#: 100 training sentences (``sentence-softmax``) in place of the cosine regression; the one change.
 OBJECT_PROBE_ARMS = (*(str(f) for f in PROBE_FRAME_SIZES), "softmax")
 
 

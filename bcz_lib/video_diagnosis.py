@@ -158,7 +158,8 @@ def set_summary(z: np.ndarray, truth: np.ndarray, table: np.ndarray, sentences: 
 def pick_place_parts(predicted: np.ndarray, truth: np.ndarray, sentences: Sequence[str]) -> dict[str, Any]:
     """Of the videos of pick-and-place tasks, the share whose predicted sentence names the right ``object`` (the
     one picked) and the right ``target`` (where it goes), each beside its ``*_chance``: the same share for a
-    pick-and-place sentence of the candidates drawn at random (``sum_k p_k**2`` over objects / targets).
+    pick-and-place sentence of the candidates drawn at random (per video, the share of those sentences that
+    name its object / target, averaged over the videos).
 
     Most of the 100 tasks (70) are pick-and-place, and they differ only by these two names.
     """
@@ -173,7 +174,8 @@ def pick_place_parts(predicted: np.ndarray, truth: np.ndarray, sentences: Sequen
     for part, attr in (("object", "objects"), ("target", "target")):
         out[part] = accuracy_cell([getattr(tasks[predicted[i]], attr) == getattr(tasks[truth[i]], attr) for i in rows])
         counts = Counter(getattr(t, attr) for t in pool)
-        out[f"{part}_chance"] = float(sum((c / len(pool)) ** 2 for c in counts.values())) if pool else None
+        out[f"{part}_chance"] = (float(np.mean([counts[getattr(tasks[truth[i]], attr)] / len(pool) for i in rows]))
+                                 if rows else None)
     return out
 
 

@@ -436,6 +436,9 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
             raise ValueError(f"{run_dir} is at step {int(state['step'])}, past --until-step {stop}, and has no "
                              f"{snapshot.name}: rerun without --until-step to finish the run")
         return VideoRunResult(run_dir, int(state["step"]), [], None, 0.0, snapshot)
+    if at >= config.steps and (run_dir / "result.json").exists():  # finished: nothing to redo, no data to load
+        done = json.loads((run_dir / "result.json").read_text())
+        return VideoRunResult(run_dir, at, [], done.get("video_accuracy"), float(done.get("wall_s", 0.0)))
     human, robot, states = data if data is not None else load_training_data(config, progress=config.progress)
     run_dir.mkdir(parents=True, exist_ok=True)
     if not cfg_path.exists():
@@ -450,9 +453,6 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         trainer.load_state_dict(state)
         wall_before = float(state.get("wall_s", 0.0))
         truncate_metrics(run_dir, trainer.step)  # rows after the checkpoint are written again
-    if trainer.step >= config.steps and (run_dir / "result.json").exists():  # finished: nothing to redo
-        done = json.loads((run_dir / "result.json").read_text())
-        return VideoRunResult(run_dir, trainer.step, [], done.get("video_accuracy"), float(done.get("wall_s", 0.0)))
     if val is None:
         val = held_out_videos(config)
     from bcz_lib.tasks import train_tasks

@@ -154,6 +154,6 @@ def test_pick_place_parts_counts_object_and_target_apart():
     assert (parts["object"]["correct"], parts["object"]["n"]) == (3, 4)
     assert (parts["target"]["correct"], parts["target"]["n"]) == (2, 4)
     assert parts["object_chance"] == pytest.approx(0.5)  # apple 2/4, pepper 2/4
-    assert parts["target_chance"] == pytest.approx((2 / 4) ** 2 + 2 * (1 / 4) ** 2)
+    assert parts["target_chance"] == pytest.approx((2 + 2 + 1 + 2) / 16)  # per video: red bowl 2/4, tray 1/4
     none = vd.pick_place_parts(np.array([4]), np.array([4]), sentences)
     assert none["videos"] == 0 and none["object"]["accuracy"] is None

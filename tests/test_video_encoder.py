@@ -319,8 +319,7 @@ def test_a_run_stopped_at_until_step_resumes_to_the_same_weights(tmp_path):
     again = video_training.train_video_encoder(_config(loss="language", steps=3, until_step=2, out=str(tmp_path / "p")))
     assert again.encoder_path == part.encoder_path and again.step == 3  # part 1 rerun after the end: a no-op
     # that loads no videos (the config's catalogs do not even exist)
-    video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")),
-                                       language=_language(), data=data, val=human)
+    video_training.train_video_encoder(_config(loss="language", steps=3, out=str(tmp_path / "p")))  # no data
     assert json.loads((tmp_path / "p" / "result.json").read_text()) == result  # a finished run is left as it is
     (tmp_path / "p" / "encoder_step2.safetensors").unlink()
     with pytest.raises(ValueError, match="past --until-step 2"):
