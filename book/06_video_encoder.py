@@ -467,7 +467,8 @@ assert set(obj["32"]["tasks"]) == set(obj["softmax"]["tasks"]) == set(obj["64"][
 
 # %%
 full = {"language loss only": artifacts.load_result("ch6_encoder_language190"),
-        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part1")}
+        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part1"),
+        "sentence softmax (beyond the paper)": artifacts.load_result("ch6_encoder_sentence-softmax190_part1")}
 n_full = full["language loss only"]["val_videos"]  # the held-out videos of the 100 training tasks
 fig, ax = plt.subplots(figsize=(6, 3.2))
 right_full = {}
@@ -483,7 +484,11 @@ ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="100 
 ax.legend(fontsize=7)
 plt.show()
 lang_curve = {r["step"]: r["video_accuracy"] for r in full["language loss only"]["accuracy_curve"]}
-assert list(right_full.values()) == [141, 19] and n_full == 992
+assert list(right_full.values()) == [141, 19, 108] and n_full == 992
+p_full = two_proportion_p_value(round(lang_curve[5000] * n_full), n_full, right_full["sentence softmax (beyond the paper)"],
+                                n_full)
+print(f"at step 5,000, language regression vs sentence softmax: p = {p_full:.1e}")
+assert p_full < 1e-3 and round(lang_curve[10000] * n_full) < right_full["sentence softmax (beyond the paper)"] + 5
 assert [round(lang_curve[k] * n_full) for k in (5000, 10000)] == [63, 101]
 print(f"the language-only run: {full['language loss only']['wall_s'] / 3600:.1f} h over its three parts, "
       f"{full['language loss only']['human_videos']:,} human and {full['language loss only']['robot_videos']:,} "
@@ -496,9 +501,13 @@ assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d 
 # at 15,000, more than three times the shipped 16-video encoder, and still far from the
 # paper's 84%. The paper's encoder, with the BC term, names 19 (1.9%) after its first 5,000
 # steps (50 minutes), a third of the language-only arm at that step: the BC term slows it
-# here as on the first probe. The rest of its run, and the sentence softmax on all 100 tasks
-# (stages `train-video-sentence-softmax190-*`), are the next runs; until they finish, the
-# shipped encoder, and every number below, is the 16-video one.
+# here as on the first probe. The object probe's change carries to the 100 tasks: with the
+# sentence softmax in place of the regression (beyond the paper; everything else the
+# language-only arm's), the encoder names 108 (10.9%) at 5,000 steps, against 63 for the
+# regression at that step (p < 0.001), what the regression reached only at 10,000. The rest of
+# the paper's encoder's run and of the softmax run (stages `train-video-bcz190-2`,
+# `train-video-sentence-softmax190-2`, ...) are the next runs; until they finish, the shipped
+# encoder, and every number below, is the 16-video one.
 
 # %% [markdown]
 # ## What the embeddings group together (App. F)

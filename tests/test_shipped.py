@@ -219,3 +219,18 @@ def test_a_verdict_is_yes_at_or_above_the_paper_and_within_noise_inside_our_inte
 
     assert verdict(21, 50, 0.42) == "yes" and verdict(20, 50, 0.42) == "within noise"
     assert verdict(10, 50, 0.42) == "not yet" and verdict(0, 20, 0.05) == "within noise"
+
+
+def test_the_readmes_scaling_figures_are_the_shipped_benchmarks() -> None:
+    """README, "Scaling up": the figures are data/results/bench_scale.json's (stage bench-scale), not typed."""
+    from bcz_lib.runs import repo_root
+
+    doc = json.loads((repo_root() / "data" / "results" / "bench_scale.json").read_text())
+    readme = " ".join((repo_root() / "README.md").read_text().split())
+    expected = (f"one scripted episode takes {doc['episode_s_one_core']:.2f} s on one core, so the paper's "
+                f"{doc['paper_episodes']:,} episodes are {doc['paper_episodes_core_hours']:.1f} core-hours; the "
+                f"paper-width policy (base width {doc['width']}) trains {doc['train_samples_per_s']:.0f} samples/s on "
+                f"{doc['train_threads']} threads, so 1,000 steps of the paper's batch of {doc['paper_batch']:,} take "
+                f"{doc['hours_per_1000_steps_of_paper_batch']:.0f} hours here")
+    assert expected in readme, f"README's scaling-up figures are stale: write {expected!r}"
+    assert doc["command"].startswith("bcz bench scale") and doc["width"] == 64
