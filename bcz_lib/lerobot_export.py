@@ -196,6 +196,14 @@ def _load(cat: Catalog, row: dict[str, Any]) -> Episode:
                           "episodes) and export again") from None
 
 
+def _fps(row: dict[str, Any], episode: Episode) -> int:
+    """:func:`episode_fps`, or :class:`ExportError` naming the episode."""
+    try:
+        return episode_fps(episode)
+    except ValueError as e:
+        raise ExportError(f"episode {row['id']} ({row['path']}): {e}") from None
+
+
 def _check_episode(row: dict[str, Any], episode: Episode, size: int, fps: int) -> None:
     if episode.length != row["length"]:
         raise ExportError(f"episode {row['id']} ({row['path']}): the catalog says {row['length']} steps, the file "
@@ -204,10 +212,7 @@ def _check_episode(row: dict[str, Any], episode: Episode, size: int, fps: int) -
     if np.asarray(episode.images).shape[1:3] != (side, side) or side != size:
         raise ExportError(f"episode {row['id']} ({row['path']}) has {episode.images.shape[1:3]} images, the first "
                           f"episode {size} x {size}: export one image size at a time")
-    try:
-        own = episode_fps(episode)
-    except ValueError as e:
-        raise ExportError(f"episode {row['id']} ({row['path']}): {e}") from None
+    own = _fps(row, episode)
     if own != fps:
         raise ExportError(f"episode {row['id']} ({row['path']}) runs at {own} fps, the first episode at {fps}: "
                           "export one control rate at a time")
@@ -286,12 +291,8 @@ def export_lerobot(catalog: str | os.PathLike, out: str | os.PathLike, *, repo_i
             raise ExportError(f"every episode of the catalog {str(cat.path)!r} has no step: there is nothing to export")
         LeRobotDataset, version = import_lerobot()
         first = _load(cat, rows[0])
-        size = int(np.asarray(first.images).shape[1])
-        try:
-            fps = episode_fps(first)
-        except ValueError as e:
-            raise ExportError(f"episode {rows[0]['id']} ({rows[0]['path']}): {e}") from None
-        repo_id = repo_id or f"bcz/{out.resolve().name}"
+        size, fps = int(np.asarray(first.images).shape[1]), _fps(rows[0], first)
+        repo_id = repo_id or f"bcz/{out.name}"  # out is resolved (check_out)
         out.parent.mkdir(parents=True, exist_ok=True)
         tmp = out.parent / f".{out.name}.partial-{secrets.token_hex(4)}"
         try:
