@@ -228,15 +228,18 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
 
 
 #: The object probe's extra arm (beyond the paper): at 32 px, the cross-entropy of the own sentence among the
-#: 100 training sentences (``sentence-softmax``) in place of the cosine regression; the one change.
-OBJECT_PROBE_ARMS = (*(str(f) for f in PROBE_FRAME_SIZES), "softmax")
+#: 100 training sentences (``sentence-softmax``) in place of the cosine regression; the one change. And that arm
+#: trained three times as long (``softmax-long``): does the probe's accuracy level off, or is it the steps?
+OBJECT_PROBE_ARMS = (*(str(f) for f in PROBE_FRAME_SIZES), "softmax", "softmax-long")
+OBJECT_PROBE_LONG_STEPS = 3 * PROBE_RES_STEPS
 
 
 def _object_probe_argv(arm: str) -> tuple[str, ...]:
-    frame_size, loss = ("32", "sentence-softmax") if arm == "softmax" else (arm, "language")
+    frame_size, loss = ("32", "sentence-softmax") if arm.startswith("softmax") else (arm, "language")
+    steps = OBJECT_PROBE_LONG_STEPS if arm == "softmax-long" else PROBE_RES_STEPS
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
             catalog_file(HUMAN_FULL), "--tasks", *OBJECT_PROBE_TASKS, "--human-per-task", str(max(PROBE_PER_TASK)),
-            "--loss", loss, "--batch-mode", "task", "--steps", str(PROBE_RES_STEPS), "--batch-tasks",
+            "--loss", loss, "--batch-mode", "task", "--steps", str(steps), "--batch-tasks",
             str(VIDEO_BATCH_TASKS), "--frame-size", frame_size, "--lr", str(VIDEO_LR), "--eval-every", "250",
             "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{arm}", "--no-progress")
 
@@ -348,12 +351,13 @@ STAGES: tuple[Stage, ...] = (
     *(Stage(f"train-video-probe-object-{a}", f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, "
                                              f"{max(PROBE_PER_TASK)} human videos each, "
                                              + ("the sentence-softmax loss (beyond the paper), 32 px frames"
-                                                if a == "softmax" else f"language loss, {a} px frames")
-                                             + f", {PROBE_RES_STEPS} steps, video accuracy every 250",
+                                                if a.startswith("softmax") else f"language loss, {a} px frames")
+                                             + f", {OBJECT_PROBE_LONG_STEPS if a == 'softmax-long' else PROBE_RES_STEPS}"
+                                               " steps, video accuracy every 250",
             (f"data/results/ch6_probe_object_{a}.json",), lambda a=a: [_object_probe_argv(a)],
             after=_ship_video_run(f"ch6_probe_object_{a}", lambda a=a: _object_probe_argv(a)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE),
-            minutes=40 if a == "64" else 10)
+            minutes={"64": 40, "softmax-long": 45}.get(a, 10))
       for a in OBJECT_PROBE_ARMS),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
