@@ -64,6 +64,14 @@ def cosine_language_loss(video_emb: torch.Tensor | np.ndarray, lang_emb: torch.T
     return (1.0 - F.cosine_similarity(v.reshape(-1, v.shape[-1]), lang.reshape(-1, lang.shape[-1]), dim=-1)).mean()
 
 
+def candidate_sentences(language: Any = None) -> list[str]:
+    """What video accuracy names each video among, and the sentence softmax normalises over: the 100 training
+    sentences, or those with a vector when ``language`` is a mapping sentence -> vector."""
+    from bcz_lib.tasks import train_tasks
+
+    return [t.sentence for t in train_tasks() if not isinstance(language, Mapping) or t.sentence in language]
+
+
 def sentence_softmax_loss(video_emb: torch.Tensor, sentences: torch.Tensor, task: torch.Tensor | np.ndarray,
                           temperature: float = SOFTMAX_TEMPERATURE) -> torch.Tensor:
     """Cross-entropy of each video's own sentence (``task``, an index into ``sentences`` ``(K, D)``) among them,
@@ -229,9 +237,7 @@ class VideoTrainer:
         self.robot_task = np.array([slot[t] for t in robot.tasks], np.int64)
         self.language = torch.as_tensor(embedding_table(sentences, "language", language))
         if config.loss == "sentence-softmax":
-            from bcz_lib.tasks import train_tasks
-
-            every = [t.sentence for t in train_tasks()]
+            every = candidate_sentences(language)  # the videos' own sentences are among them (self.language)
             self.candidates = torch.as_tensor(embedding_table(every, "language", language))
             self.candidate_of = torch.as_tensor([every.index(s) for s in sentences])
         torch.manual_seed(config.seed)
@@ -455,10 +461,7 @@ def train_video_encoder(config: VideoTrainConfig | dict[str, Any], *, language: 
         truncate_metrics(run_dir, trainer.step)  # rows after the checkpoint are written again
     if val is None:
         val = held_out_videos(config)
-    from bcz_lib.tasks import train_tasks
-
-    # candidates: the 100 training tasks (those with a vector, when ``language`` is a mapping)
-    cands = [t.sentence for t in train_tasks() if not isinstance(language, Mapping) or t.sentence in language]
+    cands = candidate_sentences(language)
     if val is not None:
         val = val.subset([i for i, t in enumerate(val.tasks) if t in cands])
 
