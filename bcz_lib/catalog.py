@@ -39,9 +39,9 @@ Rules the catalog enforces: an episode of a held-out task can never be in the
 ``train`` split (zero-shot means no demonstration of it is trained on; checked
 in :meth:`Catalog.add` and by the table's CHECK constraint); an episode is
 added only from a complete, readable file (so a crash can never catalogue a
-half-written episode); every write is one transaction. Queries run over a
-separate read-only connection (``mode=ro``), so ``bcz db query`` cannot change
-anything.
+half-written episode); every write is one transaction; a file that is not a
+catalog is named, never written. Queries run over a separate read-only
+connection (``mode=ro``), so ``bcz db query`` cannot change anything.
 
 Python API (the notebook's)::
 
@@ -58,9 +58,8 @@ hardware fault%'`` finds them). Like every edit they are logged in ``edits`` wit
 their old value and undoable. The episode browser (:mod:`bcz_lib.browse`,
 ``bcz browse``) makes all of this a web page.
 
-CLI (:mod:`bcz_lib.commands.db`): ``bcz db --catalog PATH query "SELECT ..."``,
-``bcz db relabel ID --success 0|1``, ``bcz db undo``, ``bcz db check`` (exit
-status 1 when there are problems).
+CLI (:mod:`bcz_lib.commands.db`): ``bcz db --catalog PATH query "SELECT ..."``, ``bcz db relabel ID
+--success 0|1``, ``bcz db undo``, ``bcz db check`` (exit status 1 when there are problems).
 """
 
 from __future__ import annotations
@@ -135,6 +134,10 @@ CREATE TABLE IF NOT EXISTS edits(
   undone     INTEGER NOT NULL DEFAULT 0
 );
 """
+
+
+class NotACatalogError(ValueError):
+    """A catalog path names a file that is not an SQLite catalog (a wrong path, a damaged file); left untouched."""
 
 
 class HeldoutSplitError(ValueError):
@@ -246,10 +249,15 @@ class Catalog:
         self.path = p
         self.root = p.parent.resolve()
         self._db = sqlite3.connect(p, isolation_level=None, timeout=30.0)
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "INSERT OR IGNORE INTO meta VALUES "
-                               f"('schema_version', '{SCHEMA_VERSION}'); COMMIT;")
+        try:
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "INSERT OR IGNORE INTO meta VALUES "
+                                   f"('schema_version', '{SCHEMA_VERSION}'); COMMIT;")
+        except sqlite3.DatabaseError as error:  # raised before anything is written: the file is left as it was
+            self._db.close()
+            raise NotACatalogError(f"{str(p)!r} is not a catalog (SQLite: {error}): pass the catalog.sqlite that "
+                                   "`bcz collect` (or `bcz human-videos`) wrote, or its directory") from error
         self._ro: sqlite3.Connection | None = None
         self._denied: list[str] = []  # what the read-only connection's authorizer refused in the last query
 

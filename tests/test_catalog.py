@@ -7,7 +7,7 @@ import sqlite3
 
 import pytest
 
-from bcz_lib.catalog import Catalog, HeldoutSplitError, ReadOnlyQueryError
+from bcz_lib.catalog import Catalog, HeldoutSplitError, NotACatalogError, ReadOnlyQueryError
 from bcz_lib.commands import main
 from bcz_lib.episodes import CorruptEpisodeError, write_episode
 from bcz_lib.tasks import heldout_tasks
@@ -136,3 +136,14 @@ def test_cli(cat, tmp_path, capsys):
     assert "missing file: episode 1" in capsys.readouterr().out
     assert main(["db", "--catalog", str(tmp_path / "nowhere"), "check"]) == 2
     assert "no catalog" in capsys.readouterr().err
+
+
+def test_a_file_that_is_not_sqlite_is_named_and_left_untouched(tmp_path, capsys):
+    bogus = tmp_path / "catalog.sqlite"
+    bogus.write_bytes(b"episode 7 notes, not a database\n" * 40)
+    before = bogus.read_bytes()
+    with pytest.raises(NotACatalogError, match="is not a catalog.*catalog.sqlite that `bcz collect`"):
+        Catalog(bogus)
+    assert main(["db", "--catalog", str(bogus), "check"]) == 2
+    assert "is not a catalog" in capsys.readouterr().err
+    assert bogus.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["catalog.sqlite"]

@@ -74,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 0
     from bcz_lib.artifacts import MissingArtifactError
+    from bcz_lib.catalog import NotACatalogError
     from bcz_lib.tasks import UnknownTaskError
 
     try:
@@ -82,6 +83,6 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # `bcz tasks | head`: the reader has seen enough
         sys.stderr.close()
         return 0
-    except (UnknownTaskError, MissingArtifactError) as error:  # bad input: say what and how to fix it
+    except (UnknownTaskError, MissingArtifactError, NotACatalogError) as error:  # bad input: say what and how to fix it
         print(f"bcz {args.command}: error: {error.args[0] if error.args else error}", file=sys.stderr)
         return 2
