@@ -127,8 +127,9 @@ def test_export_without_lerobot_names_the_extra(tmp_path, capsys):
 @pytest.mark.skipif(HAVE_LEROBOT, reason="lerobot is installed here: the round trip below runs in this interpreter")
 def test_round_trip_in_the_lerobot_venv():
     """The round trip in ``.venv-lerobot`` (built by ``make test`` and ``make test-lerobot``)."""
-    if not LEROBOT_PYTHON.exists():
-        message = "no .venv-lerobot: `make test-lerobot` builds it (lerobot needs Python >= 3.12)"
+    if not (LEROBOT_PYTHON.parent.parent / ".bcz-installed").exists():  # the Makefile's stamp: the install finished
+        message = ("no .venv-lerobot, or one whose install did not finish: `make test-lerobot` builds it (lerobot "
+                   "needs Python >= 3.12)")
         if os.environ.get("CI"):
             pytest.fail(f"CI runs the LeRobot round trip, but there is {message}")
         pytest.skip(message)
