@@ -287,11 +287,25 @@ def _demos_100_val_argv() -> tuple[str, ...]:
             "--out", DEMOS_100_VAL, "--no-progress")
 
 
-def _diagnosis_argv() -> tuple[str, ...]:
-    """The shipped encoder's video accuracy taken apart (chapter 6; :mod:`bcz_lib.video_diagnosis`)."""
-    return ("train-video", "diagnose", "--encoder", VIDEO_ENCODER, "--human-catalog", catalog_file(HUMAN),
+def _diagnosis_argv(encoder: str = VIDEO_ENCODER, human: str = HUMAN, out: str = DIAGNOSIS,
+                    human_per_task: int | None = None) -> tuple[str, ...]:
+    """An encoder's video accuracy taken apart (chapter 6; :mod:`bcz_lib.video_diagnosis`): by default the
+    shipped one's, on all the human videos it trained on."""
+    return ("train-video", "diagnose", "--encoder", encoder, "--human-catalog", catalog_file(human),
             "--robot-catalog", catalog_file(DEMOS_100), "--robot-val-catalog", catalog_file(DEMOS_100_VAL),
-            "--robot-per-task", str(DIAGNOSIS_ROBOT_PER_TASK), "--seed", "0", "--threads", "1", "--out", DIAGNOSIS)
+            "--robot-per-task", str(DIAGNOSIS_ROBOT_PER_TASK), "--seed", "0", "--threads", "1", "--out", out,
+            *(() if human_per_task is None else ("--human-per-task", str(human_per_task))))
+
+
+#: The 100-task encoders of :data:`FULL_LOSSES` diagnosed as the shipped one is (is 14% on held-out videos under-
+#: or over-fitting?), on the first 20 of the 180 training videos of each task (all 18,000 do not fit in memory
+#: beside two training runs) and all held-out ones.
+DIAGNOSED_FULL = ("language", "sentence-softmax")
+DIAGNOSED_FULL_PER_TASK = 20
+
+
+def _full_diagnosis(loss: str) -> str:
+    return f"data/results/ch6_video_diagnosis_{loss}190.json"
 
 
 STAGES: tuple[Stage, ...] = (
@@ -367,6 +381,15 @@ STAGES: tuple[Stage, ...] = (
           (DIAGNOSIS,), lambda: [_diagnosis_argv()],
           inputs=(VIDEO_ENCODER, catalog_file(HUMAN), catalog_file(DEMOS_100), catalog_file(DEMOS_100_VAL)),
           minutes=3),
+    *(Stage(f"diagnose-video-{loss}190", f"the {loss} encoder of the 100-task runs ({HUMAN_FULL_PER_TASK} "
+                                         "human videos per task) diagnosed as the shipped one: training vs "
+                                         "held-out videos, human vs robot, per task",
+            (_full_diagnosis(loss),),
+            lambda loss=loss: [_diagnosis_argv(f"{_full_run(loss)}/encoder.safetensors", HUMAN_FULL,
+                                               _full_diagnosis(loss), DIAGNOSED_FULL_PER_TASK)],
+            inputs=(f"{_full_run(loss)}/encoder.safetensors", catalog_file(HUMAN_FULL), catalog_file(DEMOS_100),
+                    catalog_file(DEMOS_100_VAL)), minutes=5)
+      for loss in DIAGNOSED_FULL),
 )
 
 

@@ -336,11 +336,12 @@ def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any 
 
 def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog: str | None = None,
                         robot_val_catalog: str | None = None, *, robot_per_task: int | None = 4,
-                        max_frames: int = 64, progress: bool = False) -> dict[str, VideoSet]:
+                        human_per_task: int | None = None, max_frames: int = 64,
+                        progress: bool = False) -> dict[str, VideoSet]:
     """The videos of :data:`SETS` from their catalogs, at ``encoder``'s stored size (successful episodes only).
 
-    Human videos of training tasks, splits ``train`` and ``val`` (all of
-    them); robot demos of split ``train`` in ``robot_catalog`` (the first
+    Human videos of training tasks, splits ``train`` (the first
+    ``human_per_task`` of each task, or all) and ``val`` (all); robot demos of split ``train`` in ``robot_catalog`` (the first
     ``robot_per_task`` of each task by catalog id: the training set is large)
     and of split ``val`` in ``robot_val_catalog``. A catalog left ``None``
     leaves its set out.
@@ -351,7 +352,8 @@ def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog
     read = lambda catalog, kind, split, per_task=None: VideoSet.from_catalog(  # noqa: E731
         catalog, kind=kind, split=split, frame_size=size, max_frames=max_frames, per_task=per_task, progress=progress)
     robot = ("expert", "hgdagger")
-    sets = {"human_train": read(human_catalog, "human", "train"), "human_val": read(human_catalog, "human", "val")}
+    sets = {"human_train": read(human_catalog, "human", "train", human_per_task),
+            "human_val": read(human_catalog, "human", "val")}
     if robot_catalog is not None:
         sets["robot_train"] = read(robot_catalog, robot, "train", robot_per_task)
     if robot_val_catalog is not None:

@@ -157,3 +157,22 @@ def test_pick_place_parts_counts_object_and_target_apart():
     assert parts["target_chance"] == pytest.approx((2 + 2 + 1 + 2) / 16)  # per video: red bowl 2/4, tray 1/4
     none = vd.pick_place_parts(np.array([4]), np.array([4]), sentences)
     assert none["videos"] == 0 and none["object"]["accuracy"] is None
+
+
+def test_diagnosis_sets_take_the_first_human_training_videos_of_each_task(tmp_path):
+    from bcz_lib.catalog import Catalog
+    from bcz_lib.episodes import write_episode
+
+    from test_episodes import make_episode
+
+    with Catalog(tmp_path / "catalog.sqlite") as cat:
+        for i, (task, split) in enumerate([(SENTENCES[0], "train")] * 3 + [(SENTENCES[1], "train")] * 2
+                                          + [(SENTENCES[0], "val"), (SENTENCES[1], "val")]):
+            path = write_episode(tmp_path / "episodes" / f"{i:03d}.npz",
+                                 make_episode(t=5, task=task, kind="human", size=18, seed=i))
+            cat.add(path, split=split)
+    encoder = ve.VideoEncoder(ve.VideoEncoderConfig(width=8, frame_size=16))
+    every = vd.load_diagnosis_sets(encoder, str(tmp_path))
+    first = vd.load_diagnosis_sets(encoder, str(tmp_path), human_per_task=2)
+    assert (len(every["human_train"]), len(every["human_val"])) == (5, 2) and set(every) == {"human_train", "human_val"}
+    assert sorted(first["human_train"].ids) == [1, 2, 4, 5] and len(first["human_val"]) == 2  # ids: catalog order
