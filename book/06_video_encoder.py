@@ -510,6 +510,71 @@ assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d 
 # encoder, and every number below, is the 16-video one.
 
 # %% [markdown]
+# ### Under-fitting, even with 180 videos per task
+#
+# Is 14% held out the encoder over-fitting its 180 videos per task, or failing to fit them?
+# Stage `diagnose-video-language190` takes the language-only run's last encoder apart as the
+# shipped one was: the first 20 training videos of each task (2,000; all 18,000 do not fit in
+# memory beside the training runs) and all held-out ones, with what the nearest sentence gets
+# right beside each guess's chance.
+
+# %%
+d190 = artifacts.load_result("ch6_video_diagnosis_language190")
+print("made by:", d190["command"])
+arms = {"16 per task, language + BC (shipped), training videos": diag["sets"]["human_train"],
+        "180 per task, language only, training videos": d190["sets"]["human_train"],
+        "180 per task, language only, held-out videos": d190["sets"]["human_val"]}
+parts = {"the task": lambda s: (s["accuracy"]["correct"], s["accuracy"]["n"]),
+         "its skill": lambda s: (s["skill"]["correct"], s["skill"]["n"]),
+         "the target\n(pick-and-place)": lambda s: (s["pick_place"]["target"]["correct"], s["pick_place"]["videos"]),
+         "the object\n(pick-and-place)": lambda s: (s["pick_place"]["object"]["correct"], s["pick_place"]["videos"])}
+pp190 = d190["sets"]["human_train"]["pick_place"]
+chance = [d190["chance"], None, pp190["target_chance"], pp190["object_chance"]]
+fig, ax = plt.subplots(figsize=(8, 3.4))
+counts = {}
+for i, (label, s) in enumerate(arms.items()):
+    counts[label] = [part(s) for part in parts.values()]
+    rates = [100 * k / n for k, n in counts[label]]
+    err = np.array([[100 * (k / n - wilson_interval(k, n)[0]), 100 * (wilson_interval(k, n)[1] - k / n)]
+                    for k, n in counts[label]]).T
+    ax.bar(np.arange(4) + (i - 1) * 0.27, rates, 0.27, yerr=err, capsize=2, label=label)
+for j, c in enumerate(chance):
+    if c is not None:
+        ax.hlines(100 * c, j - 0.42, j + 0.42, colors="k", linestyles="--", lw=1)
+ax.set_xticks(range(4), list(parts), fontsize=8)
+ax.set(ylabel="the nearest sentence names (%)", title="what the encoder gets right (dashes: a guess)")
+ax.legend(fontsize=7)
+plt.show()
+for label, c in counts.items():
+    print(f"{label:<56}", "  ".join(f"{k}/{n}" for k, n in c))
+train190, val190 = counts["180 per task, language only, training videos"], counts["180 per task, language only, held-out videos"]
+assert train190 == [(294, 2000), (1776, 2000), (759, 1400), (185, 1400)] and val190[0] == (141, 992)
+assert two_proportion_p_value(*train190[0], *val190[0]) > 0.5  # as right on the videos it trained on as on new ones
+object_low, target_low = wilson_interval(*train190[3])[0], wilson_interval(*train190[2])[0]
+assert object_low < 1.4 * pp190["object_chance"] and target_low > 4 * pp190["target_chance"]
+
+# %% [markdown]
+# The encoder does not over-fit: it names 14.7% of the videos it trained on and 14.2% of new
+# ones. It fails to fit them, and the failure has a shape. The skill it gets nine times in ten
+# (89%), the place things go half the time (54%, against 11% for a guess), and the thing that
+# is moved barely above a guess (13% against 10%), even on its own training videos: after
+# 15,000 steps the target is half learned and the object hardly at all. The stored videos are
+# 64 px a side and the tile takes 32 px frames, where a cup or an apple is one or two pixels,
+# often under the hand (an apple beside the red bowl is a red pixel beside a red blob):
+
+# %%
+seen = ve.augment_videos(ve.clips_of([video]), ve.VideoEncoderConfig(), train=False)[0].permute(1, 2, 0).numpy()
+fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), gridspec_kw={"width_ratios": [1, 5 / 4]})
+axes[0].imshow(video[-1], interpolation="nearest")
+axes[0].set_title(f"the last frame as stored, {video.shape[1]} px", fontsize=8)
+axes[1].imshow(seen, interpolation="nearest")
+axes[1].set_title(f"what the encoder sees: {seen.shape[0]} x {seen.shape[1]} px, "
+                  f"{ve.VideoEncoderConfig().frame_size} px a frame", fontsize=8)
+for a in axes:
+    a.axis("off")
+plt.show()
+
+# %% [markdown]
 # ## What the embeddings group together (App. F)
 #
 # For each training task, the mean embedding of its held-out videos; entry $(i, j)$ is the
