@@ -454,6 +454,37 @@ assert set(obj["32"]["tasks"]) == set(obj["softmax"]["tasks"]) == set(obj["64"][
 # change, not the paper's, and the next section's 100-task run of it is the test that counts.
 
 # %% [markdown]
+# ### Is it the steps? The softmax arm three times as long
+#
+# Stage `train-video-probe-object-softmax-long` runs the softmax arm again, everything the
+# same, for 4,500 steps instead of 1,500. With the same seed and a constant learning rate it
+# is the same run up to step 1,500; after that, does the accuracy keep rising? For scale: an
+# encoder that knew where each video's object goes but guessed which of the ten tasks with
+# that target it is would name this many of the held-out videos:
+
+# %%
+obj["softmax-long"] = artifacts.load_result("ch6_probe_object_softmax-long")
+targets = [tasks.get_task(s).target for s in obj["softmax"]["tasks"]]
+target_only = np.mean([1 / targets.count(t) for t in targets])
+print(f"knowing the target, guessing the object among the ten tasks: {100 * target_only:.0f}%")
+k_long = plot_probe_curves({"sentence softmax, 1,500 steps": obj["softmax"],
+                            "the same run, 4,500 steps": obj["softmax-long"]},
+                           "ten pick-and-place tasks: the softmax arm, run longer")
+long_curve = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-long"]["accuracy_curve"]}
+late = [k for step, k in long_curve.items() if step >= 2000]
+print(f"from step 2,000 on: {min(late)} to {max(late)} of {n_obj}, mean {np.mean(late):.0f}; "
+      f"1,500 vs 4,500 steps: p = {two_proportion_p_value(kso, n_obj, long_curve[4500], n_obj):.2f}")
+assert long_curve[1500] == kso == 46 and long_curve[4500] == 47 and (min(late), max(late)) == (36, 49)
+assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"] == 3 * obj["softmax"]["config"]["steps"]
+
+# %% [markdown]
+# It levels off (the two curves coincide up to step 1,500). From step 2,000 to 4,500 the
+# softmax arm names between 36 and 49 of the 100 held-out videos, 47 at the end against 46 at
+# step 1,500: three times the steps buy nothing here. It is also below what knowing the target alone would give (70). On ten tasks, with 80
+# videos each and 30 to 90 passes over them, more steps are not what the encoder lacks; what
+# it lacks is the object, as the diagnosis below shows on all 100 tasks.
+
+# %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
 #
 # The first probe said more videos per task help. Stage `human-videos-190` recorded the
