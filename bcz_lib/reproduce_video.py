@@ -120,31 +120,37 @@ def _full_argv(loss: str, until: int | None = None) -> tuple[str, ...]:
             *(() if until is None else ("--until-step", str(until))))
 
 
-def _full_stages(loss: str) -> tuple[Stage, ...]:
-    """``train-video-<loss>190-<k>`` for each part but the last (each ships its curve so far as
-    ``data/results/ch6_encoder_<loss>190_part<k>.json``), then ``train-video-<loss>190``, which ships the run."""
-    inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)  # the marker: a whole collection
-    what = {"bcz": "the reference encoder", "language": "the language-only encoder",
-            "sentence-softmax": "the sentence-softmax encoder (beyond the paper)"}[loss]
-    minutes = 50 if loss == "bcz" else 30
-    parts, prev = [], ()
-    for until in range(FULL_PART_STEPS, FULL_STEPS, FULL_PART_STEPS):
-        snapshot, k = f"{_full_run(loss)}/encoder_step{until}.safetensors", until // FULL_PART_STEPS
-        parts.append(Stage(f"train-video-{loss}190-{k}",
-                           f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: steps "
-                           f"{until - FULL_PART_STEPS + 1}-{until} of {FULL_STEPS}, and the curve so far",
-                           (f"data/results/ch6_encoder_{loss}190_part{k}.json",),
-                           lambda until=until: [_full_argv(loss, until)],
-                           after=_ship_video_run(f"ch6_encoder_{loss}190_part{k}",
-                                                 lambda until=until: _full_argv(loss, until), until=until),
+def _parted_stages(stage: str, result: str, what: str, argv: Callable[[int | None], tuple[str, ...]], steps: int,
+                   part_steps: int, inputs: tuple[str, ...], minutes: int) -> tuple[Stage, ...]:
+    """A run of ``steps`` steps in parts of ``part_steps`` (``argv(until)`` passes ``--until-step``), each a
+    stage of at most 90 minutes that resumes the last: ``<stage>-<k>`` for each part but the last (each ships
+    its curve so far as ``data/results/<result>_part<k>.json``), then ``<stage>``, which ships the whole run as
+    ``data/results/<result>.json``."""
+    run, parts, prev = out_folder(argv(None)), [], ()
+    for until in range(part_steps, steps, part_steps):
+        snapshot, k = f"{run}/encoder_step{until}.safetensors", until // part_steps
+        parts.append(Stage(f"{stage}-{k}", f"{what}: steps {until - part_steps + 1}-{until} of {steps}, and the "
+                                           "curve so far", (f"data/results/{result}_part{k}.json",),
+                           lambda until=until: [argv(until)],
+                           after=_ship_video_run(f"{result}_part{k}", lambda until=until: argv(until), until=until),
                            inputs=inputs + prev, leaves=(snapshot,), minutes=minutes))
         prev = (snapshot,)
-    parts.append(Stage(f"train-video-{loss}190", f"{what} on {HUMAN_FULL_PER_TASK} human videos per task: its last "
-                                                 f"{FULL_PART_STEPS} steps, video accuracy every 1,000",
-                       (f"data/results/ch6_encoder_{loss}190.json",), lambda: [_full_argv(loss)],
-                       after=_ship_video_run(f"ch6_encoder_{loss}190", lambda: _full_argv(loss)),
-                       inputs=inputs + prev, leaves=(f"{_full_run(loss)}/encoder.safetensors",), minutes=minutes))
+    parts.append(Stage(stage, f"{what}: its last {part_steps} steps, and the whole run",
+                       (f"data/results/{result}.json",), lambda: [argv(None)],
+                       after=_ship_video_run(result, lambda: argv(None)),
+                       inputs=inputs + prev, leaves=(f"{run}/encoder.safetensors",), minutes=minutes))
     return tuple(parts)
+
+
+def _full_stages(loss: str) -> tuple[Stage, ...]:
+    """``train-video-<loss>190-<k>`` for each part, then ``train-video-<loss>190`` (:func:`_parted_stages`)."""
+    what = {"bcz": "the reference encoder", "language": "the language-only encoder",
+            "sentence-softmax": "the sentence-softmax encoder (beyond the paper)"}[loss]
+    return _parted_stages(f"train-video-{loss}190", f"ch6_encoder_{loss}190",
+                          f"{what} on {HUMAN_FULL_PER_TASK} human videos per task",
+                          lambda until: _full_argv(loss, until), FULL_STEPS, FULL_PART_STEPS,
+                          (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE),  # the marker: whole
+                          50 if loss == "bcz" else 30)
 
 
 #: Chapter 6's data probe: ten training tasks (numpy ``default_rng(0).choice`` of the 100, without
@@ -227,21 +233,43 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
                       "place grapes in table surface", "place apple in red bowl", "place pepper in purple bowl")
 
 
-#: The object probe's extra arm (beyond the paper): at 32 px, the cross-entropy of the own sentence among the
-#: 100 training sentences (``sentence-softmax``) in place of the cosine regression; the one change. And that arm
-#: trained three times as long (``softmax-long``): does the probe's accuracy level off, or is it the steps?
-OBJECT_PROBE_ARMS = (*(str(f) for f in PROBE_FRAME_SIZES), "softmax", "softmax-long")
-OBJECT_PROBE_LONG_STEPS = 3 * PROBE_RES_STEPS
+#: The object probe's arms, name -> (frame side, loss, steps). ``32`` and ``64``: the language loss at each frame
+#: size. ``softmax`` (beyond the paper): at 32 px, the cross-entropy of the own sentence among the 100 training
+#: sentences in place of the cosine regression; the one change. ``softmax-long``: that arm three times as long
+#: (does it level off, or is it the steps?). ``softmax-64``: that, at 64 px frames (once the steps no longer
+#: help, are the pixels what it lacks?), in parts of 1,500 steps, as a 64 px step costs about four 32 px ones.
+OBJECT_PROBE_ARMS = {"32": (32, "language", PROBE_RES_STEPS), "64": (64, "language", PROBE_RES_STEPS),
+                     "softmax": (32, "sentence-softmax", PROBE_RES_STEPS),
+                     "softmax-long": (32, "sentence-softmax", 3 * PROBE_RES_STEPS),
+                     "softmax-64": (64, "sentence-softmax", 3 * PROBE_RES_STEPS)}
+OBJECT_PROBE_PARTED = ("softmax-64",)
 
 
-def _object_probe_argv(arm: str) -> tuple[str, ...]:
-    frame_size, loss = ("32", "sentence-softmax") if arm.startswith("softmax") else (arm, "language")
-    steps = OBJECT_PROBE_LONG_STEPS if arm == "softmax-long" else PROBE_RES_STEPS
+def _object_probe_argv(arm: str, until: int | None = None) -> tuple[str, ...]:
+    frame_size, loss, steps = OBJECT_PROBE_ARMS[arm]
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
             catalog_file(HUMAN_FULL), "--tasks", *OBJECT_PROBE_TASKS, "--human-per-task", str(max(PROBE_PER_TASK)),
             "--loss", loss, "--batch-mode", "task", "--steps", str(steps), "--batch-tasks",
-            str(VIDEO_BATCH_TASKS), "--frame-size", frame_size, "--lr", str(VIDEO_LR), "--eval-every", "250",
-            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{arm}", "--no-progress")
+            str(VIDEO_BATCH_TASKS), "--frame-size", str(frame_size), "--lr", str(VIDEO_LR), "--eval-every", "250",
+            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{arm}", "--no-progress",
+            *(() if until is None else ("--until-step", str(until))))
+
+
+def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
+    """``train-video-probe-object-<arm>`` (in parts for :data:`OBJECT_PROBE_PARTED`), shipping
+    ``data/results/ch6_probe_object_<arm>.json``."""
+    frame_size, loss, steps = OBJECT_PROBE_ARMS[arm]
+    what = (f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, {max(PROBE_PER_TASK)} human videos "
+            f"each, " + ("the sentence-softmax loss (beyond the paper)" if loss == "sentence-softmax"
+                         else "language loss") + f", {frame_size} px frames, {steps} steps, video accuracy every 250")
+    inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)
+    minutes = round(steps / PROBE_RES_STEPS * (60 if frame_size == 64 else 15))
+    name, result = f"train-video-probe-object-{arm}", f"ch6_probe_object_{arm}"
+    if arm in OBJECT_PROBE_PARTED:
+        return _parted_stages(name, result, what, lambda until: _object_probe_argv(arm, until), steps,
+                              PROBE_RES_STEPS, inputs, round(minutes * PROBE_RES_STEPS / steps))
+    return (Stage(name, what, (f"data/results/{result}.json",), lambda: [_object_probe_argv(arm)],
+                  after=_ship_video_run(result, lambda: _object_probe_argv(arm)), inputs=inputs, minutes=minutes),)
 
 
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
@@ -362,17 +390,7 @@ STAGES: tuple[Stage, ...] = (
             after=_ship_video_run(f"ch6_probe_res_{f}", lambda f=f: _probe_res_argv(f)),
             inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_PROBE)), minutes=10 if f == 32 else 40)
       for f in PROBE_FRAME_SIZES),
-    *(Stage(f"train-video-probe-object-{a}", f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, "
-                                             f"{max(PROBE_PER_TASK)} human videos each, "
-                                             + ("the sentence-softmax loss (beyond the paper), 32 px frames"
-                                                if a.startswith("softmax") else f"language loss, {a} px frames")
-                                             + f", {OBJECT_PROBE_LONG_STEPS if a == 'softmax-long' else PROBE_RES_STEPS}"
-                                               " steps, video accuracy every 250",
-            (f"data/results/ch6_probe_object_{a}.json",), lambda a=a: [_object_probe_argv(a)],
-            after=_ship_video_run(f"ch6_probe_object_{a}", lambda a=a: _object_probe_argv(a)),
-            inputs=(catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE),
-            minutes={"64": 40, "softmax-long": 45}.get(a, 10))
-      for a in OBJECT_PROBE_ARMS),
+    *(stage for arm in OBJECT_PROBE_ARMS for stage in _object_probe_stages(arm)),
     Stage("demos-100-val", f"held-out robot demos of the 100 training tasks, {VAL_DEMOS_PER_TASK} each (split val; "
                            "what the video diagnosis measures robot videos on)", (catalog_file(DEMOS_100_VAL),),
           lambda: [_demos_100_val_argv()], minutes=4),
