@@ -498,29 +498,30 @@ assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"]
 
 # %%
 full = {"language loss only": artifacts.load_result("ch6_encoder_language190"),
-        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part1"),
-        "sentence softmax (beyond the paper)": artifacts.load_result("ch6_encoder_sentence-softmax190_part1")}
+        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part2"),
+        "sentence softmax (beyond the paper)": artifacts.load_result("ch6_encoder_sentence-softmax190_part2")}
 n_full = full["language loss only"]["val_videos"]  # the held-out videos of the 100 training tasks
+right_full = {label: {r["step"]: round(r["video_accuracy"] * n_full) for r in doc["accuracy_curve"]}
+              for label, doc in full.items()}
 fig, ax = plt.subplots(figsize=(6, 3.2))
-right_full = {}
-for label, doc in full.items():
-    curve = [(r["step"], 100 * r["video_accuracy"]) for r in doc["accuracy_curve"]]
-    ax.plot(*zip(*curve), marker="o", label=label)
-    right_full[label] = right = round(curve[-1][1] / 100 * n_full)
-    low, high = wilson_interval(right, n_full)
-    print(f"{label:<38} step {curve[-1][0]:>6,} of {doc['config']['steps']:,}: {right}/{n_full} = "
-          f"{100 * right / n_full:.1f}% [{100 * low:.1f}, {100 * high:.1f}]")
+for label, curve in right_full.items():
+    ax.plot(list(curve), [100 * k / n_full for k in curve.values()], marker="o", label=label)
 ax.axhline(1, ls="--", color="gray", label="chance (1 in 100)")
 ax.set(xlabel="training step", ylabel="held-out video accuracy (%)", title="100 tasks, 180 human videos each")
 ax.legend(fontsize=7)
 plt.show()
-lang_curve = {r["step"]: r["video_accuracy"] for r in full["language loss only"]["accuracy_curve"]}
-assert list(right_full.values()) == [141, 19, 108] and n_full == 992
-p_full = two_proportion_p_value(round(lang_curve[5000] * n_full), n_full, right_full["sentence softmax (beyond the paper)"],
-                                n_full)
-print(f"at step 5,000, language regression vs sentence softmax: p = {p_full:.1e}")
-assert p_full < 1e-3 and round(lang_curve[10000] * n_full) < right_full["sentence softmax (beyond the paper)"] + 5
-assert [round(lang_curve[k] * n_full) for k in (5000, 10000)] == [63, 101]
+print(f"held-out videos named right, of {n_full} (95% Wilson interval), at equal steps:")
+print(f"{'':<38}" + "".join(f"{f'step {k:,}':>22}" for k in (5000, 10000, 15000)))
+for label, curve in right_full.items():
+    cells = [f"{curve[k]:>4} [{100 * wilson_interval(curve[k], n_full)[0]:4.1f}, "
+             f"{100 * wilson_interval(curve[k], n_full)[1]:4.1f}]%" if k in curve else "" for k in (5000, 10000, 15000)]
+    print(f"{label:<38}" + "".join(f"{c:>22}" for c in cells))
+lang, bcz190, soft = right_full.values()
+p_full = {k: two_proportion_p_value(lang[k], n_full, soft[k], n_full) for k in (5000, 10000)}
+print("language regression vs sentence softmax: " + ", ".join(f"p = {p:.0e} at step {k:,}" for k, p in p_full.items()))
+assert n_full == 992 and [lang[k] for k in (5000, 10000, 15000)] == [63, 101, 141]
+assert [bcz190[k] for k in (5000, 10000)] == [19, 25] and [soft[k] for k in (5000, 10000)] == [108, 177]
+assert max(p_full.values()) < 1e-3 and soft[10000] > lang[15000]
 print(f"the language-only run: {full['language loss only']['wall_s'] / 3600:.1f} h over its three parts, "
       f"{full['language loss only']['human_videos']:,} human and {full['language loss only']['robot_videos']:,} "
       f"robot training videos")
@@ -530,15 +531,15 @@ assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d 
 # With the paper's volume of videos the language-only encoder climbs, slowly and steadily:
 # 63 of the 992 held-out videos (6.4%) at 5,000 steps, 101 (10.2%) at 10,000 and 141 (14.2%)
 # at 15,000, more than three times the shipped 16-video encoder, and still far from the
-# paper's 84%. The paper's encoder, with the BC term, names 19 (1.9%) after its first 5,000
-# steps (50 minutes), a third of the language-only arm at that step: the BC term slows it
-# here as on the first probe. The object probe's change carries to the 100 tasks: with the
-# sentence softmax in place of the regression (beyond the paper; everything else the
-# language-only arm's), the encoder names 108 (10.9%) at 5,000 steps, against 63 for the
-# regression at that step (p < 0.001), what the regression reached only at 10,000. The rest of
-# the paper's encoder's run and of the softmax run (stages `train-video-bcz190-2`,
-# `train-video-sentence-softmax190-2`, ...) are the next runs; until they finish, the shipped
-# encoder, and every number below, is the 16-video one.
+# paper's 84%. The paper's encoder, with the BC term beside the language terms, hardly moves:
+# 19 (1.9%) at 5,000 steps and 25 (2.5%) at 10,000, a quarter of the language-only arm at
+# that step. The BC term slows it here as on the first probe. The object probe's change
+# carries to the 100 tasks: with the sentence softmax in place of the regression (beyond the
+# paper; everything else the language-only arm's), the encoder names 108 (10.9%) at 5,000
+# steps and 177 (17.8%) at 10,000, against 63 and 101 for the regression (p < 0.001 at each),
+# more at 10,000 steps than the regression at 15,000. The last 5,000 steps of these two runs
+# (stages `train-video-bcz190` and `train-video-sentence-softmax190`) are still to come; the
+# shipped encoder, and every number below, is the 16-video one.
 
 # %% [markdown]
 # ### Under-fitting, even with 180 videos per task
