@@ -805,11 +805,15 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
 # With the paper's volume of videos and three times the steps, the language-only encoder
-# reaches 14.2% (above); the paper's encoder is at 1.9% after its first part. What limits them, from
-# the probes: the object a pick-and-place video shows is not recognised (chance), larger
-# frames do not change that on either probe, and on ten tasks that differ by object a loss
-# that asks for the nearest sentence (beyond the paper) names 46% where the regression names
-# 28%. The next runs finish the two 100-task encoders and train that softmax on all 100 tasks.
+# reaches 14.2% (above), and the paper's encoder 2.5% at 10,000 steps. What limits them, from
+# the measurements above: they under-fit (as wrong on their own training videos as on new
+# ones), and what they fail to learn is the object. The skill and the target they learn; the
+# object a pick-and-place video shows stays near a guess, and it is one or two pixels of the
+# 32 px frames. On ten tasks that differ by object, more steps stop helping by 2,000 steps,
+# and a loss that asks for the nearest sentence (beyond the paper) raises the level (46% where
+# the regression names 28%) without removing the ceiling. Frames of 64 px did not help the
+# regression at equal steps; whether they lift the softmax arm's ceiling is the next probe
+# (stages `train-video-probe-object-softmax-64-*`, about an hour per 1,500 steps here).
 
 # %% [markdown]
 # ## Summary
@@ -821,6 +825,9 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 #   closed-loop success measures the whole chain.
 # * The policy on video vectors is trained like the language policy, on frozen vectors:
 #   where the vectors of two tasks coincide, the policy cannot tell the tasks apart.
+# * Diagnose before scaling: accuracy on the training videos beside held-out ones tells
+#   under-fitting from over-fitting, and scoring the parts of the nearest sentence (skill,
+#   target, object) shows what the encoder has not learned; here, the object.
 
 # %% [markdown]
 # ## Exercises
