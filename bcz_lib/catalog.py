@@ -45,12 +45,10 @@ connection (``mode=ro``), so ``bcz db query`` cannot change anything.
 
 Python API (the notebook's)::
 
-    cat = Catalog("data/demos/catalog.sqlite")
-    cat.add("episodes/000001.npz", split="train")
+    cat = Catalog("data/demos/catalog.sqlite"); cat.add("episodes/000001.npz", split="train")
     cat.query("SELECT task, AVG(success) FROM episodes GROUP BY task")
-    cat.relabel(17, success=False); cat.undo_last_edit()
+    cat.relabel(17, success=False); cat.undo_last_edit(); print(cat.check())
     cat.add_note(17, "arm occludes the cup"); cat.set_flag(17, "occluded target")
-    print(cat.check())
 
 Notes and flags live in the ``notes`` column, one entry a line; a flag is a line
 ``flag: <name>`` with a name from :data:`FLAGS` (so ``WHERE notes LIKE '%flag:
@@ -137,7 +135,7 @@ CREATE TABLE IF NOT EXISTS edits(
 
 
 class NotACatalogError(ValueError):
-    """A catalog path names a file that is not an SQLite catalog (a wrong path, a damaged file); left untouched."""
+    """A catalog path names a file that is not a catalog (a wrong path, a damaged file, another database)."""
 
 
 class HeldoutSplitError(ValueError):
@@ -249,13 +247,19 @@ class Catalog:
         self.path = p
         self.root = p.parent.resolve()
         self._db = sqlite3.connect(p, isolation_level=None, timeout=30.0)
-        try:
+        try:  # raises before anything is written: a file that is not a catalog is left as it was
+            tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables and "meta" not in tables:  # another program's database: no tables of ours go into it
+                raise sqlite3.DatabaseError(f"a database without the catalog's tables (it has {sorted(tables)})")
             self._db.execute("PRAGMA synchronous=FULL")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "INSERT OR IGNORE INTO meta VALUES "
                                    f"('schema_version', '{SCHEMA_VERSION}'); COMMIT;")
-        except sqlite3.DatabaseError as error:  # raised before anything is written: the file is left as it was
+        except sqlite3.DatabaseError as error:
             self._db.close()
+            if getattr(error, "sqlite_errorcode", sqlite3.SQLITE_NOTADB) not in (sqlite3.SQLITE_NOTADB,
+                                                                                 sqlite3.SQLITE_CORRUPT):
+                raise  # busy (another writer), read-only, a disk error: the file may well be a catalog
             raise NotACatalogError(f"{str(p)!r} is not a catalog (SQLite: {error}): pass the catalog.sqlite that "
                                    "`bcz collect` (or `bcz human-videos`) wrote, or its directory") from error
         self._ro: sqlite3.Connection | None = None
@@ -334,10 +338,8 @@ class Catalog:
             return [int(self._db.execute(self._INSERT, r).lastrowid) for r in rows]
 
     def edit(self, episode_id: int, field_name: str, value: Any) -> int:
-        """Change one editable field (``success``, ``split``, ``notes``) of an episode, logged in ``edits``.
-
-        Returns the edit's id; :meth:`undo_last_edit` reverts it.
-        """
+        """Change one editable field (``success``, ``split``, ``notes``) of an episode, logged in ``edits``;
+        returns the edit's id (:meth:`undo_last_edit` reverts it)."""
         if value is None:
             raise ValueError(f"{field_name} cannot be set to None")
         if field_name == "success" and value not in (0, 1, True, False):
@@ -411,10 +413,8 @@ class Catalog:
                 if ln.startswith(FLAG_PREFIX)]
 
     def set_flag(self, episode_id: int, flag: str, on: bool = True) -> int | None:
-        """Set (or with ``on=False`` clear) a flag from :data:`FLAGS`; logged and undoable.
-
-        Returns the edit id, or ``None`` when the flag was already as asked (nothing changes).
-        """
+        """Set (or with ``on=False`` clear) a flag from :data:`FLAGS`, logged and undoable; returns the edit id,
+        or ``None`` when the flag was already as asked (nothing changes)."""
         if flag not in FLAGS:
             raise ValueError(f"unknown flag {flag!r}; flags are: {', '.join(FLAGS)}")
         line = FLAG_PREFIX + flag
@@ -584,11 +584,8 @@ class _Tx:
 
 # --------------------------------------------------------------------------- labels the detector disputes
 def mislabelled_episodes(catalog: Catalog) -> list[int]:
-    """Ids of episodes whose catalog label disagrees with the simulator's success detector (App. G).
-
-    The detector's verdict is stored in each episode file's metadata
-    (``detector_success``); episodes without one are skipped. The reference of
-    exercise 2.2.
+    """Ids of episodes whose catalog label disagrees with the simulator's success detector (App. G): its verdict
+    is each episode file's metadata ``detector_success`` (episodes without one are skipped). Exercise 2.2's reference.
     """
     from bcz_lib.episodes import read_metadata
 

@@ -147,3 +147,30 @@ def test_a_file_that_is_not_sqlite_is_named_and_left_untouched(tmp_path, capsys)
     assert main(["db", "--catalog", str(bogus), "check"]) == 2
     assert "is not a catalog" in capsys.readouterr().err
     assert bogus.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["catalog.sqlite"]
+
+
+def test_another_programs_database_is_named_and_gets_no_tables(tmp_path):
+    other = tmp_path / "notes.sqlite"
+    with sqlite3.connect(other) as db:
+        db.execute("CREATE TABLE x (y INTEGER)")
+    db.close()
+    before = other.read_bytes()
+    with pytest.raises(NotACatalogError, match=r"is not a catalog.*without the catalog's tables \(it has \['x'\]\)"):
+        Catalog(other)
+    assert other.read_bytes() == before
+    Catalog(tmp_path / "fresh.sqlite").close()  # an empty file or none: a new catalog, as before
+    Catalog(tmp_path / "fresh.sqlite").close()  # and it opens again
+
+
+def test_a_busy_catalog_is_not_called_not_a_catalog(tmp_path, monkeypatch):
+    Catalog(tmp_path / "catalog.sqlite").close()
+    connect = sqlite3.connect
+    monkeypatch.setattr(sqlite3, "connect", lambda *a, **k: connect(*a, **{**k, "timeout": 0.05}))
+    holder = connect(tmp_path / "catalog.sqlite", isolation_level=None)
+    holder.execute("BEGIN IMMEDIATE")  # another writer holds the lock
+    try:
+        with pytest.raises(sqlite3.OperationalError, match="locked"):
+            Catalog(tmp_path / "catalog.sqlite")
+    finally:
+        holder.execute("ROLLBACK")
+        holder.close()
