@@ -316,9 +316,9 @@ def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any 
     training tasks); ``language`` as for :func:`~bcz_lib.video_embeddings.video_accuracy`.
     """
     from bcz_lib.conditioning import embedding_table
-    from bcz_lib.tasks import train_tasks
+    from bcz_lib.video_embeddings import candidate_sentences
 
-    cands = list(candidates) if candidates is not None else [t.sentence for t in train_tasks()]
+    cands = list(candidates) if candidates is not None else candidate_sentences()
     slot = {s: i for i, s in enumerate(cands)}
     embeddings = {}
     for name, videos in sets.items():

@@ -63,6 +63,15 @@ def train_video_policy(task_vectors: str | os.PathLike, config: Any) -> Any:
     return train(TrainConfig.from_dict({**d, "conditioning": "video", "task_vectors": str(task_vectors)}))
 
 
+def candidate_sentences(language: Any = None) -> list[str]:
+    """The sentences a video is named among: the 100 training sentences, or, where ``language`` is a mapping
+    sentence -> vector, those it has (what a training run validates on, and its sentence softmax normalises over).
+    """
+    from bcz_lib.tasks import train_tasks
+
+    return [t.sentence for t in train_tasks() if not isinstance(language, Mapping) or t.sentence in language]
+
+
 def video_accuracy(encoder: VideoEncoder | np.ndarray, videos: VideoSet, language: Any = None,
                    candidates: Sequence[str] | None = None) -> dict[str, Any]:
     """Share of videos whose embedding is closest (cosine) to their own task's sentence among ``candidates``.
@@ -73,9 +82,7 @@ def video_accuracy(encoder: VideoEncoder | np.ndarray, videos: VideoSet, languag
     vector, an object with ``embed`` (default the frozen
     :class:`~bcz_lib.language.SentenceEncoder`) or a callable.
     """
-    from bcz_lib.tasks import train_tasks
-
-    cands = list(candidates) if candidates is not None else [t.sentence for t in train_tasks()]
+    cands = list(candidates) if candidates is not None else candidate_sentences()
     table = embedding_table(cands, "language", language)
     table = table / np.linalg.norm(table, axis=1, keepdims=True).clip(1e-12)
     z = encoder if isinstance(encoder, np.ndarray) else embed_videos(encoder, videos.videos)
@@ -100,7 +107,7 @@ def nearest_agreement(embeddings: Mapping[str, np.ndarray], language: Any = None
     for single videos. Returns the shares ``{"task", "skill", "family"}`` and
     ``"tasks"``, the number of tasks (``"task"`` is 0 without ``language``).
     """
-    from bcz_lib.tasks import get_task, train_tasks
+    from bcz_lib.tasks import get_task
 
     names = list(embeddings)
     z = np.stack([np.asarray(embeddings[s], np.float64) for s in names])
@@ -110,7 +117,7 @@ def nearest_agreement(embeddings: Mapping[str, np.ndarray], language: Any = None
         np.fill_diagonal(sim, -np.inf)
         nearest = [names[j] for j in np.argmax(sim, axis=1)]
     else:
-        cands = [t.sentence for t in train_tasks()]
+        cands = candidate_sentences()
         table = embedding_table(cands, "language", language).astype(np.float64)
         table /= np.linalg.norm(table, axis=1, keepdims=True).clip(1e-12)
         nearest = [cands[j] for j in np.argmax(z @ table.T, axis=1)]
@@ -147,5 +154,5 @@ def similarity_matrix(embeddings: Mapping[str, np.ndarray], order: Sequence[str]
     return (z @ z.T).astype(np.float32), names
 
 
-__all__ = ["appendix_f_order", "compute_task_vectors", "mean_embeddings", "nearest_agreement", "similarity_matrix",
+__all__ = ["appendix_f_order", "candidate_sentences", "compute_task_vectors", "mean_embeddings", "nearest_agreement", "similarity_matrix",
            "train_video_policy", "video_accuracy"]

@@ -27,7 +27,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,7 +39,7 @@ import torch.nn.functional as F
 from bcz_lib.conditioning import embedding_table
 from bcz_lib.modes import IMAGE_SIZE
 from bcz_lib.runs import run_commit, stamp, truncate_metrics, write_json
-from bcz_lib.video_embeddings import video_accuracy
+from bcz_lib.video_embeddings import candidate_sentences, video_accuracy
 from bcz_lib.video_encoder import (VideoEncoder, VideoEncoderConfig, VideoSet, augment_videos, clips_of,
                                    save_video_encoder)
 
@@ -62,14 +61,6 @@ def cosine_language_loss(video_emb: torch.Tensor | np.ndarray, lang_emb: torch.T
         raise ValueError(f"video and language embeddings must have the same shape, got {tuple(v.shape)} and "
                          f"{tuple(lang.shape)}")
     return (1.0 - F.cosine_similarity(v.reshape(-1, v.shape[-1]), lang.reshape(-1, lang.shape[-1]), dim=-1)).mean()
-
-
-def candidate_sentences(language: Any = None) -> list[str]:
-    """What video accuracy names each video among, and the sentence softmax normalises over: the 100 training
-    sentences, or those with a vector when ``language`` is a mapping sentence -> vector."""
-    from bcz_lib.tasks import train_tasks
-
-    return [t.sentence for t in train_tasks() if not isinstance(language, Mapping) or t.sentence in language]
 
 
 def sentence_softmax_loss(video_emb: torch.Tensor, sentences: torch.Tensor, task: torch.Tensor | np.ndarray,

@@ -243,9 +243,9 @@ def test_one_step_lowers_the_loss_on_a_fixed_batch(loss):
 def test_sentence_softmax_candidates_are_video_accuracys_where_the_language_mapping_lacks_a_sentence():
     human, robot = _videos("human", 2, 0), _videos("expert", 2, 1)
     language = _language()
-    absent = next(s for s in video_training.candidate_sentences() if s not in human.sentences + robot.sentences)
+    absent = next(s for s in video_embeddings.candidate_sentences() if s not in human.sentences + robot.sentences)
     del language[absent]  # a training sentence no video shows: left out of the candidates, as video accuracy does
-    assert video_training.candidate_sentences(language) == [s for s in video_training.candidate_sentences()
+    assert video_embeddings.candidate_sentences(language) == [s for s in video_embeddings.candidate_sentences()
                                                              if s != absent]
     trainer = video_training.VideoTrainer(_config(loss="sentence-softmax"), human, robot, language, None)
     assert trainer.candidates.shape == (99, 384)
