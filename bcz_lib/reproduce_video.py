@@ -325,10 +325,10 @@ def _diagnosis_argv(encoder: str = VIDEO_ENCODER, human: str = HUMAN, out: str =
             *(() if human_per_task is None else ("--human-per-task", str(human_per_task))))
 
 
-#: The 100-task encoders of :data:`FULL_LOSSES` diagnosed as the shipped one is (is 14% on held-out videos under-
-#: or over-fitting?), on the first 20 of the 180 training videos of each task (all 18,000 do not fit in memory
-#: beside two training runs) and all held-out ones.
-DIAGNOSED_FULL = ("language", "sentence-softmax")
+#: The 100-task encoders of :data:`FULL_LOSSES` diagnosed as the shipped one is (under- or over-fitting?), on
+#: the first 20 of the 180 training videos of each task (all 18,000 do not fit in memory beside two training
+#: runs) and all held-out ones.
+DIAGNOSED_FULL = FULL_LOSSES
 DIAGNOSED_FULL_PER_TASK = 20
 
 

@@ -467,10 +467,10 @@ obj["softmax-long"] = artifacts.load_result("ch6_probe_object_softmax-long")
 targets = [tasks.get_task(s).target for s in obj["softmax"]["tasks"]]
 target_only = np.mean([1 / targets.count(t) for t in targets])
 print(f"knowing the target, guessing the object among the ten tasks: {100 * target_only:.0f}%")
-k_long = plot_probe_curves({"sentence softmax, 1,500 steps": obj["softmax"],
-                            "the same run, 4,500 steps": obj["softmax-long"]},
-                           "ten pick-and-place tasks: the softmax arm, run longer")
+plot_probe_curves({"sentence softmax, 1,500 steps": obj["softmax"], "the same run, 4,500 steps": obj["softmax-long"]},
+                  "ten pick-and-place tasks: the softmax arm, run longer")
 long_curve = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-long"]["accuracy_curve"]}
+assert all(long_curve[r["step"]] == round(r["video_accuracy"] * n_obj) for r in obj["softmax"]["accuracy_curve"])
 late = [k for step, k in long_curve.items() if step >= 2000]
 print(f"from step 2,000 on: {min(late)} to {max(late)} of {n_obj}, mean {np.mean(late):.0f}; "
       f"1,500 vs 4,500 steps: p = {two_proportion_p_value(kso, n_obj, long_curve[4500], n_obj):.2f}")
@@ -480,9 +480,11 @@ assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"]
 # %% [markdown]
 # It levels off (the two curves coincide up to step 1,500). From step 2,000 to 4,500 the
 # softmax arm names between 36 and 49 of the 100 held-out videos, 47 at the end against 46 at
-# step 1,500: three times the steps buy nothing here. It is also below what knowing the target alone would give (70). On ten tasks, with 80
-# videos each and 30 to 90 passes over them, more steps are not what the encoder lacks; what
-# it lacks is the object, as the diagnosis below shows on all 100 tasks.
+# step 1,500: three times the steps buy nothing here. It stays below what knowing the target
+# alone would give (70). On ten tasks, with 80 videos each and 30 to 90 passes over them, more
+# steps are not what the encoder lacks; what it lacks is, we think, the object: on all 100
+# tasks the diagnosis below finds the regression encoder learning the target and missing the
+# object.
 
 # %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
@@ -806,14 +808,15 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
 # With the paper's volume of videos and three times the steps, the language-only encoder
 # reaches 14.2% (above), and the paper's encoder 2.5% at 10,000 steps. What limits them, from
-# the measurements above: they under-fit (as wrong on their own training videos as on new
-# ones), and what they fail to learn is the object. The skill and the target they learn; the
-# object a pick-and-place video shows stays near a guess, and it is one or two pixels of the
-# 32 px frames. On ten tasks that differ by object, more steps stop helping by 2,000 steps,
-# and a loss that asks for the nearest sentence (beyond the paper) raises the level (46% where
-# the regression names 28%) without removing the ceiling. Frames of 64 px did not help the
-# regression at equal steps; whether they lift the softmax arm's ceiling is the next probe
-# (stages `train-video-probe-object-softmax-64-*`, about an hour per 1,500 steps here).
+# the measurements above: the language-only encoder under-fits (as wrong on its own training
+# videos as on new ones), and what it fails to learn is the object. It learns the skill and
+# the target; the object a pick-and-place video shows stays near a guess, and it is one or two
+# pixels of the 32 px frames. On ten tasks that differ by object, more steps stop helping by
+# 2,000 steps, and a loss that asks for the nearest sentence (beyond the paper) raises the
+# level (46% where the regression names 28%) without removing the ceiling. Frames of 64 px did
+# not help the regression at equal steps; whether they lift the softmax arm's ceiling is the
+# next probe (stages `train-video-probe-object-softmax-64-1`, `-64-2` and `-64`, about an hour
+# per 1,500 steps here).
 
 # %% [markdown]
 # ## Summary
