@@ -40,7 +40,7 @@ class DaggerError(ValueError):
 
 def open_source_catalog(catalog: str | os.PathLike) -> Any:
     """The expert data's :class:`~bcz_lib.catalog.Catalog` (read), or :class:`DaggerError` naming the fix."""
-    from bcz_lib.catalog import Catalog
+    from bcz_lib.catalog import Catalog, NotACatalogError
     from bcz_lib.dataset import COLLECT_HINT
 
     try:
@@ -48,7 +48,7 @@ def open_source_catalog(catalog: str | os.PathLike) -> Any:
         cat.query("SELECT COUNT(*) FROM episodes")
     except FileNotFoundError as e:
         raise DaggerError(f"{e.args[0] if e.args else e}; {COLLECT_HINT}") from None
-    except (sqlite3.DatabaseError, RuntimeError) as e:
+    except (sqlite3.DatabaseError, RuntimeError, NotACatalogError) as e:
         raise DaggerError(f"catalog {str(catalog)!r} is not a readable episode catalog ({e}). Check it with "
                           f"`bcz db --catalog {catalog} check`, or re-collect the demonstrations with `bcz collect "
                           f"--out DIR` and pass --catalog DIR") from None
