@@ -393,8 +393,9 @@ assert (dead["dead"], dead["units"]) == (14, 32)
 # %% [markdown]
 # Neither the tile nor its size is what holds the encoder back. With frames twice as large,
 # four times the pixels, the language loss names 85 of the 196 held-out videos after 1,500
-# steps (43%), against 97 (49%) at 32 px (p = 0.22), in four times the wall time: at 32 px a
-# person's hand and the objects it moves are visible enough. The BC term is another matter.
+# steps (43%), against 97 (49%) at 32 px (p = 0.22), in four times the wall time: for these
+# ten tasks, which differ mostly by skill, 32 px frames show enough (whether they show which
+# object is moved is the object probe's question, below). The BC term is another matter.
 # The same data, seed and settings with the paper's two losses name 58 (30%) at that step,
 # against 97 with the language loss alone (p < 0.001). The paper found that the end-to-end
 # term alone learns poor embeddings (§5.1); here, beside the language term, it also slows
@@ -500,8 +501,8 @@ assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"]
 
 # %%
 full = {"language loss only": artifacts.load_result("ch6_encoder_language190"),
-        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190_part2"),
-        "sentence softmax (beyond the paper)": artifacts.load_result("ch6_encoder_sentence-softmax190_part2")}
+        "the paper's encoder (language + BC)": artifacts.load_result("ch6_encoder_bcz190"),
+        "sentence softmax (beyond the paper)": artifacts.load_result("ch6_encoder_sentence-softmax190")}
 n_full = full["language loss only"]["val_videos"]  # the held-out videos of the 100 training tasks
 right_full = {label: {r["step"]: round(r["video_accuracy"] * n_full) for r in doc["accuracy_curve"]}
               for label, doc in full.items()}
@@ -519,11 +520,16 @@ for label, curve in right_full.items():
              f"{100 * wilson_interval(curve[k], n_full)[1]:4.1f}]%" if k in curve else "" for k in (5000, 10000, 15000)]
     print(f"{label:<38}" + "".join(f"{c:>22}" for c in cells))
 lang, bcz190, soft = right_full.values()
-p_full = {k: two_proportion_p_value(lang[k], n_full, soft[k], n_full) for k in (5000, 10000)}
+p_full = {k: two_proportion_p_value(lang[k], n_full, soft[k], n_full) for k in (5000, 10000, 15000)}
 print("language regression vs sentence softmax: " + ", ".join(f"p = {p:.0e} at step {k:,}" for k, p in p_full.items()))
 assert n_full == 992 and [lang[k] for k in (5000, 10000, 15000)] == [63, 101, 141]
-assert [bcz190[k] for k in (5000, 10000)] == [19, 25] and [soft[k] for k in (5000, 10000)] == [108, 177]
-assert max(p_full.values()) < 1e-3 and soft[10000] > lang[15000]
+assert [bcz190[k] for k in (5000, 10000, 15000)] == [19, 25, 42]
+assert [soft[k] for k in (5000, 10000, 15000)] == [108, 177, 209] and soft[11000] == 191
+assert max(p_full.values()) < 1e-3 and soft[10000] > lang[15000] and all(d["val_videos"] == n_full for d in full.values())
+pull = full["the paper's encoder (language + BC)"]["encoder_gradients"]
+print("how hard each term of the paper's loss pulls on its encoder at the end (gradient norm): "
+      + ", ".join(f"{k} {v:.2f}" for k, v in pull.items()))
+assert pull["bc"] > 5 * max(pull["lang_human"], pull["lang_robot"])
 print(f"the language-only run: {full['language loss only']['wall_s'] / 3600:.1f} h over its three parts, "
       f"{full['language loss only']['human_videos']:,} human and {full['language loss only']['robot_videos']:,} "
       f"robot training videos")
@@ -534,14 +540,17 @@ assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d 
 # 63 of the 992 held-out videos (6.4%) at 5,000 steps, 101 (10.2%) at 10,000 and 141 (14.2%)
 # at 15,000, more than three times the shipped 16-video encoder, and still far from the
 # paper's 84%. The paper's encoder, with the BC term beside the language terms, hardly moves:
-# 19 (1.9%) at 5,000 steps and 25 (2.5%) at 10,000, a quarter of the language-only arm at
-# that step. The BC term slows it here as on the first probe. The object probe's change
-# carries to the 100 tasks: with the sentence softmax in place of the regression (beyond the
-# paper; everything else the language-only arm's), the encoder names 108 (10.9%) at 5,000
-# steps and 177 (17.8%) at 10,000, against 63 and 101 for the regression (p < 0.001 at each),
-# more at 10,000 steps than the regression at 15,000. The last 5,000 steps of these two runs
-# (stages `train-video-bcz190` and `train-video-sentence-softmax190`) are still to come; the
-# shipped encoder, and every number below, is the 16-video one.
+# 19 (1.9%), 25 and 42 (4.2%), a third of the language-only arm at the end, in 2.2 hours. At
+# its last step the BC term's gradient on the encoder is about ten times each language
+# term's: the co-trained policy's loss, not the sentences, steers the encoder, as the first
+# probe suggested. The object probe's change carries to the 100 tasks: with the sentence
+# softmax in place of the regression (beyond the paper; everything else the language-only
+# arm's), the encoder names 108, 177 and 209 (21.1%), against 63, 101 and 141 for the
+# regression (p < 0.001 at each step), more at 10,000 steps than the regression at 15,000.
+# It too flattens in its last 5,000 steps (191 to 209). None of the three is near 50%, and the
+# shipped encoder, and every number below, is still the 16-video one: a new one would be
+# worth its downstream stages (task vectors, the video policy and its evaluations) once it
+# names most tasks.
 
 # %% [markdown]
 # ### Under-fitting, even with 180 videos per task
@@ -807,7 +816,7 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # attempt 2 its accuracy went from 1.5% to 4.1%, and its cosine terms were still falling
 # when attempt 2 stopped. At about 4 steps per second, the 5,000 steps took 21 minutes.
 # With the paper's volume of videos and three times the steps, the language-only encoder
-# reaches 14.2% (above), and the paper's encoder 2.5% at 10,000 steps. What limits them, from
+# reaches 14.2% (above), and the paper's encoder 4.2%. What limits them, from
 # the measurements above: the language-only encoder under-fits (as wrong on its own training
 # videos as on new ones), and what it fails to learn is the object. It learns the skill and
 # the target; the object a pick-and-place video shows stays near a guess, and it is one or two
