@@ -562,48 +562,60 @@ assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d 
 # right beside each guess's chance.
 
 # %%
-d190 = artifacts.load_result("ch6_video_diagnosis_language190")
-print("made by:", d190["command"])
-arms = {"16 per task, language + BC (shipped), training videos": diag["sets"]["human_train"],
-        "180 per task, language only, training videos": d190["sets"]["human_train"],
-        "180 per task, language only, held-out videos": d190["sets"]["human_val"]}
+d190 = {loss: artifacts.load_result(f"ch6_video_diagnosis_{loss}190") for loss in ("bcz", "language", "sentence-softmax")}
+print("made by:", d190["language"]["command"])
+arms = {"16 per task, language + BC (shipped)": diag, "180 per task, language + BC (the paper's)": d190["bcz"],
+        "180 per task, language only": d190["language"], "180 per task, sentence softmax": d190["sentence-softmax"]}
 parts = {"the task": lambda s: (s["accuracy"]["correct"], s["accuracy"]["n"]),
          "its skill": lambda s: (s["skill"]["correct"], s["skill"]["n"]),
          "the target\n(pick-and-place)": lambda s: (s["pick_place"]["target"]["correct"], s["pick_place"]["videos"]),
          "the object\n(pick-and-place)": lambda s: (s["pick_place"]["object"]["correct"], s["pick_place"]["videos"])}
-pp190 = d190["sets"]["human_train"]["pick_place"]
-chance = [d190["chance"], None, pp190["target_chance"], pp190["object_chance"]]
+pp190 = d190["language"]["sets"]["human_train"]["pick_place"]
+chance = [d190["language"]["chance"], None, pp190["target_chance"], pp190["object_chance"]]
 fig, ax = plt.subplots(figsize=(8, 3.4))
 counts = {}
-for i, (label, s) in enumerate(arms.items()):
-    counts[label] = [part(s) for part in parts.values()]
+for i, (label, doc) in enumerate(arms.items()):
+    counts[label] = [part(doc["sets"]["human_train"]) for part in parts.values()]
     rates = [100 * k / n for k, n in counts[label]]
     err = np.array([[100 * (k / n - wilson_interval(k, n)[0]), 100 * (wilson_interval(k, n)[1] - k / n)]
                     for k, n in counts[label]]).T
-    ax.bar(np.arange(4) + (i - 1) * 0.27, rates, 0.27, yerr=err, capsize=2, label=label)
+    ax.bar(np.arange(4) + (i - 1.5) * 0.2, rates, 0.2, yerr=err, capsize=2, label=label)
 for j, c in enumerate(chance):
     if c is not None:
         ax.hlines(100 * c, j - 0.42, j + 0.42, colors="k", linestyles="--", lw=1)
 ax.set_xticks(range(4), list(parts), fontsize=8)
-ax.set(ylabel="the nearest sentence names (%)", title="what the encoder gets right (dashes: a guess)")
+ax.set(ylabel="of its training videos (%)", title="what the nearest sentence gets right (dashes: a guess)")
 ax.legend(fontsize=7)
 plt.show()
-for label, c in counts.items():
-    print(f"{label:<56}", "  ".join(f"{k}/{n}" for k, n in c))
-train190, val190 = counts["180 per task, language only, training videos"], counts["180 per task, language only, held-out videos"]
-assert train190 == [(294, 2000), (1776, 2000), (759, 1400), (185, 1400)] and val190[0] == (141, 992)
-assert two_proportion_p_value(*train190[0], *val190[0]) > 0.5  # as right on the videos it trained on as on new ones
-object_low, target_low = wilson_interval(*train190[3])[0], wilson_interval(*train190[2])[0]
+print(f"{'human videos':<44}{'training':>16}{'held out':>16}{'p':>8}    training: task, skill, target, object")
+for label, doc in arms.items():
+    tr, va = (doc["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+    p = two_proportion_p_value(tr["correct"], tr["n"], va["correct"], va["n"])
+    print(f"{label:<44}{tr['correct']:>7}/{tr['n']:<5} {100 * tr['accuracy']:3.0f}%{va['correct']:>6}/{va['n']:<4} "
+          f"{100 * va['accuracy']:3.0f}%{p:>8.2f}    " + "  ".join(f"{k}/{n}" for k, n in counts[label]))
+c190 = {loss: counts[label] for loss, label in zip(("bcz", "language", "sentence-softmax"), list(arms)[1:])}
+val190 = {loss: d["sets"]["human_val"]["accuracy"]["correct"] for loss, d in d190.items()}
+assert c190["language"] == [(294, 2000), (1776, 2000), (759, 1400), (185, 1400)] and val190["language"] == 141
+assert c190["bcz"] == [(95, 2000), (1639, 2000), (302, 1400), (154, 1400)] and val190["bcz"] == 42
+assert c190["sentence-softmax"] == [(507, 2000), (1726, 2000), (889, 1400), (322, 1400)]
+assert val190["sentence-softmax"] == 209 and all(d["human_per_task"] == 20 for d in d190.values())
+assert two_proportion_p_value(294, 2000, 141, 992) > 0.5  # the regression: as right on its training videos as on new
+object_low, target_low = wilson_interval(*c190["language"][3])[0], wilson_interval(*c190["language"][2])[0]
 assert object_low < 1.4 * pp190["object_chance"] and target_low > 4 * pp190["target_chance"]
+assert wilson_interval(*c190["sentence-softmax"][3])[0] > 2 * pp190["object_chance"]
 
 # %% [markdown]
-# The encoder does not over-fit: it names 14.7% of the videos it trained on and 14.2% of new
-# ones. It fails to fit them, and the failure has a shape. The skill it gets nine times in ten
-# (89%), the place things go half the time (54%, against 11% for a guess), and the thing that
-# is moved barely above a guess (13% against 10%), even on its own training videos: after
-# 15,000 steps the target is half learned and the object hardly at all. The stored videos are
-# 64 px a side and the tile takes 32 px frames, where a cup or an apple is one or two pixels,
-# often under the hand (an apple beside the red bowl is a red pixel beside a red blob):
+# The encoders do not over-fit: the language-only one names 14.7% of the videos it trained
+# on and 14.2% of new ones, the paper's 4.8% and 4.2%; only the softmax arm opens a small gap
+# (25% against 21%). They fail to fit, and the failure has a shape. The language-only encoder
+# gets the skill nine times in ten (89%), the place things go half the time (54%, against
+# 11% for a guess), and the thing that is moved barely above a guess (13% against 10%), even
+# on its own training videos: after 15,000 steps the target is half learned and the object
+# hardly at all. The paper's encoder, pulled by its BC term, has the skill but not the target
+# (22%) nor the object (11%). The sentence softmax, which asks for the right sentence among
+# close ones, gets further on both (64% and 23%). The stored videos are 64 px a side and the
+# tile takes 32 px frames, where a cup or an apple is one or two pixels, often under the hand
+# (an apple beside the red bowl is a red pixel beside a red blob):
 
 # %%
 seen = ve.augment_videos(ve.clips_of([video]), ve.VideoEncoderConfig(), train=False)[0].permute(1, 2, 0).numpy()
