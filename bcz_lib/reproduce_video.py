@@ -200,15 +200,18 @@ def _human_probe_argv() -> tuple[str, ...]:
 
 
 def _probe_argv(n: int, loss: str = "bcz", frame_size: int | None = None, steps: int = PROBE_STEPS,
-                out: str | None = None) -> tuple[str, ...]:
-    """The paper's encoder (``loss`` bcz, task batches) on the probe's ten tasks, ``n`` human videos per task;
-    ``frame_size``: the side of each tiled frame (default: the encoder's 32 px)."""
+                out: str | None = None, human: str = HUMAN_PROBE, tasks: tuple[str, ...] = PROBE_TASKS,
+                until: int | None = None) -> tuple[str, ...]:
+    """An encoder (by default the paper's: ``loss`` bcz, task batches) on a probe's ten ``tasks``, ``n`` of
+    ``human``'s videos per task; ``frame_size``: the side of each tiled frame (default: the encoder's 32 px);
+    ``until``: a part of the run (``--until-step``)."""
     size = () if frame_size is None else ("--frame-size", str(frame_size))
     return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
-            catalog_file(HUMAN_PROBE), "--tasks", *PROBE_TASKS, "--human-per-task", str(n), "--loss", loss,
+            catalog_file(human), "--tasks", *tasks, "--human-per-task", str(n), "--loss", loss,
             "--batch-mode", "task", "--steps", str(steps), "--batch-tasks", str(VIDEO_BATCH_TASKS), *size,
             "--lr", str(VIDEO_LR), "--eval-every", "250", "--seed", "0", "--threads", "1",
-            "--out", out or f"{RUNS}/ch6_probe_{n}", "--no-progress")
+            "--out", out or f"{RUNS}/ch6_probe_{n}", "--no-progress",
+            *(() if until is None else ("--until-step", str(until))))
 
 
 #: The resolution probe: the probe's ten tasks and all their human videos, language loss only (the
@@ -247,12 +250,8 @@ OBJECT_PROBE_PARTED = ("softmax-64",)
 
 def _object_probe_argv(arm: str, until: int | None = None) -> tuple[str, ...]:
     frame_size, loss, steps = OBJECT_PROBE_ARMS[arm]
-    return ("train-video", "encoder", "--robot-catalog", catalog_file(DEMOS_100), "--human-catalog",
-            catalog_file(HUMAN_FULL), "--tasks", *OBJECT_PROBE_TASKS, "--human-per-task", str(max(PROBE_PER_TASK)),
-            "--loss", loss, "--batch-mode", "task", "--steps", str(steps), "--batch-tasks",
-            str(VIDEO_BATCH_TASKS), "--frame-size", str(frame_size), "--lr", str(VIDEO_LR), "--eval-every", "250",
-            "--seed", "0", "--threads", "1", "--out", f"{RUNS}/ch6_probe_object_{arm}", "--no-progress",
-            *(() if until is None else ("--until-step", str(until))))
+    return _probe_argv(max(PROBE_PER_TASK), loss, frame_size, steps, f"{RUNS}/ch6_probe_object_{arm}", HUMAN_FULL,
+                       OBJECT_PROBE_TASKS, until)
 
 
 def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
@@ -263,13 +262,14 @@ def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
             f"each, " + ("the sentence-softmax loss (beyond the paper)" if loss == "sentence-softmax"
                          else "language loss") + f", {frame_size} px frames, {steps} steps, video accuracy every 250")
     inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)
-    minutes = round(steps / PROBE_RES_STEPS * (60 if frame_size == 64 else 15))
+    per_part = 60 if frame_size == 64 else 15  # minutes for PROBE_RES_STEPS steps here
     name, result = f"train-video-probe-object-{arm}", f"ch6_probe_object_{arm}"
     if arm in OBJECT_PROBE_PARTED:
         return _parted_stages(name, result, what, lambda until: _object_probe_argv(arm, until), steps,
-                              PROBE_RES_STEPS, inputs, round(minutes * PROBE_RES_STEPS / steps))
+                              PROBE_RES_STEPS, inputs, per_part)
     return (Stage(name, what, (f"data/results/{result}.json",), lambda: [_object_probe_argv(arm)],
-                  after=_ship_video_run(result, lambda: _object_probe_argv(arm)), inputs=inputs, minutes=minutes),)
+                  after=_ship_video_run(result, lambda: _object_probe_argv(arm)), inputs=inputs,
+                  minutes=per_part * steps // PROBE_RES_STEPS),)
 
 
 def _vectors_argv(encoder: str, which: str) -> tuple[str, ...]:
@@ -325,10 +325,9 @@ def _diagnosis_argv(encoder: str = VIDEO_ENCODER, human: str = HUMAN, out: str =
             *(() if human_per_task is None else ("--human-per-task", str(human_per_task))))
 
 
-#: The 100-task encoders of :data:`FULL_LOSSES` diagnosed as the shipped one is (under- or over-fitting?), on
+#: The 100-task encoders of :data:`FULL_LOSSES` are diagnosed as the shipped one is (under- or over-fitting?), on
 #: the first 20 of the 180 training videos of each task (all 18,000 do not fit in memory beside two training
 #: runs) and all held-out ones.
-DIAGNOSED_FULL = FULL_LOSSES
 DIAGNOSED_FULL_PER_TASK = 20
 
 
@@ -407,7 +406,7 @@ STAGES: tuple[Stage, ...] = (
                                                _full_diagnosis(loss), DIAGNOSED_FULL_PER_TASK)],
             inputs=(f"{_full_run(loss)}/encoder.safetensors", catalog_file(HUMAN_FULL), catalog_file(DEMOS_100),
                     catalog_file(DEMOS_100_VAL)), minutes=5)
-      for loss in DIAGNOSED_FULL),
+      for loss in FULL_LOSSES),
 )
 
 
