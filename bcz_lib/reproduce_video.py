@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import json
 import shlex
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from bcz_lib.pipeline import Stage, out_folder
@@ -269,6 +269,7 @@ def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
                               PROBE_RES_STEPS, inputs, per_part)
     return (Stage(name, what, (f"data/results/{result}.json",), lambda: [_object_probe_argv(arm)],
                   after=_ship_video_run(result, lambda: _object_probe_argv(arm)), inputs=inputs,
+                  leaves=(f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors",),
                   minutes=per_part * steps // PROBE_RES_STEPS),)
 
 
@@ -316,13 +317,14 @@ def _demos_100_val_argv() -> tuple[str, ...]:
 
 
 def _diagnosis_argv(encoder: str = VIDEO_ENCODER, human: str = HUMAN, out: str = DIAGNOSIS,
-                    human_per_task: int | None = None) -> tuple[str, ...]:
+                    human_per_task: int | None = None, tasks: Sequence[str] = ()) -> tuple[str, ...]:
     """An encoder's video accuracy taken apart (chapter 6; :mod:`bcz_lib.video_diagnosis`): by default the
     shipped one's, on all the human videos it trained on."""
     return ("train-video", "diagnose", "--encoder", encoder, "--human-catalog", catalog_file(human),
             "--robot-catalog", catalog_file(DEMOS_100), "--robot-val-catalog", catalog_file(DEMOS_100_VAL),
             "--robot-per-task", str(DIAGNOSIS_ROBOT_PER_TASK), "--seed", "0", "--threads", "1", "--out", out,
-            *(() if human_per_task is None else ("--human-per-task", str(human_per_task))))
+            *(() if human_per_task is None else ("--human-per-task", str(human_per_task))),
+            *(("--tasks", *tasks) if tasks else ()))
 
 
 #: The 100-task encoders of :data:`FULL_LOSSES` are diagnosed as the shipped one is (under- or over-fitting?), on
@@ -333,6 +335,28 @@ DIAGNOSED_FULL_PER_TASK = 20
 
 def _full_diagnosis(loss: str) -> str:
     return f"data/results/ch6_video_diagnosis_{loss}190.json"
+
+
+#: The object probe's arms diagnosed the same way, on their ten tasks: the human videos each trained on (80 per
+#: task) against those tasks' held-out ones. Its training loss keeps falling while its held-out accuracy stays
+#: level: is it memorising its training videos?
+DIAGNOSED_PROBE_ARMS = ("softmax-long", "softmax-64")
+
+
+def _probe_diagnosis(arm: str) -> str:
+    return f"data/results/ch6_video_diagnosis_probe_object_{arm}.json"
+
+
+def _probe_diagnosis_stage(arm: str) -> Stage:
+    encoder = f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors"
+    return Stage(f"diagnose-video-probe-object-{arm}",
+                 f"the object probe's {arm} encoder diagnosed on its {len(OBJECT_PROBE_TASKS)} tasks: its "
+                 f"{max(PROBE_PER_TASK)} training videos per task vs their held-out ones, human vs robot",
+                 (_probe_diagnosis(arm),),
+                 lambda: [_diagnosis_argv(encoder, HUMAN_FULL, _probe_diagnosis(arm), max(PROBE_PER_TASK),
+                                          OBJECT_PROBE_TASKS)],
+                 inputs=(encoder, catalog_file(HUMAN_FULL), catalog_file(DEMOS_100), catalog_file(DEMOS_100_VAL)),
+                 minutes=3)
 
 
 STAGES: tuple[Stage, ...] = (
@@ -407,6 +431,7 @@ STAGES: tuple[Stage, ...] = (
             inputs=(f"{_full_run(loss)}/encoder.safetensors", catalog_file(HUMAN_FULL), catalog_file(DEMOS_100),
                     catalog_file(DEMOS_100_VAL)), minutes=5)
       for loss in FULL_LOSSES),
+    *(_probe_diagnosis_stage(arm) for arm in DIAGNOSED_PROBE_ARMS),
 )
 
 

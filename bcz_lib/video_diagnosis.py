@@ -336,21 +336,23 @@ def diagnose(encoder: VideoEncoder, sets: Mapping[str, VideoSet], language: Any 
 
 def load_diagnosis_sets(encoder: VideoEncoder, human_catalog: str, robot_catalog: str | None = None,
                         robot_val_catalog: str | None = None, *, robot_per_task: int | None = 4,
-                        human_per_task: int | None = None, max_frames: int = 64,
-                        progress: bool = False) -> dict[str, VideoSet]:
+                        human_per_task: int | None = None, tasks: Sequence[str] | None = None,
+                        max_frames: int = 64, progress: bool = False) -> dict[str, VideoSet]:
     """The videos of :data:`SETS` from their catalogs, at ``encoder``'s stored size (successful episodes only).
 
     Human videos of training tasks, splits ``train`` (the first
     ``human_per_task`` of each task, or all) and ``val`` (all); robot demos of split ``train`` in ``robot_catalog`` (the first
     ``robot_per_task`` of each task by catalog id: the training set is large)
     and of split ``val`` in ``robot_val_catalog``. A catalog left ``None``
-    leaves its set out.
+    leaves its set out. ``tasks``: only these tasks' videos (default every
+    training task's), e.g. the ten an object probe trained on.
     """
     from bcz_lib.tasks import is_heldout
 
     size = encoder.config.resize_to
     read = lambda catalog, kind, split, per_task=None: VideoSet.from_catalog(  # noqa: E731
-        catalog, kind=kind, split=split, frame_size=size, max_frames=max_frames, per_task=per_task, progress=progress)
+        catalog, kind=kind, split=split, tasks=tasks, frame_size=size, max_frames=max_frames, per_task=per_task,
+        progress=progress)
     robot = ("expert", "hgdagger")
     sets = {"human_train": read(human_catalog, "human", "train", human_per_task),
             "human_val": read(human_catalog, "human", "val")}

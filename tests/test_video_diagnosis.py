@@ -176,3 +176,6 @@ def test_diagnosis_sets_take_the_first_human_training_videos_of_each_task(tmp_pa
     first = vd.load_diagnosis_sets(encoder, str(tmp_path), human_per_task=2)
     assert (len(every["human_train"]), len(every["human_val"])) == (5, 2) and set(every) == {"human_train", "human_val"}
     assert sorted(first["human_train"].ids) == [1, 2, 4, 5] and len(first["human_val"]) == 2  # ids: catalog order
+    one = vd.load_diagnosis_sets(encoder, str(tmp_path), tasks=[SENTENCES[1]])  # an object probe's tasks only
+    assert set(one["human_train"].tasks) == set(one["human_val"].tasks) == {SENTENCES[1]}
+    assert (len(one["human_train"]), len(one["human_val"])) == (2, 1)

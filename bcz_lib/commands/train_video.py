@@ -76,6 +76,8 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--robot-per-task", type=int, default=4, help="robot training demos per task (default 4)")
     g.add_argument("--human-per-task", type=int, default=None,
                    help="human training videos per task, the first by catalog id (default all)")
+    g.add_argument("--tasks", nargs="+", metavar="SENTENCE", default=None,
+                   help="only these tasks' videos (default every training task's); still named among all 100")
     g.add_argument("--seed", type=int, default=0, help="the grouping of videos for averaged accuracy")
     g.add_argument("--threads", type=int, default=1)
     g.add_argument("--out", default=None, help="the result JSON to write (stamped with its provenance)")
@@ -155,7 +157,7 @@ def _diagnose(args: argparse.Namespace) -> int:
     encoder, extra = load_video_encoder(args.encoder)
     sets = load_diagnosis_sets(encoder, args.human_catalog, args.robot_catalog, args.robot_val_catalog,
                                robot_per_task=args.robot_per_task, human_per_task=args.human_per_task,
-                               progress=True)
+                               tasks=args.tasks, progress=True)
     if not len(sets["human_val"]):
         raise ValueError(f"no held-out human videos of training tasks in {args.human_catalog} (split val)")
     doc = diagnose(encoder, {k: v for k, v in sets.items() if len(v)}, seed=args.seed)
@@ -171,6 +173,7 @@ def _diagnose(args: argparse.Namespace) -> int:
         doc = {**doc, "encoder": str(args.encoder), "encoder_step": extra.get("step"),
                "encoder_commit": extra.get("commit"), "human_catalog": str(args.human_catalog),
                "robot_catalog": args.robot_catalog, "robot_val_catalog": args.robot_val_catalog,
-               "robot_per_task": args.robot_per_task, "human_per_task": args.human_per_task, "seed": args.seed}
+               "robot_per_task": args.robot_per_task, "human_per_task": args.human_per_task, "only_tasks": args.tasks,
+               "seed": args.seed}
         print(f"-> {write_json(args.out, stamp(repo_relative(doc)))}")
     return 0
