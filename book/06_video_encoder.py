@@ -488,6 +488,57 @@ assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"]
 # object.
 
 # %% [markdown]
+# ### Or is it memorising? Its training videos against new ones
+#
+# While the held-out accuracy levels off, the training loss goes on falling. Stage
+# `diagnose-video-probe-object-softmax-long` takes the 4,500-step encoder apart as the
+# diagnosis above took the shipped one, on its ten tasks only: the 800 human videos it
+# trained on, the 100 held out, and robot demonstrations of the same tasks (4 per task it
+# trained on, 2 per task held out). Each is still named among all 100 sentences.
+
+# %%
+dlong = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-long")
+print("made by:", dlong["command"][:120], "...")
+curve = obj["softmax-long"]["curve"]
+fig, ax = plt.subplots(figsize=(6, 3.2))
+ax.plot([r["step"] for r in curve], [r["softmax_human"] for r in curve], color="C0")
+ax.set(xlabel="step", ylabel="training loss, human videos (nats)")
+ax2 = ax.twinx()
+ax2.plot(list(long_curve), [100 * k / n_obj for k in long_curve.values()], "o-", color="C1", ms=3,
+         label="held-out videos (every 250 steps)")
+train_rate = dlong["sets"]["human_train"]["accuracy"]["accuracy"]
+ax2.plot([curve[-1]["step"]], [100 * train_rate], "*", color="C3", ms=10, label="its training videos, at the end")
+ax2.set(ylim=(0, 100))
+ax2.set_ylabel("human videos named right (%)", color="C1")
+ax2.legend(fontsize=7, loc="lower right")
+plt.title("the object probe's softmax arm: the loss falls on, the held-out accuracy levels off", fontsize=9)
+plt.show()
+for name in ("human_train", "human_val", "robot_train", "robot_val"):
+    c, pp = dlong["sets"][name]["accuracy"], dlong["sets"][name]["pick_place"]
+    print(f"{name:<12} {format_rate(c['correct'], c['n'])}   right object {pp['object']['correct']}/{pp['videos']}, "
+          f"right target {pp['target']['correct']}/{pp['videos']}")
+tr_l, va_l = (dlong["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+p_memo = two_proportion_p_value(tr_l["correct"], tr_l["n"], va_l["correct"], va_l["n"])
+print(f"training vs held-out human videos: p = {p_memo:.1e}")
+assert set(dlong["only_tasks"]) == set(obj["softmax-long"]["tasks"]) and dlong["human_per_task"] == 80
+assert (tr_l["correct"], tr_l["n"], va_l["correct"], va_l["n"]) == (641, 800, 47, 100) and p_memo < 1e-6
+assert va_l["correct"] == long_curve[4500]  # the diagnosis names the held-out videos as the run's own evaluation did
+assert dlong["sets"]["human_val"]["pick_place"]["target"]["correct"] == 62
+rv = dlong["sets"]["robot_val"]["accuracy"]
+assert (rv["correct"], rv["n"]) == (16, 20) and curve[-1]["softmax_human"] < curve[len(curve) // 2]["softmax_human"]
+
+# %% [markdown]
+# It memorises. The encoder names 80% of the human videos it trained on and 47% of new
+# ones of the same ten tasks. Even the place things go, which the 100-task encoders below
+# learn first, is right on only 62 of the 100 new videos. New *robot* demonstrations of the
+# same tasks are named 16 times in 20: they are filmed by the robot's one head camera,
+# while every human recording happens in one of 16 rooms and is filmed by two webcams at
+# random viewpoints, 0.75 to 1.2 m from the table. Eighty videos per task do not cover that
+# variety, with the object one or two pixels of a 32 px frame, and the network learns the
+# videos rather than the task. Ten tasks leave this small network capacity to spare; the
+# 100-task encoders below, with ten times the tasks, behave differently.
+
+# %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
 #
 # The first probe said more videos per task help. Stage `human-videos-190` recorded the
