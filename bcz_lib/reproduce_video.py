@@ -236,29 +236,32 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
                       "place grapes in table surface", "place apple in red bowl", "place pepper in purple bowl")
 
 
-#: The object probe's arms, name -> (frame side, loss, steps). ``32`` and ``64``: the language loss at each frame
-#: size. ``softmax`` (beyond the paper): at 32 px, the cross-entropy of the own sentence among the 100 training
-#: sentences in place of the cosine regression; the one change. ``softmax-long``: that arm three times as long
-#: (does it level off, or is it the steps?). ``softmax-64``: that, at 64 px frames (once the steps no longer
-#: help, are the pixels what it lacks?), in parts of 1,500 steps, as a 64 px step costs about four 32 px ones.
-OBJECT_PROBE_ARMS = {"32": (32, "language", PROBE_RES_STEPS), "64": (64, "language", PROBE_RES_STEPS),
-                     "softmax": (32, "sentence-softmax", PROBE_RES_STEPS),
-                     "softmax-long": (32, "sentence-softmax", 3 * PROBE_RES_STEPS),
-                     "softmax-64": (64, "sentence-softmax", 3 * PROBE_RES_STEPS)}
+#: The object probe's arms, name -> (frame side, loss, steps, human videos per task). ``32`` and ``64``: the
+#: language loss at each frame size. ``softmax`` (beyond the paper): at 32 px, the cross-entropy of the own
+#: sentence among the 100 training sentences in place of the cosine regression; the one change.
+#: ``softmax-long``: that arm three times as long (does it level off, or is it the steps?). ``softmax-64``:
+#: that, at 64 px frames (once the steps no longer help, are the pixels what it lacks?), in parts of 1,500
+#: steps, as a 64 px step costs about four 32 px ones. ``softmax-180``: ``softmax-long`` on all 180 training
+#: videos per task instead of 80 (it memorises its 80: do more videos of each task cure that?).
+OBJECT_PROBE_ARMS = {"32": (32, "language", PROBE_RES_STEPS, 80), "64": (64, "language", PROBE_RES_STEPS, 80),
+                     "softmax": (32, "sentence-softmax", PROBE_RES_STEPS, 80),
+                     "softmax-long": (32, "sentence-softmax", 3 * PROBE_RES_STEPS, 80),
+                     "softmax-64": (64, "sentence-softmax", 3 * PROBE_RES_STEPS, 80),
+                     "softmax-180": (32, "sentence-softmax", 3 * PROBE_RES_STEPS, 180)}
 OBJECT_PROBE_PARTED = ("softmax-64",)
 
 
 def _object_probe_argv(arm: str, until: int | None = None) -> tuple[str, ...]:
-    frame_size, loss, steps = OBJECT_PROBE_ARMS[arm]
-    return _probe_argv(max(PROBE_PER_TASK), loss, frame_size, steps, f"{RUNS}/ch6_probe_object_{arm}", HUMAN_FULL,
+    frame_size, loss, steps, per_task = OBJECT_PROBE_ARMS[arm]
+    return _probe_argv(per_task, loss, frame_size, steps, f"{RUNS}/ch6_probe_object_{arm}", HUMAN_FULL,
                        OBJECT_PROBE_TASKS, until)
 
 
 def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
     """``train-video-probe-object-<arm>`` (in parts for :data:`OBJECT_PROBE_PARTED`), shipping
     ``data/results/ch6_probe_object_<arm>.json``."""
-    frame_size, loss, steps = OBJECT_PROBE_ARMS[arm]
-    what = (f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, {max(PROBE_PER_TASK)} human videos "
+    frame_size, loss, steps, per_task = OBJECT_PROBE_ARMS[arm]
+    what = (f"the object probe: {len(OBJECT_PROBE_TASKS)} pick-and-place tasks, {per_task} human videos "
             f"each, " + ("the sentence-softmax loss (beyond the paper)" if loss == "sentence-softmax"
                          else "language loss") + f", {frame_size} px frames, {steps} steps, video accuracy every 250")
     inputs = (catalog_file(DEMOS_100), catalog_file(HUMAN_FULL), HUMAN_FULL_DONE)
@@ -337,10 +340,10 @@ def _full_diagnosis(loss: str) -> str:
     return f"data/results/ch6_video_diagnosis_{loss}190.json"
 
 
-#: The object probe's arms diagnosed the same way, on their ten tasks: the human videos each trained on (80 per
-#: task) against those tasks' held-out ones. Its training loss keeps falling while its held-out accuracy stays
+#: The object probe's arms diagnosed the same way, on their ten tasks: the human videos each trained on (80 or
+#: 180 per task) against those tasks' held-out ones. Its training loss keeps falling while its held-out accuracy stays
 #: level: is it memorising its training videos?
-DIAGNOSED_PROBE_ARMS = ("softmax-long", "softmax-64")
+DIAGNOSED_PROBE_ARMS = ("softmax-long", "softmax-64", "softmax-180")
 
 
 def _probe_diagnosis(arm: str) -> str:
@@ -348,12 +351,12 @@ def _probe_diagnosis(arm: str) -> str:
 
 
 def _probe_diagnosis_stage(arm: str) -> Stage:
-    encoder = f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors"
+    encoder, per_task = f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors", OBJECT_PROBE_ARMS[arm][3]
     return Stage(f"diagnose-video-probe-object-{arm}",
                  f"the object probe's {arm} encoder diagnosed on its {len(OBJECT_PROBE_TASKS)} tasks: its "
-                 f"{max(PROBE_PER_TASK)} training videos per task vs their held-out ones, human vs robot",
+                 f"{per_task} training videos per task vs their held-out ones, human vs robot",
                  (_probe_diagnosis(arm),),
-                 lambda: [_diagnosis_argv(encoder, HUMAN_FULL, _probe_diagnosis(arm), max(PROBE_PER_TASK),
+                 lambda: [_diagnosis_argv(encoder, HUMAN_FULL, _probe_diagnosis(arm), per_task,
                                           OBJECT_PROBE_TASKS)],
                  inputs=(encoder, catalog_file(HUMAN_FULL), catalog_file(DEMOS_100), catalog_file(DEMOS_100_VAL)),
                  minutes=3)
