@@ -404,6 +404,30 @@ assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["success
 # below on a seed it was not chosen on.
 
 # %% [markdown]
+# **A second iteration.** own400's iteration 2 (stage `dagger-21-onehot-own400-2`) deploys
+# iteration 1's policy, collects another 210 episodes with the oracle at the clutch, adds
+# their take-overs to the aggregate and fine-tunes again, 3,000 steps from iteration 1.
+
+# %%
+second = (artifacts.load_result("ch5_dagger21_onehot_own400/iteration_02"),
+          artifacts.load_result("ch5_dagger21_onehot_own400/eval_iteration_02"))
+right2 = sum(t["successes"] for t in second[1]["tasks"].values())
+p_second = two_proportion_p_value(totals["own400"], 210, right2, 210)
+print(f"collecting with iteration 1's policy: {second[0]['intervention_rate']:.2f} take-overs per episode "
+      f"(iteration 1's collection: {runs_21['own400'][0]['intervention_rate']:.2f}), autonomous success "
+      f"{100 * second[0]['autonomous_success']:.0f}% ({100 * runs_21['own400'][0]['autonomous_success']:.0f}%)")
+print(f"iteration 2 alone: {right2}/210 = {right2 / 2.1:.0f}% (iteration 1: {totals['own400']}/210; p = {p_second:.2f})")
+assert right2 == 89 and second[0]["interventions"] == 209 and p_second > 0.8
+assert second[0]["train_states"] > runs_21["own400"][0]["train_states"]
+
+# %% [markdown]
+# It moves by noise: 89 of 210 against 91, with as many take-overs per episode while
+# collecting (1.00 against 0.92) and as few episodes done with none (32% against 33%). The
+# policy that deploys for the second round asks for as much help as the one before it did:
+# the first round's 193 take-overs, among 377,628 training states, did not change where it
+# needs help. The record stays iteration 1.
+
+# %% [markdown]
 # **The policies of record, checked.** The issue's check runs the exported checkpoint exactly
 # as a reader would, `bcz eval --checkpoint data/checkpoints/policy21_onehot.safetensors
 # --family 21-task --distractors 1-5 --seed S --json`, on a seed a helper chose after the
