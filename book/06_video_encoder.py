@@ -539,6 +539,51 @@ assert (rv["correct"], rv["n"]) == (16, 20) and curve[-1]["softmax_human"] < cur
 # 100-task encoders below, with ten times the tasks, behave differently.
 
 # %% [markdown]
+# ### More pixels: the softmax arm at 64 px frames
+#
+# If the object is one or two pixels, four times the pixels should help. Stages
+# `train-video-probe-object-softmax-64-1`, `-64-2` and `-64` run the 4,500-step softmax arm
+# again with 64 px frames, the size the videos were recorded at, in three parts of 1,500
+# steps (a 64 px step costs two to four 32 px ones here), and
+# `diagnose-video-probe-object-softmax-64` takes the result apart as above.
+
+# %%
+obj["softmax-64"] = artifacts.load_result("ch6_probe_object_softmax-64")
+d64 = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-64")
+k_px = plot_probe_curves({"sentence softmax, 32 px frames": obj["softmax-long"],
+                          "sentence softmax, 64 px frames": obj["softmax-64"]},
+                         "ten pick-and-place tasks: the softmax arm at two frame sizes")
+curve64 = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-64"]["accuracy_curve"]}
+late_steps = [step for step in curve64 if step >= 3250]
+late32, late64 = ([c[step] for step in late_steps] for c in (long_curve, curve64))
+p_px = two_proportion_p_value(long_curve[4500], n_obj, curve64[4500], n_obj)
+print(f"at step 1,500: 32 px {long_curve[1500]}, 64 px {curve64[1500]}; from step 3,250 on: 32 px {min(late32)}-"
+      f"{max(late32)} (mean {np.mean(late32):.1f}), 64 px {min(late64)}-{max(late64)} (mean {np.mean(late64):.1f})")
+print(f"at step 4,500: {long_curve[4500]} vs {curve64[4500]} of {n_obj}, p = {p_px:.2f}")
+for name, d in (("32 px", dlong), ("64 px", d64)):
+    tr, va = (d["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+    pp = d["sets"]["human_val"]["pick_place"]
+    print(f"{name}: training videos {format_rate(tr['correct'], tr['n'])}, held out {format_rate(va['correct'], va['n'])}"
+          f"; held out, right target {pp['target']['correct']}, right object {pp['object']['correct']}")
+assert (long_curve[1500], curve64[1500], long_curve[4500], curve64[4500]) == (46, 28, 47, 55) and 0.2 < p_px < 0.3
+assert (min(late64), max(late64), max(late32)) == (52, 61, 49) and min(late64) > max(late32)
+assert d64["sets"]["human_train"]["accuracy"]["correct"] == 677 and d64["sets"]["human_val"]["accuracy"]["correct"] == 55
+assert d64["sets"]["human_val"]["pick_place"]["target"]["correct"] == 69 and obj["softmax-64"]["config"]["frame_size"] == 64
+assert obj["softmax-64"]["wall_s"] > 2 * obj["softmax-long"]["wall_s"]
+
+# %% [markdown]
+# The larger frames start slower (28 against 46 at step 1,500) and overtake after about
+# 2,000 steps. From step 3,250 to the end the 64 px arm names 52 to 61 of the 100 held-out
+# videos at every evaluation, the 32 px one 46 to 49. At the last step alone it is 55
+# against 47, p = 0.26: one seed and 100 videos cannot call that by themselves, but the
+# 64 px curve never falls back to the 32 px level in its last six evaluations. Both the
+# object and the target gain (held out: 55 and 69 right, against 47 and 62). The gap
+# between the videos it trained on and new ones stays: 85% against 55%. So the pixels are
+# part of what the encoder lacks, and they are bought slowly: at equal steps, 64 px is worse
+# for the first 2,000, and each of its steps took over twice the wall time here (1.7 h for
+# the run, against 42 min).
+
+# %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
 #
 # The first probe said more videos per task help. Stage `human-videos-190` recorded the
@@ -885,10 +930,16 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # the target; the object a pick-and-place video shows stays near a guess, and it is one or two
 # pixels of the 32 px frames. On ten tasks that differ by object, more steps stop helping by
 # 2,000 steps, and a loss that asks for the nearest sentence (beyond the paper) raises the
-# level (46% where the regression names 28%) without removing the ceiling. Frames of 64 px did
-# not help the regression at equal steps; whether they lift the softmax arm's ceiling is the
-# next probe (stages `train-video-probe-object-softmax-64-1`, `-64-2` and `-64`, about an hour
-# per 1,500 steps here).
+# level (46% where the regression names 28%) without removing the ceiling. There, with ten
+# tasks, the encoder memorises: 80% of its training videos, 47% of new ones. Frames of 64 px
+# lift that ceiling a little (55 to 61 from step 3,250 on, against 46 to 49), after starting
+# slower, at over twice the wall time per step, and the memorising stays (85% against 55%).
+# On all 100 tasks the same network does not yet fit its training videos after 15,000 steps
+# (2.2 hours each), which show each task as often as 1,500 steps show the probe's ten. Judging
+# by the probe, where 64 px frames were behind for 2,000 steps and ahead from about 2,500,
+# a 64 px encoder on all 100 tasks would need 25,000 steps or more, each dearer than a 32 px
+# one, before it gained; and the probe itself, on ten tasks, stops well short of the paper's
+# 84%. That is more compute than two CPU cores give a book.
 
 # %% [markdown]
 # ## Summary
@@ -902,7 +953,8 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 #   where the vectors of two tasks coincide, the policy cannot tell the tasks apart.
 # * Diagnose before scaling: accuracy on the training videos beside held-out ones tells
 #   under-fitting from over-fitting, and scoring the parts of the nearest sentence (skill,
-#   target, object) shows what the encoder has not learned; here, the object.
+#   target, object) shows what the encoder has not learned; here, the object. The same
+#   network under-fits 100 tasks and memorises ten.
 
 # %% [markdown]
 # ## Exercises
