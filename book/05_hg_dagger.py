@@ -686,8 +686,9 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 #   quality (r = −0.82).
 # * One oracle-supervised iteration over the 21 tasks, in four one-hot runs, moved success alone
 #   by little: the best, attempt 8 aggregated with its own demonstrations, did 43% on seed 0
-#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations). The
-#   language record, attempt 8 itself, did 37% there too (the paper: 40%).
+#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations); its second
+#   iteration did 42% on seed 0. The language record, attempt 8 itself, did 37% there too
+#   (the paper: 40%).
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.
@@ -695,7 +696,8 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 # %%
 box = [
     ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
-    ("HG-DAgger iterations over the family", "16", "1 per run, 4 runs (21 tasks); 4 on the 8-task subset"),
+    ("HG-DAgger iterations over the family", "16", "2 in the record's run, 1 in 3 others (21 tasks); "
+                                                    "4 on the 8-task subset"),
     ("intervention rate vs autonomous success", "negative (figure)", f"r = {r_oracle:.2f}, {len(xs)} cells"),
     ("21-task one-hot after HG-DAgger", "42%", f"{checked['onehot'][0] / 210:.0%} on a helper's seed (policy of "
                                                 f"record: attempt 8 + 1 iteration, own400)"),
@@ -713,8 +715,8 @@ for what, theirs, ours in box:
 # What reproduces: the live metric, once the gate fires on failure. What does not: HG-DAgger's
 # gain. At equal episodes on the bottle task the expert demonstrations win (60% against
 # 26%), because an HG-DAgger episode here labels a quarter of the states a demonstration
-# does; full DAgger at HG-DAgger's labels does no better than it. A single iteration of
-# either oracle run over the 21 tasks left success alone where it was, and the paper's 16
+# does; full DAgger at HG-DAgger's labels does no better than it. One or two iterations of
+# the oracle runs over the 21 tasks left success alone where it was, and the paper's 16
 # iterations have not been run.
 
 # %% [markdown]
