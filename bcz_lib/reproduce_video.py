@@ -243,11 +243,14 @@ OBJECT_PROBE_TASKS = ("place the ceramic cup in the ceramic bowl", "place the wh
 #: that, at 64 px frames (once the steps no longer help, are the pixels what it lacks?), in parts of 1,500
 #: steps, as a 64 px step costs about four 32 px ones. ``softmax-180``: ``softmax-long`` on all 180 training
 #: videos per task instead of 80 (it memorises its 80: do more videos of each task cure that?).
-OBJECT_PROBE_ARMS = {"32": (32, "language", PROBE_RES_STEPS, 80), "64": (64, "language", PROBE_RES_STEPS, 80),
-                     "softmax": (32, "sentence-softmax", PROBE_RES_STEPS, 80),
-                     "softmax-long": (32, "sentence-softmax", 3 * PROBE_RES_STEPS, 80),
-                     "softmax-64": (64, "sentence-softmax", 3 * PROBE_RES_STEPS, 80),
-                     "softmax-180": (32, "sentence-softmax", 3 * PROBE_RES_STEPS, 180)}
+OBJECT_PER_TASK = max(PROBE_PER_TASK)  # 80 of HUMAN_FULL's 180 training videos per task
+OBJECT_PROBE_ARMS = {"32": (32, "language", PROBE_RES_STEPS, OBJECT_PER_TASK),
+                     "64": (64, "language", PROBE_RES_STEPS, OBJECT_PER_TASK),
+                     "softmax": (32, "sentence-softmax", PROBE_RES_STEPS, OBJECT_PER_TASK),
+                     "softmax-long": (32, "sentence-softmax", 3 * PROBE_RES_STEPS, OBJECT_PER_TASK),
+                     "softmax-64": (64, "sentence-softmax", 3 * PROBE_RES_STEPS, OBJECT_PER_TASK),
+                     "softmax-180": (32, "sentence-softmax", 3 * PROBE_RES_STEPS,
+                                     HUMAN_FULL_PER_TASK - 2 * HUMAN_FULL_VAL_ROLLOUTS)}
 OBJECT_PROBE_PARTED = ("softmax-64",)
 
 
@@ -255,6 +258,11 @@ def _object_probe_argv(arm: str, until: int | None = None) -> tuple[str, ...]:
     frame_size, loss, steps, per_task = OBJECT_PROBE_ARMS[arm]
     return _probe_argv(per_task, loss, frame_size, steps, f"{RUNS}/ch6_probe_object_{arm}", HUMAN_FULL,
                        OBJECT_PROBE_TASKS, until)
+
+
+def _object_probe_encoder(arm: str) -> str:
+    """The encoder an object-probe arm's run leaves."""
+    return f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors"
 
 
 def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
@@ -272,7 +280,7 @@ def _object_probe_stages(arm: str) -> tuple[Stage, ...]:
                               PROBE_RES_STEPS, inputs, per_part)
     return (Stage(name, what, (f"data/results/{result}.json",), lambda: [_object_probe_argv(arm)],
                   after=_ship_video_run(result, lambda: _object_probe_argv(arm)), inputs=inputs,
-                  leaves=(f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors",),
+                  leaves=(_object_probe_encoder(arm),),
                   minutes=per_part * steps // PROBE_RES_STEPS),)
 
 
@@ -351,7 +359,7 @@ def _probe_diagnosis(arm: str) -> str:
 
 
 def _probe_diagnosis_stage(arm: str) -> Stage:
-    encoder, per_task = f"{out_folder(_object_probe_argv(arm))}/encoder.safetensors", OBJECT_PROBE_ARMS[arm][3]
+    encoder, per_task = _object_probe_encoder(arm), OBJECT_PROBE_ARMS[arm][3]
     return Stage(f"diagnose-video-probe-object-{arm}",
                  f"the object probe's {arm} encoder diagnosed on its {len(OBJECT_PROBE_TASKS)} tasks: its "
                  f"{per_task} training videos per task vs their held-out ones, human vs robot",

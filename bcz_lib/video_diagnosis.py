@@ -236,10 +236,12 @@ def _per_task_rows(embeddings: Mapping[str, tuple[np.ndarray, np.ndarray]], tabl
 
 
 def _closeness(rows: list[dict[str, Any]], bins: int = 3) -> list[dict[str, Any]]:
-    """Tasks in ``bins`` equal groups by their sentence's nearest-other cosine; the pooled accuracy of each."""
-    order = sorted(range(len(rows)), key=lambda i: rows[i]["nearest_cos"])
-    out = []
-    for part in np.array_split(np.array(order), bins):
+    """The tasks that have videos in ``bins`` equal groups by their sentence's nearest-other cosine; the pooled
+    accuracy of each."""
+    have = [i for i, r in enumerate(rows) if r["train_n"] or r["val_n"]]
+    order = sorted(have, key=lambda i: rows[i]["nearest_cos"])
+    out: list[dict[str, Any]] = []
+    for part in np.array_split(np.array(order, np.int64), min(bins, len(order))) if order else ():
         group = [rows[i] for i in part]
         cells = {split: accuracy_cell(np.r_[np.ones(sum(r[f"{split}_correct"] for r in group), bool),
                                             np.zeros(sum(r[f"{split}_n"] - r[f"{split}_correct"] for r in group), bool)])

@@ -411,21 +411,22 @@ assert artifacts.load_result("ch4_21task_onehot_dart")["tasks"][circle]["success
 # %%
 second = (artifacts.load_result("ch5_dagger21_onehot_own400/iteration_02"),
           artifacts.load_result("ch5_dagger21_onehot_own400/eval_iteration_02"))
-right2 = sum(t["successes"] for t in second[1]["tasks"].values())
+right2 = round(210 * second[1]["mean_success"])  # counted as `totals` counts
 p_second = two_proportion_p_value(totals["own400"], 210, right2, 210)
 print(f"collecting with iteration 1's policy: {second[0]['intervention_rate']:.2f} take-overs per episode "
       f"(iteration 1's collection: {runs_21['own400'][0]['intervention_rate']:.2f}), autonomous success "
       f"{100 * second[0]['autonomous_success']:.0f}% ({100 * runs_21['own400'][0]['autonomous_success']:.0f}%)")
 print(f"iteration 2 alone: {right2}/210 = {right2 / 2.1:.0f}% (iteration 1: {totals['own400']}/210; p = {p_second:.2f})")
-assert right2 == 89 and second[0]["interventions"] == 209 and p_second > 0.8
-assert second[0]["train_states"] > runs_21["own400"][0]["train_states"]
+assert right2 == 89 == sum(t["successes"] for t in second[1]["tasks"].values()) and p_second > 0.8
+assert second[0]["policy_deployed"] == runs_21["own400"][0]["policy_trained"] and second[0]["init"] == "previous"
+assert (second[0]["interventions"], runs_21["own400"][0]["interventions"], second[0]["dataset"]["hgdagger"]) == (209, 193, 420)
+assert round(second[0]["intervention_rate"], 2) == 1.00 and round(100 * second[0]["autonomous_success"]) == 32
 
 # %% [markdown]
-# It moves by noise: 89 of 210 against 91, with as many take-overs per episode while
-# collecting (1.00 against 0.92) and as few episodes done with none (32% against 33%). The
-# policy that deploys for the second round asks for as much help as the one before it did:
-# the first round's 193 take-overs, among 377,628 training states, did not change where it
-# needs help. The record stays iteration 1.
+# It moves by noise: 89 of 210 against 91, with about as many take-overs per episode while
+# collecting (1.00 against 0.92: 209 against 193) and as few episodes done with none (32%
+# against 33%). The first round's 193 take-overs did not make the policy need less help.
+# The record stays iteration 1.
 
 # %% [markdown]
 # **The policies of record, checked.** The issue's check runs the exported checkpoint exactly
@@ -684,11 +685,11 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 # * A gate judged against the label the policy learns, plus a no-progress rule, fires on
 #   2% of good episodes; with it the intervention rate is a live estimate of policy
 #   quality (r = −0.82).
-# * One oracle-supervised iteration over the 21 tasks, in four one-hot runs, moved success alone
-#   by little: the best, attempt 8 aggregated with its own demonstrations, did 43% on seed 0
-#   and 37% on a seed it was not chosen on (the paper: 42%, after 16 iterations); its second
-#   iteration did 42% on seed 0. The language record, attempt 8 itself, did 37% there too
-#   (the paper: 40%).
+# * Oracle-supervised iterations over the 21 tasks (one in each of four one-hot runs, a
+#   second in the best) moved success alone by little: the best run's first iteration,
+#   attempt 8 aggregated with its own demonstrations, did 43% on seed 0 and 37% on a seed it
+#   was not chosen on (the paper: 42%, after 16 iterations); its second did 42% on seed 0.
+#   The language record, attempt 8 itself, did 37% there too (the paper: 40%).
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.

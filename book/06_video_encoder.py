@@ -493,15 +493,19 @@ assert round(100 * target_only) == 70 and obj["softmax-long"]["config"]["steps"]
 # While the held-out accuracy levels off, the training loss goes on falling. Stage
 # `diagnose-video-probe-object-softmax-long` takes the 4,500-step encoder apart as the
 # diagnosis above took the shipped one, on its ten tasks only: the 800 human videos it
-# trained on, the 100 held out, and robot demonstrations of the same tasks (4 per task it
-# trained on, 2 per task held out). Each is still named among all 100 sentences.
+# trained on, the 100 held out, and robot demonstrations of the same tasks (the first 4 of
+# the robot demos per task it trained on, and 2 held out per task). Each is still named
+# among all 100 sentences.
 
 # %%
 dlong = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-long")
 print("made by:", dlong["command"][:120], "...")
-curve = obj["softmax-long"]["curve"]
+curve = obj["softmax-long"]["curve"]  # the training loss every 50 steps, one batch each
+loss_steps, loss_human = np.array([r["step"] for r in curve]), np.array([r["softmax_human"] for r in curve])
+window = lambda lo, hi: loss_human[(loss_steps > lo) & (loss_steps <= hi)].mean()  # noqa: E731
 fig, ax = plt.subplots(figsize=(6, 3.2))
-ax.plot([r["step"] for r in curve], [r["softmax_human"] for r in curve], color="C0")
+ax.plot(loss_steps, loss_human, color="C0", alpha=0.35)
+ax.plot(loss_steps[4:], np.convolve(loss_human, np.ones(5) / 5, "valid"), color="C0", label="mean of 5")
 ax.set(xlabel="step", ylabel="training loss, human videos (nats)")
 ax2 = ax.twinx()
 ax2.plot(list(long_curve), [100 * k / n_obj for k in long_curve.values()], "o-", color="C1", ms=3,
@@ -519,29 +523,36 @@ for name in ("human_train", "human_val", "robot_train", "robot_val"):
           f"right target {pp['target']['correct']}/{pp['videos']}")
 tr_l, va_l = (dlong["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
 p_memo = two_proportion_p_value(tr_l["correct"], tr_l["n"], va_l["correct"], va_l["n"])
-print(f"training vs held-out human videos: p = {p_memo:.1e}")
+cfg_long = obj["softmax-long"]["config"]
+passes_probe = cfg_long["steps"] * cfg_long["batch_tasks"] / obj["softmax-long"]["human_videos"]
+print(f"training vs held-out human videos: p = {p_memo:.1e}; training loss, steps 1,501-2,000: "
+      f"{window(1500, 2000):.2f}, steps 4,001-4,500: {window(4000, 4500):.2f}; "
+      f"{passes_probe:.0f} passes over each training video")
 assert set(dlong["only_tasks"]) == set(obj["softmax-long"]["tasks"]) and dlong["human_per_task"] == 80
 assert (tr_l["correct"], tr_l["n"], va_l["correct"], va_l["n"]) == (641, 800, 47, 100) and p_memo < 1e-6
 assert va_l["correct"] == long_curve[4500]  # the diagnosis names the held-out videos as the run's own evaluation did
 assert dlong["sets"]["human_val"]["pick_place"]["target"]["correct"] == 62
 rv = dlong["sets"]["robot_val"]["accuracy"]
-assert (rv["correct"], rv["n"]) == (16, 20) and curve[-1]["softmax_human"] < curve[len(curve) // 2]["softmax_human"]
+assert (rv["correct"], rv["n"]) == (16, 20) and window(4000, 4500) < 0.75 * window(1500, 2000)
+assert round(passes_probe) == 90 and dlong["encoder_step"] == 4500 and dlong["encoder_commit"] == obj["softmax-long"]["commit"]
 
 # %% [markdown]
-# It memorises. The encoder names 80% of the human videos it trained on and 47% of new
+# It over-fits: after about 90 passes over each training video it has learnt those videos
+# far better than the task. It names 80% of the human videos it trained on and 47% of new
 # ones of the same ten tasks. Even the place things go, which the 100-task encoders below
 # learn first, is right on only 62 of the 100 new videos. New *robot* demonstrations of the
-# same tasks are named 16 times in 20: they are filmed by the robot's one head camera,
-# while every human recording happens in one of 16 rooms and is filmed by two webcams at
-# random viewpoints, 0.75 to 1.2 m from the table. Eighty videos per task do not cover that
-# variety, with the object one or two pixels of a 32 px frame, and the network learns the
-# videos rather than the task. Ten tasks leave this small network capacity to spare; the
-# 100-task encoders below, with ten times the tasks, behave differently.
+# same tasks are named 16 times in 20 (only 20 videos). A difference we think matters: the
+# robot's demonstrations are all filmed by its one head camera, while every human recording
+# happens in one of 16 rooms and is filmed by two webcams at random viewpoints, 0.75 to
+# 1.2 m from the table, and 80 videos per task may not cover that variety. Two arms below
+# test the guesses: more pixels per frame, and all 180 videos per task.
 
 # %% [markdown]
 # ### More pixels: the softmax arm at 64 px frames
 #
-# If the object is one or two pixels, four times the pixels should help. Stages
+# The regression at 64 px did no better than at 32 px after 1,500 steps (25 against 28,
+# above), but the softmax arm was still rising at 1,500 steps and levels off only later.
+# Given as long, does it gain from four times the pixels? Stages
 # `train-video-probe-object-softmax-64-1`, `-64-2` and `-64` run the 4,500-step softmax arm
 # again with 64 px frames, the size the videos were recorded at, in three parts of 1,500
 # steps (a 64 px step costs two to four 32 px ones here), and
@@ -550,38 +561,48 @@ assert (rv["correct"], rv["n"]) == (16, 20) and curve[-1]["softmax_human"] < cur
 # %%
 obj["softmax-64"] = artifacts.load_result("ch6_probe_object_softmax-64")
 d64 = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-64")
-k_px = plot_probe_curves({"sentence softmax, 32 px frames": obj["softmax-long"],
-                          "sentence softmax, 64 px frames": obj["softmax-64"]},
-                         "ten pick-and-place tasks: the softmax arm at two frame sizes")
+plot_probe_curves({"sentence softmax, 32 px frames": obj["softmax-long"],
+                   "sentence softmax, 64 px frames": obj["softmax-64"]},
+                  "ten pick-and-place tasks: the softmax arm at two frame sizes")
 curve64 = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-64"]["accuracy_curve"]}
+behind = [step for step in curve64 if curve64[step] < long_curve[step]]
 late_steps = [step for step in curve64 if step >= 3250]
 late32, late64 = ([c[step] for step in late_steps] for c in (long_curve, curve64))
 p_px = two_proportion_p_value(long_curve[4500], n_obj, curve64[4500], n_obj)
 print(f"at step 1,500: 32 px {long_curve[1500]}, 64 px {curve64[1500]}; from step 3,250 on: 32 px {min(late32)}-"
       f"{max(late32)} (mean {np.mean(late32):.1f}), 64 px {min(late64)}-{max(late64)} (mean {np.mean(late64):.1f})")
 print(f"at step 4,500: {long_curve[4500]} vs {curve64[4500]} of {n_obj}, p = {p_px:.2f}")
+print(f"64 px behind 32 px at steps {behind}; 64 px's run took {obj['softmax-64']['wall_s'] / 60:.0f} min, "
+      f"32 px's {obj['softmax-long']['wall_s'] / 60:.0f}")
 for name, d in (("32 px", dlong), ("64 px", d64)):
     tr, va = (d["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
     pp = d["sets"]["human_val"]["pick_place"]
     print(f"{name}: training videos {format_rate(tr['correct'], tr['n'])}, held out {format_rate(va['correct'], va['n'])}"
           f"; held out, right target {pp['target']['correct']}, right object {pp['object']['correct']}")
+    assert all(d["sets"][k]["pick_place"]["object"]["correct"] == d["sets"][k]["accuracy"]["correct"]
+               for k in ("human_train", "human_val"))  # the right object only ever came with the right target
 assert (long_curve[1500], curve64[1500], long_curve[4500], curve64[4500]) == (46, 28, 47, 55) and 0.2 < p_px < 0.3
-assert (min(late64), max(late64), max(late32)) == (52, 61, 49) and min(late64) > max(late32)
-assert d64["sets"]["human_train"]["accuracy"]["correct"] == 677 and d64["sets"]["human_val"]["accuracy"]["correct"] == 55
+assert (min(late64), max(late64), min(late32), max(late32)) == (52, 61, 46, 49) and min(late64) > max(late32)
+assert max(behind) == 2250 and len([step for step in curve64 if step <= 2250 and step not in behind]) == 1
+assert set(d64["only_tasks"]) == set(obj["softmax-64"]["tasks"]) and d64["human_per_task"] == 80
+assert d64["encoder_step"] == 4500 and d64["encoder_commit"] == obj["softmax-64"]["commit"]
+tr64, va64 = (d64["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+assert (tr64["correct"], tr64["n"], va64["correct"]) == (677, 800, 55) and va64["correct"] == curve64[4500]
 assert d64["sets"]["human_val"]["pick_place"]["target"]["correct"] == 69 and obj["softmax-64"]["config"]["frame_size"] == 64
-assert obj["softmax-64"]["wall_s"] > 2 * obj["softmax-long"]["wall_s"]
+assert (round(obj["softmax-64"]["wall_s"] / 60), round(obj["softmax-long"]["wall_s"] / 60)) == (100, 42)
 
 # %% [markdown]
-# The larger frames start slower (28 against 46 at step 1,500) and overtake after about
-# 2,000 steps. From step 3,250 to the end the 64 px arm names 52 to 61 of the 100 held-out
-# videos at every evaluation, the 32 px one 46 to 49. At the last step alone it is 55
-# against 47, p = 0.26: one seed and 100 videos cannot call that by themselves, but the
-# 64 px curve never falls back to the 32 px level in its last six evaluations. Both the
-# object and the target gain (held out: 55 and 69 right, against 47 and 62). The gap
-# between the videos it trained on and new ones stays: 85% against 55%. So the pixels are
-# part of what the encoder lacks, and they are bought slowly: at equal steps, 64 px is worse
-# for the first 2,000, and each of its steps took over twice the wall time here (1.7 h for
-# the run, against 42 min).
+# The larger frames start slower: behind at every evaluation but one up to step 2,250 (28
+# against 46 at step 1,500), ahead at every one from step 2,500. From step 3,250 to the end
+# the 64 px arm names 52 to 61 of the 100 held-out videos at each evaluation, the 32 px one
+# 46 to 49. At the last step alone it is 55 against 47, p = 0.26: one seed, and the six late
+# evaluations score the same 100 videos, so this is a lead, not a proven difference. Where
+# either arm is wrong it has the place right and the object wrong: every video named with
+# the right object is named right outright, and 69 of the 100 new videos get the right
+# target at 64 px (62 at 32 px). The gap between the videos it trained on and new ones
+# stays: 85% against 55%. So the pixels appear to be part of what the encoder lacks, and
+# they come slowly and dear: the 64 px run took 100 minutes against 42 (other runs shared
+# the cores).
 
 # %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
@@ -630,6 +651,12 @@ print(f"the language-only run: {full['language loss only']['wall_s'] / 3600:.1f}
       f"{full['language loss only']['human_videos']:,} human and {full['language loss only']['robot_videos']:,} "
       f"robot training videos")
 assert all(d["config"]["human_catalog"] == "runs/human190/catalog.sqlite" for d in full.values())
+hours_full = [d["wall_s"] / 3600 for d in full.values()]
+passes_full = {label: d["config"]["steps"] * d["config"]["batch_tasks"] / d["human_videos"] for label, d in full.items()}
+print(f"each run: {min(hours_full):.1f} to {max(hours_full):.1f} h; passes over each human training video: "
+      + ", ".join(f"{p:.1f}" for p in passes_full.values()))
+assert (round(min(hours_full), 1), round(max(hours_full), 1)) == (2.2, 2.4)
+assert all(round(p) == 13 for p in passes_full.values())
 
 # %% [markdown]
 # With the paper's volume of videos the language-only encoder climbs, slowly and steadily:
@@ -931,15 +958,17 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # pixels of the 32 px frames. On ten tasks that differ by object, more steps stop helping by
 # 2,000 steps, and a loss that asks for the nearest sentence (beyond the paper) raises the
 # level (46% where the regression names 28%) without removing the ceiling. There, with ten
-# tasks, the encoder memorises: 80% of its training videos, 47% of new ones. Frames of 64 px
-# lift that ceiling a little (55 to 61 from step 3,250 on, against 46 to 49), after starting
-# slower, at over twice the wall time per step, and the memorising stays (85% against 55%).
-# On all 100 tasks the same network does not yet fit its training videos after 15,000 steps
-# (2.2 hours each), which show each task as often as 1,500 steps show the probe's ten. Judging
-# by the probe, where 64 px frames were behind for 2,000 steps and ahead from about 2,500,
-# a 64 px encoder on all 100 tasks would need 25,000 steps or more, each dearer than a 32 px
-# one, before it gained; and the probe itself, on ten tasks, stops well short of the paper's
-# 84%. That is more compute than two CPU cores give a book.
+# tasks, the encoder over-fits: 80% of its training videos, 47% of new ones. Frames of 64 px
+# appear to lift that ceiling a little (52 to 61 from step 3,250 on, against 46 to 49; one
+# seed), after starting slower, at more than twice the wall time, and the over-fitting stays
+# (85% against 55%). On all 100 tasks the same network does not yet fit its training videos
+# after 15,000 steps (2.2 to 2.4 hours each): about 13 passes over each video against the
+# probe's 90, and each task drawn as often as in the probe's first 1,500 steps. If 64 px
+# frames scale as on the probe, where they pulled ahead from step 2,500 (4,000 draws of each
+# of its ten tasks), a 64 px encoder on all 100 tasks might need 25,000 steps (4,000 draws of
+# each of 100 tasks at 16 a step) before it gained, each dearer than a 32 px step; and the
+# probe itself, on ten tasks, stops well short of the paper's 84%. That is more compute than
+# two CPU cores give a book.
 
 # %% [markdown]
 # ## Summary
@@ -953,8 +982,9 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 #   where the vectors of two tasks coincide, the policy cannot tell the tasks apart.
 # * Diagnose before scaling: accuracy on the training videos beside held-out ones tells
 #   under-fitting from over-fitting, and scoring the parts of the nearest sentence (skill,
-#   target, object) shows what the encoder has not learned; here, the object. The same
-#   network under-fits 100 tasks and memorises ten.
+#   target, object) shows what the encoder has not learned; here, the object. At the
+#   steps run here the same network under-fits 100 tasks (about 13 passes over each video)
+#   and over-fits ten (90 passes).
 
 # %% [markdown]
 # ## Exercises

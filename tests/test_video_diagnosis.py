@@ -111,6 +111,14 @@ def test_diagnose_embeddings_per_task_and_correlation():
     assert doc["by_closeness"][-1]["val"]["accuracy"] < doc["by_closeness"][0]["val"]["accuracy"]
 
 
+def test_closeness_bins_only_the_tasks_that_have_videos():
+    table = np.array([[1.0, 0, 0, 0], [0.9, np.sqrt(1 - 0.81), 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+    truth = np.array([2, 2, 3, 3])  # videos of two of the four candidate tasks only (``--tasks``)
+    doc = vd.diagnose_embeddings({"human_val": (table[truth], truth)}, table, SENTENCES)
+    assert sum(b["tasks"] for b in doc["by_closeness"]) == 2 and doc["candidates"] == 4
+    assert sum(b["val"]["n"] for b in doc["by_closeness"]) == 4
+
+
 def test_diagnose_runs_a_tiny_encoder_on_video_sets():
     torch.manual_seed(0)
     encoder = ve.VideoEncoder(ve.VideoEncoderConfig(width=8, frame_size=16)).eval()
