@@ -545,7 +545,7 @@ assert round(passes_probe) == 90 and dlong["encoder_step"] == 4500 and dlong["en
 # robot's demonstrations are all filmed by its one head camera, while every human recording
 # happens in one of 16 rooms and is filmed by two webcams at random viewpoints, 0.75 to
 # 1.2 m from the table, and 80 videos per task may not cover that variety. Two arms below
-# test the guesses: more pixels per frame, and all 180 videos per task.
+# test two guesses: more pixels per frame, and all 180 videos per task.
 
 # %% [markdown]
 # ### More pixels: the softmax arm at 64 px frames
@@ -603,6 +603,53 @@ assert (round(obj["softmax-64"]["wall_s"] / 60), round(obj["softmax-long"]["wall
 # stays: 85% against 55%. So the pixels appear to be part of what the encoder lacks, and
 # they come slowly and dear: the 64 px run took 100 minutes against 42 (other runs shared
 # the cores).
+
+# %% [markdown]
+# ### More videos: the softmax arm on all 180 videos per task
+#
+# The other guess: 80 videos per task are too few to cover 16 rooms and random webcams.
+# Stage `train-video-probe-object-softmax-180` runs the 32 px, 4,500-step softmax arm again
+# on all of the 180 training videos per task, everything else the same, and
+# `diagnose-video-probe-object-softmax-180` takes it apart.
+
+# %%
+obj["softmax-180"] = artifacts.load_result("ch6_probe_object_softmax-180")
+d180 = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-180")
+plot_probe_curves({"sentence softmax, 80 videos per task": obj["softmax-long"],
+                   "sentence softmax, 180 videos per task": obj["softmax-180"]},
+                  "ten pick-and-place tasks: the softmax arm on more videos")
+curve180 = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-180"]["accuracy_curve"]}
+late180 = [curve180[step] for step in late_steps]
+print(f"from step 3,250 on: 80 per task {min(late32)}-{max(late32)}, 180 per task {min(late180)}-{max(late180)}")
+rows = {"80 per task, 32 px": dlong, "80 per task, 64 px": d64, "180 per task, 32 px": d180}
+print(f"{'':<22}{'training videos':>22}{'held out':>18}{'gap (points)':>14}")
+gaps = {}
+for name, d in rows.items():
+    tr, va = (d["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+    gaps[name] = 100 * (tr["accuracy"] - va["accuracy"])
+    print(f"{name:<22}{tr['correct']:>9}/{tr['n']:<5} {100 * tr['accuracy']:4.1f}%{va['correct']:>8}/{va['n']:<4} "
+          f"{100 * va['accuracy']:3.0f}%{gaps[name]:>12.0f}")
+tr180, va180 = (d180["sets"][k]["accuracy"] for k in ("human_train", "human_val"))
+p_more = two_proportion_p_value(long_curve[4500], n_obj, curve180[4500], n_obj)
+print(f"held out at step 4,500, 80 vs 180 per task: {long_curve[4500]} vs {curve180[4500]}, p = {p_more:.2f}")
+assert obj["softmax-180"]["human_videos"] == tr180["n"] == 1796 and d180["human_per_task"] == 180
+assert d180["encoder_step"] == 4500 and d180["encoder_commit"] == obj["softmax-180"]["commit"]
+assert (tr180["correct"], va180["correct"]) == (1172, 51) and va180["correct"] == curve180[4500] and p_more > 0.5
+assert (min(late180), max(late180)) == (43, 51) and round(gaps["180 per task, 32 px"]) == 14
+assert round(obj["softmax-180"]["config"]["steps"] * obj["softmax-180"]["config"]["batch_tasks"] / tr180["n"]) == 40
+assert round(gaps["80 per task, 32 px"]) == 33 and d180["sets"]["human_val"]["pick_place"]["target"]["correct"] == 68
+assert {k: v for k, v in obj["softmax-180"]["config"].items() if k not in ("human_per_task", "out")} == \
+    {k: v for k, v in obj["softmax-long"]["config"].items() if k not in ("human_per_task", "out")}
+
+# %% [markdown]
+# More videos close the gap and do not raise the level, at these steps. On 180 videos per
+# task (1,796 in all, about 40 passes over each) the encoder names 65% of its training
+# videos, against 80% on 80 per task: the gap to new videos falls from 33 points to 14. But
+# the new videos gain little: 51 against 47 at the end (p = 0.57), 43 to 51 from step 3,250
+# on against 46 to 49. With more variety to learn, the same network and steps learn less of
+# each video instead of more of the task. So on the probe neither more videos nor more
+# pixels alone raises the held-out level much in 4,500 steps; what a larger gain would take
+# is, we think, both and more training, which is what the 100-task runs below lack too.
 
 # %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
@@ -961,7 +1008,8 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # tasks, the encoder over-fits: 80% of its training videos, 47% of new ones. Frames of 64 px
 # appear to lift that ceiling a little (52 to 61 from step 3,250 on, against 46 to 49; one
 # seed), after starting slower, at more than twice the wall time, and the over-fitting stays
-# (85% against 55%). On all 100 tasks the same network does not yet fit its training videos
+# (85% against 55%). All 180 videos per task shrink the over-fitting (65% against 51%) but
+# barely raise the held-out level (51 against 47). On all 100 tasks the same network does not yet fit its training videos
 # after 15,000 steps (2.2 to 2.4 hours each): about 13 passes over each video against the
 # probe's 90, and each task drawn as often as in the probe's first 1,500 steps. If 64 px
 # frames scale as on the probe, where they pulled ahead from step 2,500 (4,000 draws of each
