@@ -935,11 +935,13 @@ for setting, cond, ours, ref in (
 # | human videos | 18,726 webcam videos of the 100 training tasks (about 190 per task), homes and offices, 5–7× faster than the robot | 2,560 simulated videos: 20 per task of all 128 (16 train + 4 held-out per training task; 20 per held-out task), a floating hand, 16 rooms, 2 random webcams per recording, 5× faster |
 # | robot videos | the 25,877 robot episodes | chapter 7's 3,972 successful scripted demonstrations (about 40 per task) |
 # | encoder | full-width ResNet-18 on full-size frames | width 16, 32 px frames (one 128 × 160 tile) |
-# | training | 18 GPUs, batches of 28 tasks | one CPU core, 16 tasks per batch, 5,000 steps (about 20 minutes) |
+# | training | 18 GPUs, batches of 28 tasks | one CPU core, 16 tasks per batch, 5,000 steps (about 20 minutes); on 180 videos per task, 15,000 steps (2.2–2.4 hours) |
 # | video accuracy (language loss only, task batches) | 84% | in the table above |
 # | video-conditioned success, train / held-out | 24% / 4% | in the tables above |
 #
-# Every encoder here is far from the paper's accuracy; the runs below are all we tried.
+# Every encoder here is far from the paper's accuracy. The probes and the 100-task runs on
+# the paper's volume of videos are in the sections above; below are the two attempts at the
+# shipped recipe.
 # Attempt 1 was the library's default recipe (8 tasks per batch, learning rate 3e-4, 4,000
 # steps): its video accuracy stayed at chance (1.5%), and the mean embeddings of two tasks'
 # held-out videos had a cosine of 0.99 on average. Its cosine terms ended at 0.34, about what
