@@ -270,6 +270,8 @@ EQUAL_SCOPES: dict[str, EqualScope] = {
 _HALF = EQUAL_EPISODES // 2
 EQUAL_ARMS: dict[str, str] = {  # arm: what it is
     "expert": f"{EQUAL_EPISODES} expert demos per task",
+    "expert-half": f"{_HALF} expert demos per task and nothing else, the same steps: what the mixed arms start "
+                   "from (their first demos are these)",
     "hgdagger": f"{_HALF} expert demos + {_HALF} HG-DAgger episodes per task in {EQUAL_ROUNDS} rounds (the oracle's "
                 "gate takes over; only its take-overs labelled)",
     "dagger": f"{_HALF} expert demos + {_HALF} DAgger episodes per task in {EQUAL_ROUNDS} rounds, each round held to "
@@ -282,7 +284,8 @@ EQUAL_ARMS: dict[str, str] = {  # arm: what it is
 }
 EQUAL_HOLD = 40  # hgdagger-hold40's least take-over, steps: a 1-task demonstration labels about 37 states
 EQUAL_RUNS = (*((scope, arm) for scope in EQUAL_SCOPES for arm in ("expert", "hgdagger", "dagger")),
-              ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"), ("1task", "hgdagger-hold40"))
+              ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"), ("1task", "hgdagger-hold40"),
+              ("1task", "expert-half"))
 
 
 def equal_data_result(scope: str, arm: str) -> str:
@@ -293,8 +296,9 @@ def equal_data_result(scope: str, arm: str) -> str:
 def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
     sc = EQUAL_SCOPES[scope]
     steps = sc.demo_steps + EQUAL_ROUNDS * sc.round_steps  # what the evaluated policy of every arm trains
-    if arm == "expert":
-        flags = ("--demos", str(EQUAL_EPISODES), "--iterations", "0", "--pixel-steps", str(steps))
+    if arm in ("expert", "expert-half"):
+        flags = ("--demos", str(EQUAL_EPISODES if arm == "expert" else _HALF), "--iterations", "0",
+                 "--pixel-steps", str(steps))
     else:
         flags = ("--demos", str(_HALF), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
                  str(_HALF // EQUAL_ROUNDS), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
