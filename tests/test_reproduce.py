@@ -286,12 +286,13 @@ def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_de
             return int(argv[argv.index(name) + 1]) if name in argv else default
 
         demos, rounds = flag("--demos", r.demos), flag("--iterations", r.iterations)
-        assert demos + rounds * flag("--dagger-episodes", r.dagger_episodes) == rd.EQUAL_EPISODES
+        episodes = demos + rounds * flag("--dagger-episodes", r.dagger_episodes)  # the half arm: the mixed arms' start
+        assert episodes == (rd.EQUAL_EPISODES // 2 if arm == "expert-half" else rd.EQUAL_EPISODES)
         sc = rd.EQUAL_SCOPES[scope]
         total = flag("--pixel-steps", r.pixel_steps) + rounds * flag("--pixel-finetune-steps", r.pixel_finetune_steps)
         evaluated = flag("--final-steps", 0) or total  # the evaluated policy's steps: from scratch, or in all
         assert evaluated == sc.demo_steps + rd.EQUAL_ROUNDS * sc.round_steps  # equal compute within a scope
-        assert ("--final-steps" in argv) == (arm not in ("expert", "hgdagger-finetuned"))  # trained afresh (App. K)
+        assert ("--final-steps" in argv) == (arm not in ("expert", "expert-half", "hgdagger-finetuned"))  # afresh (App. K)
         assert argv[argv.index("--noise") + 1] == "0" and argv[argv.index("--out") + 1] == rd.equal_data_result(scope, arm)
         assert ("--family" in argv) == (scope == "8task") and flag("--episodes", 0) == sc.episodes
     for scope in rd.EQUAL_SCOPES:
