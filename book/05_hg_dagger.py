@@ -595,7 +595,8 @@ assert len(xs) == 42 and round(r_oracle, 2) == -0.82 and round(r_alone, 2) == -0
 # to the labels HG-DAgger asked for: each round keeps a uniform draw of as many states as
 # HG-DAgger's round labelled, the same supervisor effort. On one task also DAgger with every
 # visited state labelled, HG-DAgger's last fine-tuned policy evaluated as it was
-# deployed, and HG-DAgger whose take-overs last at least 40 steps. `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
+# deployed, HG-DAgger whose take-overs last at least 40 steps, and the 20 demonstrations
+# the mixed arms start from, alone, trained as long (what the 20 supervised episodes add). `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
 
 # %%
 from pathlib import Path
@@ -603,13 +604,14 @@ from pathlib import Path
 from bcz_lib.reproduce_dagger import EQUAL_RUNS, equal_data_result
 
 PAPER = paper.ABLATION_HGDAGGER  # table:ablation-results, right
-ARM_NAMES = {"expert": "100% expert", "hgdagger": "50% expert + 50% HG-DAgger",
+ARM_NAMES = {"expert": "100% expert", "expert-half": "the 50% expert alone", "hgdagger": "50% expert + 50% HG-DAgger",
              "hgdagger-finetuned": "... its last fine-tune, not retrained", "dagger": "50% + 50% DAgger, HG's labels",
              "dagger-all": "50% + 50% DAgger, every state labelled",
              "hgdagger-hold40": "50% + 50% HG-DAgger, take-overs held 40 steps"}
-SHOWN = [("1task", "expert"), ("1task", "hgdagger"), ("1task", "hgdagger-finetuned"), ("1task", "dagger"),
-         ("1task", "dagger-all"), ("1task", "hgdagger-hold40"), ("8task", "expert"), ("8task", "hgdagger")]
-assert set(EQUAL_RUNS) - set(SHOWN) == {("8task", "dagger")}  # measured: all but the 8-task DAgger arm
+SHOWN = [("1task", "expert"), ("1task", "expert-half"), ("1task", "hgdagger"), ("1task", "hgdagger-finetuned"),
+         ("1task", "dagger"), ("1task", "dagger-all"), ("1task", "hgdagger-hold40"), ("8task", "expert"),
+         ("8task", "hgdagger"), ("8task", "dagger")]
+assert set(EQUAL_RUNS) == set(SHOWN)  # every arm measured
 equal = {run: artifacts.load_result(Path(equal_data_result(*run)).stem)["random"] for run in SHOWN}
 print(f"{'arm':<40}{'setting':>7}{'success':>24}{'labels':>8}{'take-overs':>11}{'paper':>7}")
 for (scope, arm), r in equal.items():
@@ -620,7 +622,8 @@ for (scope, arm), r in equal.items():
           f"[{r['wilson_low']:.0%}, {r['wilson_high']:.0%}]{labels:>8}{takeovers!s:>11}{theirs:>7}")
 one = {arm: equal["1task", arm] for scope, arm in equal if scope == "1task"}
 assert [one[a]["successes"] for a in ("expert", "hgdagger", "hgdagger-finetuned", "dagger", "dagger-all",
-                                      "hgdagger-hold40")] == [30, 13, 17, 16, 19, 16]
+                                      "hgdagger-hold40", "expert-half")] == [30, 13, 17, 16, 19, 16, 9]
+assert one["expert-half"]["demo_states"] == one["hgdagger"]["demo_states"] and one["expert-half"]["corrective_states"] == 0
 assert one["hgdagger-hold40"]["corrective_states"] == 276
 assert [d["takeovers"] for d in one["hgdagger-hold40"]["dagger"]] == [10, 5]
 assert one["dagger-all"]["corrective_states"] == 948
@@ -629,6 +632,16 @@ assert one["expert"]["demo_states"] == 1490 and one["hgdagger"]["demo_states"] =
 p_one = two_proportion_p_value(30, 50, 13, 50)
 print(f"\none task, expert vs HG-DAgger: p = {p_one:.4f}")
 assert p_one < 0.001
+gain = {arm: (one[arm]["successes"] - one["expert-half"]["successes"],
+              one[arm]["demo_states"] + one[arm]["corrective_states"] - one["expert-half"]["demo_states"])
+        for arm in ("expert", "hgdagger", "dagger", "dagger-all", "hgdagger-hold40")}
+print("over the 20 demonstrations alone (9 of 50), successes gained per 100 labels added: "
+      + ", ".join(f"{arm} +{k} for {n} ({100 * k / n:.1f})" for arm, (k, n) in gain.items()))
+p_half = {arm: two_proportion_p_value(9, 50, one[arm]["successes"], 50) for arm in ("hgdagger", "dagger-all")}
+print("the 20 alone vs " + ", ".join(f"{arm}: p = {p:.2f}" for arm, p in p_half.items()))
+assert gain["expert"] == (21, 758) and gain["hgdagger"] == (4, 177) and gain["dagger-all"] == (10, 948)
+assert [round(100 * k / n, 1) for k, n in (gain["hgdagger"], gain["expert"], gain["dagger-all"])] == [2.3, 2.8, 1.1]
+assert 0.3 < p_half["hgdagger"] < 0.4 and p_half["dagger-all"] < 0.05
 
 # %% [markdown]
 # **Reading the ablation, one task.** The paper's order is reversed: 40 expert
@@ -645,7 +658,14 @@ assert p_one < 0.001
 # is not all of it either: DAgger with every visited state labelled, 948 states from its
 # 20 episodes and 1,680 in all (more than the expert arm's), reaches 19 of 50 (38% [26, 52]).
 # Labels on the policy's own, mostly failing, states do not buy what 20 more clean
-# demonstrations buy. Nor does a longer take-over: holding each one at least 40 steps (4 s)
+# demonstrations buy. They are not worthless, though: the 20 demonstrations the mixed arms
+# start from, alone and trained as long, place the bottle in only 9 of 50 (18% [10, 31]).
+# Over that start, HG-DAgger's 177 labels add 4 successes (p = 0.33, one seed), DAgger's
+# 948 add 10 (p = 0.03), 20 more demonstrations' 758 labels add 21. Per 100 labels added,
+# that is 2.3 successes in 50 for HG-DAgger's take-overs against 2.8 for demonstrations, on
+# small counts, and 1.1 for DAgger labelling every state it visits. So what the HG-DAgger
+# arm lacks here is mostly labels: an HG-DAgger episode yields a quarter of a
+# demonstration's. Nor does a longer take-over: holding each one at least 40 steps (4 s)
 # before the gate may hand back, one change to HG-DAgger's rule (`--hg-hold 40`), took over
 # 15 times and labelled 276 states, 18 per take-over against 10, and reached 16 of 50 (32%
 # [21, 46]; p = 0.51 against the 10-step rule, p = 0.005 against the expert arm). The
@@ -654,7 +674,9 @@ assert p_one < 0.001
 
 # %%
 eight = {arm: equal["8task", arm] for scope, arm in equal if scope == "8task"}
-assert [eight[a]["successes"] for a in ("expert", "hgdagger")] == [17, 14] and eight["expert"]["episodes"] == 160
+assert [eight[a]["successes"] for a in ("expert", "hgdagger", "dagger")] == [17, 14, 15]
+assert eight["expert"]["episodes"] == eight["dagger"]["episodes"] == 160
+assert eight["dagger"]["corrective_states"] == eight["hgdagger"]["corrective_states"] == 3669
 assert round(two_proportion_p_value(17, 160, 14, 160), 2) == 0.57
 for arm, r in eight.items():
     print(f"{ARM_NAMES[arm]}: " + ", ".join(f"{t.split(' the ')[-1]} {o['successes']}/{o['episodes']}"
@@ -670,8 +692,8 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 # apart, and neither reaches the 20% the issue asks of HG-DAgger. The HG-DAgger rounds took
 # over 255 times in 160 episodes and labelled 3,669 states, 23 an episode (the policy fails
 # more often on eight tasks), against the expert arm's 40 demonstrations a task.
-# Full DAgger on the eight tasks (`equal-data-8task-dagger`) is a stage not yet run. An
-# earlier edition ran both settings with chapter 5's first gate and chapter 4's first
+# Full DAgger held to those same 3,669 labels (stage `equal-data-8task-dagger`) does as
+# HG-DAgger does: 15 of 160 (9% [6, 15]). An earlier edition ran both settings with chapter 5's first gate and chapter 4's first
 # policies, and every arm was at 0–5% (`data/results/ch5_ablation_*.json`).
 
 # %% [markdown]
@@ -706,7 +728,8 @@ box = [
                                                  f"record: attempt 8; its iteration did no better)"),
     ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{one['expert']['success']:.0%} / "
                                                             f"{one['hgdagger']['success']:.0%} (50 episodes each)"),
-    ("the same, full DAgger at HG-DAgger's labels", "(not run)", f"{one['dagger']['success']:.0%}"),
+    ("the same, full DAgger at HG-DAgger's labels", "(not run)", f"{one['dagger']['success']:.0%} (bottle), "
+                                                                 f"{eight['dagger']['success']:.0%} (8 tasks)"),
     EIGHT_TASK_ROW,
 ]
 for what, theirs, ours in box:
