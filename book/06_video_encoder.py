@@ -559,12 +559,17 @@ assert round(passes_probe) == 90 and dlong["encoder_step"] == 4500 and dlong["en
 # `diagnose-video-probe-object-softmax-64` takes the result apart as above.
 
 # %%
-obj["softmax-64"] = artifacts.load_result("ch6_probe_object_softmax-64")
-d64 = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-64")
-plot_probe_curves({"sentence softmax, 32 px frames": obj["softmax-long"],
-                   "sentence softmax, 64 px frames": obj["softmax-64"]},
-                  "ten pick-and-place tasks: the softmax arm at two frame sizes")
-curve64 = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-64"]["accuracy_curve"]}
+def against_softmax_long(arm: str, labels: tuple[str, str], title: str) -> tuple[dict, dict]:
+    """Load an object-probe arm and its diagnosis, plot it beside softmax-long; return the diagnosis and its
+    curve (held-out videos named right, by step)."""
+    obj[arm] = artifacts.load_result(f"ch6_probe_object_{arm}")
+    plot_probe_curves({labels[0]: obj["softmax-long"], labels[1]: obj[arm]}, title)
+    return (artifacts.load_result(f"ch6_video_diagnosis_probe_object_{arm}"),
+            {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj[arm]["accuracy_curve"]})
+
+
+d64, curve64 = against_softmax_long("softmax-64", ("sentence softmax, 32 px frames", "sentence softmax, 64 px frames"),
+                                    "ten pick-and-place tasks: the softmax arm at two frame sizes")
 behind = [step for step in curve64 if curve64[step] < long_curve[step]]
 late_steps = [step for step in curve64 if step >= 3250]
 late32, late64 = ([c[step] for step in late_steps] for c in (long_curve, curve64))
@@ -613,12 +618,9 @@ assert (round(obj["softmax-64"]["wall_s"] / 60), round(obj["softmax-long"]["wall
 # `diagnose-video-probe-object-softmax-180` takes it apart.
 
 # %%
-obj["softmax-180"] = artifacts.load_result("ch6_probe_object_softmax-180")
-d180 = artifacts.load_result("ch6_video_diagnosis_probe_object_softmax-180")
-plot_probe_curves({"sentence softmax, 80 videos per task": obj["softmax-long"],
-                   "sentence softmax, 180 videos per task": obj["softmax-180"]},
-                  "ten pick-and-place tasks: the softmax arm on more videos")
-curve180 = {r["step"]: round(r["video_accuracy"] * n_obj) for r in obj["softmax-180"]["accuracy_curve"]}
+d180, curve180 = against_softmax_long("softmax-180", ("sentence softmax, 80 videos per task",
+                                                     "sentence softmax, 180 videos per task"),
+                                      "ten pick-and-place tasks: the softmax arm on more videos")
 late180 = [curve180[step] for step in late_steps]
 print(f"from step 3,250 on: 80 per task {min(late32)}-{max(late32)}, 180 per task {min(late180)}-{max(late180)}")
 rows = {"80 per task, 32 px": dlong, "80 per task, 64 px": d64, "180 per task, 32 px": d180}
