@@ -641,7 +641,10 @@ p_half = {arm: two_proportion_p_value(9, 50, one[arm]["successes"], 50) for arm 
 print("the 20 alone vs " + ", ".join(f"{arm}: p = {p:.2f}" for arm, p in p_half.items()))
 assert gain["expert"] == (21, 758) and gain["hgdagger"] == (4, 177) and gain["dagger-all"] == (10, 948)
 assert [round(100 * k / n, 1) for k, n in (gain["hgdagger"], gain["expert"], gain["dagger-all"])] == [2.3, 2.8, 1.1]
-assert 0.3 < p_half["hgdagger"] < 0.4 and p_half["dagger-all"] < 0.05
+assert (round(p_half["hgdagger"], 2), round(p_half["dagger-all"], 2)) == (0.33, 0.03)
+assert (round(100 * one["expert-half"]["wilson_low"]), round(100 * one["expert-half"]["wilson_high"])) == (10, 31)
+assert gain["dagger"] == (7, 177) and gain["hgdagger-hold40"] == (7, 276)
+assert [round(100 * k / n, 1) for k, n in (gain["dagger"], gain["hgdagger-hold40"])] == [4.0, 2.5]
 
 # %% [markdown]
 # **Reading the ablation, one task.** The paper's order is reversed: 40 expert
@@ -660,12 +663,13 @@ assert 0.3 < p_half["hgdagger"] < 0.4 and p_half["dagger-all"] < 0.05
 # Labels on the policy's own, mostly failing, states do not buy what 20 more clean
 # demonstrations buy. They are not worthless, though: the 20 demonstrations the mixed arms
 # start from, alone and trained as long, place the bottle in only 9 of 50 (18% [10, 31]).
-# Over that start, HG-DAgger's 177 labels add 4 successes (p = 0.33, one seed), DAgger's
-# 948 add 10 (p = 0.03), 20 more demonstrations' 758 labels add 21. Per 100 labels added,
-# that is 2.3 successes in 50 for HG-DAgger's take-overs against 2.8 for demonstrations, on
-# small counts, and 1.1 for DAgger labelling every state it visits. So what the HG-DAgger
-# arm lacks here is mostly labels: an HG-DAgger episode yields a quarter of a
-# demonstration's. Nor does a longer take-over: holding each one at least 40 steps (4 s)
+# Over that start, HG-DAgger's 177 labels add 4 successes (p = 0.33, one seed), DAgger held
+# to the same 177 adds 7, the 40-step take-overs' 276 add 7, DAgger's 948 add 10 (p = 0.03),
+# and 20 more demonstrations' 758 labels add 21. Per 100 labels added that is 2.3, 4.0,
+# 2.5, 1.1 and 2.8 successes in 50. The rates come from very different label counts (and
+# returns fall as labels grow, as DAgger's every-state arm shows), and on these counts they
+# cannot be told apart: consistent with labels being most of the gap, since an HG-DAgger
+# episode here yields a quarter of a demonstration's. Nor does a longer take-over: holding each one at least 40 steps (4 s)
 # before the gate may hand back, one change to HG-DAgger's rule (`--hg-hold 40`), took over
 # 15 times and labelled 276 states, 18 per take-over against 10, and reached 16 of 50 (32%
 # [21, 46]; p = 0.51 against the 10-step rule, p = 0.005 against the expert arm). The
@@ -675,6 +679,7 @@ assert 0.3 < p_half["hgdagger"] < 0.4 and p_half["dagger-all"] < 0.05
 # %%
 eight = {arm: equal["8task", arm] for scope, arm in equal if scope == "8task"}
 assert [eight[a]["successes"] for a in ("expert", "hgdagger", "dagger")] == [17, 14, 15]
+assert (round(100 * eight["dagger"]["wilson_low"]), round(100 * eight["dagger"]["wilson_high"])) == (6, 15)
 assert eight["expert"]["episodes"] == eight["dagger"]["episodes"] == 160
 assert eight["dagger"]["corrective_states"] == eight["hgdagger"]["corrective_states"] == 3669
 assert round(two_proportion_p_value(17, 160, 14, 160), 2) == 0.57

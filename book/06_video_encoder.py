@@ -601,10 +601,10 @@ assert (round(obj["softmax-64"]["wall_s"] / 60), round(obj["softmax-long"]["wall
 # against 46 at step 1,500), ahead at every one from step 2,500. From step 3,250 to the end
 # the 64 px arm names 52 to 61 of the 100 held-out videos at each evaluation, the 32 px one
 # 46 to 49. At the last step alone it is 55 against 47, p = 0.26: one seed, and the six late
-# evaluations score the same 100 videos, so this is a lead, not a proven difference. Where
-# either arm is wrong it has the place right and the object wrong: every video named with
-# the right object is named right outright, and 69 of the 100 new videos get the right
-# target at 64 px (62 at 32 px). The gap between the videos it trained on and new ones
+# evaluations score the same 100 videos, so this is a lead, not a proven difference.
+# Wherever either arm is wrong, the object is wrong (every video named with the right
+# object is named right outright); the place is right more often, for 69 of the 100 new
+# videos at 64 px and 62 at 32 px. The gap between the videos it trained on and new ones
 # stays: 85% against 55%. So the pixels appear to be part of what the encoder lacks, and
 # they come slowly and dear: the 64 px run took 100 minutes against 42 (other runs shared
 # the cores).
@@ -614,7 +614,7 @@ assert (round(obj["softmax-64"]["wall_s"] / 60), round(obj["softmax-long"]["wall
 #
 # The other guess: 80 videos per task are too few to cover 16 rooms and random webcams.
 # Stage `train-video-probe-object-softmax-180` runs the 32 px, 4,500-step softmax arm again
-# on all of the 180 training videos per task, everything else the same, and
+# on all of the (about) 180 training videos per task, everything else the same, and
 # `diagnose-video-probe-object-softmax-180` takes it apart.
 
 # %%
@@ -636,7 +636,8 @@ p_more = two_proportion_p_value(long_curve[4500], n_obj, curve180[4500], n_obj)
 print(f"held out at step 4,500, 80 vs 180 per task: {long_curve[4500]} vs {curve180[4500]}, p = {p_more:.2f}")
 assert obj["softmax-180"]["human_videos"] == tr180["n"] == 1796 and d180["human_per_task"] == 180
 assert d180["encoder_step"] == 4500 and d180["encoder_commit"] == obj["softmax-180"]["commit"]
-assert (tr180["correct"], va180["correct"]) == (1172, 51) and va180["correct"] == curve180[4500] and p_more > 0.5
+assert (tr180["correct"], va180["correct"]) == (1172, 51) and va180["correct"] == curve180[4500]
+assert round(p_more, 2) == 0.57
 assert (min(late180), max(late180)) == (43, 51) and round(gaps["180 per task, 32 px"]) == 14
 assert round(obj["softmax-180"]["config"]["steps"] * obj["softmax-180"]["config"]["batch_tasks"] / tr180["n"]) == 40
 assert round(gaps["80 per task, 32 px"]) == 33 and d180["sets"]["human_val"]["pick_place"]["target"]["correct"] == 68
@@ -644,14 +645,15 @@ assert {k: v for k, v in obj["softmax-180"]["config"].items() if k not in ("huma
     {k: v for k, v in obj["softmax-long"]["config"].items() if k not in ("human_per_task", "out")}
 
 # %% [markdown]
-# More videos close the gap and do not raise the level, at these steps. On 180 videos per
-# task (1,796 in all, about 40 passes over each) the encoder names 65% of its training
-# videos, against 80% on 80 per task: the gap to new videos falls from 33 points to 14. But
-# the new videos gain little: 51 against 47 at the end (p = 0.57), 43 to 51 from step 3,250
-# on against 46 to 49. With more variety to learn, the same network and steps learn less of
-# each video instead of more of the task. So on the probe neither more videos nor more
-# pixels alone raises the held-out level much in 4,500 steps; what a larger gain would take
-# is, we think, both and more training, which is what the 100-task runs below lack too.
+# More videos narrow the gap and do not raise the level, at these steps. On 180 videos per
+# task (1,796 in all) the encoder names 65% of its training videos, against 80% on 80 per
+# task: the gap to new videos falls from 33 points to 14. But at equal steps it also sees
+# each video less than half as often (about 40 passes against 90), which alone would narrow
+# the gap. The new videos gain little: 51 against 47 at the end (p = 0.57), 43 to 51 from
+# step 3,250 on against 46 to 49. So on the probe neither more videos nor more pixels alone
+# raises the held-out level much in 4,500 steps. What a larger gain would take is, we think,
+# both and more training; the 100-task runs below have the videos but neither the pixels nor
+# the passes (about 13).
 
 # %% [markdown]
 # ## The paper's volume of videos, on all 100 tasks
@@ -937,7 +939,7 @@ for setting, cond, ours, ref in (
 # | human videos | 18,726 webcam videos of the 100 training tasks (about 190 per task), homes and offices, 5–7× faster than the robot | 2,560 simulated videos: 20 per task of all 128 (16 train + 4 held-out per training task; 20 per held-out task), a floating hand, 16 rooms, 2 random webcams per recording, 5× faster |
 # | robot videos | the 25,877 robot episodes | chapter 7's 3,972 successful scripted demonstrations (about 40 per task) |
 # | encoder | full-width ResNet-18 on full-size frames | width 16, 32 px frames (one 128 × 160 tile) |
-# | training | 18 GPUs, batches of 28 tasks | one CPU core, 16 tasks per batch, 5,000 steps (about 20 minutes); on 180 videos per task, 15,000 steps (2.2–2.4 hours) |
+# | training | 18 GPUs, batches of 28 tasks | one CPU core a run (of two), 16 tasks per batch, 5,000 steps (about 20 minutes); on 180 videos per task, 15,000 steps (2.2–2.4 hours) |
 # | video accuracy (language loss only, task batches) | 84% | in the table above |
 # | video-conditioned success, train / held-out | 24% / 4% | in the tables above |
 #
@@ -1012,8 +1014,9 @@ print(f"chance: 1 in 100 tasks; the paper: {100 * paper.VIDEO_BATCH['task']:.0f}
 # tasks, the encoder over-fits: 80% of its training videos, 47% of new ones. Frames of 64 px
 # appear to lift that ceiling a little (52 to 61 from step 3,250 on, against 46 to 49; one
 # seed), after starting slower, at more than twice the wall time, and the over-fitting stays
-# (85% against 55%). All 180 videos per task shrink the over-fitting (65% against 51%) but
-# barely raise the held-out level (51 against 47). On all 100 tasks the same network does not yet fit its training videos
+# (85% against 55%). All of the about 180 videos per task narrow the gap (65% of its
+# training videos against 51% of new ones, from 80% against 47%) but barely raise the
+# held-out level (51 against 47). On all 100 tasks the same network does not yet fit its training videos
 # after 15,000 steps (2.2 to 2.4 hours each): about 13 passes over each video against the
 # probe's 90, and each task drawn as often as in the probe's first 1,500 steps. If 64 px
 # frames scale as on the probe, where they pulled ahead from step 2,500 (4,000 draws of each
