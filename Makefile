@@ -63,9 +63,9 @@ lerobot-setup:
 
 $(LEROBOT_VENV)/.bcz-installed: pyproject.toml
 	$(PYTHON312) -m venv $(LEROBOT_VENV)
-	$(LEROBOT_VENV)/bin/python -m pip install --quiet --upgrade pip
-	$(LEROBOT_VENV)/bin/python -m pip install --quiet "torch==2.13.0"
-	$(LEROBOT_VENV)/bin/python -m pip install --quiet "torch==2.13.0" -e ".[lerobot]" "pytest>=8.0"
+	$(LEROBOT_VENV)/bin/python -m pip install --quiet --no-cache-dir --upgrade pip
+	$(LEROBOT_VENV)/bin/python -m pip install --quiet --no-cache-dir "torch==2.13.0"
+	$(LEROBOT_VENV)/bin/python -m pip install --quiet --no-cache-dir "torch==2.13.0" -e ".[lerobot]" "pytest>=8.0"
 	bash .ci/install_ffmpeg.sh || echo "no FFmpeg libraries for torchcodec: the round trip decodes with PyAV" >&2
 	touch $@
 
