@@ -268,6 +268,10 @@ EQUAL_SCOPES: dict[str, EqualScope] = {
     "8task": EqualScope(("--family", "8-task"), 20, 8000, 3000, 5),
 }
 _HALF = EQUAL_EPISODES // 2
+#: hgdagger-labels: HG-DAgger episodes until its take-overs label about as many states as the expert arm's other
+#: 20 demos (a take-over episode labels about 9 states on the one task, a demonstration about 37): 4 x 20 of them
+EQUAL_LABEL_ROUNDS = 4
+EQUAL_LABEL_EPISODES = 20
 EQUAL_ARMS: dict[str, str] = {  # arm: what it is
     "expert": f"{EQUAL_EPISODES} expert demos per task",
     "expert-half": f"{_HALF} expert demos per task and nothing else, the same steps: what the mixed arms start "
@@ -281,11 +285,13 @@ EQUAL_ARMS: dict[str, str] = {  # arm: what it is
     "hgdagger-finetuned": "as hgdagger, the last round's fine-tuned policy evaluated (not retrained on the aggregate)",
     "hgdagger-hold40": "as hgdagger, each take-over held at least 40 steps before the gate hands back (the rule: 10), "
                        "so that one labels about as many states as a demonstration does",
+    "hgdagger-labels": f"{_HALF} expert demos + HG-DAgger episodes in {EQUAL_LABEL_ROUNDS} rounds of "
+                       f"{EQUAL_LABEL_EPISODES}, about the labels of {_HALF} more demos (equal labels, not episodes)",
 }
 EQUAL_HOLD = 40  # hgdagger-hold40's least take-over, steps: a 1-task demonstration labels about 37 states
 EQUAL_RUNS = (*((scope, arm) for scope in EQUAL_SCOPES for arm in ("expert", "hgdagger", "dagger")),
               ("1task", "dagger-all"), ("1task", "hgdagger-finetuned"), ("1task", "hgdagger-hold40"),
-              ("1task", "expert-half"))
+              ("1task", "expert-half"), ("1task", "hgdagger-labels"))
 
 
 def equal_data_result(scope: str, arm: str) -> str:
@@ -300,9 +306,12 @@ def _equal_data_argv(scope: str, arm: str) -> tuple[str, ...]:
         flags = ("--demos", str(EQUAL_EPISODES if arm == "expert" else _HALF), "--iterations", "0",
                  "--pixel-steps", str(steps))
     else:
-        flags = ("--demos", str(_HALF), "--iterations", str(EQUAL_ROUNDS), "--dagger-episodes",
-                 str(_HALF // EQUAL_ROUNDS), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
+        rounds, episodes = ((EQUAL_LABEL_ROUNDS, EQUAL_LABEL_EPISODES) if arm == "hgdagger-labels"
+                            else (EQUAL_ROUNDS, _HALF // EQUAL_ROUNDS))
+        flags = ("--demos", str(_HALF), "--iterations", str(rounds), "--dagger-episodes",
+                 str(episodes), "--pixel-steps", str(sc.demo_steps), "--pixel-finetune-steps",
                  str(sc.round_steps), *{"hgdagger": ("--supervision", "hg"),
+                                        "hgdagger-labels": ("--supervision", "hg"),
                                         "hgdagger-finetuned": ("--supervision", "hg"),
                                         "hgdagger-hold40": ("--supervision", "hg", "--hg-hold", str(EQUAL_HOLD)),
                                         "dagger": ("--dagger-labels-like", equal_data_result(scope, "hgdagger")),
@@ -361,7 +370,8 @@ STAGES: tuple[Stage, ...] = (
                                           f"{EQUAL_ARMS[arm]}", (equal_data_result(scope, arm),),
             lambda scope=scope, arm=arm: [_equal_data_argv(scope, arm)],
             inputs=(equal_data_result(scope, "hgdagger"),) if arm == "dagger" else (),
-            minutes=(15 if arm in ("expert", "hgdagger-finetuned") else 25) if scope == "1task" else 60)
+            minutes=(15 if arm in ("expert", "hgdagger-finetuned") else 45 if arm == "hgdagger-labels" else 25)
+            if scope == "1task" else 60)
       for scope, arm in EQUAL_RUNS),
     Stage("dagger-8", f"chapter 5: {DAGGER_ITERATIONS} HG-DAgger iterations on the 8-task subset from "
                       f"{DAGGER_EXPERT_EPISODES} expert demos per task, then a policy from scratch on the aggregate",

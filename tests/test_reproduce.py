@@ -287,7 +287,8 @@ def test_the_equal_data_arms_have_equal_episodes_equal_steps_and_plain_expert_de
 
         demos, rounds = flag("--demos", r.demos), flag("--iterations", r.iterations)
         episodes = demos + rounds * flag("--dagger-episodes", r.dagger_episodes)  # the half arm: the mixed arms' start
-        assert episodes == (rd.EQUAL_EPISODES // 2 if arm == "expert-half" else rd.EQUAL_EPISODES)
+        assert episodes == {"expert-half": rd.EQUAL_EPISODES // 2,  # equal labels: about four take-over episodes a demo
+                            "hgdagger-labels": rd.EQUAL_EPISODES // 2 * 5}.get(arm, rd.EQUAL_EPISODES)
         sc = rd.EQUAL_SCOPES[scope]
         total = flag("--pixel-steps", r.pixel_steps) + rounds * flag("--pixel-finetune-steps", r.pixel_finetune_steps)
         evaluated = flag("--final-steps", 0) or total  # the evaluated policy's steps: from scratch, or in all
