@@ -399,6 +399,12 @@ STAGES: tuple[Stage, ...] = (
             inputs=(reproduce_dagger.oracle21_checkpoint(c, k, start),), minutes=8)
       for start in reproduce_dagger.ORACLE_STARTS for c in ("onehot", "language")
       for k in range(1, reproduce_dagger.ORACLE_ITERATIONS_21 + 1)),
+    *(Stage(f"eval-21-{c}-extend", f"the policy extend-21-{c} trained, on the 21 tasks, chapter 4's protocol, "
+                                    "through the temporal ensemble", (reproduce_dagger.extend21_eval_result(c),),
+            lambda c=c: [_eval_argv(c, reproduce_dagger.extend21_checkpoint(c), reproduce_dagger.extend21_eval_result(c),
+                                    "--ensemble", "10")],
+            inputs=(reproduce_dagger.extend21_checkpoint(c),), minutes=8)
+      for c in reproduce_dagger.RECORD_21),
     *reproduce_dagger.STAGES,
     Stage("demos-100", f"expert demonstrations of all 100 training tasks (chapter 7): {DEMOS_PER_TASK_100} per task, "
                        f"1-5 distractors, {RENDER_SIZE} px", (f"{DEMOS_100}/catalog.sqlite",), lambda: [_demos_100_argv()],

@@ -225,6 +225,40 @@ def _export_record(conditioning: str) -> None:
                       "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)) if k else None, deploy=RECORD_DEPLOY)
 
 
+#: "A learner that uses the aggregate better" (issue 21): the record's source trained on, on its run's whole
+#: aggregate (the 400 demos per task and both iterations' take-overs), EXTEND_STEPS_21 more steps at the
+#: iterations' fine-tuning rate and recipe: their validation loss was still falling when each 3,000 ended.
+EXTEND_STEPS_21 = 12000
+EXTEND_AFTER_21 = 2  # the aggregate as its run's iteration 2 leaves it (both runs have two)
+
+
+def extend21_checkpoint(conditioning: str) -> str:
+    """The policy ``extend-21-<conditioning>`` trains (stage ``eval-21-<conditioning>-extend`` evaluates it)."""
+    return f"{RUNS}/ch5_dagger21_{conditioning}_extend/policy.safetensors"
+
+
+def extend21_eval_result(conditioning: str) -> str:
+    return f"data/results/ch5_dagger21_{conditioning}_extend.json"
+
+
+def _aggregate21(conditioning: str, start: str) -> str:
+    """The run's aggregate (its demonstrations and every iteration's take-overs), as extend-21 reads it."""
+    return f"{_oracle21_run(conditioning, start)}/dataset/catalog.sqlite"
+
+
+def _extend21_argv(conditioning: str) -> tuple[str, ...]:
+    """``bcz train`` as ``bcz dagger`` fine-tunes an iteration (:func:`bcz_lib.dagger.train_config`, the failed
+    episodes' take-overs kept), from :data:`RECORD_21`'s policy on its run's aggregate, for longer."""
+    start, k = RECORD_21[conditioning]
+    assert k <= EXTEND_AFTER_21, "the aggregate is the one its iteration EXTEND_AFTER_21 leaves"
+    return ("train", "--catalog", _aggregate21(conditioning, start), "--family", "21-task",
+            "--conditioning", conditioning, "--balanced", "--failed-takeovers", "--init-from",
+            oracle21_checkpoint(conditioning, k, start), "--steps", str(EXTEND_STEPS_21), "--lr", "0.0003",
+            "--lr-schedule", "cosine", "--warmup-steps", "500", "--val-every", str(EXTEND_STEPS_21 // 4),
+            "--checkpoint-every", "500", "--threads", "1", "--seed", "1",
+            "--out", str(Path(extend21_checkpoint(conditioning)).parent), "--no-progress")
+
+
 def record_check_result(conditioning: str) -> str:
     return f"data/results/ch4_21task_record_{conditioning}_check.json"
 
@@ -352,7 +386,9 @@ STAGES: tuple[Stage, ...] = (
             after=lambda c=c, k=k, start=start: _ship_iteration(c, k, start),
             inputs=tuple(dict.fromkeys((catalog_file(ORACLE_STARTS[start].catalog), oracle21_checkpoint(c, 0, start),
                                         oracle21_checkpoint(c, k - 1, start)))),
-            leaves=(oracle21_checkpoint(c, k, start),), minutes=ORACLE_STARTS[start].minutes)
+            leaves=(oracle21_checkpoint(c, k, start),
+                    *((_aggregate21(c, start),) if (start, k) == (RECORD_21[c][0], EXTEND_AFTER_21) else ())),
+            minutes=ORACLE_STARTS[start].minutes)
       for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
     *(Stage(f"record-21-{c}", f"issue 21: the 21-task {c} policy of record, {_record_source(c)} in fp16, "
                               f"deployed through a temporal ensemble of "
@@ -364,6 +400,12 @@ STAGES: tuple[Stage, ...] = (
                              f"distractors, on the seed a helper chose ({RECORD_CHECK_SEED})",
             (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
             minutes=30)
+      for c in RECORD_21),
+    *(Stage(f"extend-21-{c}", f"issue 21: the {c} record's policy ({_record_source(c)}) trained "
+                              f"{EXTEND_STEPS_21} more steps on its HG-DAgger run's whole aggregate, the iterations' "
+                              "fine-tuning recipe", (extend21_checkpoint(c),), lambda c=c: [_extend21_argv(c)],
+            inputs=tuple(dict.fromkeys((_aggregate21(c, RECORD_21[c][0]),
+                                        oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0])))), minutes=45)
       for c in RECORD_21),
     *(Stage(f"equal-data-{scope}-{arm}", f"chapter 5's equal-data ablation, {scope.replace('task', ' task')}"
                                           f"{'s' if scope != '1task' else ''}, bench learn's pixel arm: "
@@ -418,4 +460,5 @@ STAGES: tuple[Stage, ...] = (
 
 __all__ = ["DAGGER_EXPERT_EPISODES", "DAGGER_FINAL_STEPS", "DAGGER_ITERATIONS", "DAGGER_RUN", "LIVE_RUN",
            "LIVE_TASKS", "ONE_FINAL_STEPS", "ONE_RUN", "ORACLE_EPISODES_21", "ORACLE_ITERATIONS_21", "ORACLE_STARTS",
-           "ORACLE_TRAIN_STEPS_21", "OracleStart", "STAGES", "oracle21_checkpoint", "oracle21_eval_result"]
+           "ORACLE_TRAIN_STEPS_21", "OracleStart", "STAGES", "extend21_checkpoint", "extend21_eval_result",
+           "oracle21_checkpoint", "oracle21_eval_result"]

@@ -596,7 +596,11 @@ assert len(xs) == 42 and round(r_oracle, 2) == -0.82 and round(r_alone, 2) == -0
 # HG-DAgger's round labelled, the same supervisor effort. On one task also DAgger with every
 # visited state labelled, HG-DAgger's last fine-tuned policy evaluated as it was
 # deployed, HG-DAgger whose take-overs last at least 40 steps, and the 20 demonstrations
-# the mixed arms start from, alone, trained as long (what the 20 supervised episodes add). `bcz reproduce --stage equal-data-<1task|8task>-<arm>` reruns each arm.
+# the mixed arms start from, alone, trained as long (what the 20 supervised episodes add),
+# and an arm held to equal *labels* rather than equal episodes: the same 20 demonstrations
+# and HG-DAgger episodes in four rounds of 20, until the take-overs have labelled about as
+# many states as the expert arm's other 20 demonstrations. `bcz reproduce --stage
+# equal-data-<1task|8task>-<arm>` reruns each arm.
 
 # %%
 from pathlib import Path
@@ -607,9 +611,11 @@ PAPER = paper.ABLATION_HGDAGGER  # table:ablation-results, right
 ARM_NAMES = {"expert": "100% expert", "expert-half": "the 50% expert alone", "hgdagger": "50% expert + 50% HG-DAgger",
              "hgdagger-finetuned": "... its last fine-tune, not retrained", "dagger": "50% + 50% DAgger, HG's labels",
              "dagger-all": "50% + 50% DAgger, every state labelled",
-             "hgdagger-hold40": "50% + 50% HG-DAgger, take-overs held 40 steps"}
+             "hgdagger-hold40": "50% + 50% HG-DAgger, take-overs held 40 steps",
+             "hgdagger-labels": "50% expert + 80 HG-DAgger episodes (equal labels)"}
 SHOWN = [("1task", "expert"), ("1task", "expert-half"), ("1task", "hgdagger"), ("1task", "hgdagger-finetuned"),
-         ("1task", "dagger"), ("1task", "dagger-all"), ("1task", "hgdagger-hold40"), ("8task", "expert"),
+         ("1task", "dagger"), ("1task", "dagger-all"), ("1task", "hgdagger-hold40"), ("1task", "hgdagger-labels"),
+         ("8task", "expert"),
          ("8task", "hgdagger"), ("8task", "dagger")]
 assert set(EQUAL_RUNS) == set(SHOWN)  # every arm measured
 equal = {run: artifacts.load_result(Path(equal_data_result(*run)).stem)["random"] for run in SHOWN}
@@ -645,6 +651,45 @@ assert (round(p_half["hgdagger"], 2), round(p_half["dagger-all"], 2)) == (0.33, 
 assert (round(100 * one["expert-half"]["wilson_low"]), round(100 * one["expert-half"]["wilson_high"])) == (10, 31)
 assert gain["dagger"] == (7, 177) and gain["hgdagger-hold40"] == (7, 276)
 assert [round(100 * k / n, 1) for k, n in (gain["dagger"], gain["hgdagger-hold40"])] == [4.0, 2.5]
+
+# %% [markdown]
+# **At equal labels.** The counts above leave one question open: is a take-over label worth
+# what a demonstration's label is? The equal-labels arm answers it on this task. Its 80
+# HG-DAgger episodes labelled 726 states, against the 758 of the expert arm's other 20
+# demonstrations, on the same 20 demonstrations and with the same 7,000 steps.
+
+# %%
+lab, expert1, half = one["hgdagger-labels"], one["expert"], one["expert-half"]
+print(f"equal labels: {lab['successes']}/50 from {lab['corrective_states']} take-over labels, against "
+      f"{expert1['successes']}/50 from {expert1['demo_states'] - half['demo_states']} demonstration labels "
+      f"(p = {two_proportion_p_value(lab['successes'], 50, expert1['successes'], 50):.1e}); the 20 alone: {half['successes']}/50")
+print("rounds (take-overs, labels, collection episodes that succeeded, ... with no take-over, of 20):",
+      [(d["takeovers"], d["states"], d["rollout_success"], d["autonomous_success"]) for d in lab["dagger"]])
+print("failures:", {arm: one[arm]["failures"] for arm in ("expert", "hgdagger", "hgdagger-labels")})
+print("step-0 error on held-out demonstrations, cm:",
+      {arm: one[arm]["step0_error"]["heldout"]["xyz_cm"] for arm in ("expert", "expert-half", "hgdagger", "hgdagger-labels")})
+assert (lab["successes"], lab["corrective_states"], lab["demo_states"]) == (10, 726, 732)
+assert two_proportion_p_value(10, 50, 30, 50) < 1e-4 and round(two_proportion_p_value(10, 50, 9, 50), 2) == 0.80
+assert [d["autonomous_success"] for d in lab["dagger"]] == [6, 6, 4, 3] and [d["takeovers"] for d in lab["dagger"]] == [17, 19, 22, 25]
+assert (lab["failures"]["tipped"], expert1["failures"]["tipped"]) == (17, 3)
+assert [one[a]["step0_error"]["heldout"]["xyz_cm"] for a in ("expert", "hgdagger", "hgdagger-labels")] == [1.156, 1.592, 1.84]
+
+# %% [markdown]
+# At equal labels the gap does not close: it widens. The 726 take-over labels add one
+# success to the 20 demonstrations alone (10 of 50, 20% [11, 33], against 9; p = 0.80),
+# where 758 demonstration labels add 21 (30 of 50; p < 0.0001 between the two arms). More
+# take-overs made the policies that collected them worse, not better: over the four
+# rounds the episodes the policy finished alone fell from 6 of 20 to 3, and its take-overs
+# rose from 17 to 25. The final policy tips the bottle over in 17 of 50 episodes, the
+# expert arm's in 3, and it predicts the oracle's action on held-out *demonstration* states
+# worse the more take-over labels it learned from: 1.16 cm (expert arm), 1.59 (20 take-over
+# episodes), 1.84 (80). On this simulator, with a scripted expert as cheap as a watched
+# episode and as good as the oracle, a label on the policy's own states is worth less to
+# this learner than a label from a clean demonstration, and the paper's App. K result does
+# not reproduce at equal episodes nor at equal labels. One seed, one task; why the
+# take-over labels pull the fit away from the demonstrations (the oracle's recoveries from
+# states the demonstrations never visit, learned by a network that cannot tell those
+# states from nearby ones in 64 pixels, is one guess) is not measured here.
 
 # %% [markdown]
 # **Reading the ablation, one task.** The paper's order is reversed: 40 expert

@@ -213,6 +213,13 @@ def test_training_uses_only_the_intervention_steps_of_hgdagger_episodes(tiny_pol
     assert "failed_takeovers" not in cfg.defining() and dagger._overrides(cfg) == {}  # old runs continue
     kept_cfg = dataclasses.replace(cfg, failed_takeovers=True, supervisor="oracle")
     assert kept_cfg.defining()["failed_takeovers"] and dagger._overrides(kept_cfg) == {"failed_kinds": ["hgdagger"]}
+    import argparse
+
+    from bcz_lib.commands import train as train_cmd
+    parser = argparse.ArgumentParser()
+    train_cmd.arguments(parser)  # bcz train keeps them as bcz dagger does, and only when asked
+    assert train_cmd._overrides(parser.parse_args(["--failed-takeovers"]))["failed_kinds"] == ["hgdagger"]
+    assert "failed_kinds" not in train_cmd._overrides(parser.parse_args([]))
     tcfg = dagger.train_config(tmp_path / "data", [EASY], loaded.config, "onehot", 5, 0, tmp_path / "t",
                                fine_tune=True, overrides=dagger._overrides(kept_cfg))
     from bcz_lib.train import TrainConfig

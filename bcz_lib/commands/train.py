@@ -52,6 +52,9 @@ def arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes-per-task", type=int, default=None,
                         help="train on only the first N episodes of each task (default: all)")
     parser.add_argument("--include-failures", action="store_true", help="train on failed episodes too")
+    parser.add_argument("--failed-takeovers", action="store_true",
+                        help="train on the take-overs of failed HG-DAgger episodes too, as `bcz dagger "
+                             "--failed-takeovers` does (ch 5)")
     parser.add_argument("--balanced", action="store_true", default=None, help="task-balanced sampling")
     parser.add_argument("--takeover-share", type=float, default=None,
                         help="draw this share of every batch from HG-DAgger take-over states (ch 5; default: none)")
@@ -86,6 +89,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     out = {k: getattr(args, k) for k in names if getattr(args, k, None) is not None}
     if args.include_failures:
         out["success"] = None
+    if args.failed_takeovers:
+        out["failed_kinds"] = ["hgdagger"]
     if args.no_progress:
         out["progress"] = False
     return out
