@@ -429,6 +429,29 @@ assert round(second[0]["intervention_rate"], 2) == 1.00 and round(100 * second[0
 # The record stays iteration 1.
 
 # %% [markdown]
+# **More iterations, more steps.** The language run's iteration 2
+# (`dagger-21-language-own400-2`) and, for both records, the policy trained 12,000 more
+# steps on its run's whole aggregate, four times an iteration's fine-tuning, at its rate
+# and recipe (`extend-21-<c>`, `eval-21-<c>-extend`): each iteration's validation loss was
+# still falling when its 3,000 steps ended.
+
+# %%
+more = {"language, iteration 2": ("ch5_dagger21_language_own400/eval_iteration_02", 88),
+        "language, record + 12,000 steps": ("ch5_dagger21_language_extend", 88),
+        "one-hot, record + 12,000 steps": ("ch5_dagger21_onehot_extend", 91)}
+for what, (stem, before) in more.items():
+    n = sum(t["successes"] for t in artifacts.load_result(stem)["tasks"].values())
+    more[what] = n, two_proportion_p_value(before, 210, n, 210)
+    print(f"{what}: {n}/210 on seed 0 (its record there: {before}; p = {more[what][1]:.2f})")
+assert [n for n, _ in more.values()] == [80, 90, 91] and all(p > 0.4 for _, p in more.values())
+
+# %% [markdown]
+# None moves: the language run's second iteration does 80 of 210 (its first: 79; attempt 8:
+# 88), and four times the fine-tuning leaves both records where they were (90 against 88,
+# 91 against 91). At this data and this network the 21-task learner is on a plateau, and
+# longer training is not what it lacks; the records stay as they are.
+
+# %% [markdown]
 # **The policies of record, checked.** The check runs the exported checkpoint exactly
 # as a reader would, `bcz eval --checkpoint data/checkpoints/policy21_onehot.safetensors
 # --family 21-task --distractors 1-5 --seed S --json`, on a seed a helper chose after the
@@ -758,10 +781,14 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 #   2% of good episodes; with it the intervention rate is a live estimate of policy
 #   quality (r = −0.82).
 # * Oracle-supervised iterations over the 21 tasks (one in each of four one-hot runs, a
-#   second in the best) moved success alone by little: the best run's first iteration,
+#   second in the best and in the language run), and four times the fine-tuning on the
+#   aggregate, moved success alone by little: the best run's first iteration,
 #   attempt 8 aggregated with its own demonstrations, did 43% on seed 0 and 37% on a seed it
 #   was not chosen on (the paper: 42%, after 16 iterations); its second did 42% on seed 0.
 #   The language record, attempt 8 itself, did 37% there too (the paper: 40%).
+# * The equal-data ablation reverses the paper's order on the bottle task, at equal episodes
+#   (60% expert, 26% HG-DAgger) and at equal labels (20%): on this simulator a take-over's
+#   label is worth less to the learner than a clean demonstration's.
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.
@@ -769,7 +796,7 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 # %%
 box = [
     ("gate: false alarms on good drivers", "(not reported)", f"{pooled[0]}/{pooled[1]} episodes (oracle-progress)"),
-    ("HG-DAgger iterations over the family", "16", "2 in the record's run, 1 in 3 others (21 tasks); "
+    ("HG-DAgger iterations over the family", "16", "2 in each record's run, 1 in 3 others (21 tasks); "
                                                     "4 on the 8-task subset"),
     ("intervention rate vs autonomous success", "negative (figure)", f"r = {r_oracle:.2f}, {len(xs)} cells"),
     ("21-task one-hot after HG-DAgger", "42%", f"{checked['onehot'][0] / 210:.0%} on a helper's seed (policy of "
@@ -778,6 +805,8 @@ box = [
                                                  f"record: attempt 8; its iteration did no better)"),
     ("equal data, bottle task: expert / 50-50", "27% / 53%", f"{one['expert']['success']:.0%} / "
                                                             f"{one['hgdagger']['success']:.0%} (50 episodes each)"),
+    ("equal labels, bottle: 20 demos + 80 HG eps", "(not run)",
+     f"{one['hgdagger-labels']['success']:.0%} ({one['hgdagger-labels']['corrective_states']} take-over labels)"),
     ("the same, full DAgger at HG-DAgger's labels", "(not run)", f"{one['dagger']['success']:.0%} (bottle), "
                                                                  f"{eight['dagger']['success']:.0%} (8 tasks)"),
     EIGHT_TASK_ROW,
@@ -788,8 +817,9 @@ for what, theirs, ours in box:
 # %% [markdown]
 # What reproduces: the live metric, once the gate fires on failure. What does not: HG-DAgger's
 # gain. At equal episodes on the bottle task the expert demonstrations win (60% against
-# 26%), because an HG-DAgger episode here labels a quarter of the states a demonstration
-# does; full DAgger at HG-DAgger's labels does no better than it. One or two iterations of
+# 26%), and an HG-DAgger episode here labels a quarter of the states a demonstration
+# does; but at equal labels the take-overs do worse still (20%), and full DAgger at
+# HG-DAgger's labels does no better than it. One or two iterations of
 # the oracle runs over the 21 tasks left success alone where it was, and the paper's 16
 # iterations have not been run.
 
