@@ -225,7 +225,7 @@ def _export_record(conditioning: str) -> None:
                       "bcz " + shlex.join(_oracle21_argv(conditioning, k, start)) if k else None, deploy=RECORD_DEPLOY)
 
 
-#: "A learner that uses the aggregate better" (issue 21): the record's source trained on, on its run's whole
+#: "A learner that uses the aggregate better" (issue 21): the record's source trained on, on its run's
 #: aggregate (the 400 demos per task and both iterations' take-overs), EXTEND_STEPS_21 more steps at the
 #: iterations' fine-tuning rate and recipe: their validation loss was still falling when each 3,000 ended.
 EXTEND_STEPS_21 = 12000
@@ -247,10 +247,11 @@ def _aggregate21(conditioning: str, start: str) -> str:
 
 
 def _extend21_argv(conditioning: str) -> tuple[str, ...]:
-    """``bcz train`` as ``bcz dagger`` fine-tunes an iteration (:func:`bcz_lib.dagger.train_config`, the failed
-    episodes' take-overs kept), from :data:`RECORD_21`'s policy on its run's aggregate, for longer."""
+    """``bcz train`` with the recipe ``bcz dagger`` fine-tunes an iteration with (:func:`bcz_lib.dagger.train_config`
+    at 12,000 steps: rate 3e-4, cosine, warm-up 500, validation every 3,000; the failed episodes' take-overs kept),
+    seed 1, from :data:`RECORD_21`'s policy, on its run's aggregate after iteration :data:`EXTEND_AFTER_21` (its
+    training split: the 400 demos per task and those iterations' take-overs)."""
     start, k = RECORD_21[conditioning]
-    assert k <= EXTEND_AFTER_21, "the aggregate is the one its iteration EXTEND_AFTER_21 leaves"
     return ("train", "--catalog", _aggregate21(conditioning, start), "--family", "21-task",
             "--conditioning", conditioning, "--balanced", "--failed-takeovers", "--init-from",
             oracle21_checkpoint(conditioning, k, start), "--steps", str(EXTEND_STEPS_21), "--lr", "0.0003",
@@ -377,19 +378,38 @@ def _iteration_eval_argv(k: int) -> tuple[str, ...]:
     return _eight_task_eval_argv(_iteration_checkpoint(k), f"data/results/ch5_iteration{k}_8task.json")
 
 
+def _oracle21_stage(c: str, k: int, start: str) -> Stage:
+    """``dagger-21-<c>-<start>-<k>``: one oracle-supervised iteration; the record's run's iteration
+    :data:`EXTEND_AFTER_21` also leaves the aggregate ``extend-21-<c>`` reads."""
+    return Stage(f"dagger-21-{c}-{start}-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
+                                               f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} "
+                                               f"episodes per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from "
+                                               f"{ORACLE_STARTS[start].describe}",
+                 (_oracle21_result(c, k, start),), lambda: [_oracle21_argv(c, k, start)],
+                 after=lambda: _ship_iteration(c, k, start),
+                 inputs=tuple(dict.fromkeys((catalog_file(ORACLE_STARTS[start].catalog),
+                                             oracle21_checkpoint(c, 0, start), oracle21_checkpoint(c, k - 1, start)))),
+                 leaves=(oracle21_checkpoint(c, k, start),
+                         *((_aggregate21(c, start),) if (start, k) == (RECORD_21[c][0], EXTEND_AFTER_21) else ())),
+                 minutes=ORACLE_STARTS[start].minutes)
+
+
+_ORACLE21 = [(c, k, start) for start in ORACLE_STARTS for c in ("onehot", "language")
+             for k in range(1, ORACLE_ITERATIONS_21 + 1)]
+
 STAGES: tuple[Stage, ...] = (
-    *(Stage(f"dagger-21-{c}-{start}-{k}", f"issue 21: HG-DAgger iteration {k} over the 21-task family, the oracle "
-                                           f"supervising and labelling its take-overs ({ORACLE_EPISODES_21} episodes "
-                                           f"per task, {ORACLE_TRAIN_STEPS_21} fine-tuning steps), from "
-                                           f"{ORACLE_STARTS[start].describe}",
-            (_oracle21_result(c, k, start),), lambda c=c, k=k, start=start: [_oracle21_argv(c, k, start)],
-            after=lambda c=c, k=k, start=start: _ship_iteration(c, k, start),
-            inputs=tuple(dict.fromkeys((catalog_file(ORACLE_STARTS[start].catalog), oracle21_checkpoint(c, 0, start),
-                                        oracle21_checkpoint(c, k - 1, start)))),
-            leaves=(oracle21_checkpoint(c, k, start),
-                    *((_aggregate21(c, start),) if (start, k) == (RECORD_21[c][0], EXTEND_AFTER_21) else ())),
-            minutes=ORACLE_STARTS[start].minutes)
-      for start in ORACLE_STARTS for c in ("onehot", "language") for k in range(1, ORACLE_ITERATIONS_21 + 1)),
+    # the iterations up to EXTEND_AFTER_21, the extend stages, then the later iterations: declared in that
+    # order so that a whole run reads the aggregate before a third iteration adds to it (declaration breaks ties)
+    *(_oracle21_stage(c, k, start) for c, k, start in _ORACLE21 if k <= EXTEND_AFTER_21),
+    *(Stage(f"extend-21-{c}", f"issue 21: the {c} record's policy ({_record_source(c)}) trained "
+                              f"{EXTEND_STEPS_21} more steps on its HG-DAgger run's aggregate after iteration "
+                              f"{EXTEND_AFTER_21}, the iterations' fine-tuning recipe", (extend21_checkpoint(c),),
+            lambda c=c: [_extend21_argv(c)],
+            inputs=tuple(dict.fromkeys((_aggregate21(c, RECORD_21[c][0]),
+                                        oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0]),
+                                        oracle21_checkpoint(c, EXTEND_AFTER_21, RECORD_21[c][0])))), minutes=45)
+      for c in RECORD_21),
+    *(_oracle21_stage(c, k, start) for c, k, start in _ORACLE21 if k > EXTEND_AFTER_21),
     *(Stage(f"record-21-{c}", f"issue 21: the 21-task {c} policy of record, {_record_source(c)} in fp16, "
                               f"deployed through a temporal ensemble of "
                               f"{RECORD_DEPLOY['ensemble']}", (record_checkpoint(c),), lambda: [],
@@ -400,12 +420,6 @@ STAGES: tuple[Stage, ...] = (
                              f"distractors, on the seed a helper chose ({RECORD_CHECK_SEED})",
             (record_check_result(c),), lambda c=c: [_record_check_argv(c)], inputs=(record_checkpoint(c),),
             minutes=30)
-      for c in RECORD_21),
-    *(Stage(f"extend-21-{c}", f"issue 21: the {c} record's policy ({_record_source(c)}) trained "
-                              f"{EXTEND_STEPS_21} more steps on its HG-DAgger run's whole aggregate, the iterations' "
-                              "fine-tuning recipe", (extend21_checkpoint(c),), lambda c=c: [_extend21_argv(c)],
-            inputs=tuple(dict.fromkeys((_aggregate21(c, RECORD_21[c][0]),
-                                        oracle21_checkpoint(c, RECORD_21[c][1], RECORD_21[c][0])))), minutes=45)
       for c in RECORD_21),
     *(Stage(f"equal-data-{scope}-{arm}", f"chapter 5's equal-data ablation, {scope.replace('task', ' task')}"
                                           f"{'s' if scope != '1task' else ''}, bench learn's pixel arm: "

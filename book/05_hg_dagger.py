@@ -436,20 +436,29 @@ assert round(second[0]["intervention_rate"], 2) == 1.00 and round(100 * second[0
 # still falling when its 3,000 steps ended.
 
 # %%
-more = {"language, iteration 2": ("ch5_dagger21_language_own400/eval_iteration_02", 88),
-        "language, record + 12,000 steps": ("ch5_dagger21_language_extend", 88),
-        "one-hot, record + 12,000 steps": ("ch5_dagger21_onehot_extend", 91)}
+def seed0(stem: str) -> int:
+    return sum(t["successes"] for t in artifacts.load_result(stem)["tasks"].values())
+
+
+attempt8_language = seed0("ch4_21task_400demos_language_ensemble")
+language_first = seed0("ch5_dagger21_language_own400/eval_iteration_01")
+more = {"language, iteration 2": ("ch5_dagger21_language_own400/eval_iteration_02", attempt8_language),
+        "language, record + 12,000 steps": ("ch5_dagger21_language_extend", attempt8_language),
+        "one-hot, record + 12,000 steps": ("ch5_dagger21_onehot_extend", totals["own400"])}
 for what, (stem, before) in more.items():
-    n = sum(t["successes"] for t in artifacts.load_result(stem)["tasks"].values())
-    more[what] = n, two_proportion_p_value(before, 210, n, 210)
-    print(f"{what}: {n}/210 on seed 0 (its record there: {before}; p = {more[what][1]:.2f})")
+    more[what] = seed0(stem), two_proportion_p_value(before, 210, seed0(stem), 210)
+    print(f"{what}: {more[what][0]}/210 on seed 0 (its record there: {before}; p = {more[what][1]:.2f})")
+print(f"the language run's iteration 1: {language_first}/210; the one-hot run's iteration 2: {right2}/210")
+assert (attempt8_language, totals["own400"], language_first, right2) == (88, 91, 79, 89)
 assert [n for n, _ in more.values()] == [80, 90, 91] and all(p > 0.4 for _, p in more.values())
 
 # %% [markdown]
-# None moves: the language run's second iteration does 80 of 210 (its first: 79; attempt 8:
-# 88), and four times the fine-tuning leaves both records where they were (90 against 88,
-# 91 against 91). At this data and this network the 21-task learner is on a plateau, and
-# longer training is not what it lacks; the records stay as they are.
+# None moves by a detectable amount: the language run's second iteration does 80 of 210
+# (its first: 79; attempt 8: 88), and four times the fine-tuning leaves both records where
+# they were (90 against 88, 91 against 91; the one-hot one also saw iteration 2's
+# take-overs, and iteration 2 itself did 89). One training seed and 210 episodes each, so
+# only a difference of about 13 points would show; within that, 12,000 more steps at the
+# fine-tuning rate do not lift the 21-task learner. The records stay as they are.
 
 # %% [markdown]
 # **The policies of record, checked.** The issue's check runs the exported checkpoint exactly
@@ -676,6 +685,36 @@ assert gain["dagger"] == (7, 177) and gain["hgdagger-hold40"] == (7, 276)
 assert [round(100 * k / n, 1) for k, n in (gain["dagger"], gain["hgdagger-hold40"])] == [4.0, 2.5]
 
 # %% [markdown]
+# **Reading the ablation, one task.** The paper's order is reversed: 40 expert
+# demonstrations place the bottle in 30 of 50 episodes (60% [46, 72]), 20 demonstrations
+# and 20 HG-DAgger episodes in 13 (26% [16, 40]; p < 0.001), where the paper measured 27%
+# against 53%. Evaluating HG-DAgger's last fine-tune instead of retraining (17 of 50) does
+# not change the reading. What the 20 HG-DAgger episodes gave is the measurement that
+# explains it: 18 take-overs and 177 labelled states, about 9 per episode, where one
+# demonstration gives 37 (1,490 states in 40). The oracle's gate takes over only when the
+# policy is about to fail and hands back once it is on track again, so at equal
+# *episodes* the mixed arm learned from 909 states against the expert arm's 1,490. Held to
+# those same 177 labels, full DAgger does no better (16 of 50, 32% [21, 46]): at this
+# budget, HG-DAgger's choice of states does not beat DAgger's. But the count is not all of
+# it: DAgger with every visited state labelled, 948 states from its
+# 20 episodes and 1,680 in all (more than the expert arm's), reaches 19 of 50 (38% [26, 52]).
+# Labels on the policy's own, mostly failing, states do not buy what 20 more clean
+# demonstrations buy. They are not worthless, though: the 20 demonstrations the mixed arms
+# start from, alone and trained as long, place the bottle in only 9 of 50 (18% [10, 31]).
+# Over that start, HG-DAgger's 177 labels add 4 successes (p = 0.33, one seed), DAgger held
+# to the same 177 adds 7, the 40-step take-overs' 276 add 7, DAgger's 948 add 10 (p = 0.03),
+# and 20 more demonstrations' 758 labels add 21. Per 100 labels added that is 2.3, 4.0,
+# 2.5, 1.1 and 2.8 successes in 50. The rates come from very different label counts (and
+# returns fall as labels grow, as DAgger's every-state arm shows), and on these counts they
+# cannot be told apart; an HG-DAgger episode here yields a quarter of a demonstration's
+# labels. Whether labels are most of the gap is what the equal-labels arm below asks. Nor does a longer take-over: holding each one at least 40 steps (4 s)
+# before the gate may hand back, one change to HG-DAgger's rule (`--hg-hold 40`), took over
+# 15 times and labelled 276 states, 18 per take-over against 10, and reached 16 of 50 (32%
+# [21, 46]; p = 0.51 against the 10-step rule, p = 0.005 against the expert arm). The
+# paper's claim is about episodes of a human's time; in this simulator a demonstration
+# costs the supervisor no more than a watched episode.
+
+# %% [markdown]
 # **At equal labels.** The counts above leave one question open: is a take-over label worth
 # what a demonstration's label is? The equal-labels arm answers it on this task. Its 80
 # HG-DAgger episodes labelled 726 states, against the 758 of the expert arm's other 20
@@ -690,59 +729,37 @@ print("rounds (take-overs, labels, collection episodes that succeeded, ... with 
       [(d["takeovers"], d["states"], d["rollout_success"], d["autonomous_success"]) for d in lab["dagger"]])
 print("failures:", {arm: one[arm]["failures"] for arm in ("expert", "hgdagger", "hgdagger-labels")})
 print("step-0 error on held-out demonstrations, cm:",
-      {arm: one[arm]["step0_error"]["heldout"]["xyz_cm"] for arm in ("expert", "expert-half", "hgdagger", "hgdagger-labels")})
+      {arm: one[arm]["step0_error"]["heldout"]["xyz_cm"] for arm in ("expert", "expert-half", "hgdagger",
+                                                                     "hgdagger-hold40", "hgdagger-labels")})
+print(f"over the 20 alone: +{lab['successes'] - half['successes']} for {lab['corrective_states']} labels "
+      f"({100 * (lab['successes'] - half['successes']) / lab['corrective_states']:.2f} per 100)")
 assert (lab["successes"], lab["corrective_states"], lab["demo_states"]) == (10, 726, 732)
+assert expert1["demo_states"] - half["demo_states"] == 758
+assert (round(100 * lab["wilson_low"]), round(100 * lab["wilson_high"])) == (11, 33)
+assert round(two_proportion_p_value(10, 50, 13, 50), 2) == 0.48 and round(two_proportion_p_value(6, 20, 3, 20), 2) == 0.26
 assert two_proportion_p_value(10, 50, 30, 50) < 1e-4 and round(two_proportion_p_value(10, 50, 9, 50), 2) == 0.80
 assert [d["autonomous_success"] for d in lab["dagger"]] == [6, 6, 4, 3] and [d["takeovers"] for d in lab["dagger"]] == [17, 19, 22, 25]
 assert (lab["failures"]["tipped"], expert1["failures"]["tipped"]) == (17, 3)
-assert [one[a]["step0_error"]["heldout"]["xyz_cm"] for a in ("expert", "hgdagger", "hgdagger-labels")] == [1.156, 1.592, 1.84]
+assert [one[a]["step0_error"]["heldout"]["xyz_cm"] for a in ("expert", "expert-half", "hgdagger", "hgdagger-hold40",
+                                                              "hgdagger-labels")] == [1.156, 1.543, 1.592, 1.517, 1.84]
 
 # %% [markdown]
-# At equal labels the gap does not close: it widens. The 726 take-over labels add one
-# success to the 20 demonstrations alone (10 of 50, 20% [11, 33], against 9; p = 0.80),
-# where 758 demonstration labels add 21 (30 of 50; p < 0.0001 between the two arms). More
-# take-overs made the policies that collected them worse, not better: over the four
-# rounds the episodes the policy finished alone fell from 6 of 20 to 3, and its take-overs
-# rose from 17 to 25. The final policy tips the bottle over in 17 of 50 episodes, the
-# expert arm's in 3, and it predicts the oracle's action on held-out *demonstration* states
-# worse the more take-over labels it learned from: 1.16 cm (expert arm), 1.59 (20 take-over
-# episodes), 1.84 (80). On this simulator, with a scripted expert as cheap as a watched
-# episode and as good as the oracle, a label on the policy's own states is worth less to
-# this learner than a label from a clean demonstration, and the paper's App. K result does
-# not reproduce at equal episodes nor at equal labels. One seed, one task; why the
-# take-over labels pull the fit away from the demonstrations (the oracle's recoveries from
-# states the demonstrations never visit, learned by a network that cannot tell those
-# states from nearby ones in 64 pixels, is one guess) is not measured here.
-
-# %% [markdown]
-# **Reading the ablation, one task.** The paper's order is reversed: 40 expert
-# demonstrations place the bottle in 30 of 50 episodes (60% [46, 72]), 20 demonstrations
-# and 20 HG-DAgger episodes in 13 (26% [16, 40]; p < 0.001), where the paper measured 27%
-# against 53%. Evaluating HG-DAgger's last fine-tune instead of retraining (17 of 50) does
-# not change the reading. What the 20 HG-DAgger episodes gave is the measurement that
-# explains it: 18 take-overs and 177 labelled states, about 9 per episode, where one
-# demonstration gives 37 (1,490 states in 40). The oracle's gate takes over only when the
-# policy is about to fail and hands back once it is on track again, so at equal
-# *episodes* the mixed arm learned from 909 states against the expert arm's 1,490. Held to
-# those same 177 labels, full DAgger does no better (16 of 50, 32% [21, 46]): at this
-# budget, where the labels come from matters less than how many there are. But the count
-# is not all of it either: DAgger with every visited state labelled, 948 states from its
-# 20 episodes and 1,680 in all (more than the expert arm's), reaches 19 of 50 (38% [26, 52]).
-# Labels on the policy's own, mostly failing, states do not buy what 20 more clean
-# demonstrations buy. They are not worthless, though: the 20 demonstrations the mixed arms
-# start from, alone and trained as long, place the bottle in only 9 of 50 (18% [10, 31]).
-# Over that start, HG-DAgger's 177 labels add 4 successes (p = 0.33, one seed), DAgger held
-# to the same 177 adds 7, the 40-step take-overs' 276 add 7, DAgger's 948 add 10 (p = 0.03),
-# and 20 more demonstrations' 758 labels add 21. Per 100 labels added that is 2.3, 4.0,
-# 2.5, 1.1 and 2.8 successes in 50. The rates come from very different label counts (and
-# returns fall as labels grow, as DAgger's every-state arm shows), and on these counts they
-# cannot be told apart: consistent with labels being most of the gap, since an HG-DAgger
-# episode here yields a quarter of a demonstration's. Nor does a longer take-over: holding each one at least 40 steps (4 s)
-# before the gate may hand back, one change to HG-DAgger's rule (`--hg-hold 40`), took over
-# 15 times and labelled 276 states, 18 per take-over against 10, and reached 16 of 50 (32%
-# [21, 46]; p = 0.51 against the 10-step rule, p = 0.005 against the expert arm). The
-# paper's claim is about episodes of a human's time; in this simulator a demonstration
-# costs the supervisor no more than a watched episode.
+# At equal labels the gap does not close. The 726 take-over labels add one success to the
+# 20 demonstrations alone (10 of 50, 20% [11, 33], against 9; p = 0.80; 0.14 per 100
+# labels), where 758 demonstration labels add 21 (30 of 50; p < 0.0001 between the two
+# arms). Nor is it better than HG-DAgger at equal episodes (13 of 50; p = 0.48). The
+# policies that collected did not get better over the four rounds: the episodes they
+# finished alone went 6, 6, 4, 3 of 20 (6 against 3: p = 0.26), their take-overs 17, 19,
+# 22, 25 (each round also fine-tunes 1,500 steps more, so this is not the labels alone).
+# The final policy tips the bottle over in 17 of 50 episodes, the expert arm's in 3, and on
+# held-out demonstration states its step-0 error is 1.84 cm, against 1.54 for the 20
+# demonstrations alone and 1.52-1.59 for the arms with fewer take-overs. On this task, one
+# seed, HG-DAgger's take-over labels are worth far less to this learner than a clean
+# demonstration's, and labelling more of them does not recover the paper's App. K result
+# (the paper did not run an equal-labels arm). Why they pull the fit away from the
+# demonstrations (the oracle's recoveries from states the demonstrations never visit,
+# learned by a network that cannot tell those states from nearby ones in 64 pixels, is one
+# guess) is not measured here.
 
 # %%
 eight = {arm: equal["8task", arm] for scope, arm in equal if scope == "8task"}
@@ -786,9 +803,10 @@ EIGHT_TASK_ROW = ("equal data, 8-task subset: expert / 50-50", "23% / 47%",
 #   attempt 8 aggregated with its own demonstrations, did 43% on seed 0 and 37% on a seed it
 #   was not chosen on (the paper: 42%, after 16 iterations); its second did 42% on seed 0.
 #   The language record, attempt 8 itself, did 37% there too (the paper: 40%).
-# * The equal-data ablation reverses the paper's order on the bottle task, at equal episodes
-#   (60% expert, 26% HG-DAgger) and at equal labels (20%): on this simulator a take-over's
-#   label is worth less to the learner than a clean demonstration's.
+# * The equal-data ablation reverses the paper's order on the bottle task at equal episodes
+#   (60% expert, 26% HG-DAgger), and an arm held to equal labels does no better (20%): on
+#   this task and seed, HG-DAgger's take-over labels are worth far less to the learner than
+#   a clean demonstration's.
 #
 # **The paper and this book, chapter 5.** Every figure of ours below is read from
 # `data/results/`.
@@ -818,8 +836,8 @@ for what, theirs, ours in box:
 # What reproduces: the live metric, once the gate fires on failure. What does not: HG-DAgger's
 # gain. At equal episodes on the bottle task the expert demonstrations win (60% against
 # 26%), and an HG-DAgger episode here labels a quarter of the states a demonstration
-# does; but at equal labels the take-overs do worse still (20%), and full DAgger at
-# HG-DAgger's labels does no better than it. One or two iterations of
+# does; but at equal labels the take-overs do no better (20%; p = 0.48 against 26%), and
+# full DAgger at HG-DAgger's labels does no better than HG-DAgger. One or two iterations of
 # the oracle runs over the 21 tasks left success alone where it was, and the paper's 16
 # iterations have not been run.
 

@@ -154,6 +154,7 @@ def test_every_file_a_command_reads_is_a_declared_input():
                     outs.add(value.rstrip("/") + "/")
         assert read <= set(stage.inputs), stage.name
         beside = {str(Path(r).parent) + "/" for r in read if r.endswith("catalog.sqlite")}
+        beside |= {str(Path(r).parent.parent) + "/" for r in read if r.endswith("/dataset/catalog.sqlite")}  # its run
         assert all(path.startswith(tuple(outs | beside)) for path in set(stage.inputs) - read), stage.name
 
 
@@ -341,3 +342,22 @@ def test_a_part_of_a_long_video_run_ships_its_curve_so_far(tmp_path, monkeypatch
     assert [r["step"] for r in doc["accuracy_curve"]] == [100, 200]  # not the steps after the snapshot
     assert max(r["step"] for r in doc["curve"]) == 200 and doc["config"]["steps"] == 600
     assert doc["command"].startswith("bcz train-video encoder --out ") and "--until-step 200" in doc["command"]
+
+
+def test_extend_reads_the_aggregate_of_two_iterations_before_a_third_adds_to_it():
+    """extend-21-<c> waits for its run's iteration 2 and, in a whole run, goes before iteration 3 (which would
+    add to the aggregate it reads); its recipe is bcz dagger's fine-tune at its steps."""
+    from bcz_lib import dagger
+    from bcz_lib import reproduce_dagger as rd
+
+    names = [s.name for s in pipeline.order(reproduce.STAGES)]
+    for c, (start, _) in rd.RECORD_21.items():
+        assert (names.index(f"dagger-21-{c}-{start}-{rd.EXTEND_AFTER_21}") < names.index(f"extend-21-{c}")
+                < names.index(f"dagger-21-{c}-{start}-{rd.EXTEND_AFTER_21 + 1}"))
+        argv = rd._extend21_argv(c)
+        value = lambda flag, argv=argv: argv[argv.index(flag) + 1]  # noqa: E731
+        recipe = dagger.train_config("d", [], type("P", (), {"width": 32, "image_size": 64}), c, rd.EXTEND_STEPS_21,
+                                     1, "o", fine_tune=True)
+        assert (float(value("--lr")), value("--lr-schedule"), int(value("--warmup-steps")), int(value("--val-every")),
+                int(value("--seed"))) == (recipe.lr, recipe.lr_schedule, recipe.warmup_steps, recipe.val_every, recipe.seed)
+        assert "--balanced" in argv and "--failed-takeovers" in argv and value("--catalog") == rd._aggregate21(c, start)
