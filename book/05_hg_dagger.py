@@ -436,17 +436,17 @@ assert round(second[0]["intervention_rate"], 2) == 1.00 and round(100 * second[0
 # still falling when its 3,000 steps ended.
 
 # %%
-def seed0(stem: str) -> int:
+def seed0_successes(stem: str) -> int:
     return sum(t["successes"] for t in artifacts.load_result(stem)["tasks"].values())
 
 
-attempt8_language = seed0("ch4_21task_400demos_language_ensemble")
-language_first = seed0("ch5_dagger21_language_own400/eval_iteration_01")
+attempt8_language = seed0_successes("ch4_21task_400demos_language_ensemble")
+language_first = seed0_successes("ch5_dagger21_language_own400/eval_iteration_01")
 more = {"language, iteration 2": ("ch5_dagger21_language_own400/eval_iteration_02", attempt8_language),
         "language, record + 12,000 steps": ("ch5_dagger21_language_extend", attempt8_language),
         "one-hot, record + 12,000 steps": ("ch5_dagger21_onehot_extend", totals["own400"])}
 for what, (stem, before) in more.items():
-    more[what] = seed0(stem), two_proportion_p_value(before, 210, seed0(stem), 210)
+    more[what] = seed0_successes(stem), two_proportion_p_value(before, 210, seed0_successes(stem), 210)
     print(f"{what}: {more[what][0]}/210 on seed 0 (its record there: {before}; p = {more[what][1]:.2f})")
 print(f"the language run's iteration 1: {language_first}/210; the one-hot run's iteration 2: {right2}/210")
 assert (attempt8_language, totals["own400"], language_first, right2) == (88, 91, 79, 89)
