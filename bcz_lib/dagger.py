@@ -111,14 +111,6 @@ def retrain(config: Any, init_from: str | os.PathLike | None = None) -> Path:
     return final
 
 
-FINE_TUNE_LR = 3e-4  # the peak rate of a retraining that starts from the deployed policy (1e-3 from scratch)
-
-
-def schedule(steps: int) -> tuple[int, int]:
-    """A retraining's warm-up (a tenth of the steps, at most 500) and validation interval (a quarter)."""
-    return min(500, max(int(steps) // 10, 0)), max(int(steps) // 4, 1)
-
-
 def train_config(dataset: str | os.PathLike, tasks: Sequence[str], policy_config: Any, conditioning: str, steps: int,
                  seed: int, out: str | os.PathLike, *, fine_tune: bool, overrides: dict[str, Any] | None = None,
                  progress: bool = True) -> Any:
@@ -133,8 +125,8 @@ def train_config(dataset: str | os.PathLike, tasks: Sequence[str], policy_config
 
     base = dict(catalog=str(dataset), tasks=list(tasks), kind=["expert", "hgdagger"], success=True,
                 conditioning=conditioning, width=int(policy_config.width), image_size=int(policy_config.image_size),
-                balanced=True, steps=int(steps), lr=FINE_TUNE_LR if fine_tune else 1e-3, lr_schedule="cosine",
-                warmup_steps=schedule(steps)[0], seed=int(seed), val_every=schedule(steps)[1],
+                balanced=True, steps=int(steps), lr=3e-4 if fine_tune else 1e-3, lr_schedule="cosine",
+                warmup_steps=min(500, max(int(steps) // 10, 0)), seed=int(seed), val_every=max(int(steps) // 4, 1),
                 checkpoint_every=500, out=str(out), progress=progress)
     return TrainConfig(**{**base, **(overrides or {})})
 

@@ -251,14 +251,11 @@ def _extend21_argv(conditioning: str) -> tuple[str, ...]:
     at 12,000 steps: rate 3e-4, cosine, warm-up 500, validation every 3,000; the failed episodes' take-overs kept),
     seed 1, from :data:`RECORD_21`'s policy, on its run's aggregate after iteration :data:`EXTEND_AFTER_21` (its
     training split: the 400 demos per task and those iterations' take-overs)."""
-    from bcz_lib.dagger import FINE_TUNE_LR, schedule
-
     start, k = RECORD_21[conditioning]
-    warmup, val_every = schedule(EXTEND_STEPS_21)
     return ("train", "--catalog", _aggregate21(conditioning, start), "--family", "21-task",
             "--conditioning", conditioning, "--balanced", "--failed-takeovers", "--init-from",
-            oracle21_checkpoint(conditioning, k, start), "--steps", str(EXTEND_STEPS_21), "--lr", str(FINE_TUNE_LR),
-            "--lr-schedule", "cosine", "--warmup-steps", str(warmup), "--val-every", str(val_every),
+            oracle21_checkpoint(conditioning, k, start), "--steps", str(EXTEND_STEPS_21), "--lr", "0.0003",
+            "--lr-schedule", "cosine", "--warmup-steps", "500", "--val-every", str(EXTEND_STEPS_21 // 4),
             "--checkpoint-every", "500", "--threads", "1", "--seed", "1",
             "--out", str(Path(extend21_checkpoint(conditioning)).parent), "--no-progress")
 
